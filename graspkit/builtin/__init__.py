@@ -1,0 +1,1 @@
+"""graspkit's built-in plugin modules, registered through the same hooks third parties use."""

@@ -1,0 +1,79 @@
+"""One-line input checks shared by every public function (kornia's KORNIA_CHECK style).
+
+Each check raises a typed :mod:`graspkit.core.errors` exception whose message names
+the argument and says what was expected and what was found.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from graspkit.core._array import Array, default_atol, is_torch, namespace, to_numpy
+from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, format_indices
+
+
+def check_shape(x: Array, trailing: Sequence[int | None], name: str, *, batch_ndim: int | None = None) -> None:
+    """Require ``x.shape == (..., *trailing)``; ``None`` in ``trailing`` matches any size.
+
+    Args:
+        x: array to check.
+        trailing: expected trailing dims, e.g. ``(4, 4)`` for poses, ``()`` for scalars.
+        name: argument name used in the error message.
+        batch_ndim: if given, the exact number of leading batch dims (e.g. 1 for ``(N, ...)``).
+    """
+    shape = tuple(getattr(x, "shape", ()))
+    n = len(trailing)
+    ok = len(shape) >= n and all(t is None or s == t for s, t in zip(shape[len(shape) - n :], trailing, strict=True))
+    if ok and batch_ndim is not None:
+        ok = len(shape) == n + batch_ndim
+    if not ok:
+        lead = "(" + ", ".join(["N"] * batch_ndim) if batch_ndim is not None else "(..."
+        want = lead + "".join(f", {'*' if t is None else t}" for t in trailing) + ")"
+        if want.startswith("(, "):
+            want = "(" + want[3:]
+        raise ShapeError(f"{name}: expected shape {want}, got {shape}")
+
+
+def check_finite(x: Array, name: str) -> None:
+    """Require every element of ``x`` to be finite (no NaN, no +-inf)."""
+    xp = namespace(x)
+    finite = xp.isfinite(x)
+    if not bool(xp.all(finite)):
+        bad = ~to_numpy(finite)
+        rows = bad.reshape(bad.shape[0], -1).any(axis=1) if bad.ndim > 1 else bad
+        raise NonFiniteError(f"{name}: contains NaN or inf at batch indices {format_indices(rows)}")
+
+
+def check_same_length(name_a: str, a: Array, name_b: str, b: Array) -> None:
+    if a.shape[0] != b.shape[0]:
+        raise ShapeError(f"{name_b}: has {b.shape[0]} entries but {name_a} has {a.shape[0]}")
+
+
+def rotation_error(R: Array) -> Array:
+    """Per-matrix deviation from a proper rotation: ``max |R^T R - I|`` plus ``|det R - 1|``.
+
+    Args:
+        R: ``(..., 3, 3)`` matrices.
+    Returns:
+        ``(...)`` non-negative errors.
+    """
+    xp = namespace(R)
+    eye = xp.eye(3, dtype=R.dtype, **({"device": R.device} if is_torch(R) else {}))
+    RtR = xp.matmul(xp.matrix_transpose(R), R)
+    ortho = xp.max(xp.reshape(xp.abs(RtR - eye), (*R.shape[:-2], 9)), axis=-1)
+    return ortho + xp.abs(xp.linalg.det(R) - 1.0)
+
+
+def check_rotation(R: Array, name: str, atol: float | None = None) -> None:
+    """Require ``(..., 3, 3)`` proper rotations within ``atol`` (default by dtype:
+    1e-4 for float32, 1e-8 for float64)."""
+    check_shape(R, (3, 3), name)
+    tol = default_atol(R) if atol is None else atol
+    err = to_numpy(rotation_error(R))
+    bad = err > tol
+    if bad.any():
+        flat = bad.reshape(-1)
+        raise NotARotationError(
+            f"{name}: rotation block is not orthonormal with det +1 (tolerance {tol:g}) at indices "
+            f"{format_indices(flat)}; worst deviation {float(err.max()):.3g}"
+        )

@@ -1,0 +1,184 @@
+"""SE(3) helpers on batched homogeneous matrices.
+
+Conventions:
+    * A pose is a ``(..., 4, 4)`` homogeneous matrix ``T_target_from_source`` that maps
+      points from the *source* frame into the *target* frame: ``p_t = R p_s + t``.
+    * Rotations are ``(..., 3, 3)`` matrices whose *columns* are the source frame's
+      axes written in the target frame.
+    * Units: metres and radians.
+    * All functions accept numpy arrays or torch tensors (float32/float64) with any
+      number of leading batch dimensions and are differentiable under torch.
+"""
+
+from __future__ import annotations
+
+from graspkit.core._array import Array, as_float_array, namespace
+from graspkit.core.checks import check_shape
+
+
+def _eye_like(x: Array, n: int) -> Array:
+    return namespace(x).eye(n, dtype=x.dtype, **_dev(x))
+
+
+def vector_norm(v: Array, axis: int = -1, keepdims: bool = False) -> Array:
+    """Euclidean norm along ``axis``."""
+    xp = namespace(v)
+    return xp.linalg.vector_norm(v, axis=axis, keepdims=keepdims)
+
+
+def normalize(v: Array, eps: float = 0.0) -> Array:
+    """``v / |v|`` along the last axis. ``eps`` is added to the norm (0 keeps gradients exact;
+    callers check for zero vectors themselves)."""
+    return v / (vector_norm(v, keepdims=True) + eps)
+
+
+def cross(a: Array, b: Array) -> Array:
+    """Right-handed cross product of ``(..., 3)`` vectors (broadcasting)."""
+    xp = namespace(a, b)
+    a, b = xp.broadcast_arrays(a, b)
+    return xp.linalg.cross(a, b)
+
+
+def dot(a: Array, b: Array) -> Array:
+    """Inner product along the last axis: ``(..., n), (..., n) -> (...)``."""
+    xp = namespace(a, b)
+    return xp.sum(a * b, axis=-1)
+
+
+def rotmat_from_columns(x: Array, y: Array, z: Array) -> Array:
+    """``(..., 3)`` column vectors -> ``(..., 3, 3)`` matrix ``[x | y | z]``."""
+    xp = namespace(x, y, z)
+    return xp.stack([x, y, z], axis=-1)
+
+
+def pose_from_rotmat_translation(R: Array, t: Array) -> Array:
+    """Assemble ``(..., 4, 4)`` poses from ``R (..., 3, 3)`` and ``t (..., 3)``."""
+    check_shape(R, (3, 3), "R")
+    check_shape(t, (3,), "t")
+    xp = namespace(R, t)
+    top = xp.concat([R, t[..., :, None]], axis=-1)
+    bottom = xp.zeros((*top.shape[:-2], 1, 4), dtype=R.dtype, **_dev(R))
+    bottom = bottom + xp.asarray([0.0, 0.0, 0.0, 1.0], dtype=R.dtype, **_dev(R))
+    return xp.concat([top, bottom], axis=-2)
+
+
+def _dev(x: Array) -> dict:
+    from graspkit.core._array import is_torch
+
+    return {"device": x.device} if is_torch(x) else {}
+
+
+def pose_rotation(T: Array) -> Array:
+    """Rotation block ``(..., 3, 3)`` of poses ``(..., 4, 4)``."""
+    return T[..., :3, :3]
+
+
+def pose_translation(T: Array) -> Array:
+    """Translation ``(..., 3)`` of poses ``(..., 4, 4)``."""
+    return T[..., :3, 3]
+
+
+def pose_inverse(T: Array) -> Array:
+    """Inverse of rigid transforms: ``T_b_from_a -> T_a_from_b`` (uses ``R^T``, exact for SE(3))."""
+    check_shape(T, (4, 4), "T")
+    xp = namespace(T)
+    Rt = xp.matrix_transpose(T[..., :3, :3])
+    t = -xp.matmul(Rt, T[..., :3, 3:4])[..., 0]
+    return pose_from_rotmat_translation(Rt, t)
+
+
+def pose_compose(T_a_from_b: Array, T_b_from_c: Array) -> Array:
+    """``T_a_from_c = T_a_from_b @ T_b_from_c`` with broadcasting of batch dims."""
+    xp = namespace(T_a_from_b, T_b_from_c)
+    return xp.matmul(T_a_from_b, T_b_from_c)
+
+
+def transform_points(T_target_from_source: Array, points: Array) -> Array:
+    """Map ``(..., 3)`` points with ``(..., 4, 4)`` poses (broadcast): ``R p + t``."""
+    check_shape(points, (3,), "points")
+    xp = namespace(T_target_from_source, points)
+    R = T_target_from_source[..., :3, :3]
+    t = T_target_from_source[..., :3, 3]
+    return xp.matmul(R, points[..., :, None])[..., 0] + t
+
+
+def transform_directions(T_target_from_source: Array, directions: Array) -> Array:
+    """Rotate ``(..., 3)`` free vectors (no translation) with ``(..., 4, 4)`` poses."""
+    check_shape(directions, (3,), "directions")
+    xp = namespace(T_target_from_source, directions)
+    return xp.matmul(T_target_from_source[..., :3, :3], directions[..., :, None])[..., 0]
+
+
+def rotmat_from_axis_angle(axis: Array, angle: Array) -> Array:
+    """Rodrigues' formula: rotation by ``angle (...)`` radians about unit ``axis (..., 3)``
+    (right-hand rule)."""
+    xp = namespace(axis)
+    angle = as_float_array(angle, like=axis)
+    k = normalize(axis)
+    kx, ky, kz = k[..., 0], k[..., 1], k[..., 2]
+    zero = xp.zeros_like(kx)
+    Kx = xp.stack(
+        [
+            xp.stack([zero, -kz, ky], axis=-1),
+            xp.stack([kz, zero, -kx], axis=-1),
+            xp.stack([-ky, kx, zero], axis=-1),
+        ],
+        axis=-2,
+    )
+    s = xp.sin(angle)[..., None, None]
+    c = xp.cos(angle)[..., None, None]
+    return _eye_like(axis, 3) + s * Kx + (1.0 - c) * xp.matmul(Kx, Kx)
+
+
+def rotmat_geodesic_angle(R_a: Array, R_b: Array) -> Array:
+    """Angle ``(...)`` in radians, in ``[0, pi]``, of the relative rotation ``R_a^T R_b``.
+
+    Computed as ``atan2(|axis part|, cos part)``, accurate near 0 and near pi (unlike
+    ``acos((tr - 1) / 2)``, which loses half the digits near 0).
+    """
+    xp = namespace(R_a, R_b)
+    rel = xp.matmul(xp.matrix_transpose(R_a), R_b)
+    c = (rel[..., 0, 0] + rel[..., 1, 1] + rel[..., 2, 2] - 1.0) / 2.0
+    w = xp.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], axis=-1)
+    s = vector_norm(w) / 2.0
+    return xp.atan2(s, c)
+
+
+def random_rotmat(n: int, rng) -> "Array":
+    """``(n, 3, 3)`` float64 numpy rotations, uniform on SO(3) (unit quaternions), from a
+    ``numpy.random.Generator``."""
+    import numpy as np
+
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def look_at(eye: Array, target: Array, up: Array = (0.0, 0.0, 1.0)) -> Array:
+    """``(4, 4)`` float64 ``T_world_from_cam`` of an OpenCV camera (x right, y down, z forward)
+    at ``eye`` looking at ``target``; ``up`` is the world's up direction (must not be parallel
+    to the viewing direction)."""
+    import numpy as np
+
+    eye = np.asarray(eye, dtype=np.float64)
+    fwd = np.asarray(target, dtype=np.float64) - eye
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, np.asarray(up, dtype=np.float64))
+    n = np.linalg.norm(right)
+    if n < 1e-9:
+        from graspkit.core.errors import FrameError
+
+        raise FrameError("look_at: viewing direction is parallel to 'up'")
+    right /= n
+    down = np.cross(fwd, right)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, down, fwd, eye
+    return T
