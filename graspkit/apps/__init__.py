@@ -1,0 +1,1 @@
+"""Hydra applications behind the ``graspkit`` CLI (thin: compose, validate, call the library)."""

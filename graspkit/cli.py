@@ -1,0 +1,99 @@
+"""The ``graspkit`` command line: thin dispatch to Hydra apps and registry listings.
+
+    graspkit plugins                      # every plugin, its distribution and components
+    graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
+    graspkit <app> --help                 # Hydra's help for an app (config groups and options)
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+USAGE = __doc__ or ""
+
+
+def _roundtrip_task(cfg: Any) -> float:
+    from hydra.core.hydra_config import HydraConfig
+
+    from graspkit.apps.roundtrip import format_tables, run_roundtrip
+    from graspkit.config import RoundtripConfig, validate_config
+    from graspkit.io import atomic_write_json
+
+    conf = validate_config(RoundtripConfig, cfg)
+    result = run_roundtrip(conf)
+    print(format_tables(result))
+    if conf.output:
+        from pathlib import Path
+
+        out = Path(HydraConfig.get().runtime.output_dir) / conf.output
+        atomic_write_json(out, result)
+        print(f"\nwrote {out}")
+    worst = [r["max_translation_m"] for r in result["roundtrip"]]
+    return max(worst) if worst else 0.0
+
+
+HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
+    "roundtrip": ("roundtrip", _roundtrip_task),
+}
+
+
+def run_hydra_app(app: str, overrides: Sequence[str]) -> None:
+    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed."""
+    import hydra
+
+    from graspkit.config.store import CONFIG_PATH, register_component_configs
+
+    config_name, task = HYDRA_APPS[app]
+    register_component_configs()
+    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)
+    saved = sys.argv
+    sys.argv = [f"graspkit {app}", *overrides]
+    try:
+        main()
+    finally:
+        sys.argv = saved
+
+
+def format_plugins() -> str:
+    from graspkit.registry import get_registry
+
+    reg = get_registry()
+    lines = ["| plugin | distribution | version | slot | components |", "|---|---|---|---|---|"]
+    for info in reg.plugins():
+        by_slot: dict[str, list[str]] = {}
+        for comp in info.components:
+            by_slot.setdefault(comp.slot, []).append(comp.name)
+        if not by_slot:
+            lines.append(f"| {info.name} | {info.distribution} | {info.version} | - | - |")
+        for slot, names in sorted(by_slot.items()):
+            lines.append(f"| {info.name} | {info.distribution} | {info.version} | {slot} | {', '.join(sorted(names))} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(USAGE.strip())
+        print("\napps: " + ", ".join(["plugins", *HYDRA_APPS]))
+        return 0
+    cmd, rest = args[0], args[1:]
+    from graspkit.core.errors import GraspkitError
+
+    try:
+        if cmd == "plugins":
+            print(format_plugins())
+            return 0
+        if cmd in HYDRA_APPS:
+            run_hydra_app(cmd, rest)
+            return 0
+    except GraspkitError as exc:
+        print(f"graspkit {cmd}: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"graspkit: unknown command {cmd!r}; commands: {', '.join(['plugins', *HYDRA_APPS])}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
