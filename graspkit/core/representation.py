@@ -24,7 +24,7 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, namespace
+from graspkit.core._array import Array, as_float_array, is_torch, namespace
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_rotation, check_shape
 from graspkit.core.errors import ContextError, FieldError, FrameError, ShapeError
@@ -159,6 +159,13 @@ class BaseRepresentation:
                 f"{self.name}: fields must be exactly {list(self.field_names)}; missing {missing}, unknown {unknown}"
             )
         first = as_float_array(fields[self.fields[0].name])
+        kinds = {n: is_torch(fields[n]) for n in self.field_names}
+        if len(set(kinds.values())) > 1:
+            torch_ones = sorted(n for n, t in kinds.items() if t)
+            raise FieldError(
+                f"{self.name}: fields mix torch tensors {torch_ones} with other arrays; pass one backend "
+                "(converting silently would drop autograd history)"
+            )
         out: Fields = {}
         n = None
         for spec in self.fields:
@@ -172,6 +179,13 @@ class BaseRepresentation:
             out[spec.name] = arr
         assert n is not None
         return out, n
+
+    def representable_mask(self, grasps: GraspSet, context: CodecContext) -> Array:
+        """``(N,)`` bool: which grasps :meth:`encode` accepts. The default (every grasp) is right
+        for codecs without restrictions; codecs that refuse some grasps (e.g. upward approaches)
+        override it, so callers can filter explicitly instead of catching errors."""
+        xp = namespace(grasps.widths)
+        return xp.ones(grasps.widths.shape, dtype=xp.bool, **({"device": grasps.widths.device} if is_torch(grasps.widths) else {}))
 
     def check_unit(self, v: Array, label: str, tol: float = 1e-3) -> None:
         """Require ``(N, 3)`` vectors of unit length within ``tol`` (a relative tolerance that

@@ -35,7 +35,8 @@ def normalize(v: Array, eps: float = 0.0) -> Array:
 def cross(a: Array, b: Array) -> Array:
     """Right-handed cross product of ``(..., 3)`` vectors (broadcasting)."""
     xp = namespace(a, b)
-    a, b = xp.broadcast_arrays(a, b)
+    if tuple(a.shape) != tuple(b.shape):
+        a, b = xp.broadcast_arrays(a, b)
     return xp.linalg.cross(a, b)
 
 

@@ -357,4 +357,3 @@ def bin_to_width(
         c = xp.asarray(centres.tolist(), device=idx.device)
         return xp.reshape(xp.take(c, xp.reshape(idx, (-1,)), axis=0), idx.shape)
     return centres[idx]
-

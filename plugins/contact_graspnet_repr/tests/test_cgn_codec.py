@@ -204,7 +204,7 @@ class TestBadInput:
     def test_different_lengths(self):
         f = self.good()
         f["w"] = np.array([0.04])
-        with pytest.raises(ShapeError, match="contact_graspnet.w: has 1 grasps"):
+        with pytest.raises(ShapeError, match=r"contact_graspnet\.w: has 1 grasps"):
             REP.decode(f, CTX)
 
     @pytest.mark.parametrize("name", ["P1", "n_x", "n_z", "w"])

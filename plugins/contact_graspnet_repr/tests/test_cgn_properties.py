@@ -151,7 +151,7 @@ class TestGradients:
         # Renormalisation makes the pose invariant to scaling n_x / n_z: d pose / d n_x . n_x = 0.
         f = random_fields(np.random.default_rng(8), 1)
         n_x = torch.tensor(f["n_x"], requires_grad=True)
-        g = REP.decode({"P1": torch.tensor(f["P1"]), "n_x": n_x, "n_z": torch.tensor(f["n_z"]), "w": torch.tensor(f["w"])}, CTX)
+        g = REP.decode({**{k: torch.tensor(v) for k, v in f.items() if k != "n_x"}, "n_x": n_x}, CTX)
         for i in range(3):
             for j in range(4):
                 (grad,) = torch.autograd.grad(g.poses[0, i, j], n_x, retain_graph=True)

@@ -42,7 +42,7 @@ def test_width_to_bin_edges_are_half_open_and_max_is_in_the_last_bin():
 def test_centres_map_to_their_bin_and_back():
     k = np.arange(10)
     np.testing.assert_array_equal(width_to_bin(bin_to_width(k)), k)
-    np.testing.assert_array_equal(width_to_bin(bin_to_width(k, 7, 0.1), 7, 0.1), np.arange(7))
+    np.testing.assert_array_equal(width_to_bin(bin_to_width(k[:7], 7, 0.1), 7, 0.1), np.arange(7))
 
 
 def test_batch_shapes_are_kept():

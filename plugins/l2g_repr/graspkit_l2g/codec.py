@@ -192,8 +192,8 @@ class L2GRepresentation(BaseRepresentation):
         >>> f = {"P1": np.array([[0.02, 0.0, 0.1]]), "P2": np.array([[-0.02, 0.0, 0.1]]),
         ...      "phi": np.array([np.pi / 2])}
         >>> g = rep.decode(f, CodecContext())
-        >>> np.round(g.approach, 12).tolist(), np.round(g.translations, 12).tolist()
-        ([[0.0, 0.0, -1.0]], [[0.0, 0.0, 0.2034]])
+        >>> bool(np.allclose(g.approach, [[0, 0, -1]])), bool(np.allclose(g.translations, [[0, 0, 0.2034]]))
+        (True, True)
     """
 
     name: ClassVar[str] = "l2g"

@@ -14,7 +14,13 @@ from collections.abc import Mapping
 import numpy as np
 
 from graspkit.core._array import to_numpy
-from graspkit.core.errors import DegenerateGraspError, InfeasibleAngleError, UnrepresentableGraspError
+from graspkit.core.errors import (
+    ContextError,
+    DegenerateGraspError,
+    FrameError,
+    InfeasibleAngleError,
+    UnrepresentableGraspError,
+)
 from graspkit.core.grasps import GraspSet
 from graspkit.core.representation import CodecContext
 
@@ -83,10 +89,12 @@ def encode_reference(grasps: GraspSet, context: CodecContext) -> dict[str, np.nd
     poses = np.asarray(to_numpy(grasps.poses), dtype=np.float64)
     widths = np.asarray(to_numpy(grasps.widths), dtype=np.float64)
     if grasps.frame == "camera":
+        if context.T_base_from_cam is None:
+            raise ContextError("l2g reference: camera-frame grasps need T_base_from_cam")
         T_base_from_cam = np.asarray(to_numpy(context.T_base_from_cam), dtype=np.float64)
         poses = np.array([T_base_from_cam @ T for T in poses]).reshape(-1, 4, 4)
     elif grasps.frame != "base":
-        raise UnrepresentableGraspError(f"l2g reference: cannot encode grasps in frame {grasps.frame!r}")
+        raise FrameError(f"l2g reference: cannot encode grasps in frame {grasps.frame!r}")
     up = np.asarray(context.platform_normal, dtype=np.float64)
     depth = context.gripper.contact_depth
     out_P1, out_P2, out_phi = [], [], []

@@ -272,6 +272,8 @@ class TestBadInput:
         got = REP.decode(f, CodecContext(angle_policy="clamp"))
         want = REP.decode({**self.GOOD, "phi": np.array([1.0, clipped])}, CTX)
         np.testing.assert_array_equal(got.poses, want.poses)
+        got_t = REP.decode({k: torch.as_tensor(v) for k, v in f.items()}, CodecContext(angle_policy="clamp"))
+        np.testing.assert_allclose(got_t.poses.numpy(), want.poses, atol=1e-15)
         ref = decode_reference(f, CodecContext(angle_policy="clamp"))
         np.testing.assert_allclose(ref.poses, want.poses, atol=1e-15)
         with pytest.raises(InfeasibleAngleError):
@@ -310,7 +312,9 @@ class TestBadInput:
         poses[[1, 4], :3, 3] = g.centers()[[1, 4]] - ctx.gripper.contact_depth * poses[[1, 4], :3, 2]
         mixed = GraspSet(poses=poses, widths=g.widths, frame="base", gripper=ctx.gripper)
         np.testing.assert_allclose(mixed.contact_points(), g.contact_points(), atol=1e-15)
-        with pytest.raises(UnrepresentableGraspError, match=r"away from the platform.*indices \[1, 4\].*representable_mask"):
+        with pytest.raises(
+            UnrepresentableGraspError, match=r"away from the platform.*indices \[1, 4\].*representable_mask"
+        ):
             REP.encode(mixed, ctx)
         with pytest.raises(UnrepresentableGraspError):
             encode_reference(mixed, ctx)
@@ -373,3 +377,11 @@ class TestRegistry:
         with reg.plugin(l2g_plugin, "l2g-test"):
             assert isinstance(reg.create("representation", "l2g"), L2GRepresentation)
         assert "l2g" not in reg.names("representation")
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import graspkit_l2g.codec
+
+    assert doctest.testmod(graspkit_l2g.codec).failed == 0

@@ -12,7 +12,7 @@ import math
 from collections.abc import Mapping
 
 from graspkit.core import se3
-from graspkit.core._array import Array, default_atol, eps_for, namespace, to_numpy
+from graspkit.core._array import Array, default_atol, eps_for, is_torch, namespace, to_numpy
 from graspkit.core.errors import (
     ConfigError,
     DegenerateGraspError,
@@ -247,10 +247,10 @@ class MonoGraspRepresentation(BaseRepresentation):
         y = base.rotations[:, :, 1]
         phi = xp.atan2(se3.vector_norm(se3.cross(y, nrm)), se3.dot(y, nrm))
         return {
-            "n_x": xp.asarray(cam.closing, copy=True),
+            "n_x": _copy(cam.closing),
             "p": p,
             "d": d,
-            "w": xp.asarray(cam.widths, copy=True),
+            "w": _copy(cam.widths),
             "phi": phi,
         }
 
@@ -334,3 +334,7 @@ def _plane_basis(n_x: Array, nrm: Array) -> tuple[Array, Array]:
     safe = xp.where(s > 0.0, s, xp.ones_like(s))
     return s, perp / safe[:, None]
 
+
+def _copy(x: Array) -> Array:
+    """A copy of ``x`` that keeps the torch autograd graph (so fields never alias grasp arrays)."""
+    return x.clone() if is_torch(x) else x.copy()

@@ -145,16 +145,19 @@ NX45_CAM = (A, 0.0, -A)
 def test_clamp_rule_hand_worked():
     ctx = down_context()
     g = REP.decode(fields_of(NX45_CAM, [0.1, -0.2, 3.0, math.pi + 0.3, math.pi / 4, 3 * math.pi / 4]), ctx)
+    # Clipped angles give alpha = +-1 exactly; the exact boundary angles (indices 4, 5) carry the
+    # rounding of pi/4 in the input, amplified by beta = sqrt(1 - alpha^2) to ~sqrt(eps) = 1.5e-8.
+    tol = {0: 1e-15, 1: 1e-15, 2: 1e-15, 3: 1e-15, 4: 1e-7, 5: 1e-7}
     # below the range -> phi = pi/4: alpha = 1, beta = 0: n_y = u = (-a, 0, a), n_z = v = (0, -1, 0)
     for i in (0, 1, 4):
-        np.testing.assert_allclose(g.rotations[i, :, 1], [-A, 0, A], atol=1e-12)
-        np.testing.assert_allclose(g.approach[i], [0, -1, 0], atol=1e-12)
+        np.testing.assert_allclose(g.rotations[i, :, 1], [-A, 0, A], atol=tol[i])
+        np.testing.assert_allclose(g.approach[i], [0, -1, 0], atol=tol[i])
     # above the range -> phi = 3pi/4: n_y = -u, n_z = -v = (0, 1, 0)
     for i in (2, 3, 5):
-        np.testing.assert_allclose(g.rotations[i, :, 1], [A, 0, -A], atol=1e-12)
-        np.testing.assert_allclose(g.approach[i], [0, 1, 0], atol=1e-12)
+        np.testing.assert_allclose(g.rotations[i, :, 1], [A, 0, -A], atol=tol[i])
+        np.testing.assert_allclose(g.approach[i], [0, 1, 0], atol=tol[i])
     # the clamped approach is horizontal
-    np.testing.assert_allclose(se3.dot(g.approach, ctx.platform_normal), 0.0, atol=1e-12)
+    np.testing.assert_allclose(se3.dot(g.approach[:4], ctx.platform_normal), 0.0, atol=1e-15)
 
 
 def test_clamp_equals_nearest_feasible_angle():
@@ -165,7 +168,8 @@ def test_clamp_equals_nearest_feasible_angle():
     phis = np.array([-1.0, 0.0, 0.5, 1.0, 2.0, 2.5, 3.5])
     clamped = REP.decode(fields_of(NX45_CAM, phis), ctx)
     nearest = REP.decode(fields_of(NX45_CAM, np.clip(phis, math.pi / 4, 3 * math.pi / 4)), ctx)
-    np.testing.assert_allclose(clamped.poses, nearest.poses, atol=1e-12)
+    # exact boundary angles in floating point: beta = sqrt(1 - alpha^2) turns eps into ~1.5e-8
+    np.testing.assert_allclose(clamped.poses, nearest.poses, atol=1e-7)
     # a horizontal closing axis admits every angle in [0, pi]
     lo, hi = REP.phi_range(fields_of((1.0, 0.0, 0.0), [0.0]), ctx)
     np.testing.assert_allclose([float(lo[0]), float(hi[0])], [0.0, math.pi], atol=1e-12)

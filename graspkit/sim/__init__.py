@@ -1,0 +1,37 @@
+"""Physics simulation with MuJoCo: convex decomposition, scene building, settling objects on a table.
+
+World frame = base frame (z up, metres, table top at ``z = 0``); MuJoCo quaternions are
+``(w, x, y, z)``. See :mod:`graspkit.sim.mjcf` and :mod:`graspkit.sim.settle` for the details.
+"""
+
+from graspkit.sim.convex import clear_convex_cache, convex_parts
+from graspkit.sim.errors import MeshError, PlacementError, SettleError, SimParameterError
+from graspkit.sim.mjcf import (
+    SceneBuilder,
+    body_poses,
+    free_body_velocities,
+    quat_wxyz_from_rotmat,
+    rotmat_from_quat_wxyz,
+    set_free_body_poses,
+)
+from graspkit.sim.settle import RestReport, SettleResult, settle_objects, settle_scene, simulate_until_rest
+
+__all__ = [
+    "MeshError",
+    "PlacementError",
+    "RestReport",
+    "SceneBuilder",
+    "SettleError",
+    "SettleResult",
+    "SimParameterError",
+    "body_poses",
+    "clear_convex_cache",
+    "convex_parts",
+    "free_body_velocities",
+    "quat_wxyz_from_rotmat",
+    "rotmat_from_quat_wxyz",
+    "set_free_body_poses",
+    "settle_objects",
+    "settle_scene",
+    "simulate_until_rest",
+]
