@@ -38,6 +38,28 @@ def reference_module(rep):
         return None
 
 
+def measure(rep, ctx, sets, args) -> list[list[str]]:
+    """Rows ``[op, numpy rate, torch rate, reference rate, ratio]`` for one codec."""
+    fields = {b: rep.encode(g, ctx) for b, g in sets.items()}
+    ref = reference_module(rep)
+    sub = sets["numpy"].subset(slice(0, args.n_ref))
+    sub_fields = {k: v[: args.n_ref] for k, v in fields["numpy"].items()}
+    ops = {
+        "encode": (lambda b: lambda: rep.encode(sets[b], ctx), lambda: ref.encode_reference(sub, ctx)),
+        "decode": (lambda b: lambda: rep.decode(fields[b], ctx), lambda: ref.decode_reference(sub_fields, ctx)),
+    }
+    rows = []
+    for op, (fast, slow) in ops.items():
+        rates = {b: best_rate(fast(b), args.n, args.repeat) for b in sets}
+        if ref is not None:
+            r_ref = best_rate(slow, args.n_ref, 1)
+            ref_s, ratio = f"{r_ref:.3g}", f"{rates['numpy'] / r_ref:.0f}x"
+        else:
+            ref_s, ratio = "-", "-"
+        rows.append([op, f"{rates['numpy']:.3g}", f"{rates['torch']:.3g}", ref_s, ratio])
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1_000_000)
@@ -51,30 +73,16 @@ def main() -> None:
     ctx = tabletop_context()
     grasps = random_tabletop_grasps(args.n, np.random.default_rng(0), ctx, frame="base")
     sets = {"numpy": grasps, "torch": grasps.torch()}
-    print(f"{args.n} grasps, float64, torch threads {torch.get_num_threads()}, numpy {np.__version__}, torch {torch.__version__}")
+    print(
+        f"{args.n} grasps, float64, torch threads {torch.get_num_threads()}, "
+        f"numpy {np.__version__}, torch {torch.__version__}"
+    )
     print()
     print("| codec | op | numpy (grasps/s) | torch CPU (grasps/s) | reference loop (grasps/s) | numpy / reference |")
     print("|---|---|---|---|---|---|")
     for name in graspkit.list_representations():
-        rep = graspkit.get_representation(name)
-        fields = {b: rep.encode(g, ctx) for b, g in sets.items()}
-        ref = reference_module(rep)
-        sub = grasps.subset(slice(0, args.n_ref))
-        sub_fields = {k: v[: args.n_ref] for k, v in fields["numpy"].items()}
-        for op in ("encode", "decode"):
-            rates = {}
-            for b, g in sets.items():
-                if op == "encode":
-                    rates[b] = best_rate(lambda g=g: rep.encode(g, ctx), args.n, args.repeat)
-                else:
-                    rates[b] = best_rate(lambda f=fields[b]: rep.decode(f, ctx), args.n, args.repeat)
-            if ref is not None:
-                fn = (lambda: ref.encode_reference(sub, ctx)) if op == "encode" else (lambda: ref.decode_reference(sub_fields, ctx))
-                r_ref = best_rate(fn, args.n_ref, 1)
-                ref_s, ratio = f"{r_ref:.3g}", f"{rates['numpy'] / r_ref:.0f}x"
-            else:
-                ref_s, ratio = "-", "-"
-            print(f"| {name} | {op} | {rates['numpy']:.3g} | {rates['torch']:.3g} | {ref_s} | {ratio} |")
+        for row in measure(graspkit.get_representation(name), ctx, sets, args):
+            print(f"| {name} | " + " | ".join(row) + " |")
 
 
 if __name__ == "__main__":

@@ -45,7 +45,9 @@ def get_representation(name: str, **options: Any) -> Representation:
     return get_registry().create("representation", name, **options)
 
 
-def convert(fields: Fields, source: str | Representation, target: str | Representation, context: CodecContext) -> Fields:
+def convert(
+    fields: Fields, source: str | Representation, target: str | Representation, context: CodecContext
+) -> Fields:
     """Re-express ``fields`` of representation ``source`` in ``target`` via the canonical GraspSet."""
     src = get_representation(source) if isinstance(source, str) else source
     dst = get_representation(target) if isinstance(target, str) else target

@@ -1,8 +1,8 @@
 """The ``graspkit`` command line: thin dispatch to Hydra apps and registry listings.
 
-    graspkit plugins                      # every plugin, its distribution and components
-    graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
-    graspkit <app> --help                 # Hydra's help for an app (config groups and options)
+graspkit plugins                      # every plugin, its distribution and components
+graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
+graspkit <app> --help                 # Hydra's help for an app (config groups and options)
 """
 
 from __future__ import annotations
@@ -68,7 +68,9 @@ def format_plugins() -> str:
         if not by_slot:
             lines.append(f"| {info.name} | {info.distribution} | {info.version} | - | - |")
         for slot, names in sorted(by_slot.items()):
-            lines.append(f"| {info.name} | {info.distribution} | {info.version} | {slot} | {', '.join(sorted(names))} |")
+            lines.append(
+                f"| {info.name} | {info.distribution} | {info.version} | {slot} | {', '.join(sorted(names))} |"
+            )
     return "\n".join(lines)
 
 

@@ -5,6 +5,7 @@ A reader never sees a half-written file; a crash leaves either the old file or n
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -29,10 +30,8 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> 
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        except FileNotFoundError:
-            pass
         raise
     return path
 

@@ -65,7 +65,7 @@ def random_tabletop_grasps(
     """
     g = context.gripper
     up = np.asarray(context.platform_normal, dtype=np.float64)
-    out_R, out_c = [], []
+    out_R = []
     need = n
     while need > 0:
         m = max(2 * need, 16)

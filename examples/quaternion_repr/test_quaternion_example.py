@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import graspkit
 from graspkit.testing import random_tabletop_grasps, tabletop_context
-
 
 
 def _plugin_module():

@@ -94,7 +94,10 @@ def _cast(grasps: GraspSet, backend: str, dtype: str) -> GraspSet:
 
         return grasps.torch(dtype=getattr(torch, dtype))
     return GraspSet(
-        to_numpy(grasps.poses).astype(dtype), to_numpy(grasps.widths).astype(dtype), grasps.frame, gripper=grasps.gripper
+        to_numpy(grasps.poses).astype(dtype),
+        to_numpy(grasps.widths).astype(dtype),
+        grasps.frame,
+        gripper=grasps.gripper,
     )
 
 
@@ -113,7 +116,11 @@ def run_roundtrip(cfg: RoundtripConfig) -> dict[str, Any]:
     g = _cast(grasps, cfg.backend, cfg.dtype)
     names = cfg.selected_names()
     reps = {
-        n: (cfg.representation.build("representation") if n == cfg.representation.name else reg.create("representation", n))
+        n: (
+            cfg.representation.build("representation")
+            if n == cfg.representation.name
+            else reg.create("representation", n)
+        )
         for n in names
     }
     rows = []
@@ -162,7 +169,8 @@ def format_tables(result: dict[str, Any]) -> str:
     lines = [
         f"Round trip of {result['n_grasps']} grasps ({result['backend']}, {result['dtype']}): decode(encode(g)) vs g",
         "",
-        "| representation | fields | frame | max dt (m) | max dR (deg) | max dw (m) | encode (grasps/s) | decode (grasps/s) |",
+        "| representation | fields | frame | max dt (m) | max dR (deg) | max dw (m) "
+        "| encode (grasps/s) | decode (grasps/s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in result["roundtrip"]:

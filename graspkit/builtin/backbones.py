@@ -45,7 +45,8 @@ def graspkit_backbones() -> dict[str, Any]:
     table: dict[str, Any] = {"timm": create_timm_backbone}
     for name, preset in PRESETS.items():
         factory = partial(_preset, preset)
-        factory.__doc__ = f"timm {preset['model_name']} ({', '.join(f'{k}={v}' for k, v in preset.items() if k != 'model_name') or 'defaults'})"
+        extra = ", ".join(f"{k}={v}" for k, v in preset.items() if k != "model_name") or "defaults"
+        factory.__doc__ = f"timm {preset['model_name']} ({extra})"
         table[name] = factory
     return table
 

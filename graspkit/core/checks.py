@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from graspkit.core._array import Array, default_atol, is_torch, namespace, to_numpy
 from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, format_indices
 
@@ -70,10 +72,22 @@ def check_rotation(R: Array, name: str, atol: float | None = None) -> None:
     check_shape(R, (3, 3), name)
     tol = default_atol(R) if atol is None else atol
     err = to_numpy(rotation_error(R))
-    bad = err > tol
+    bad = ~(err <= tol)  # NaN compares False: count it as bad
     if bad.any():
         flat = bad.reshape(-1)
         raise NotARotationError(
             f"{name}: rotation block is not orthonormal with det +1 (tolerance {tol:g}) at indices "
             f"{format_indices(flat)}; worst deviation {float(err.max()):.3g}"
         )
+
+
+def check_pose(T: Array, name: str, *, batch_ndim: int | None = None) -> None:
+    """Require ``(..., 4, 4)`` finite rigid transforms: a proper rotation block and the bottom
+    row ``[0, 0, 0, 1]`` (within 1e-6)."""
+    check_shape(T, (4, 4), name, batch_ndim=batch_ndim)
+    check_finite(T, name)
+    check_rotation(T[..., :3, :3], name)
+    bottom = to_numpy(T[..., 3, :]).reshape(-1, 4)
+    bad = np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1) > 1e-6
+    if bad.any():
+        raise ShapeError(f"{name}: bottom row must be [0, 0, 0, 1] at indices {format_indices(bad)}")

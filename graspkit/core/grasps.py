@@ -18,7 +18,7 @@ import numpy as np
 
 from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
-from graspkit.core.checks import check_finite, check_rotation, check_same_length, check_shape
+from graspkit.core.checks import check_finite, check_pose, check_same_length, check_shape
 from graspkit.core.errors import FrameError, ShapeError, WidthError, format_indices
 from graspkit.core.gripper import ParallelJawGripper
 
@@ -63,16 +63,10 @@ class GraspSet:
             object.__setattr__(self, "contacts", as_float_array(self.contacts, like=poses))
         if not isinstance(self.frame, str) or not self.frame:
             raise FrameError(f"frame: expected a non-empty frame name, got {self.frame!r}")
-        check_shape(poses, (4, 4), "poses", batch_ndim=1)
-        check_finite(poses, "poses")
+        check_pose(poses, "poses", batch_ndim=1)
         check_shape(self.widths, (), "widths", batch_ndim=1)
         check_same_length("poses", poses, "widths", self.widths)
         check_finite(self.widths, "widths")
-        check_rotation(poses[:, :3, :3], "poses")
-        bottom = to_numpy(poses[:, 3, :])
-        bad_bottom = np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1) > 1e-6
-        if bad_bottom.any():
-            raise ShapeError(f"poses: bottom row must be [0, 0, 0, 1] at indices {format_indices(bad_bottom)}")
         w = to_numpy(self.widths)
         if (w < 0).any():
             raise WidthError(f"widths: negative width at indices {format_indices(w < 0)}")
@@ -140,8 +134,7 @@ class GraspSet:
         """The same grasps expressed in ``target_frame``; ``T_target_from_source`` is ``(4, 4)``
         and maps this set's frame into the target frame."""
         T = as_float_array(T_target_from_source, like=self.poses)
-        check_shape(T, (4, 4), "T_target_from_source", batch_ndim=0)
-        check_rotation(T[:3, :3], "T_target_from_source")
+        check_pose(T, "T_target_from_source", batch_ndim=0)
         contacts = None if self.contacts is None else se3.transform_points(T, self.contacts)
         return replace(self, poses=se3.pose_compose(T, self.poses), frame=target_frame, contacts=contacts)
 
@@ -160,7 +153,11 @@ class GraspSet:
             return None if a is None else a[index]
 
         return replace(
-            self, poses=self.poses[index], widths=self.widths[index], scores=take(self.scores), contacts=take(self.contacts)
+            self,
+            poses=self.poses[index],
+            widths=self.widths[index],
+            scores=take(self.scores),
+            contacts=take(self.contacts),
         )
 
     def with_scores(self, scores: Array) -> GraspSet:
@@ -173,7 +170,11 @@ class GraspSet:
             return None if a is None else to_numpy(a)
 
         return replace(
-            self, poses=conv(self.poses), widths=conv(self.widths), scores=conv(self.scores), contacts=conv(self.contacts)
+            self,
+            poses=conv(self.poses),
+            widths=conv(self.widths),
+            scores=conv(self.scores),
+            contacts=conv(self.contacts),
         )
 
     def torch(self, device: Any = None, dtype: Any = None) -> GraspSet:
@@ -181,10 +182,18 @@ class GraspSet:
         import torch
 
         def conv(a):
-            return None if a is None else torch.as_tensor(to_numpy(a) if not is_torch(a) else a, device=device, dtype=dtype)
+            return (
+                None
+                if a is None
+                else torch.as_tensor(to_numpy(a) if not is_torch(a) else a, device=device, dtype=dtype)
+            )
 
         return replace(
-            self, poses=conv(self.poses), widths=conv(self.widths), scores=conv(self.scores), contacts=conv(self.contacts)
+            self,
+            poses=conv(self.poses),
+            widths=conv(self.widths),
+            scores=conv(self.scores),
+            contacts=conv(self.contacts),
         )
 
     @staticmethod
@@ -201,7 +210,9 @@ class GraspSet:
             vals = [getattr(s, attr) for s in sets]
             return None if any(v is None for v in vals) else xp.concat(vals, axis=0)
 
-        return replace(sets[0], poses=cat("poses"), widths=cat("widths"), scores=cat("scores"), contacts=cat("contacts"))
+        return replace(
+            sets[0], poses=cat("poses"), widths=cat("widths"), scores=cat("scores"), contacts=cat("contacts")
+        )
 
 
 def grasp_pose_errors(a: GraspSet, b: GraspSet, *, symmetric: bool = True) -> tuple[Array, Array, Array]:

@@ -26,7 +26,7 @@ import numpy as np
 from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.checks import check_finite, check_rotation, check_shape
+from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ContextError, FieldError, FrameError, ShapeError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
@@ -76,9 +76,7 @@ class CodecContext:
     def __post_init__(self) -> None:
         if self.T_base_from_cam is not None:
             T = as_float_array(self.T_base_from_cam)
-            check_shape(T, (4, 4), "T_base_from_cam", batch_ndim=0)
-            check_finite(T, "T_base_from_cam")
-            check_rotation(T[:3, :3], "T_base_from_cam")
+            check_pose(T, "T_base_from_cam", batch_ndim=0)
             object.__setattr__(self, "T_base_from_cam", T)
         n = as_float_array(self.platform_normal)
         check_shape(n, (3,), "platform_normal", batch_ndim=0)
@@ -185,7 +183,9 @@ class BaseRepresentation:
         for codecs without restrictions; codecs that refuse some grasps (e.g. upward approaches)
         override it, so callers can filter explicitly instead of catching errors."""
         xp = namespace(grasps.widths)
-        return xp.ones(grasps.widths.shape, dtype=xp.bool, **({"device": grasps.widths.device} if is_torch(grasps.widths) else {}))
+        return xp.ones(
+            grasps.widths.shape, dtype=xp.bool, **({"device": grasps.widths.device} if is_torch(grasps.widths) else {})
+        )
 
     def check_unit(self, v: Array, label: str, tol: float = 1e-3) -> None:
         """Require ``(N, 3)`` vectors of unit length within ``tol`` (a relative tolerance that
@@ -197,7 +197,9 @@ class BaseRepresentation:
             from graspkit.core._array import to_numpy
             from graspkit.core.errors import format_indices
 
-            raise FieldError(f"{self.name}.{label}: not a unit vector (|norm-1| > {tol}) at {format_indices(to_numpy(bad))}")
+            raise FieldError(
+                f"{self.name}.{label}: not a unit vector (|norm-1| > {tol}) at {format_indices(to_numpy(bad))}"
+            )
 
     def __repr__(self) -> str:
         return f"<Representation {self.name}: {', '.join(self.field_names)} -> {self.output_frame}>"

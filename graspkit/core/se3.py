@@ -12,8 +12,9 @@ Conventions:
 
 from __future__ import annotations
 
-from graspkit.core._array import Array, as_float_array, namespace
+from graspkit.core._array import Array, as_float_array, namespace, to_numpy
 from graspkit.core.checks import check_shape
+from graspkit.core.errors import FrameError, NotARotationError, ShapeError, format_indices
 
 
 def _eye_like(x: Array, n: int) -> Array:
@@ -56,6 +57,8 @@ def pose_from_rotmat_translation(R: Array, t: Array) -> Array:
     """Assemble ``(..., 4, 4)`` poses from ``R (..., 3, 3)`` and ``t (..., 3)``."""
     check_shape(R, (3, 3), "R")
     check_shape(t, (3,), "t")
+    if tuple(R.shape[:-2]) != tuple(t.shape[:-1]):
+        raise ShapeError(f"t: batch shape {tuple(t.shape[:-1])} does not match R's {tuple(R.shape[:-2])}")
     xp = namespace(R, t)
     top = xp.concat([R, t[..., :, None]], axis=-1)
     bottom = xp.zeros((*top.shape[:-2], 1, 4), dtype=R.dtype, **_dev(R))
@@ -96,6 +99,7 @@ def pose_compose(T_a_from_b: Array, T_b_from_c: Array) -> Array:
 
 def transform_points(T_target_from_source: Array, points: Array) -> Array:
     """Map ``(..., 3)`` points with ``(..., 4, 4)`` poses (broadcast): ``R p + t``."""
+    check_shape(T_target_from_source, (4, 4), "T_target_from_source")
     check_shape(points, (3,), "points")
     xp = namespace(T_target_from_source, points)
     R = T_target_from_source[..., :3, :3]
@@ -105,6 +109,7 @@ def transform_points(T_target_from_source: Array, points: Array) -> Array:
 
 def transform_directions(T_target_from_source: Array, directions: Array) -> Array:
     """Rotate ``(..., 3)`` free vectors (no translation) with ``(..., 4, 4)`` poses."""
+    check_shape(T_target_from_source, (4, 4), "T_target_from_source")
     check_shape(directions, (3,), "directions")
     xp = namespace(T_target_from_source, directions)
     return xp.matmul(T_target_from_source[..., :3, :3], directions[..., :, None])[..., 0]
@@ -113,9 +118,15 @@ def transform_directions(T_target_from_source: Array, directions: Array) -> Arra
 def rotmat_from_axis_angle(axis: Array, angle: Array) -> Array:
     """Rodrigues' formula: rotation by ``angle (...)`` radians about unit ``axis (..., 3)``
     (right-hand rule)."""
+    axis = as_float_array(axis)
+    check_shape(axis, (3,), "axis")
     xp = namespace(axis)
     angle = as_float_array(angle, like=axis)
-    k = normalize(axis)
+    norm = vector_norm(axis, keepdims=True)
+    degenerate = ~(to_numpy(norm[..., 0]) > 0)  # zero (or NaN) length: no rotation axis
+    if degenerate.any():
+        raise NotARotationError(f"axis: zero-length rotation axis at indices {format_indices(degenerate.reshape(-1))}")
+    k = axis / norm
     kx, ky, kz = k[..., 0], k[..., 1], k[..., 2]
     zero = xp.zeros_like(kx)
     Kx = xp.stack(
@@ -140,12 +151,14 @@ def rotmat_geodesic_angle(R_a: Array, R_b: Array) -> Array:
     xp = namespace(R_a, R_b)
     rel = xp.matmul(xp.matrix_transpose(R_a), R_b)
     c = (rel[..., 0, 0] + rel[..., 1, 1] + rel[..., 2, 2] - 1.0) / 2.0
-    w = xp.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], axis=-1)
+    w = xp.stack(
+        [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], axis=-1
+    )
     s = vector_norm(w) / 2.0
     return xp.atan2(s, c)
 
 
-def random_rotmat(n: int, rng) -> "Array":
+def random_rotmat(n: int, rng) -> Array:
     """``(n, 3, 3)`` float64 numpy rotations, uniform on SO(3) (unit quaternions), from a
     ``numpy.random.Generator``."""
     import numpy as np
@@ -171,12 +184,13 @@ def look_at(eye: Array, target: Array, up: Array = (0.0, 0.0, 1.0)) -> Array:
 
     eye = np.asarray(eye, dtype=np.float64)
     fwd = np.asarray(target, dtype=np.float64) - eye
-    fwd /= np.linalg.norm(fwd)
+    dist = np.linalg.norm(fwd)
+    if not dist > 1e-12:
+        raise FrameError("look_at: eye and target coincide, no viewing direction")
+    fwd /= dist
     right = np.cross(fwd, np.asarray(up, dtype=np.float64))
     n = np.linalg.norm(right)
     if n < 1e-9:
-        from graspkit.core.errors import FrameError
-
         raise FrameError("look_at: viewing direction is parallel to 'up'")
     right /= n
     down = np.cross(fwd, right)

@@ -20,11 +20,15 @@ Conventions:
 
 Collision back end: python-fcl, used directly (``fcl.DynamicAABBTreeCollisionManager``) with the
 meshes converted by trimesh's own :func:`trimesh.collision.mesh_to_convex` / ``mesh_to_BVH``.
-All gripper boxes of all grasps go into one broad-phase manager, the obstacles into a second one,
-and a single manager-vs-manager ``collide`` call finds every colliding (box, obstacle) pair.
+A vectorised separating-axis test (:func:`obb_overlaps_aabb`) first discards the boxes that cannot
+reach any obstacle's bounding box; the remaining gripper boxes of *all* grasps go into one
+broad-phase manager, the obstacles into a second one, and a single manager-vs-manager
+``collide`` call finds every colliding (box, obstacle) pair (python-fcl calls back into Python
+for each broad-phase candidate pair; there is no lower-level batched call in python-fcl).
 :class:`trimesh.collision.CollisionManager` is not used for the gripper side because its
-``add_object`` rebuilds the tree on every insertion (measured: 4 000 boxes take 1.2 s, growing
-quadratically, versus 0.17 s for 30 000 boxes registered in one call).
+``add_object`` rebuilds the tree on every insertion and converts each mesh anew (measured here:
+4 000 boxes take 1.2 s, growing quadratically, versus 0.17 s for 30 000 fcl boxes registered in
+one call) and it casts poses to float32.
 
 Run ``python -m graspkit.data.labels`` to print the labelling throughput (labels/s).
 """
@@ -55,6 +59,8 @@ __all__ = [
     "LabelError",
     "collision_free_mask",
     "grasps_in_camera",
+    "in_friction_cone",
+    "obb_overlaps_aabb",
     "place_grasps",
     "sample_antipodal_grasps",
     "visible_keypoints",
@@ -634,10 +640,17 @@ def visible_keypoints(
     """MonoGraspNet visible-keypoint labels from a ground-truth depth image.
 
     1. Point cloud ``C`` of the valid pixels (``depth > 0``) by ``intrinsics.depth_to_points``.
-    2. Visibility: for each grasp, the distances ``d1, d2`` of its contacts ``P1, P2`` to their
-       nearest points of ``C`` (one ``scipy.spatial.cKDTree`` query). Where ``d2 < d1`` the
-       fingers are swapped (:meth:`GraspSet.swap_fingers`), so ``P1`` is always the contact
-       nearer the observed surface (ties keep the order).
+    2. Visible finger. A contact can be seen only if its surface faces the camera; for an
+       antipodal grasp the outward normals are ``-x`` at ``P1`` and ``+x`` at ``P2`` (``x`` the
+       closing axis, exact up to the friction cone), and with the camera centre at the origin
+       ``P1`` faces the camera iff ``x . P1 > 0``, ``P2`` iff ``x . P2 < 0`` (at most one of
+       them, as ``P2 = P1 + w x``). The fingers are swapped (:meth:`GraspSet.swap_fingers`)
+       where only ``P2`` faces the camera. Where neither does (the camera between the two
+       contact planes; or both, for given contacts off the closing axis) the contact nearer
+       the cloud is visible: with ``d1, d2`` the distances of ``P1, P2`` to their nearest points
+       of ``C`` (one ``scipy.spatial.cKDTree`` query), swap where ``d2 < d1``; ties keep the order.
+       (The distance alone misjudges contacts within a pixel footprint of an edge: a hidden
+       contact 0.02 mm below a visible top face is nearer the cloud than the visible one.)
     3. The keypoint is the nearest point of ``C`` to ``P1``; its pixel is the pixel that point
        came from (which equals ``intrinsics.project(point)``).
     4. Validity: ``distance <= max_distance`` and, with ``instance``/``object_ids``, the keypoint
@@ -692,7 +705,11 @@ def visible_keypoints(
     tree = cKDTree(cloud)
     dist, nearest = tree.query(contacts.reshape(-1, 3), k=1)
     dist, nearest = dist.reshape(n, 2), nearest.reshape(n, 2)
-    swapped = dist[:, 1] < dist[:, 0]
+    closing = np.asarray(to_numpy(grasps_cam.closing), dtype=np.float64)
+    faces_camera = np.sum(closing[:, None, :] * contacts, axis=-1) * np.array([1.0, -1.0]) > 0  # (N, 2)
+    swapped = (faces_camera[:, 1] & ~faces_camera[:, 0]) | (
+        (faces_camera[:, 0] == faces_camera[:, 1]) & (dist[:, 1] < dist[:, 0])
+    )
     visible = np.where(swapped, 1, 0)
     arange = np.arange(n)
     point_index = nearest[arange, visible]

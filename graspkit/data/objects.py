@@ -66,7 +66,7 @@ import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import trimesh
@@ -278,15 +278,24 @@ def _segments_cross(p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarr
     d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
     d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
     eps = 1e-15
-    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and ((d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)):
+    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and (
+        (d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)
+    ):
         return True
 
     def on_segment(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> bool:
-        return abs(d) <= eps and min(a[0], b[0]) - eps <= c[0] <= max(a[0], b[0]) + eps and (
-            min(a[1], b[1]) - eps <= c[1] <= max(a[1], b[1]) + eps
+        return (
+            abs(d) <= eps
+            and min(a[0], b[0]) - eps <= c[0] <= max(a[0], b[0]) + eps
+            and (min(a[1], b[1]) - eps <= c[1] <= max(a[1], b[1]) + eps)
         )
 
-    return on_segment(q1, q2, p1, d1) or on_segment(q1, q2, p2, d2) or on_segment(p1, p2, q1, d3) or on_segment(p1, p2, q2, d4)
+    return (
+        on_segment(q1, q2, p1, d1)
+        or on_segment(q1, q2, p2, d2)
+        or on_segment(p1, p2, q1, d3)
+        or on_segment(p1, p2, q2, d4)
+    )
 
 
 def _check_profile(profile: np.ndarray, where: str) -> np.ndarray:
@@ -819,9 +828,7 @@ def _build_tube(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, An
         -1,
     )
     shoulder_r = 0.5 * (r + r * p["cap_ratio"])
-    shoulder = np.stack(
-        [np.full(SECTIONS, -0.006), shoulder_r * unit[:, 0], r + shoulder_r * unit[:, 1]], -1
-    )[None]
+    shoulder = np.stack([np.full(SECTIONS, -0.006), shoulder_r * unit[:, 0], r + shoulder_r * unit[:, 1]], -1)[None]
     body = _closed_ring_mesh(np.concatenate([shoulder, body_rings]), "tube body")
     rc, lc = r * p["cap_ratio"], p["cap_length"]
     cap_tf = trimesh.transformations.rotation_matrix(0.5 * math.pi, [0.0, 1.0, 0.0])
@@ -885,11 +892,27 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
     {
         s.name: s
         for s in (
-            _spec("cocktail_glass", "familiar", {"transparent": 1.0}, _build_cocktail_glass, (0.095, 0.155), (0.088, 0.118)),
+            _spec(
+                "cocktail_glass",
+                "familiar",
+                {"transparent": 1.0},
+                _build_cocktail_glass,
+                (0.095, 0.155),
+                (0.088, 0.118),
+            ),
             _spec("wine_glass", "familiar", {"transparent": 1.0}, _build_wine_glass, (0.13, 0.195), (0.068, 0.092)),
-            _spec("tumbler", "familiar", {"transparent": 0.8, "normal": 0.2}, _build_tumbler, (0.078, 0.132), (0.052, 0.086)),
+            _spec(
+                "tumbler",
+                "familiar",
+                {"transparent": 0.8, "normal": 0.2},
+                _build_tumbler,
+                (0.078, 0.132),
+                (0.052, 0.086),
+            ),
             _spec("mug", "familiar", {"normal": 1.0}, _build_mug, (0.083, 0.112), (0.095, 0.128)),
-            _spec("bottle", "familiar", {"transparent": 0.5, "normal": 0.5}, _build_bottle, (0.14, 0.252), (0.054, 0.082)),
+            _spec(
+                "bottle", "familiar", {"transparent": 0.5, "normal": 0.5}, _build_bottle, (0.14, 0.252), (0.054, 0.082)
+            ),
             _spec("can", "familiar", {"reflective": 0.7, "normal": 0.3}, _build_can, (0.088, 0.162), (0.05, 0.07)),
             _spec(
                 "bowl",
@@ -900,10 +923,21 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
                 (0.118, 0.192),
             ),
             _spec("box", "familiar", {"normal": 1.0}, _build_box, (0.038, 0.222), (0.038, 0.202)),
-            _spec("spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.006, 0.012), (0.138, 0.195)),
+            _spec(
+                "spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.006, 0.012), (0.138, 0.195)
+            ),
             _spec("narrow_glass", "unfamiliar", {"transparent": 1.0}, _build_narrow_glass, (0.16, 0.23), (0.054, 0.07)),
-            _spec("kettle", "unfamiliar", {"reflective": 0.6, "normal": 0.4}, _build_kettle, (0.125, 0.235), (0.145, 0.245)),
-            _spec("tube", "unfamiliar", {"normal": 0.85, "reflective": 0.15}, _build_tube, (0.023, 0.039), (0.115, 0.19)),
+            _spec(
+                "kettle",
+                "unfamiliar",
+                {"reflective": 0.6, "normal": 0.4},
+                _build_kettle,
+                (0.125, 0.235),
+                (0.145, 0.245),
+            ),
+            _spec(
+                "tube", "unfamiliar", {"normal": 0.85, "reflective": 0.15}, _build_tube, (0.023, 0.039), (0.115, 0.19)
+            ),
             _spec("jar", "unfamiliar", {"transparent": 0.6, "normal": 0.4}, _build_jar, (0.092, 0.162), (0.068, 0.102)),
         )
     }
@@ -996,9 +1030,10 @@ def make_object(
     mesh, params = spec.builder(shape_rng)
     if probs is not None:
         names = list(probs)
-        chosen: MaterialClass = names[int(material_rng.choice(len(names), p=np.asarray(list(probs.values()))))]  # type: ignore[assignment]
+        weights = np.asarray([probs[k] for k in names])
+        chosen = cast(MaterialClass, names[int(material_rng.choice(len(names), p=weights))])
     else:
-        chosen = material  # type: ignore[assignment]
+        chosen = cast(MaterialClass, material)
     return ObjectModel(
         name=f"{family}_{int(index):04d}",
         family=family,
@@ -1108,7 +1143,6 @@ def load_object(
         raise MeshLoadError(f"could not read a mesh from {str(path)!r}: {exc}") from exc
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise MeshLoadError(f"{str(path)!r} holds no triangle mesh (empty file, point cloud or unsupported content)")
-    mesh = mesh.copy()
     mesh.apply_scale(scale_f)
     repairs: list[str] = []
     if not mesh.is_watertight:

@@ -144,7 +144,8 @@ class Registry:
                         result = impl.function()
                     except Exception as exc:
                         raise PluginLoadError(
-                            f"plugin {pname!r} (distribution {dist!r}) raised in {hook_name}: {type(exc).__name__}: {exc}"
+                            f"plugin {pname!r} (distribution {dist!r}) raised in {hook_name}: "
+                            f"{type(exc).__name__}: {exc}"
                         ) from exc
                     if result is None:
                         continue

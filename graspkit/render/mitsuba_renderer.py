@@ -248,7 +248,11 @@ def _emitters(mi: Any, style: SceneStyle) -> dict:
             "to_world": mi.ScalarTransform4f(ENVMAP_TO_WORLD),
         }
     for i, light in enumerate(style.point_lights):
-        out[f"point_light_{i}"] = {"type": "point", "position": list(light.position), "intensity": _rgb(light.intensity)}
+        out[f"point_light_{i}"] = {
+            "type": "point",
+            "position": [float(c) for c in light.position],
+            "intensity": _rgb(light.intensity),
+        }
     return out
 
 

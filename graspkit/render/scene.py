@@ -127,8 +127,9 @@ class RenderObject:
 def crease_vertex_normals(
     vertices: np.ndarray, faces: np.ndarray, crease_angle_deg: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-corner normals: the area-weighted mean of the normals of the faces around the corner's
-    vertex whose normal is within ``crease_angle_deg`` of the corner's own face normal.
+    """Per-corner normals: the mean of the normals of the faces around the corner's vertex whose
+    normal is within ``crease_angle_deg`` of the corner's own face normal, each weighted by its
+    interior angle at the vertex (Thürmer & Wüthrich 1998: independent of the triangulation).
 
     Args:
         vertices: ``(V, 3)`` positions.
@@ -142,9 +143,13 @@ def crease_vertex_normals(
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     tri = vertices[faces]  # (F, 3, 3)
-    area_normal = 0.5 * np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # |.| = area
-    area = np.linalg.norm(area_normal, axis=1)
-    unit = np.divide(area_normal, area[:, None], out=np.zeros_like(area_normal), where=area[:, None] > 0)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(cross, axis=1)
+    unit = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=length[:, None] > 0)
+    # Interior angle at each corner, (F, 3), via atan2(|a x b|, a . b) (accurate for all angles).
+    e_next = np.roll(tri, -1, axis=1) - tri
+    e_prev = np.roll(tri, 1, axis=1) - tri
+    corner_angle = np.arctan2(np.linalg.norm(np.cross(e_next, e_prev), axis=2), np.sum(e_next * e_prev, axis=2))
 
     corner_vertex = faces.reshape(-1)
     corner_face = np.repeat(np.arange(len(faces)), 3)
@@ -160,7 +165,7 @@ def crease_vertex_normals(
     cos_crease = np.cos(np.deg2rad(crease_angle_deg))
     keep = (np.sum(unit[fa] * unit[fb], axis=1) >= cos_crease - 1e-12) | (fa == fb)
     acc = np.zeros((len(corner_vertex), 3))
-    np.add.at(acc, pair_a[keep], area_normal[fb[keep]])
+    np.add.at(acc, pair_a[keep], corner_angle.reshape(-1)[pair_b[keep], None] * unit[fb[keep]])
     norm = np.linalg.norm(acc, axis=1, keepdims=True)
     fallback = np.where(np.linalg.norm(unit[corner_face], axis=1, keepdims=True) > 0, unit[corner_face], [0, 0, 1.0])
     normals = np.where(norm > 0, acc / np.where(norm > 0, norm, 1.0), fallback)
@@ -221,7 +226,7 @@ class TableGeometry(BaseModel):
         uv_axes = [(0, 1), (0, 1), (1, 2), (1, 2), (0, 2), (0, 2)]
         uv = np.concatenate([V[4 * i : 4 * i + 4][:, list(ax)] for i, ax in enumerate(uv_axes)])
         base = 4 * np.arange(6)[:, None]
-        F = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]).reshape(-1, 3)
+        F = np.concatenate([base + np.array([0, 1, 2]), base + np.array([0, 2, 3])]).reshape(-1, 3)
         return V, F, uv
 
 

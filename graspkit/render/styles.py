@@ -79,11 +79,14 @@ class TableAppearance(BaseModel):
 
     Attributes:
         pattern: ``plain`` (``color_a``), ``checker`` (squares of ``period_m / 2``, alternating
-            ``color_a``/``color_b``) or ``stripes`` (wood-like rings from ``color_a`` to
-            ``color_b`` with a wobbling, grainy profile; ``stripes_per_period`` rings per tile).
+            ``color_a``/``color_b``) or ``stripes`` (dark ``color_b`` lines on ``color_a`` along
+            the table's x axis, ``stripes_per_period`` per tile; with ``wobble`` and ``grain``
+            they look like wood rings, without like a striped cloth).
         period_m: size of one tile of the pattern, metres (texture coordinates are metres).
         roughness: GGX ``alpha`` of the rough-plastic coating (0 = smooth plastic).
-        texture_seed: seed of the procedural wood grain.
+        wobble: amplitude of the stripes' sideways wobble, in stripe spacings.
+        grain: weight of the fine, stripe-parallel grain noise in ``[0, 1]``.
+        texture_seed: seed of the procedural wobble phases and grain.
         texture_resolution: pixels per tile side of the generated ``stripes`` image.
     """
 
@@ -94,6 +97,8 @@ class TableAppearance(BaseModel):
     color_b: Reflectance = (0.25, 0.25, 0.25)
     period_m: float = Field(default=0.1, gt=0)
     stripes_per_period: int = Field(default=8, ge=1)
+    wobble: float = Field(default=0.25, ge=0)
+    grain: float = Field(default=0.25, ge=0, le=1)
     roughness: float = Field(default=0.3, ge=0, le=1)
     texture_seed: int = 0
     texture_resolution: int = Field(default=256, ge=8, le=4096)
@@ -115,14 +120,15 @@ class TableAppearance(BaseModel):
         u, v = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n)  # u: columns, v: rows
         phase_a, phase_b = rng.uniform(0, 2 * np.pi, size=2)
         # Integer frequencies keep everything periodic on the unit tile (seamless tiling).
-        ring = self.stripes_per_period * v + 0.35 * np.sin(2 * np.pi * u + phase_a) + 0.12 * np.sin(4 * np.pi * u + phase_b)
-        profile = (0.5 + 0.5 * np.cos(2 * np.pi * ring)) ** 3
+        wobble = np.sin(2 * np.pi * u + phase_a) + 0.35 * np.sin(4 * np.pi * u + phase_b)
+        ring = self.stripes_per_period * v + self.wobble * wobble
+        profile = (0.5 + 0.5 * np.cos(2 * np.pi * ring)) ** 4
         grain = np.zeros_like(u)
         for _ in range(6):
-            fu, fv = rng.integers(1, 6), rng.integers(8, 40)
+            fu, fv = rng.integers(0, 4), rng.integers(20, 90)
             grain += np.sin(2 * np.pi * (fu * u + fv * v) + rng.uniform(0, 2 * np.pi))
         grain = 0.5 + grain / (2.0 * np.sqrt(6.0))
-        mix = np.clip(0.75 * profile + 0.25 * grain, 0.0, 1.0)[..., None]
+        mix = np.clip((1.0 - self.grain) * profile + self.grain * grain, 0.0, 1.0)[..., None]
         return ((1.0 - mix) * a + mix * b).astype(np.float32)
 
     def texture_filter(self) -> str:
@@ -297,6 +303,8 @@ STYLES: dict[str, SceneStyle] = {
                 color_b=(0.24, 0.12, 0.05),
                 period_m=0.4,
                 stripes_per_period=9,
+                wobble=0.15,
+                grain=0.35,
                 roughness=0.25,
                 texture_seed=3,
             ),
@@ -345,6 +353,8 @@ STYLES: dict[str, SceneStyle] = {
                 color_b=(0.08, 0.15, 0.45),
                 period_m=0.16,
                 stripes_per_period=2,
+                wobble=0.0,
+                grain=0.0,
                 roughness=0.6,
                 texture_seed=11,
             ),

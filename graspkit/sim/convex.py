@@ -42,11 +42,14 @@ def check_mesh(mesh: object, name: str) -> trimesh.Trimesh:
     if not isinstance(mesh, trimesh.Trimesh):
         raise MeshError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
     if len(mesh.vertices) < 4 or len(mesh.faces) < 4:
-        raise MeshError(f"{name}: needs at least 4 vertices and 4 faces, got {len(mesh.vertices)} and {len(mesh.faces)}")
+        raise MeshError(
+            f"{name}: needs at least 4 vertices and 4 faces, got {len(mesh.vertices)} and {len(mesh.faces)}"
+        )
     if not np.all(np.isfinite(mesh.vertices)):
         raise MeshError(f"{name}: vertices contain NaN or inf")
     try:
-        hull_volume = float(mesh.convex_hull.volume)
+        with np.errstate(invalid="ignore", divide="ignore"):  # trimesh divides by a zero volume
+            hull_volume = float(mesh.convex_hull.volume)
     except Exception as exc:  # qhull fails on flat/collinear point sets
         raise MeshError(f"{name}: convex hull cannot be computed (flat or degenerate mesh): {exc}") from exc
     if not hull_volume > 0.0:

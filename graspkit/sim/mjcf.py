@@ -61,8 +61,8 @@ def rotmat_from_quat_wxyz(q: Array) -> Array:
     Example:
         >>> import numpy as np
         >>> R = rotmat_from_quat_wxyz(np.array([np.sqrt(0.5), 0, 0, np.sqrt(0.5)]))  # +90° about z
-        >>> np.round(R @ [1.0, 0.0, 0.0], 12).tolist()
-        [0.0, 1.0, 0.0]
+        >>> bool(np.allclose(R @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
+        True
     """
     check_shape(q, (4,), "q")
     xp = namespace(q)
@@ -95,9 +95,7 @@ def quat_wxyz_from_rotmat(R: Array) -> Array:
     r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
     r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
     r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
-    pivots = xp.stack(
-        [1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22], axis=-1
-    )
+    pivots = xp.stack([1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22], axis=-1)
     # Candidate k equals 4 * q_k * q (norm 2 sqrt(pivot_k)); normalising it gives +-q.
     cands = xp.stack(
         [
@@ -145,7 +143,12 @@ def positive_float(x: object, name: str, *, allow_zero: bool = False) -> float:
 def friction_triple(friction: Friction, name: str = "friction") -> tuple[float, float, float]:
     """A sliding coefficient (torsional and rolling from :data:`DEFAULT_FRICTION`) or a full
     ``(sliding, torsional, rolling)`` triple, validated (sliding > 0, the others >= 0)."""
-    arr = np.atleast_1d(np.asarray(friction, dtype=np.float64))
+    try:
+        arr = np.atleast_1d(np.asarray(friction, dtype=np.float64))
+    except (TypeError, ValueError) as exc:
+        raise SimParameterError(
+            f"{name}: expected a number or (sliding, torsional, rolling), got {friction!r}"
+        ) from exc
     if arr.shape == (1,):
         arr = np.array([arr[0], DEFAULT_FRICTION[1], DEFAULT_FRICTION[2]])
     if arr.shape != (3,):

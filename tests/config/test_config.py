@@ -10,7 +10,6 @@ from graspkit.config import RoundtripConfig, compose_config, register_component_
 from graspkit.core.errors import ConfigError
 from graspkit.registry import SLOT_HOOKS, get_registry
 
-
 compose_app = compose_config
 
 

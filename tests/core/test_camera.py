@@ -93,7 +93,9 @@ class TestK:
         K = torch.as_tensor(cam.K, dtype=torch.float32) if as_torch else cam.K
         assert CameraIntrinsics.from_K(K, 320, 240) == cam
 
-    @pytest.mark.parametrize(("row", "col", "value"), [(0, 1, 1.5), (1, 0, 0.1), (2, 0, 1e-3), (2, 1, 2.0), (2, 2, 2.0)])
+    @pytest.mark.parametrize(
+        ("row", "col", "value"), [(0, 1, 1.5), (1, 0, 0.1), (2, 0, 1e-3), (2, 1, 2.0), (2, 2, 2.0)]
+    )
     def test_from_K_rejects_skew_and_bad_bottom_row(self, row, col, value):
         K = CameraIntrinsics(**VALID).K
         K[row, col] = value
@@ -155,7 +157,7 @@ class TestProject:
         assert tuple(uv.shape) == (*batch, 2)
         assert tuple(z.shape) == batch
         ref_uv, ref_z = cam.project_with_depth(P)
-        backend.assert_close(uv, ref_uv, scale=200)  # pixel values ~1e3
+        backend.assert_close(uv, ref_uv, scale=5)  # pixels up to ~2.7e3: float32 rounding ~1e-7 relative
         backend.assert_close(z, ref_z)
 
     def test_bad_shape(self, cam):

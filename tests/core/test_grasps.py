@@ -34,6 +34,13 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
     return se3.pose_from_rotmat_translation(se3.random_rotmat(1, rng)[0], rng.uniform(-1, 1, size=3))
 
 
+def in_backend(g: GraspSet, backend) -> GraspSet:
+    """``g`` converted to the fixture's backend and dtype (every array follows the poses)."""
+    if backend.name == "torch":
+        return g.torch(dtype=backend.dtype)
+    return replace(g, poses=g.poses.astype(backend.dtype))
+
+
 def arrays(g: GraspSet) -> dict[str, np.ndarray]:
     return {
         "poses": np.array(g.poses),
@@ -222,11 +229,7 @@ class TestTransformed:
         np.testing.assert_allclose(there.poses, T @ g.poses, atol=1e-12)
 
     def test_backends(self, backend):
-        g = make(4)
-        if backend.name == "torch":
-            g = g.torch(dtype=backend.dtype)
-        else:
-            g = replace(g, poses=g.poses.astype(backend.dtype))
+        g = in_backend(make(4), backend)
         T = random_pose(np.random.default_rng(1))
         there = g.transformed(T, "world")  # a float64 numpy T is converted to the grasps' backend
         backend.assert_native(there.poses)
@@ -242,12 +245,10 @@ class TestTransformed:
         with pytest.raises(NotARotationError, match="T_target_from_source"):
             g.transformed(T, "world")
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="core bug: transformed() does not check T's finiteness / bottom row; the error blames 'poses'",
-    )
     @pytest.mark.parametrize(
-        ("index", "value", "error"), [((0, 3), np.nan, NonFiniteError), ((3, 2), 0.5, ShapeError)], ids=["nan", "bottom"]
+        ("index", "value", "error"),
+        [((0, 3), np.nan, NonFiniteError), ((3, 2), 0.5, ShapeError)],
+        ids=["nan", "bottom"],
     )
     def test_bad_transform_values_name_the_transform(self, index, value, error):
         T = np.eye(4)
@@ -259,9 +260,7 @@ class TestTransformed:
 # -------------------------------------------------------------------------------- symmetry
 class TestSwapFingers:
     def test_properties(self, backend):
-        g = make(6)
-        if backend.name == "torch":
-            g = g.torch(dtype=backend.dtype)
+        g = in_backend(make(6), backend)
         s = g.swap_fingers()
         backend.assert_native(s.poses)
         backend.assert_close(s.closing, -np.asarray(g.numpy().closing))
@@ -282,7 +281,9 @@ class TestSwapFingers:
 
     def test_is_half_turn_about_approach(self):
         g = make(6)
-        half_turn = se3.pose_from_rotmat_translation(se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), math.pi), np.zeros(3))
+        half_turn = se3.pose_from_rotmat_translation(
+            se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), math.pi), np.zeros(3)
+        )
         np.testing.assert_allclose(g.swap_fingers().poses, g.poses @ half_turn, atol=1e-15)
 
     def test_without_contacts(self):
@@ -311,7 +312,9 @@ class TestGraspPoseErrors:
     @pytest.mark.parametrize(("angle", "strict", "sym"), [(0.3, 0.3, 0.3), (math.pi - 0.3, math.pi - 0.3, 0.3)])
     def test_hand_example(self, angle, strict, sym):
         g = make(3)
-        spin = se3.pose_from_rotmat_translation(se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), angle), np.zeros(3))
+        spin = se3.pose_from_rotmat_translation(
+            se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), angle), np.zeros(3)
+        )
         shift = np.eye(4)
         shift[:3, 3] = [0.03, 0.04, 0.0]
         # spin about each grasp's own approach axis (right-multiply), then shift in the frame by 5 cm
@@ -330,7 +333,9 @@ class TestGraspPoseErrors:
         _, dr_sym, _ = grasp_pose_errors(a, b)
         _, dr_strict, _ = grasp_pose_errors(a, b, symmetric=False)
         assert np.all(dr_sym <= dr_strict + 1e-15)
-        np.testing.assert_allclose(dr_sym, np.minimum(dr_strict, grasp_pose_errors(a, b.swap_fingers(), symmetric=False)[1]))
+        np.testing.assert_allclose(
+            dr_sym, np.minimum(dr_strict, grasp_pose_errors(a, b.swap_fingers(), symmetric=False)[1])
+        )
 
     def test_frame_and_length_mismatch(self):
         g = make()
@@ -361,7 +366,9 @@ class TestGraspPoseErrors:
 # ---------------------------------------------------------------------- subset / concatenate
 class TestSubsetConcatenate:
     @pytest.mark.parametrize(
-        "index", [np.array([4, 0, 2]), slice(1, 4), np.array([True, False, True, False, True])], ids=["ints", "slice", "mask"]
+        "index",
+        [np.array([4, 0, 2]), slice(1, 4), np.array([True, False, True, False, True])],
+        ids=["ints", "slice", "mask"],
     )
     def test_subset(self, index):
         g = make()

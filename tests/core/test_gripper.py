@@ -148,7 +148,10 @@ class TestCollisionMesh:
         assert mesh.is_watertight
         np.testing.assert_allclose(
             mesh.bounds,
-            [[-panda.palm_length / 2, -panda.palm_breadth / 2, 0.0], [panda.palm_length / 2, panda.palm_breadth / 2, 0.1122]],
+            [
+                [-panda.palm_length / 2, -panda.palm_breadth / 2, 0.0],
+                [panda.palm_length / 2, panda.palm_breadth / 2, 0.1122],
+            ],
             atol=1e-12,
         )
         finger = panda.finger_thickness * panda.finger_breadth * (panda.fingertip_depth - panda.finger_base_depth)

@@ -75,11 +75,6 @@ class TestPoseFromRotmatTranslation:
         with pytest.raises(ShapeError, match=r"t: expected shape \(\.\.\., 3\), got \(2,\)"):
             se3.pose_from_rotmat_translation(np.eye(3), np.zeros(2))
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="core bug: pose_from_rotmat_translation does not check that R and t share batch dims "
-        "(numpy's raw concat ValueError leaks out instead of a ShapeError)",
-    )
     def test_mismatched_batch_raises_shape_error(self):
         with pytest.raises(ShapeError, match="t"):
             se3.pose_from_rotmat_translation(np.zeros((2, 3, 3)), np.zeros((3, 3)))
@@ -198,10 +193,6 @@ class TestTransformPoints:
         with pytest.raises(ShapeError, match=r"points: expected shape \(\.\.\., 3\), got \(4, 2\)"):
             se3.transform_points(np.eye(4), np.zeros((4, 2)))
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="core bug: transform_points does not check the pose shape (a 3x3 raises IndexError)",
-    )
     def test_bad_pose_shape_raises_shape_error(self):
         with pytest.raises(ShapeError, match="T_target_from_source"):
             se3.transform_points(np.eye(3), np.zeros(3))
@@ -238,10 +229,6 @@ class TestTransformDirections:
         with pytest.raises(ShapeError, match="directions"):
             se3.transform_directions(np.eye(4), np.zeros(2))
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="core bug: transform_directions does not check the pose shape (it silently accepts 3x3 or 3x4)",
-    )
     def test_bad_pose_shape_raises_shape_error(self):
         with pytest.raises(ShapeError, match="T_target_from_source"):
             se3.transform_directions(np.eye(3), np.ones(3))
@@ -304,10 +291,6 @@ class TestRotmatFromAxisAngle:
         backend.assert_native(R)
         backend.assert_close(R, rot_z(math.pi / 2))
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="core bug: rotmat_from_axis_angle returns NaN for a zero axis instead of raising",
-    )
     @pytest.mark.filterwarnings("ignore::RuntimeWarning")
     def test_zero_axis_raises(self):
         with pytest.raises(GraspkitError, match="axis"):
@@ -424,10 +407,6 @@ class TestLookAt:
         with pytest.raises(FrameError, match="parallel to 'up'"):
             se3.look_at((0.0, 0.0, 1.0), np.add((0.0, 0.0, 1.0), target))
 
-    @pytest.mark.xfail(
-        strict=True,
-        reason="core bug: look_at with eye == target divides by a zero norm and returns NaN",
-    )
     @pytest.mark.filterwarnings("ignore::RuntimeWarning")
     def test_eye_equals_target_raises(self):
         with pytest.raises(FrameError):

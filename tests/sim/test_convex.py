@@ -89,15 +89,17 @@ def test_returned_parts_do_not_alias_the_cache():
 def test_digest_is_exact_not_motion_invariant():
     a, b = make_box(), make_box()
     assert mesh_digest(a) == mesh_digest(b)
-    b.vertices = b.vertices + [1e-9, 0.0, 0.0]  # apply_translation skips near-identity transforms
+    b.vertices = b.vertices + np.array([1e-9, 0.0, 0.0])  # apply_translation skips near-identity transforms
     assert mesh_digest(a) != mesh_digest(b)
 
 
 def test_bad_inputs():
-    with pytest.raises(MeshError, match="trimesh.Trimesh"):
+    with pytest.raises(MeshError, match=r"trimesh\.Trimesh"):
         convex_parts("not a mesh")
-    flat = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], faces=[[0, 1, 2], [1, 3, 2], [0, 2, 1], [1, 2, 3]])
-    with pytest.raises(MeshError, match="zero volume|degenerate"):
+    flat = trimesh.Trimesh(
+        vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], faces=[[0, 1, 2], [1, 3, 2], [0, 2, 1], [1, 2, 3]]
+    )
+    with pytest.raises(MeshError, match=r"zero volume|degenerate"):
         convex_parts(flat)
     nan_box = make_box()
     nan_box.vertices[0, 0] = np.nan

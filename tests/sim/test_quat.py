@@ -99,3 +99,11 @@ def test_compiled_model_uses_wxyz():
     np.testing.assert_allclose(data.xquat[1], [S, 0.0, 0.0, S], atol=1e-12)
     np.testing.assert_allclose(data.qpos[:7], [0.1, -0.2, 0.3, S, 0.0, 0.0, S], atol=1e-12)
     np.testing.assert_allclose(data.xmat[1].reshape(3, 3), R, atol=1e-12)
+
+
+def test_docstring_examples():
+    import doctest
+
+    from graspkit.sim import mjcf
+
+    assert doctest.testmod(mjcf).failed == 0

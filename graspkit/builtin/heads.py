@@ -1,0 +1,20 @@
+"""Built-in per-keypoint heads (slot ``head``), registered through the ``graspkit_heads`` hook.
+
+* ``dwa``: :class:`~graspkit.components.heads.DWAHead` (MonoGraspNet's depth / width / angle
+  network). Its ``fields`` and ``max_width`` come from the pipeline at build time (the
+  representation's fields minus the provided ones, the gripper's maximum opening); the other
+  keyword arguments come from the config.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from graspkit.registry.hookspecs import hookimpl
+
+
+@hookimpl
+def graspkit_heads() -> dict[str, Any]:
+    from graspkit.components.heads import DWAHead
+
+    return {"dwa": DWAHead}

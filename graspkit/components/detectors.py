@@ -1,0 +1,451 @@
+"""Keypoint detectors: image -> 2D grasp keypoints ``p`` with scores.
+
+* :class:`HeatmapDetector` — the MonoGraspNet Keypoint-Network: the CenterNet/GKNet
+  centre-point heatmap branch (timm backbone, upsampling neck, heatmap head) trained with the
+  CornerNet focal loss (:func:`graspkit.components.losses.focal_loss`) and decoded with a
+  3x3 max-pool NMS followed by top-k (:func:`decode_heatmap`).
+* :class:`OracleDetector` — returns the ground-truth keypoints of a batch (ablations, tests).
+
+Pixel <-> heatmap-cell convention (used by every function here and by the targets):
+    Pixels follow OpenCV / :class:`graspkit.core.CameraIntrinsics`: ``(u, v) = (column, row)``,
+    the centre of the top-left pixel is ``(0, 0)``, pixel ``u`` covers ``[u - 0.5, u + 0.5)``.
+    A heatmap at output stride ``s`` has cell ``(i, j)`` = ``(row, column)`` centred on pixel
+    ``(u, v) = (j * s, i * s)``; conversely a pixel has continuous cell coordinates
+    ``(u / s, v / s)`` (the "``u_cell = u / s``" rule) and its target peak is drawn in the nearest
+    cell ``floor(u / s + 0.5)``. This is where stride-2 convolutions with "same" padding (kernel
+    ``k``, padding ``(k - 1) / 2``) put their output samples, so ResNet-family features and the
+    aligned upsampling of the neck agree with it exactly. A ``(H, W)`` image has a
+    ``(ceil(H / s), ceil(W / s))`` heatmap (:func:`heatmap_shape`): exactly the cells whose
+    centre pixel lies inside the image.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from graspkit.components.losses import focal_loss
+from graspkit.core.checks import check_finite
+from graspkit.core.errors import ConfigError, FieldError, ShapeError, format_indices
+
+__all__ = [
+    "HEATMAP_PRIOR_BIAS",
+    "IMAGENET_MEAN",
+    "IMAGENET_STD",
+    "Detections",
+    "HeatmapDetector",
+    "OracleDetector",
+    "cell_to_pixel",
+    "decode_heatmap",
+    "heatmap_shape",
+    "pixel_to_cell",
+    "render_heatmap_targets",
+]
+
+HEATMAP_PRIOR_BIAS = -2.19
+"""Initial bias of the heatmap logit (CenterNet): ``sigmoid(-2.19) ~= 0.1`` prior probability."""
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+# --------------------------------------------------------------------------- conventions
+def heatmap_shape(image_size: Sequence[int], stride: int) -> tuple[int, int]:
+    """Heatmap size ``(ceil(H / s), ceil(W / s))`` of an ``(H, W)`` image at output stride ``s``."""
+    H, W = (int(n) for n in image_size)
+    _check_stride(stride)
+    return -(-H // stride), -(-W // stride)
+
+
+def pixel_to_cell(uv: torch.Tensor, stride: int) -> torch.Tensor:
+    """Continuous heatmap-cell coordinates ``(x, y) = (u / s, v / s)`` of pixels.
+
+    Args:
+        uv: ``(..., 2)`` pixel coordinates ``(u, v) = (column, row)``, OpenCV pixel centres.
+        stride: output stride ``s`` of the heatmap.
+    Returns:
+        ``(..., 2)`` cell coordinates ``(column, row)``; cell ``(i, j)`` has centre ``(j, i)``.
+    """
+    _check_stride(stride)
+    return uv / stride
+
+
+def cell_to_pixel(cell_xy: torch.Tensor, stride: int) -> torch.Tensor:
+    """Pixel ``(u, v) = (x * s, y * s)`` of cell coordinates ``(x, y) = (column, row)``.
+
+    Inverse of :func:`pixel_to_cell`; integer cells map to their centre pixel.
+    """
+    _check_stride(stride)
+    return cell_xy * stride
+
+
+def _check_stride(stride: int) -> None:
+    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
+        raise ConfigError(f"stride: expected a positive integer, got {stride!r}")
+
+
+# --------------------------------------------------------------------------- targets
+def render_heatmap_targets(
+    keypoints: torch.Tensor,
+    keypoint_mask: torch.Tensor,
+    image_size: Sequence[int],
+    stride: int,
+    *,
+    radius: int = 2,
+) -> torch.Tensor:
+    """Gaussian keypoint heatmap targets, CenterNet ``draw_umich_gaussian`` style.
+
+    Each valid keypoint draws ``exp(-(dx^2 + dy^2) / (2 sigma^2))`` with ``sigma = (2 r + 1) / 6``
+    on the ``(2 r + 1) x (2 r + 1)`` cell window centred on its nearest cell
+    ``floor(u / s + 0.5)`` (zero outside the window), so the peak is exactly 1 at that cell.
+    Overlapping Gaussians are combined with an element-wise max. A keypoint in the last
+    half-cell at the right/bottom border (``u / s`` rounding past the last cell) is drawn in
+    the last cell.
+
+    Args:
+        keypoints: ``(B, K, 2)`` pixels ``(u, v)``, OpenCV convention (module docstring).
+        keypoint_mask: ``(B, K)`` bool, True for real keypoints (padding entries are ignored
+            and may hold any value).
+        image_size: ``(H, W)`` of the images in pixels.
+        stride: heatmap output stride ``s``.
+        radius: window half-width ``r`` in cells.
+    Returns:
+        ``(B, 1, ceil(H / s), ceil(W / s))`` targets in ``[0, 1]``, dtype of ``keypoints``
+        (float32 for integer input).
+    Raises:
+        ShapeError: bad shapes. NonFiniteError: a valid keypoint is NaN/inf.
+        FieldError: a valid keypoint outside the image ``[-0.5, W - 0.5) x [-0.5, H - 0.5)``.
+    """
+    if keypoints.ndim != 3 or keypoints.shape[-1] != 2:
+        raise ShapeError(f"keypoints: expected shape (B, K, 2), got {tuple(keypoints.shape)}")
+    mask = _as_bool_mask(keypoint_mask, tuple(keypoints.shape[:2]), "keypoint_mask")
+    if isinstance(radius, bool) or not isinstance(radius, int) or radius < 0:
+        raise ConfigError(f"radius: expected a non-negative integer, got {radius!r}")
+    h, w = heatmap_shape(image_size, stride)
+    H, W = (int(n) for n in image_size)
+    if not keypoints.is_floating_point():
+        keypoints = keypoints.to(torch.float32)
+    valid_kp = keypoints[mask]
+    check_finite(valid_kp, "keypoints (where keypoint_mask)")
+    limit = torch.tensor([W - 0.5, H - 0.5], dtype=keypoints.dtype, device=keypoints.device)
+    outside = ((keypoints < -0.5) | (keypoints >= limit)).any(-1) & mask
+    if bool(outside.any()):
+        raise FieldError(
+            f"keypoints: {int(outside.sum())} valid keypoints lie outside the {H}x{W} image "
+            f"at flat (batch * K + k) indices {format_indices(outside.reshape(-1))}"
+        )
+    cell = torch.floor(pixel_to_cell(keypoints, stride) + 0.5)
+    cx = cell[..., 0].clamp(0, w - 1)
+    cy = cell[..., 1].clamp(0, h - 1)
+    dtype, device = keypoints.dtype, keypoints.device
+    xs = torch.arange(w, dtype=dtype, device=device)
+    ys = torch.arange(h, dtype=dtype, device=device)
+    dx = xs[None, None, None, :] - cx[..., None, None]  # (B, K, 1, w)
+    dy = ys[None, None, :, None] - cy[..., None, None]  # (B, K, h, 1)
+    sigma = (2 * radius + 1) / 6.0
+    g = torch.exp(-(dx**2 + dy**2) / (2 * sigma**2))
+    inside = (dx.abs() <= radius) & (dy.abs() <= radius) & mask[..., None, None]
+    g = torch.where(inside, g, torch.zeros((), dtype=dtype, device=device))
+    if g.shape[1] == 0:
+        return torch.zeros((keypoints.shape[0], 1, h, w), dtype=dtype, device=device)
+    return g.amax(dim=1, keepdim=True)
+
+
+def _as_bool_mask(mask: torch.Tensor, shape: tuple[int, ...], name: str) -> torch.Tensor:
+    mask = torch.as_tensor(mask)
+    if tuple(mask.shape) != shape:
+        raise ShapeError(f"{name}: expected shape {shape}, got {tuple(mask.shape)}")
+    if mask.dtype != torch.bool:
+        if not bool(((mask == 0) | (mask == 1)).all()):
+            raise FieldError(f"{name}: expected booleans (or 0/1), got other values")
+        mask = mask != 0
+    return mask
+
+
+# --------------------------------------------------------------------------- decoding
+@dataclass(frozen=True)
+class Detections:
+    """Keypoints detected in one image, best first.
+
+    Attributes:
+        keypoints: ``(K, 2)`` float pixels ``(u, v)``, OpenCV convention (module docstring).
+        scores: ``(K,)`` confidences in ``[0, 1]``, non-increasing.
+    """
+
+    keypoints: torch.Tensor
+    scores: torch.Tensor
+
+    def __post_init__(self) -> None:
+        if self.keypoints.ndim != 2 or self.keypoints.shape[1] != 2:
+            raise ShapeError(f"keypoints: expected shape (K, 2), got {tuple(self.keypoints.shape)}")
+        if tuple(self.scores.shape) != (self.keypoints.shape[0],):
+            raise ShapeError(f"scores: expected shape ({self.keypoints.shape[0]},), got {tuple(self.scores.shape)}")
+
+    def __len__(self) -> int:
+        return int(self.keypoints.shape[0])
+
+
+def decode_heatmap(heatmap_probs: torch.Tensor, top_k: int = 100, threshold: float = 0.1, stride: int = 4) -> list[Detections]:
+    """Peaks of heatmap probabilities: 3x3 max-pool NMS, batched top-k, then a score threshold.
+
+    A cell is a peak iff it equals the maximum of its 3x3 neighbourhood (CenterNet ``_nms``;
+    cells of a plateau of equal maxima are all kept). The ``top_k`` highest peaks per image are
+    taken with one batched ``topk`` and those with ``score >= threshold`` are returned; non-peak
+    cells never are, whatever the threshold. Cell ``(i, j)`` maps to pixel ``(j * s, i * s)``.
+
+    Args:
+        heatmap_probs: ``(B, 1, h, w)`` probabilities (sigmoid of the logits).
+        top_k: maximum number of detections per image (``>= 1``).
+        threshold: minimum score of a returned detection.
+        stride: output stride ``s`` of the heatmap, in pixels.
+    Returns:
+        ``B`` :class:`Detections`, keypoints and scores on the heatmap's device and dtype.
+    """
+    if heatmap_probs.ndim != 4 or heatmap_probs.shape[1] != 1:
+        raise ShapeError(f"heatmap_probs: expected shape (B, 1, h, w), got {tuple(heatmap_probs.shape)}")
+    if isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 1:
+        raise ConfigError(f"top_k: expected a positive integer, got {top_k!r}")
+    if not math.isfinite(threshold):
+        raise ConfigError(f"threshold: expected a finite number, got {threshold!r}")
+    _check_stride(stride)
+    check_finite(heatmap_probs, "heatmap_probs")
+    B, _, h, w = heatmap_probs.shape
+    probs = heatmap_probs.detach()
+    pooled = F.max_pool2d(probs, kernel_size=3, stride=1, padding=1)
+    # Non-peaks get -inf so no threshold lets them through.
+    peaks = torch.where(pooled == probs, probs, torch.full_like(probs, -math.inf)).reshape(B, h * w)
+    scores, index = peaks.topk(min(top_k, h * w), dim=1)  # sorted, best first
+    rows = torch.div(index, w, rounding_mode="floor")
+    cols = index - rows * w
+    keypoints = cell_to_pixel(torch.stack((cols, rows), dim=-1).to(probs.dtype), stride)
+    keep = scores >= threshold  # a prefix of each row (scores are sorted)
+    counts = keep.sum(dim=1).tolist()
+    kps = keypoints[keep].split(counts)
+    scs = scores[keep].split(counts)
+    return [Detections(k, s) for k, s in zip(kps, scs, strict=True)]
+
+
+# --------------------------------------------------------------------------- networks
+def _upsample2_aligned(x: torch.Tensor) -> torch.Tensor:
+    """Bilinear x2 upsampling consistent with the ``u = j * s`` cell convention.
+
+    Fine cell ``j'`` reads coarse coordinate ``j' / 2`` (``align_corners=True`` onto ``2n - 1``
+    samples); the last row/column, half a coarse cell past the last centre, is replicated.
+    """
+    h, w = x.shape[-2:]
+    y = F.interpolate(x, size=(2 * h - 1, 2 * w - 1), mode="bilinear", align_corners=True)
+    return F.pad(y, (0, 1, 0, 1), mode="replicate")
+
+
+def _conv_bn_relu(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class HeatmapDetector(nn.Module):
+    """Keypoint heatmap detector (MonoGraspNet Keypoint-Network: CenterNet/GKNet centre-point branch).
+
+    Architecture: a timm backbone with ``features_only=True`` (random init, nothing is
+    downloaded) -> an IDA-style upsampling neck (from stride 32: aligned bilinear x2, add a 1x1
+    lateral projection of the backbone feature at that stride, 3x3 conv-BN-ReLU; repeated down
+    to the output stride) -> heatmap head ``3x3 conv, ReLU, 1x1 conv`` to one logit channel,
+    its bias initialised to :data:`HEATMAP_PRIOR_BIAS` (CenterNet).
+
+    Input images are RGB floats in ``[0, 1]``; the module normalises them itself with the
+    ImageNet mean/std (``normalize=True``, the statistics timm backbones are trained with), so
+    callers never do. Images whose size is not a multiple of 32 are zero-padded at the bottom
+    and right (after normalisation, i.e. with the mean colour) and the heatmap is cropped back
+    to ``(ceil(H / s), ceil(W / s))``; padding at the bottom/right keeps the cell convention of
+    the module docstring unchanged.
+
+    Defaults are a light CPU model (``resnet18``, stride 4, 64 channels); the paper setting
+    (CenterNet DLA-34, head width 256) is :attr:`PAPER_OPTIONS`.
+
+    Args:
+        backbone: timm model name (any model supporting ``features_only`` with reductions
+            up to 32, e.g. ``"resnet18"``, ``"dla34"``, ``"convnext_atto"``).
+        stride: output stride ``s`` of the heatmap; one of the backbone's feature reductions.
+        neck_channels: channels of the upsampling neck.
+        head_channels: channels of the head's 3x3 conv.
+        alpha, beta: focal-loss exponents (CornerNet: 2 and 4).
+        normalize: apply ImageNet normalisation inside :meth:`forward`.
+    """
+
+    consumes: ClassVar[tuple[str, ...]] = ("image",)
+    produces: ClassVar[tuple[str, ...]] = ("p",)
+    PAPER_OPTIONS: ClassVar[dict[str, Any]] = {"backbone": "dla34", "stride": 4, "neck_channels": 64, "head_channels": 256}
+    PAD_MULTIPLE: ClassVar[int] = 32
+
+    def __init__(
+        self,
+        backbone: str = "resnet18",
+        stride: int = 4,
+        neck_channels: int = 64,
+        head_channels: int = 64,
+        alpha: float = 2.0,
+        beta: float = 4.0,
+        normalize: bool = True,
+    ) -> None:
+        super().__init__()
+        from graspkit.builtin.backbones import create_timm_backbone
+
+        _check_stride(stride)
+        try:
+            self.backbone = create_timm_backbone(backbone, features_only=True)
+        except Exception as exc:  # timm raises RuntimeError for unknown names
+            raise ConfigError(f"backbone: timm cannot build {backbone!r} with features_only=True: {exc}") from exc
+        all_reductions = list(self.backbone.feature_info.reduction())
+        if stride not in all_reductions or max(all_reductions) > self.PAD_MULTIPLE:
+            raise ConfigError(
+                f"stride: {stride} is not a feature reduction of backbone {backbone!r} "
+                f"(available: {all_reductions}, at most {self.PAD_MULTIPLE})"
+            )
+        # Backbone levels the neck uses: output stride up to the deepest (the rest is ignored).
+        self.levels = tuple(i for i, r in enumerate(all_reductions) if r >= stride)
+        used = [all_reductions[i] for i in self.levels]
+        if used != [stride * 2**k for k in range(len(used))] or used[-1] != self.PAD_MULTIPLE:
+            raise ConfigError(
+                f"backbone: {backbone!r} feature reductions {all_reductions} do not double from stride {stride} "
+                f"to {self.PAD_MULTIPLE}, which the upsampling neck needs"
+            )
+        channels = [self.backbone.feature_info.channels()[i] for i in self.levels]
+        self.reductions = tuple(all_reductions[i] for i in self.levels)
+        self.stride = stride
+        self.alpha, self.beta = float(alpha), float(beta)
+        self.normalize = bool(normalize)
+        self.backbone_name = backbone
+
+        self.lateral = nn.ModuleList(nn.Conv2d(c, neck_channels, 1) for c in channels)
+        self.fuse = nn.ModuleList(_conv_bn_relu(neck_channels, neck_channels) for _ in channels)
+        self.head = nn.Sequential(
+            nn.Conv2d(neck_channels, head_channels, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(head_channels, 1, 1),
+        )
+        nn.init.constant_(self.head[-1].bias, HEATMAP_PRIOR_BIAS)
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1), persistent=False)
+
+    def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Heatmap logits of a batch of images.
+
+        Args:
+            image: ``(B, 3, H, W)`` RGB floats in ``[0, 1]``, any ``H, W >= 1``.
+        Returns:
+            ``{"heatmap": (B, 1, ceil(H / s), ceil(W / s)) logits}`` (apply a sigmoid for probabilities).
+        """
+        _check_image(image)
+        B, _, H, W = image.shape
+        x = (image - self.mean.to(image.dtype)) / self.std.to(image.dtype) if self.normalize else image
+        m = self.PAD_MULTIPLE
+        x = F.pad(x, (0, -W % m, 0, -H % m))
+        all_feats = self.backbone(x)
+        feats = [all_feats[i] for i in self.levels]
+        y = self.fuse[-1](self.lateral[-1](feats[-1]))
+        for level in range(len(feats) - 2, -1, -1):
+            up = _upsample2_aligned(y)
+            y = self.fuse[level](up + self.lateral[level](feats[level]))
+        h, w = heatmap_shape((H, W), self.stride)
+        return {"heatmap": self.head(y)[..., :h, :w]}
+
+    def loss(self, outputs: Mapping[str, torch.Tensor], batch: Mapping[str, Any]) -> torch.Tensor:
+        """CornerNet focal loss of ``outputs["heatmap"]`` against ``batch["heatmap"]`` targets.
+
+        ``batch["heatmap"]`` is ``(B, 1, ceil(H / s), ceil(W / s))`` in ``[0, 1]`` with peaks 1 (see
+        :func:`render_heatmap_targets`); an optional ``batch["heatmap_mask"]`` weights cells.
+        """
+        for key, src in (("heatmap", outputs), ("heatmap", batch)):
+            if key not in src:
+                who = "outputs" if src is outputs else "batch"
+                raise FieldError(f"{who}: missing field {key!r} (have {sorted(src)})")
+        return focal_loss(
+            outputs["heatmap"], batch["heatmap"], alpha=self.alpha, beta=self.beta, mask=batch.get("heatmap_mask")
+        )
+
+    @torch.no_grad()
+    def detect(self, image: torch.Tensor, *, top_k: int = 100, threshold: float = 0.1) -> list[Detections]:
+        """Keypoints per image (eval mode for the pass; the previous train/eval mode is restored).
+
+        Args:
+            image: ``(B, 3, H, W)`` RGB floats in ``[0, 1]``.
+            top_k, threshold: see :func:`decode_heatmap`.
+        Returns:
+            ``B`` :class:`Detections` with keypoints in input-image pixels ``(u, v)``.
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            logits = self.forward(image)["heatmap"]
+        finally:
+            self.train(was_training)
+        return decode_heatmap(torch.sigmoid(logits), top_k=top_k, threshold=threshold, stride=self.stride)
+
+
+def _check_image(image: torch.Tensor) -> None:
+    if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
+        shape = tuple(getattr(image, "shape", ()))
+        raise ShapeError(f"image: expected shape (B, 3, H, W), got {shape}")
+    if not image.is_floating_point():
+        raise FieldError(f"image: expected RGB floats in [0, 1], got dtype {image.dtype} (use image.float() / 255)")
+    check_finite(image, "image")
+    lo, hi = torch.aminmax(image.detach())
+    if float(lo) < 0.0 or float(hi) > 1.0:
+        raise FieldError(f"image: expected RGB floats in [0, 1], got range [{float(lo):g}, {float(hi):g}]")
+
+
+class OracleDetector(nn.Module):
+    """Ground-truth keypoints as detections (score 1), for ablations and tests.
+
+    Reads ``batch["keypoints"]`` ``(B, Kmax, 2)`` pixels ``(u, v)`` and ``batch["keypoint_mask"]``
+    ``(B, Kmax)`` bool; returns the masked keypoints of each image in their batch order. It has
+    no parameters and no forward pass.
+    """
+
+    consumes: ClassVar[tuple[str, ...]] = ("keypoints",)
+    produces: ClassVar[tuple[str, ...]] = ("p",)
+
+    def detect(
+        self,
+        image: torch.Tensor | None = None,
+        *,
+        top_k: int = 100,
+        threshold: float = 0.1,
+        batch: Mapping[str, Any],
+    ) -> list[Detections]:
+        """The valid ground-truth keypoints of each image.
+
+        Args:
+            image: optional ``(B, 3, H, W)``; only its batch size is checked against the batch.
+            top_k: keep the first ``top_k`` valid keypoints of each image (in batch order).
+            threshold: as in :func:`decode_heatmap`; every score is 1, so only ``threshold > 1``
+                removes anything.
+            batch: mapping with ``"keypoints"`` and ``"keypoint_mask"``.
+        Returns:
+            ``B`` :class:`Detections` (keypoints in the batch's dtype, float32 for integers).
+        """
+        for key in ("keypoints", "keypoint_mask"):
+            if key not in batch:
+                raise FieldError(f"batch: missing field {key!r} (have {sorted(batch)})")
+        if isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 1:
+            raise ConfigError(f"top_k: expected a positive integer, got {top_k!r}")
+        keypoints = torch.as_tensor(batch["keypoints"])
+        if keypoints.ndim != 3 or keypoints.shape[-1] != 2:
+            raise ShapeError(f"batch['keypoints']: expected shape (B, Kmax, 2), got {tuple(keypoints.shape)}")
+        if not keypoints.is_floating_point():
+            keypoints = keypoints.to(torch.float32)
+        mask = _as_bool_mask(batch["keypoint_mask"], tuple(keypoints.shape[:2]), "batch['keypoint_mask']")
+        mask = mask.to(keypoints.device)
+        if image is not None and image.shape[0] != keypoints.shape[0]:
+            raise ShapeError(f"batch['keypoints']: has {keypoints.shape[0]} images but image has {image.shape[0]}")
+        check_finite(keypoints[mask], "batch['keypoints'] (where keypoint_mask)")
+        # Rank of each valid keypoint within its image; keep ranks < top_k (vectorised).
+        rank = torch.cumsum(mask.to(torch.int64), dim=1) - 1
+        keep = mask & (rank < top_k) & (1.0 >= threshold)
+        counts = keep.sum(dim=1).tolist()
+        kps = keypoints[keep].split(counts)
+        return [Detections(k, torch.ones(len(k), dtype=k.dtype, device=k.device)) for k in kps]

@@ -1,0 +1,93 @@
+"""Scene styles: named splits, procedural textures and environment maps, validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from graspkit.core.errors import ConfigError
+from graspkit.render import STYLES, EnvironmentLight, SceneStyle, Softbox, TableAppearance, get_style, style_names
+from graspkit.render.styles import ENVMAP_TO_WORLD, envmap_directions
+
+
+def test_named_styles_split_into_seen_and_unseen():
+    seen, unseen = style_names("seen"), style_names("unseen")
+    assert len(seen) == 4 and len(unseen) == 2
+    assert set(seen) | set(unseen) == set(STYLES) and not set(seen) & set(unseen)
+    assert style_names() == tuple(STYLES)
+    for name in STYLES:
+        style = get_style(name)
+        assert style.name == name and style.description
+        assert (style.split == "seen") == (name in seen)
+    # Unseen styles differ from every seen one in table pattern/colour and lighting.
+    for u in unseen:
+        for s in seen:
+            assert get_style(u).table != get_style(s).table
+            assert get_style(u).environment != get_style(s).environment
+
+
+def test_unknown_style_and_split_raise():
+    with pytest.raises(ConfigError, match="studio_grey"):
+        get_style("no_such_style")
+    with pytest.raises(ConfigError, match="split"):
+        style_names("train")
+
+
+def test_checker_texture_and_filter():
+    app = TableAppearance(pattern="checker", color_a=(0.9, 0.9, 0.9), color_b=(0.1, 0.2, 0.3))
+    img = app.texture_image()
+    assert img.shape == (2, 2, 3) and img.dtype == np.float32
+    np.testing.assert_allclose(img[0, 0], img[1, 1])
+    np.testing.assert_allclose(img[0, 1], [0.1, 0.2, 0.3])
+    assert app.texture_filter() == "nearest"
+    assert TableAppearance(color_a=(0.3, 0.2, 0.1)).texture_image().shape == (1, 1, 3)
+
+
+def test_stripes_texture_tiles_seamlessly_and_stays_between_its_colours():
+    app = TableAppearance(pattern="stripes", color_a=(0.8, 0.6, 0.4), color_b=(0.2, 0.1, 0.05), texture_resolution=128)
+    img = app.texture_image()
+    assert img.shape == (128, 128, 3)
+    lo, hi = np.minimum(app.color_a, app.color_b), np.maximum(app.color_a, app.color_b)
+    assert np.all(img >= lo - 1e-6) and np.all(img <= hi + 1e-6)
+    # Across the tile's seam the image changes no more than between any interior neighbours.
+    for axis in (0, 1):
+        inner = np.abs(np.diff(img, axis=axis)).max()
+        seam = np.abs(np.take(img, 0, axis=axis) - np.take(img, -1, axis=axis)).max()
+        assert seam <= inner + 1e-6
+    np.testing.assert_array_equal(img, app.texture_image())  # deterministic for the seed
+    assert not np.array_equal(img, app.model_copy(update={"texture_seed": 1}).texture_image())
+
+
+def test_envmap_layout_and_radiance():
+    d = envmap_directions(32, 64)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0)
+    assert d[0, :, 2].min() > 0.99 and d[-1, :, 2].max() < -0.99  # row 0 = zenith
+    np.testing.assert_allclose(ENVMAP_TO_WORLD[:3, :3] @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])
+    env = EnvironmentLight(
+        zenith=(1.0, 0.0, 0.0),
+        horizon=(0.0, 1.0, 0.0),
+        ground=(0.0, 0.0, 1.0),
+        softboxes=(Softbox(azimuth_deg=90.0, elevation_deg=0.0, radius_deg=10.0, radiance=(5.0, 5.0, 5.0)),),
+        scale=2.0,
+    )
+    np.testing.assert_allclose(env.radiance(np.array([0.0, 0.0, 1.0])), [2.0, 0.0, 0.0])
+    np.testing.assert_allclose(env.radiance(np.array([0.0, 0.0, -1.0])), [0.0, 0.0, 2.0])
+    np.testing.assert_allclose(env.radiance(np.array([1.0, 0.0, 0.0])), [0.0, 2.0, 0.0])
+    np.testing.assert_allclose(env.radiance(np.array([0.0, 1.0, 0.0])), [10.0, 12.0, 10.0])  # softbox at +y
+    elevation_30 = np.array([np.cos(np.pi / 6), 0.0, 0.5])
+    np.testing.assert_allclose(env.radiance(elevation_30), 2.0 * np.array([np.sqrt(0.5), 1 - np.sqrt(0.5), 0.0]))
+    np.testing.assert_allclose(env.image(), env.radiance(envmap_directions(64, 128)).astype(np.float32))
+
+
+def test_style_validation():
+    with pytest.raises(ValidationError, match="light"):
+        SceneStyle(name="dark", environment=None)
+    with pytest.raises(ValidationError):
+        SceneStyle(name="bg", background_rgb=(1.5, 0.0, 0.0))
+    with pytest.raises(ValidationError):
+        TableAppearance(pattern="marble")
+    with pytest.raises(ValidationError):
+        EnvironmentLight(zenith=(-1.0, 0.0, 0.0))
+    with pytest.raises(ValidationError):
+        SceneStyle(name="x", unknown_field=1)
