@@ -34,9 +34,46 @@ def _roundtrip_task(cfg: Any) -> float:
     return max(worst) if worst else 0.0
 
 
+def _generate_task(cfg: Any) -> int:
+    from pathlib import Path
+
+    from hydra.core.hydra_config import HydraConfig
+
+    from graspkit.config import validate_config
+    from graspkit.data.generate import GenerateConfig, generate_dataset
+    from graspkit.io import atomic_write_json
+
+    conf = validate_config(GenerateConfig, cfg)
+    summary = generate_dataset(conf)
+    out = Path(HydraConfig.get().runtime.output_dir) / "generate.json"
+    atomic_write_json(out, {"config": conf.model_dump(mode="json"), **summary})
+    print(
+        f"{conf.out_dir}: wrote {len(summary['written'])} scene(s), skipped {len(summary['skipped'])} finished; "
+        f"summary in {out}"
+    )
+    return len(summary["written"])
+
+
 HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "roundtrip": ("roundtrip", _roundtrip_task),
+    "generate": ("generate", _generate_task),
 }
+
+
+def _sheet(args: Sequence[str]) -> int:
+    import argparse
+
+    from graspkit.data.contact_sheet import save_contact_sheet
+
+    ap = argparse.ArgumentParser(prog="graspkit sheet", description="contact sheet PNG of a generated scene")
+    ap.add_argument("scene", help="scene folder, e.g. data/familiar_seen/scene_000000")
+    ap.add_argument("--view", type=int, default=0)
+    ap.add_argument("--out", default=None, help="PNG path (default: <scene>/sheet_view_<k>.png)")
+    ns = ap.parse_args(list(args))
+    out = ns.out or f"{ns.scene.rstrip('/')}/sheet_view_{ns.view:03d}.png"
+    save_contact_sheet(ns.scene, out, view=ns.view)
+    print(out)
+    return 0
 
 
 def run_hydra_app(app: str, overrides: Sequence[str]) -> None:
@@ -78,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE.strip())
-        print("\napps: " + ", ".join(["plugins", *HYDRA_APPS]))
+        print("\napps: " + ", ".join(["plugins", "sheet", *HYDRA_APPS]))
         return 0
     cmd, rest = args[0], args[1:]
     from graspkit.core.errors import GraspkitError
@@ -87,6 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if cmd == "plugins":
             print(format_plugins())
             return 0
+        if cmd == "sheet":
+            return _sheet(rest)
         if cmd in HYDRA_APPS:
             run_hydra_app(cmd, rest)
             return 0

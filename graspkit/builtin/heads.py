@@ -10,11 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from graspkit.components.heads import DWAHead
 from graspkit.registry.hookspecs import hookimpl
 
 
 @hookimpl
 def graspkit_heads() -> dict[str, Any]:
-    from graspkit.components.heads import DWAHead
-
     return {"dwa": DWAHead}

@@ -10,18 +10,17 @@ from __future__ import annotations
 
 from typing import Any
 
+from graspkit.components.normals import (
+    FromDepthNormalSource,
+    LearnedNormalSource,
+    NoNormalSource,
+    OracleNormalSource,
+)
 from graspkit.registry.hookspecs import hookimpl
 
 
 @hookimpl
 def graspkit_normal_sources() -> dict[str, Any]:
-    from graspkit.components.normals import (
-        FromDepthNormalSource,
-        LearnedNormalSource,
-        NoNormalSource,
-        OracleNormalSource,
-    )
-
     return {
         "learned": LearnedNormalSource,
         "from_depth": FromDepthNormalSource,

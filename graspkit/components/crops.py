@@ -25,7 +25,7 @@ from __future__ import annotations
 from typing import Literal
 
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
 from torch import Tensor
 from torchvision.ops import roi_align
 
@@ -57,7 +57,9 @@ def keypoint_crop_boxes(keypoints: Tensor, *, radius: int, height: int, width: i
     boxes = torch.cat([keypoints - half, keypoints + half], dim=1)
     if border == "clip":
         lo = torch.tensor([-0.5, -0.5, -0.5, -0.5], dtype=boxes.dtype, device=boxes.device)
-        hi = torch.tensor([width - 0.5, height - 0.5, width - 0.5, height - 0.5], dtype=boxes.dtype, device=boxes.device)
+        hi = torch.tensor(
+            [width - 0.5, height - 0.5, width - 0.5, height - 0.5], dtype=boxes.dtype, device=boxes.device
+        )
         boxes = torch.minimum(torch.maximum(boxes, lo), hi)
     return boxes
 

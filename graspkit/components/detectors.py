@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
 from torch import nn
 
 from graspkit.components.losses import focal_loss
@@ -191,7 +191,9 @@ class Detections:
         return int(self.keypoints.shape[0])
 
 
-def decode_heatmap(heatmap_probs: torch.Tensor, top_k: int = 100, threshold: float = 0.1, stride: int = 4) -> list[Detections]:
+def decode_heatmap(
+    heatmap_probs: torch.Tensor, top_k: int = 100, threshold: float = 0.1, stride: int = 4
+) -> list[Detections]:
     """Peaks of heatmap probabilities: 3x3 max-pool NMS, batched top-k, then a score threshold.
 
     A cell is a peak iff it equals the maximum of its 3x3 neighbourhood (CenterNet ``_nms``;
@@ -278,7 +280,12 @@ class HeatmapDetector(nn.Module):
 
     consumes: ClassVar[tuple[str, ...]] = ("image",)
     produces: ClassVar[tuple[str, ...]] = ("p",)
-    PAPER_OPTIONS: ClassVar[dict[str, Any]] = {"backbone": "dla34", "stride": 4, "neck_channels": 64, "head_channels": 256}
+    PAPER_OPTIONS: ClassVar[dict[str, Any]] = {
+        "backbone": "dla34",
+        "stride": 4,
+        "neck_channels": 64,
+        "head_channels": 256,
+    }
     PAD_MULTIPLE: ClassVar[int] = 32
 
     def __init__(
@@ -340,7 +347,7 @@ class HeatmapDetector(nn.Module):
             ``{"heatmap": (B, 1, ceil(H / s), ceil(W / s)) logits}`` (apply a sigmoid for probabilities).
         """
         _check_image(image)
-        B, _, H, W = image.shape
+        H, W = image.shape[-2:]
         x = (image - self.mean.to(image.dtype)) / self.std.to(image.dtype) if self.normalize else image
         m = self.PAD_MULTIPLE
         x = F.pad(x, (0, -W % m, 0, -H % m))
@@ -409,6 +416,9 @@ class OracleDetector(nn.Module):
     consumes: ClassVar[tuple[str, ...]] = ("keypoints",)
     produces: ClassVar[tuple[str, ...]] = ("p",)
 
+    def __init__(self) -> None:
+        super().__init__()
+
     def detect(
         self,
         image: torch.Tensor | None = None,
@@ -445,7 +455,7 @@ class OracleDetector(nn.Module):
         check_finite(keypoints[mask], "batch['keypoints'] (where keypoint_mask)")
         # Rank of each valid keypoint within its image; keep ranks < top_k (vectorised).
         rank = torch.cumsum(mask.to(torch.int64), dim=1) - 1
-        keep = mask & (rank < top_k) & (1.0 >= threshold)
+        keep = mask & (rank < top_k) & (threshold <= 1.0)
         counts = keep.sum(dim=1).tolist()
         kps = keypoints[keep].split(counts)
         return [Detections(k, torch.ones(len(k), dtype=k.dtype, device=k.device)) for k in kps]

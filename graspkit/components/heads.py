@@ -31,7 +31,7 @@ from collections.abc import Collection, Mapping, Sequence
 from typing import Any, Literal
 
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
 from torch import Tensor, nn
 
 from graspkit.core.checks import check_shape
@@ -69,7 +69,8 @@ class DWAHead(nn.Module):
         fields: the fields to regress (the representation's minus the provided ones); names unique.
         max_width: the gripper's maximum opening in metres (scale of ``"width"`` fields).
         backbone: a preset of :mod:`graspkit.builtin.backbones` (``"resnet18"``, ...,
-            ``"swin_base_paper"``) or any timm model name; randomly initialised.
+            ``"swin_base_paper"``, which needs 112 x 112 crops) or any timm model name; randomly
+            initialised.
         in_chans: crop channels (6 = RGB ‖ normals, 3 without normals).
         hidden_dim: width of each branch's hidden layer (``Linear -> ReLU -> Linear``).
         min_depth: offset of the ``"depth"`` activation, metres.
@@ -142,13 +143,18 @@ class DWAHead(nn.Module):
     ) -> DWAHead:
         """A head for ``rep``'s fields minus ``provided`` (what the detector / normal source give).
 
-        ``kwargs`` go to the constructor (``max_width`` is required).
+        ``provided`` names what the other components offer; names that are not fields of ``rep``
+        are simply not needed (e.g. ``"p"`` for Contact-GraspNet's ``(P1, n_x, n_z, w)``, which
+        leaves ``(P1, n_z, w)``). ``kwargs`` go to the constructor (``max_width`` is required).
+
+        Raises:
+            FieldError: when ``provided`` covers every field (nothing left to regress).
         """
-        names = {f.name for f in rep.fields}
-        unknown = sorted(set(provided) - names)
-        if unknown:
-            raise FieldError(f"provided: {unknown} are not fields of {rep.name!r} ({sorted(names)})")
-        return cls([f for f in rep.fields if f.name not in set(provided)], **kwargs)
+        provided = set(provided)
+        fields = [f for f in rep.fields if f.name not in provided]
+        if not fields:
+            raise FieldError(f"provided: {sorted(provided)} covers every field of {rep.name!r}; the head has no work")
+        return cls(fields, **kwargs)
 
     @property
     def field_names(self) -> tuple[str, ...]:

@@ -33,10 +33,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, Literal
 
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
 from torch import Tensor, nn
 
-from graspkit.core._array import Array, namespace
+from graspkit.core._array import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import FieldError, ShapeError, format_indices
 
@@ -87,7 +87,9 @@ def _check_unit_map(n: Tensor, valid: Tensor, name: str, tol: float = UNIT_TOL) 
     bad = ((torch.linalg.vector_norm(n, dim=1, keepdim=True) - 1.0).abs() > tol) & valid
     if bool(bad.any()):
         rows = bad.flatten(1).any(dim=1).cpu().numpy()
-        raise FieldError(f"{name}: not unit normals (| |n| - 1 | > {tol}) at valid pixels of batch items {format_indices(rows)}")
+        raise FieldError(
+            f"{name}: not unit normals (| |n| - 1 | > {tol}) at valid pixels of batch items {format_indices(rows)}"
+        )
 
 
 def _check_same_size(a: Tensor, a_name: str, b: Tensor, b_name: str) -> None:
@@ -183,19 +185,18 @@ def expected_angular_error(kappa: Array) -> Array:
     ``kappa``; strictly decreasing in ``kappa``. Numpy or torch, any shape, differentiable.
 
     Args:
-        kappa: ``(...)`` concentrations ``>= 0``.
+        kappa: ``(...)`` concentrations ``>= 0`` (numpy, torch, or a Python number).
     Returns:
-        ``(...)`` expected angular errors in radians, in ``(0, pi/2]``.
+        ``(...)`` expected angular errors in radians, in ``(0, pi/2]`` (numpy for Python numbers).
     """
+    kappa = as_float_array(kappa)
     xp = namespace(kappa)
     e = xp.exp(-math.pi * kappa)  # <= 1 for kappa >= 0: no overflow
     return 2.0 * kappa / (kappa * kappa + 1.0) + math.pi * e / (1.0 + e)
 
 
 # ----------------------------------------------------------------------------------- geometry
-def normals_from_depth(
-    depth: Tensor, K: Tensor, *, max_relative_jump: float | None = None
-) -> tuple[Tensor, Tensor]:
+def normals_from_depth(depth: Tensor, K: Tensor, *, max_relative_jump: float | None = None) -> tuple[Tensor, Tensor]:
     """Outward unit normals of a depth map by central differences of back-projected points.
 
     ``P(u, v) = depth(u, v) K^-1 [u, v, 1]^T`` (OpenCV; depth = camera z). With
@@ -235,7 +236,7 @@ def normals_from_depth(
     last = torch.tensor([0.0, 0.0, 1.0], dtype=depth.dtype, device=depth.device)
     if not bool(torch.allclose(K[:, 2], last.expand_as(K[:, 2]))):
         raise FieldError("K: last row must be [0, 0, 1] (depth is camera z)")
-    B, _, H, W = depth.shape
+    H, W = depth.shape[-2:]
     v, u = torch.meshgrid(
         torch.arange(H, dtype=depth.dtype, device=depth.device),
         torch.arange(W, dtype=depth.dtype, device=depth.device),

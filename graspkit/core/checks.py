@@ -63,7 +63,10 @@ def rotation_error(R: Array) -> Array:
     eye = xp.eye(3, dtype=R.dtype, **({"device": R.device} if is_torch(R) else {}))
     RtR = xp.matmul(xp.matrix_transpose(R), R)
     ortho = xp.max(xp.reshape(xp.abs(RtR - eye), (*R.shape[:-2], 9)), axis=-1)
-    return ortho + xp.abs(xp.linalg.det(R) - 1.0)
+    # det of a 3x3 as the triple product of its columns (cheaper than a batched LU)
+    c0, c1, c2 = R[..., :, 0], R[..., :, 1], R[..., :, 2]
+    det = xp.sum(c0 * xp.linalg.cross(c1, c2), axis=-1)
+    return ortho + xp.abs(det - 1.0)
 
 
 def check_rotation(R: Array, name: str, atol: float | None = None) -> None:

@@ -95,10 +95,13 @@ def _keypoint_panel(view: View, radius: int) -> tuple[Image.Image, str]:
     for k in np.flatnonzero(in_front):
         (u1, v1), (u2, v2) = uv[k]
         draw.line([(u1, v1), (u2, v2)], fill=colors[k], width=1)
-    for k, (u, v) in enumerate(kp.pixels.tolist()):
+    # invalid keypoints first (hollow), valid ones on top (filled; black rim from radius 2 on)
+    order = np.concatenate([np.flatnonzero(~kp.valid), np.flatnonzero(kp.valid)])
+    for k in order.tolist():
+        u, v = kp.pixels[k].tolist()
         box = [u - radius, v - radius, u + radius, v + radius]
         if kp.valid[k]:
-            draw.ellipse(box, fill=colors[k], outline=(0, 0, 0))
+            draw.ellipse(box, fill=colors[k], outline=(0, 0, 0) if radius >= 2 else colors[k])
         else:
             draw.ellipse(box, outline=colors[k])
     n_invalid = int((~kp.valid).sum())
@@ -136,15 +139,15 @@ def contact_sheet(scene_or_path: Scene | str | os.PathLike, view: int = 0, *, ke
         lo, hi = float(v.depth[valid].min()), float(v.depth[valid].max())
     else:
         lo, hi = 0.0, 1.0
-    dropout = float((v.sensor_depth <= 0).mean()) * 100.0
+    dropout = float((v.sensor_depth[valid] <= 0).mean()) * 100.0 if valid.any() else 0.0
     kp_panel, kp_label = _keypoint_panel(v, keypoint_radius)
     panels: Sequence[tuple[Image.Image, str]] = [
-        (Image.fromarray(v.rgb, mode="RGB"), f"RGB {scene.path.name} view {view}"),
+        (Image.fromarray(v.rgb, mode="RGB"), f"RGB, {scene.path.name}, view {view}"),
         (Image.fromarray(_colormap(v.depth, lo, hi), mode="RGB"), f"GT depth {lo:.3f}-{hi:.3f} m"),
         (Image.fromarray(_normals_rgb(v.normals), mode="RGB"), "normals (n+1)/2, camera frame"),
         (
             Image.fromarray(_colormap(v.sensor_depth, lo, hi), mode="RGB"),
-            f"sensor depth (GT range), {dropout:.1f}% dropout black",
+            f"sensor depth (GT range), {dropout:.1f}% dropouts (black)",
         ),
         (kp_panel, kp_label),
         (Image.fromarray(_instance_rgb(v.instance), mode="RGB"), f"instance ({len(scene.manifest.objects)} objects)"),

@@ -63,7 +63,7 @@ Cross-file invariants (checked on write and on read):
     * keypoint pixels lie inside the image (``CameraIntrinsics.contains``);
     * ``poses_cam[k]`` equals ``T_cam_from_world @ poses[grasp_index[k]]`` or its finger-swapped twin
       (``@ diag(-1, -1, 1, 1)``) within 1e-6, and ``widths[k] == widths[grasp_index[k]]`` (1e-9);
-    * widths lie in ``[0, gripper.max_width]``.
+    * widths lie in ``[0, gripper.max_width]`` (relative slack 1e-6, as GraspSet's).
 
 Atomicity: :func:`write_scene` writes everything into a hidden sibling ``<root>/.scene_000042.tmp-<pid>-<hex>``,
 hashes every file, writes ``manifest.json`` last, fsyncs the files and directories and renames the
@@ -194,7 +194,7 @@ def _rigid(m: tuple) -> tuple:
     T = np.asarray(m, dtype=np.float64)
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise ValueError(f"bottom row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    check_rotation(T[:3, :3], "rotation block")
+    check_rotation(T[:3, :3], "rotation")
     return m
 
 
@@ -367,6 +367,19 @@ class SceneGrasps:
         return int(self.poses.shape[0])
 
     @classmethod
+    def from_arrays(
+        cls, *, poses: Any, widths: Any, contacts: Any, object_index: Any, collision_free: Any
+    ) -> SceneGrasps:
+        """Convert to the stored dtypes (floats to float64, integers to int32, bool kept)."""
+        return cls(
+            poses=_as_float(poses, np.float64, "grasps.poses"),
+            widths=_as_float(widths, np.float64, "grasps.widths"),
+            contacts=_as_float(contacts, np.float64, "grasps.contacts"),
+            object_index=_as_int(object_index, np.int32, "grasps.object_index"),
+            collision_free=_as_bool(collision_free, "grasps.collision_free"),
+        )
+
+    @classmethod
     def from_grasp_set(cls, grasps: GraspSet, object_index: Any, collision_free: Any) -> SceneGrasps:
         """From a base-frame GraspSet with contacts (converted to the stored dtypes).
 
@@ -378,12 +391,12 @@ class SceneGrasps:
         if grasps.contacts is None:
             raise SceneFormatError("SceneGrasps: grasps need contacts (GraspSet.contacts is None)")
         g = grasps.numpy()
-        return cls(
-            poses=np.asarray(g.poses, np.float64),
-            widths=np.asarray(g.widths, np.float64),
-            contacts=np.asarray(g.contacts, np.float64),
-            object_index=_as_int(object_index, np.int32, "SceneGrasps.object_index"),
-            collision_free=_as_bool(collision_free, "SceneGrasps.collision_free"),
+        return cls.from_arrays(
+            poses=g.poses,
+            widths=g.widths,
+            contacts=g.contacts,
+            object_index=object_index,
+            collision_free=collision_free,
         )
 
     def grasp_set(self, gripper: ParallelJawGripper | None = None) -> GraspSet:
@@ -520,6 +533,10 @@ class SceneData:
         platform_normal: ``(3,)`` unit normal of the table, world frame.
         render: renderer settings (free, JSON-serialisable).
         generator_config: the generator's resolved config (free, JSON-serialisable).
+
+    The writer converts the grasp and keypoint arrays to the stored dtypes like
+    :meth:`SceneGrasps.from_arrays` / :meth:`ViewKeypoints.from_arrays` (floats to the stored float
+    type, integers to the stored integer type with a range check; flags must be bool).
     """
 
     seed: int
@@ -989,7 +1006,7 @@ def _manifest_dict(scene_id: int, scene: SceneData, files: Mapping[str, str]) ->
         "scene_id": int(scene_id),
         "seed": int(scene.seed),
         "object_split": scene.object_split,
-        "style": scene.style.model_dump() if isinstance(scene.style, StyleInfo) else scene.style,
+        "style": scene.style.model_dump(),
         "layout": scene.layout,
         "intrinsics": scene.intrinsics.model_dump(),
         "gripper": scene.gripper.model_dump(),
@@ -1075,7 +1092,9 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
     manifest = _build_manifest(_manifest_dict(scene_id, scene, placeholder), where)
     H, W = scene.intrinsics.height, scene.intrinsics.width
     n_obj = len(scene.objects)
-    grasps = _validate_grasps(scene.grasps.arrays(), n_obj, scene.gripper, f"{where}: grasps")
+    grasps = _validate_grasps(
+        SceneGrasps.from_arrays(**scene.grasps.arrays()).arrays(), n_obj, scene.gripper, f"{where}: grasps"
+    )
     views = []
     for i, v in enumerate(scene.views):
         vw = f"{where}: views[{i}]"
@@ -1083,7 +1102,8 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
         geometry = v.geometry_arrays(vw)
         _validate_geometry(geometry, H, W, n_obj, f"{vw}.geometry")
         T = np.asarray(manifest.views[i].T_world_from_cam, dtype=np.float64)
-        kp = _validate_keypoints(v.keypoints.arrays(), scene.intrinsics, grasps, T, scene.gripper, f"{vw}.keypoints")
+        kp_arrays = ViewKeypoints.from_arrays(**v.keypoints.arrays()).arrays()
+        kp = _validate_keypoints(kp_arrays, scene.intrinsics, grasps, T, scene.gripper, f"{vw}.keypoints")
         views.append((np.ascontiguousarray(v.rgb), geometry, kp))
 
     # ---- write into a temporary sibling
@@ -1176,7 +1196,7 @@ class Scene:
     def num_views(self) -> int:
         return len(self.manifest.views)
 
-    def _read(self, rel: str) -> bytes:
+    def _read(self, rel: str, *, verify: bool | None = None) -> bytes:
         path = self.path / rel
         try:
             data = path.read_bytes()
@@ -1184,7 +1204,7 @@ class Scene:
             raise SceneFormatError(f"{path}: missing (listed in {MANIFEST_FILE})") from e
         except OSError as e:
             raise SceneFormatError(f"{path}: unreadable ({type(e).__name__}: {e})") from e
-        if self.verify:
+        if self.verify if verify is None else verify:
             actual, expected = _sha256(data), self.manifest.files[rel]
             if actual != expected:
                 raise SceneFormatError(
@@ -1199,12 +1219,8 @@ class Scene:
         Raises:
             SceneFormatError: naming the first missing or mismatching file.
         """
-        verify, self.verify = self.verify, True
-        try:
-            for rel in self.manifest.files:
-                self._read(rel)
-        finally:
-            self.verify = verify
+        for rel in self.manifest.files:
+            self._read(rel, verify=True)
 
     @cached_property
     def objects(self) -> tuple[PlacedObject, ...]:

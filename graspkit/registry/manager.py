@@ -28,7 +28,12 @@ from graspkit.registry import hookspecs
 
 ENTRY_POINT_GROUP = "graspkit"
 AUTOLOAD_ENV = "GRASPKIT_DISABLE_PLUGIN_AUTOLOAD"
-BUILTIN_MODULES = ("graspkit.builtin.backbones",)
+BUILTIN_MODULES = (
+    "graspkit.builtin.backbones",
+    "graspkit.builtin.detectors",
+    "graspkit.builtin.normals",
+    "graspkit.builtin.heads",
+)
 BUILTIN_DISTRIBUTION = "graspkit"
 
 

@@ -2,9 +2,10 @@
 
 Two kinds of Mitsuba render make a frame:
 
-* **Images** (:func:`render`): a unidirectional path tracer (``path``, ``max_depth`` bounces,
-  Russian roulette from depth 5) with ``spp`` independent samples per pixel, box pixel filter
-  (each pixel is the mean radiance over its area). Materials:
+* **Images** (:func:`render`): a unidirectional path tracer (``path``; paths of at most
+  ``max_depth`` segments, Russian roulette from depth 5) with ``spp`` independent samples per
+  pixel and a box pixel filter (each pixel is the mean radiance over its area). Materials
+  (plastic and metal wrapped in ``twosided``, so inward-wound faces do not render black):
 
   ==============  =====================================================================================
   class           Mitsuba BSDF
@@ -30,21 +31,23 @@ Two kinds of Mitsuba render make a frame:
 Camera: the OpenCV camera ``T_world_from_cam`` (x right, y down, z forward) becomes a Mitsuba
 ``perspective`` sensor, whose local frame has x to the *left* and y *up*; so
 ``to_world = T_world_from_cam @ diag(-1, -1, 1, 1)`` (a rotation by pi about the optical axis).
-The field of view is ``2 atan(W / (2 fx))`` along x, and the principal point is
-``principal_point_offset_x = ((W - 1) / 2 - cx) / W`` (likewise y with ``H``), fractions of the
-film size measured in Mitsuba's continuous pixel coordinates, whose pixel ``i`` spans
-``[i, i + 1]`` (OpenCV's pixel centre ``u`` is Mitsuba's ``u + 0.5``). Mitsuba has one focal
-length: ``fx`` must equal ``fy``.
+The field of view is ``2 atan(W / (2 fx))`` along x. Mitsuba puts the optical axis at the
+continuous film coordinate ``W / 2 - principal_point_offset_x * W`` (pixel ``i`` spans
+``[i, i + 1]``, so OpenCV's ``u`` is that coordinate minus 0.5; measured with Mitsuba 3.9 and
+pinned by the tests), hence ``principal_point_offset_x = ((W - 1) / 2 - cx) / W`` and likewise
+for y with ``H`` and ``cy``. Mitsuba has one focal length: ``fx`` must equal ``fy``.
 
 The Mitsuba variant is an argument (default ``"scalar_rgb"``, CPU, multi-threaded over image
 blocks; set the thread count with ``drjit.set_thread_count``). It is set process-wide with
 ``mitsuba.set_variant``. Any RGB or spectral variant the installed Mitsuba offers is accepted
-(mono variants are not, the output is RGB); the LLVM variants abort on some CPUs.
+(mono variants are not, the output is RGB); only ``scalar_rgb`` is tested, and the LLVM variants
+abort on some CPUs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -203,7 +206,9 @@ def object_bsdf(obj: RenderObject) -> dict:
         d["specular_transmittance"] = _rgb(obj.rgb)
     if alpha > 0:
         d.update(distribution="ggx", alpha=alpha)
-    return d
+    # Plastic and metal are one-sided in Mitsuba: a mesh with some faces wound inwards would show
+    # them black. Glass stays one-sided, its orientation says which side is inside.
+    return d if obj.material == "transparent" else {"type": "twosided", "bsdf": d}
 
 
 def _table_bsdf(mi: Any, style: SceneStyle) -> dict:
@@ -217,7 +222,6 @@ def _table_bsdf(mi: Any, style: SceneStyle) -> dict:
             "bitmap": mi.Bitmap(np.ascontiguousarray(image, dtype=np.float32)),
             "filter_type": app.texture_filter(),
             "wrap_mode": "repeat",
-            "raw": True,  # the image already holds linear reflectance
             "to_uv": mi.ScalarTransform4f().scale([1.0 / app.period_m, 1.0 / app.period_m, 1.0]),
         }
     d = {"type": "roughplastic" if app.roughness > 0 else "plastic", "diffuse_reflectance": reflectance}
@@ -227,15 +231,28 @@ def _table_bsdf(mi: Any, style: SceneStyle) -> dict:
     return d
 
 
-def _shapes(
-    mi: Any, objects: Sequence[tuple[int, RenderObject]], table: TableGeometry, style: SceneStyle | None
-) -> dict:
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """An object with its world-frame mesh arrays, computed once per call."""
+
+    index: int
+    obj: RenderObject
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+
+
+def _prepare(objects: Sequence[RenderObject]) -> list[_Prepared]:
+    return [_Prepared(k, obj, *obj.world_mesh_arrays()) for k, obj in enumerate(objects)]
+
+
+def _shapes(mi: Any, objects: Sequence[_Prepared], table: TableGeometry, style: SceneStyle | None) -> dict:
     V, F, uv = table.mesh_arrays()
     shapes = {_TABLE_ID: _mesh(mi, _TABLE_ID, V, F, uv=uv, bsdf=None if style is None else _table_bsdf(mi, style))}
-    for index, obj in objects:
-        V, F, N = obj.world_mesh_arrays()
-        name = _object_id(index)
-        shapes[name] = _mesh(mi, name, V, F, normals=N, bsdf=None if style is None else object_bsdf(obj))
+    for p in objects:
+        name = _object_id(p.index)
+        bsdf = None if style is None else object_bsdf(p.obj)
+        shapes[name] = _mesh(mi, name, p.vertices, p.faces, normals=p.normals, bsdf=bsdf)
     return shapes
 
 
@@ -258,7 +275,7 @@ def _emitters(mi: Any, style: SceneStyle) -> dict:
 
 def _cast_geometry(
     mi: Any,
-    objects: Sequence[tuple[int, RenderObject]],
+    objects: Sequence[_Prepared],
     table: TableGeometry,
     intrinsics: CameraIntrinsics,
     T_world_from_cam: np.ndarray,
@@ -325,11 +342,21 @@ def render_geometry(
     """
     objects, T_world_from_cam = _check_inputs(objects, intrinsics, T_world_from_cam)
     mi = _import_mitsuba(variant)
+    return _render_geometry(mi, _prepare(objects), intrinsics, T_world_from_cam, table)
+
+
+def _render_geometry(
+    mi: Any,
+    prepared: list[_Prepared],
+    intrinsics: CameraIntrinsics,
+    T_world_from_cam: np.ndarray,
+    table: TableGeometry | None,
+) -> SceneGeometry:
     table = TableGeometry() if table is None else table
-    indexed = list(enumerate(objects))
-    first = _cast_geometry(mi, indexed, table, intrinsics, T_world_from_cam)
-    opaque = [(k, o) for k, o in indexed if o.material != "transparent"]
-    behind = first if len(opaque) == len(indexed) else _cast_geometry(mi, opaque, table, intrinsics, T_world_from_cam)
+    first = _cast_geometry(mi, prepared, table, intrinsics, T_world_from_cam)
+    opaque = [p for p in prepared if p.obj.material != "transparent"]
+    behind = first if len(opaque) == len(prepared) else _cast_geometry(mi, opaque, table, intrinsics, T_world_from_cam)
+    objects = [p.obj for p in prepared]
     return SceneGeometry(
         depth=first.depth,
         normals=first.normals,
@@ -382,8 +409,10 @@ def render(
             raise ConfigError(f"{name}: expected an integer >= {low}, got {value!r}")
     if seed >= 2**32:
         raise ConfigError(f"seed: expected an integer < 2**32, got {seed}")
-    geometry = render_geometry(objects, intrinsics, T_world_from_cam, table=table, variant=variant)
+    objects, T_world_from_cam = _check_inputs(objects, intrinsics, T_world_from_cam)
     mi = _import_mitsuba(variant)
+    prepared = _prepare(objects)
+    geometry = _render_geometry(mi, prepared, intrinsics, T_world_from_cam, table)
     table = TableGeometry() if table is None else table
     hide_background = style.background_rgb is not None
     scene = mi.load_dict(
@@ -393,7 +422,7 @@ def render(
             "sensor": _sensor_dict(
                 mi, intrinsics, geometry.T_world_from_cam, {"type": "independent", "sample_count": int(spp)}, "rgba"
             ),
-            **_shapes(mi, list(enumerate(objects)), table, style),
+            **_shapes(mi, prepared, table, style),
             **_emitters(mi, style),
         }
     )

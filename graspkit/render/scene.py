@@ -68,7 +68,7 @@ def check_rgb(rgb, name: str) -> np.ndarray:
     return rgb
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RenderObject:
     """One object of a scene.
 
@@ -230,7 +230,7 @@ class TableGeometry(BaseModel):
         return V, F, uv
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GeometryLayer:
     """Ground-truth geometry seen through each pixel centre of an ``H x W`` image.
 
@@ -257,7 +257,7 @@ class GeometryLayer:
             raise ShapeError(f"instance: expected shape ({H}, {W}), got {np.shape(self.instance)}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SceneGeometry(GeometryLayer):
     """First-hit ground truth of a frame plus what a depth sensor needs to simulate it.
 
@@ -287,7 +287,7 @@ class SceneGeometry(GeometryLayer):
         return lut[np.asarray(instance) + 1]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RenderResult(SceneGeometry):
     """A rendered frame: images plus :class:`SceneGeometry`.
 

@@ -12,6 +12,7 @@ import io
 import json
 import os
 import pickle
+import re
 import subprocess
 import sys
 import textwrap
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 import trimesh
 
-import graspkit.data.format as F
+import graspkit.data.format as fmt
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import ConfigError, GraspkitError
@@ -33,7 +34,7 @@ EYES = [(0.0, -0.45, 0.55), (0.35, -0.3, 0.5), (-0.3, -0.35, 0.6)]
 
 
 # ------------------------------------------------------------------------------------------ builders
-def box_object(name: str, material: str, split: str, extents, xy, yaw: float) -> F.PlacedObject:
+def box_object(name: str, material: str, split: str, extents, xy, yaw: float) -> fmt.PlacedObject:
     mesh = trimesh.creation.box(extents=extents)
     mesh.apply_translation((0.0, 0.0, extents[2] / 2.0))
     model = ObjectModel(
@@ -46,15 +47,17 @@ def box_object(name: str, material: str, split: str, extents, xy, yaw: float) ->
         color=(0.8, 0.2, 0.1),
     )
     R = se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array(yaw))
-    return F.PlacedObject(model=model, T_world_from_obj=se3.pose_from_rotmat_translation(R, np.array([*xy, 0.0])))
+    return fmt.PlacedObject(model=model, T_world_from_obj=se3.pose_from_rotmat_translation(R, np.array([*xy, 0.0])))
 
 
-def synthetic_view(rng, intrinsics: CameraIntrinsics, T_world_from_cam, grasps: F.SceneGrasps, objects, gripper):
+def synthetic_view(rng, intrinsics: CameraIntrinsics, T_world_from_cam, grasps: fmt.SceneGrasps, objects, gripper):
     """Depth/normals of the table plane z = 0 (|x|, |y| <= 0.4), objects as instance squares,
     keypoints = pixels of the visible contacts of a random subset of the grasps."""
     H, W = intrinsics.height, intrinsics.width
     v, u = np.meshgrid(np.arange(H), np.arange(W), indexing="ij")
-    rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u, float)], -1)
+    rays = np.stack(
+        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u, float)], -1
+    )
     R, eye = T_world_from_cam[:3, :3], T_world_from_cam[:3, 3]
     d_world = rays @ R.T
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -85,7 +88,7 @@ def synthetic_view(rng, intrinsics: CameraIntrinsics, T_world_from_cam, grasps: 
     distance = rng.uniform(0.0, 0.01, size=idx.size)
     valid_kp = distance < 0.007
     valid_kp[0], valid_kp[1] = False, True
-    keypoints = F.ViewKeypoints.from_arrays(
+    keypoints = fmt.ViewKeypoints.from_arrays(
         pixels=pixels[idx],
         grasp_index=idx,
         poses_cam=poses_cam[idx],
@@ -93,7 +96,7 @@ def synthetic_view(rng, intrinsics: CameraIntrinsics, T_world_from_cam, grasps: 
         distance=distance,
         valid=valid_kp,
     )
-    return F.ViewData(
+    return fmt.ViewData(
         T_world_from_cam=T_world_from_cam,
         rgb=rgb,
         depth=depth,
@@ -116,7 +119,7 @@ def synthetic_scene_data(
     style_split: str = "seen",
     n_grasps: int = 10,
     materials: tuple[str, ...] = ("normal", "reflective", "transparent"),
-) -> F.SceneData:
+) -> fmt.SceneData:
     rng = np.random.default_rng(seed)
     ctx = tabletop_context(width=width, height=height)
     objects = [
@@ -131,17 +134,19 @@ def synthetic_scene_data(
         for k in range(n_objects)
     ]
     gs = random_tabletop_grasps(n_grasps, rng, ctx)
-    grasps = F.SceneGrasps.from_grasp_set(
+    grasps = fmt.SceneGrasps.from_grasp_set(
         gs, object_index=np.arange(n_grasps) % n_objects, collision_free=rng.uniform(size=n_grasps) < 0.7
     )
     views = [
-        synthetic_view(rng, ctx.intrinsics, se3.look_at(EYES[i % len(EYES)], (0.0, 0.0, 0.0)), grasps, objects, ctx.gripper)
+        synthetic_view(
+            rng, ctx.intrinsics, se3.look_at(EYES[i % len(EYES)], (0.0, 0.0, 0.0)), grasps, objects, ctx.gripper
+        )
         for i in range(n_views)
     ]
-    return F.SceneData(
+    return fmt.SceneData(
         seed=seed,
         object_split=object_split,
-        style=F.StyleInfo(name="wood_01", split=style_split),
+        style=fmt.StyleInfo(name="wood_01", split=style_split),
         layout=layout,
         intrinsics=ctx.intrinsics,
         objects=objects,
@@ -155,13 +160,13 @@ def synthetic_scene_data(
 
 # ------------------------------------------------------------------------------------------ helpers
 @pytest.fixture(scope="module")
-def scene_data() -> F.SceneData:
+def scene_data() -> fmt.SceneData:
     return synthetic_scene_data(0, n_views=2, n_objects=2, layout="clutter")
 
 
 @pytest.fixture
 def written(tmp_path, scene_data) -> Path:
-    return F.write_scene(tmp_path / "ds", 42, scene_data)
+    return fmt.write_scene(tmp_path / "ds", 42, scene_data)
 
 
 def _edit_manifest(scene_dir: Path, edit) -> None:
@@ -250,7 +255,7 @@ class TestRoundTrip:
             }
 
     def test_manifest_equal(self, written, scene_data):
-        scene = F.load_scene(written)
+        scene = fmt.load_scene(written)
         m = scene.manifest
         assert (m.scene_id, m.seed, m.object_split, m.layout) == (42, 0, "familiar", "clutter")
         assert m.style == scene_data.style
@@ -272,7 +277,7 @@ class TestRoundTrip:
             assert np.array_equal(np.array(rec.T_world_from_cam), v.T_world_from_cam)
 
     def test_arrays_equal(self, written, scene_data):
-        scene = F.load_scene(written)
+        scene = fmt.load_scene(written)
         g = scene.grasp_labels()
         for k, a in scene_data.grasps.arrays().items():
             b = getattr(g, k)
@@ -293,7 +298,7 @@ class TestRoundTrip:
                 assert b.dtype == a.dtype and np.array_equal(a, b), k
 
     def test_objects(self, written, scene_data):
-        scene = F.load_scene(written)
+        scene = fmt.load_scene(written)
         assert len(scene.objects) == 2
         for got, want in zip(scene.objects, scene_data.objects):
             # PLY stores float32 vertex positions
@@ -304,13 +309,13 @@ class TestRoundTrip:
             assert np.allclose(got.world_mesh().bounds, want.world_mesh().bounds, atol=1e-7)
 
     def test_view_derived_quantities(self, written, scene_data):
-        scene = F.load_scene(written)
+        scene = fmt.load_scene(written)
         v = scene.view(1)
         gi = v.keypoints.grasp_index
         oi = scene_data.grasps.object_index[gi]
         assert np.array_equal(v.object_index, oi)
         materials = [scene_data.objects[k].material for k in oi]
-        assert [F.MATERIAL_CLASSES[m] for m in v.material_index] == materials
+        assert [fmt.MATERIAL_CLASSES[m] for m in v.material_index] == materials
         kg = v.keypoint_grasps()
         assert kg.frame == "camera" and len(kg) == len(v.keypoints)
         # P1 (contacts[:, 0]) is the visible contact: nearer to the camera than P2 by construction
@@ -323,29 +328,57 @@ class TestRoundTrip:
 
     def test_material_classes_pinned(self):
         # item["material"] and View.material_index index this exact order (part of the format)
-        assert F.MATERIAL_CLASSES == ("normal", "reflective", "transparent")
+        assert fmt.MATERIAL_CLASSES == ("normal", "reflective", "transparent")
 
     def test_write_existing_raises_or_is_skipped(self, written, scene_data):
         before = {p: p.read_bytes() for p in written.rglob("*") if p.is_file()}
-        with pytest.raises(F.SceneExistsError, match="scene_000042.*exists"):
-            F.write_scene(written.parent, 42, scene_data)
-        assert isinstance(F.SceneExistsError("x"), FileExistsError)
-        assert F.write_scene(written.parent, 42, scene_data, exist_ok=True) == written
+        with pytest.raises(fmt.SceneExistsError, match=r"scene_000042.*exists"):
+            fmt.write_scene(written.parent, 42, scene_data)
+        assert isinstance(fmt.SceneExistsError("x"), FileExistsError)
+        assert fmt.write_scene(written.parent, 42, scene_data, exist_ok=True) == written
         assert {p: p.read_bytes() for p in written.rglob("*") if p.is_file()} == before
         assert _temporaries(written.parent) == []
 
+    def test_writer_converts_dtypes(self, tmp_path, scene_data):
+        g, v0 = scene_data.grasps, scene_data.views[0]
+        loose = replace(
+            scene_data,
+            grasps=replace(g, object_index=g.object_index.astype(np.int64)),
+            views=[
+                replace(
+                    v0,
+                    depth=v0.depth.astype(np.float64),
+                    instance=v0.instance.astype(np.int64),
+                    keypoints=replace(v0.keypoints, pixels=v0.keypoints.pixels.astype(np.float64)),
+                )
+            ],
+        )
+        scene = fmt.load_scene(fmt.write_scene(tmp_path, 1, loose))
+        assert scene.grasp_labels().object_index.dtype == np.int32
+        view = scene.view(0)
+        assert view.depth.dtype == np.float32 and view.instance.dtype == np.int16
+        assert np.array_equal(view.keypoints.pixels, v0.keypoints.pixels)
+        with pytest.raises(fmt.SceneFormatError, match="object_index: values outside the range of int32"):
+            fmt.write_scene(
+                tmp_path,
+                2,
+                replace(scene_data, grasps=replace(g, object_index=g.object_index.astype(np.int64) + 2**40)),
+            )
+        with pytest.raises(fmt.SceneFormatError, match="collision_free: expected a bool array"):
+            fmt.write_scene(tmp_path, 2, replace(scene_data, grasps=replace(g, collision_free=g.collision_free * 1)))
+
     def test_single_object_scene_and_verify_files(self, tmp_path):
-        path = F.write_scene(tmp_path, 0, synthetic_scene_data(3, n_views=1))
-        scene = F.load_scene(path)
+        path = fmt.write_scene(tmp_path, 0, synthetic_scene_data(3, n_views=1))
+        scene = fmt.load_scene(path)
         scene.verify_files()
         assert scene.num_views == 1 and scene.manifest.layout == "single"
-        assert F.scene_is_complete(tmp_path, 0)
+        assert fmt.scene_is_complete(tmp_path, 0)
 
 
 # ------------------------------------------------------------------------------------------ atomicity
 def _failing_npz(monkeypatch, fail_at: int, exc: BaseException):
     calls = []
-    real = F.atomic_save_npz
+    real = fmt.atomic_save_npz
 
     def flaky(path, **arrays):
         calls.append(path)
@@ -353,7 +386,7 @@ def _failing_npz(monkeypatch, fail_at: int, exc: BaseException):
             raise exc
         return real(path, **arrays)
 
-    monkeypatch.setattr(F, "atomic_save_npz", flaky)
+    monkeypatch.setattr(fmt, "atomic_save_npz", flaky)
     return calls
 
 
@@ -361,30 +394,30 @@ class TestAtomicity:
     def test_exception_midway_leaves_nothing(self, tmp_path, scene_data, monkeypatch):
         calls = _failing_npz(monkeypatch, 3, OSError("disk full"))
         with pytest.raises(OSError, match="disk full"):
-            F.write_scene(tmp_path, 7, scene_data)
+            fmt.write_scene(tmp_path, 7, scene_data)
         assert len(calls) == 3  # grasps.npz and view 0's geometry were written, then it failed
         assert list(tmp_path.iterdir()) == []
-        assert not F.scene_is_complete(tmp_path, 7)
+        assert not fmt.scene_is_complete(tmp_path, 7)
 
     def test_crash_leaves_only_a_temporary(self, tmp_path, scene_data, monkeypatch):
         # a crash: the failure happens and nothing after it runs (no clean-up either)
-        monkeypatch.setattr(F, "_discard_temporary", lambda tmp: None)
+        monkeypatch.setattr(fmt, "_discard_temporary", lambda tmp: None)
         _failing_npz(monkeypatch, 3, RuntimeError("killed"))
         with pytest.raises(RuntimeError, match="killed"):
-            F.write_scene(tmp_path, 7, scene_data)
+            fmt.write_scene(tmp_path, 7, scene_data)
         (tmp,) = _temporaries(tmp_path)
         assert tmp.name.startswith(f".scene_000007.tmp-{os.getpid()}-")
         assert (tmp / "grasps.npz").is_file() and not (tmp / "manifest.json").exists()
         assert not (tmp_path / "scene_000007").exists()
-        assert not F.scene_is_complete(tmp_path, 7)
-        assert F.list_scenes(tmp_path) == []
+        assert not fmt.scene_is_complete(tmp_path, 7)
+        assert fmt.list_scenes(tmp_path) == []
         monkeypatch.undo()
-        assert F.clean_stale_temporaries(tmp_path, older_than_s=3600) == []  # too fresh: kept
-        assert F.clean_stale_temporaries(tmp_path) == [tmp]
+        assert fmt.clean_stale_temporaries(tmp_path, older_than_s=3600) == []  # too fresh: kept
+        assert fmt.clean_stale_temporaries(tmp_path) == [tmp]
         assert list(tmp_path.iterdir()) == []
-        path = F.write_scene(tmp_path, 7, scene_data)
-        assert F.scene_is_complete(tmp_path, 7) and F.list_scenes(tmp_path) == [path]
-        F.load_scene(path).verify_files()
+        path = fmt.write_scene(tmp_path, 7, scene_data)
+        assert fmt.scene_is_complete(tmp_path, 7) and fmt.list_scenes(tmp_path) == [path]
+        fmt.load_scene(path).verify_files()
 
     def test_hard_crash_in_a_subprocess(self, tmp_path, scene_data):
         """The process dies (os._exit) while writing: no scene folder, a temporary remains."""
@@ -394,25 +427,25 @@ class TestAtomicity:
         code = textwrap.dedent(
             """
             import os, pickle, sys
-            import graspkit.data.format as F
+            import graspkit.data.format as fmt
             scene = pickle.loads(open(sys.argv[1], "rb").read())
-            real, calls = F.atomic_save_npz, []
+            real, calls = fmt.atomic_save_npz, []
             def dying(path, **arrays):
                 calls.append(path)
                 if len(calls) == 2:
                     os._exit(17)
                 return real(path, **arrays)
-            F.atomic_save_npz = dying
-            F.write_scene(sys.argv[2], 3, scene)
+            fmt.atomic_save_npz = dying
+            fmt.write_scene(sys.argv[2], 3, scene)
             """
         )
         proc = subprocess.run([sys.executable, "-c", code, str(pkl), str(root)], capture_output=True, timeout=120)
         assert proc.returncode == 17, proc.stderr.decode()
         (tmp,) = _temporaries(root)
-        assert not (root / "scene_000003").exists() and not F.scene_is_complete(root, 3)
-        assert F.clean_stale_temporaries(root) == [tmp]
-        F.write_scene(root, 3, scene_data)
-        assert F.scene_is_complete(root, 3)
+        assert not (root / "scene_000003").exists() and not fmt.scene_is_complete(root, 3)
+        assert fmt.clean_stale_temporaries(root) == [tmp]
+        fmt.write_scene(root, 3, scene_data)
+        assert fmt.scene_is_complete(root, 3)
 
     def test_invalid_input_writes_nothing(self, tmp_path, scene_data):
         v0 = scene_data.views[0]
@@ -431,14 +464,14 @@ class TestAtomicity:
             (replace(v0, normals=v0.normals * 2), "normals: .* neither unit nor zero"),
         ]
         for view, match in bad_views:
-            with pytest.raises(F.SceneFormatError, match=match):
-                F.write_scene(tmp_path, 1, replace(scene_data, views=[view]))
-        with pytest.raises(F.SceneFormatError, match="layout 'single' needs exactly one object"):
-            F.write_scene(tmp_path, 1, replace(scene_data, layout="single"))
-        with pytest.raises(F.SceneFormatError, match="render.*not JSON-serialisable|not JSON-serialisable"):
-            F.write_scene(tmp_path, 1, replace(scene_data, render={"x": object()}))
-        with pytest.raises(F.SceneFormatError, match="scene_id"):
-            F.write_scene(tmp_path, -1, scene_data)
+            with pytest.raises(fmt.SceneFormatError, match=match):
+                fmt.write_scene(tmp_path, 1, replace(scene_data, views=[view]))
+        with pytest.raises(fmt.SceneFormatError, match="layout 'single' needs exactly one object"):
+            fmt.write_scene(tmp_path, 1, replace(scene_data, layout="single"))
+        with pytest.raises(fmt.SceneFormatError, match="not JSON-serialisable"):
+            fmt.write_scene(tmp_path, 1, replace(scene_data, render={"x": object()}))
+        with pytest.raises(fmt.SceneFormatError, match="scene_id"):
+            fmt.write_scene(tmp_path, -1, scene_data)
         assert list(tmp_path.iterdir()) == []
 
 
@@ -449,45 +482,46 @@ class TestReaderErrors:
         data = bytearray(path.read_bytes())
         data[len(data) // 2] ^= 0xFF
         path.write_bytes(bytes(data))
-        scene = F.load_scene(written)  # lazy: the manifest and the file list are fine
+        scene = fmt.load_scene(written)  # lazy: the manifest and the file list are fine
         scene.view(0)
-        with pytest.raises(F.SceneFormatError, match=r"view_001/geometry\.npz: checksum mismatch"):
+        with pytest.raises(fmt.SceneFormatError, match=r"view_001/geometry\.npz: checksum mismatch"):
             scene.view(1)
-        with pytest.raises(F.SceneFormatError, match=r"view_001/geometry\.npz: checksum mismatch"):
-            F.load_scene(written, verify=False).verify_files()
-        with pytest.raises(F.SceneFormatError, match=r"view_001/geometry\.npz"):  # undetected -> still typed
-            F.load_scene(written, verify=False).view(1)
-        assert isinstance(F.SceneFormatError("x"), GraspkitError) and isinstance(F.SceneFormatError("x"), ValueError)
+        with pytest.raises(fmt.SceneFormatError, match=r"view_001/geometry\.npz: checksum mismatch"):
+            fmt.load_scene(written, verify=False).verify_files()
+        with pytest.raises(fmt.SceneFormatError, match=r"view_001/geometry\.npz"):  # undetected -> still typed
+            fmt.load_scene(written, verify=False).view(1)
+        err = fmt.SceneFormatError("x")
+        assert isinstance(err, GraspkitError) and isinstance(err, ValueError)
 
     def test_truncated_npz(self, written):
         path = written / "view_000" / "keypoints.npz"
         path.write_bytes(path.read_bytes()[:-40])
-        with pytest.raises(F.SceneFormatError, match=r"view_000/keypoints\.npz: checksum mismatch"):
-            F.load_scene(written).view(0)
-        with pytest.raises(F.SceneFormatError, match=r"view_000/keypoints\.npz: unreadable \.npz"):
-            F.load_scene(written, verify=False).view(0)
+        with pytest.raises(fmt.SceneFormatError, match=r"view_000/keypoints\.npz: checksum mismatch"):
+            fmt.load_scene(written).view(0)
+        with pytest.raises(fmt.SceneFormatError, match=r"view_000/keypoints\.npz: unreadable \.npz"):
+            fmt.load_scene(written, verify=False).view(0)
 
     def test_missing_file(self, written):
         (written / "view_000" / "rgb.png").unlink()
-        with pytest.raises(F.SceneFormatError, match=r"view_000/rgb\.png: missing \(listed in manifest\.json"):
-            F.load_scene(written)
-        assert not F.scene_is_complete(written.parent, 42)
+        with pytest.raises(fmt.SceneFormatError, match=r"view_000/rgb\.png: missing \(listed in manifest\.json"):
+            fmt.load_scene(written)
+        assert not fmt.scene_is_complete(written.parent, 42)
 
     def test_missing_manifest_and_folder(self, written, tmp_path):
         (written / "manifest.json").unlink()
-        with pytest.raises(F.SceneFormatError, match=r"manifest\.json: missing"):
-            F.load_scene(written)
-        assert not F.scene_is_complete(written.parent, 42)
-        with pytest.raises(F.SceneFormatError, match="no such scene folder"):
-            F.load_scene(tmp_path / "nope")
+        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: missing"):
+            fmt.load_scene(written)
+        assert not fmt.scene_is_complete(written.parent, 42)
+        with pytest.raises(fmt.SceneFormatError, match="no such scene folder"):
+            fmt.load_scene(tmp_path / "nope")
 
     def test_wrong_version_and_format(self, written):
         _edit_manifest(written, lambda d: d.__setitem__("format_version", 2))
-        with pytest.raises(F.SceneFormatError, match=r"manifest\.json: format_version: unknown version 2.*reads \[1\]"):
-            F.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: format_version: unknown version 2.*\[1\]"):
+            fmt.load_scene(written)
         _edit_manifest(written, lambda d: d.update(format_version=1, format="other"))
-        with pytest.raises(F.SceneFormatError, match=r"manifest\.json: format: expected 'graspkit-scene'"):
-            F.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: format: expected 'graspkit-scene'"):
+            fmt.load_scene(written)
 
     def test_bad_manifest_keys_are_listed(self, written):
         def edit(d):
@@ -496,8 +530,8 @@ class TestReaderErrors:
             del d["views"][0]["rgb"]
 
         _edit_manifest(written, edit)
-        with pytest.raises(F.SceneFormatError) as info:
-            F.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError) as info:
+            fmt.load_scene(written)
         msg = str(info.value)
         assert "manifest.json: 3 validation error(s)" in msg
         assert "extra_key: Extra inputs are not permitted" in msg
@@ -514,23 +548,27 @@ class TestReaderErrors:
             (lambda d: d["files"].pop("grasps.npz"), r"no checksum for referenced file\(s\) \['grasps\.npz'\]"),
             (lambda d: d["objects"][0].__setitem__("mesh", "../x.ply"), r"objects\.0\.mesh: .*relative POSIX path"),
             (lambda d: d["intrinsics"].__setitem__("fx", -1.0), r"intrinsics\.fx"),
+            (lambda d: d["intrinsics"].__setitem__("cx", float("nan")), r"intrinsics\.cx"),  # JSON NaN refused
+            (lambda d: d["objects"][0]["color"].__setitem__(0, float("inf")), r"objects\.0\.color\.0"),
+            (lambda d: d["intrinsics"].__setitem__("cx", float("nan")), r"intrinsics\.cx"),  # JSON NaN refused
+            (lambda d: d["objects"][0]["color"].__setitem__(0, float("inf")), r"objects\.0\.color\.0"),
             (lambda d: d.__setitem__("scene_id", 43), r"scene_id: 43 does not match the folder name 'scene_000042'"),
         ],
     )
     def test_bad_manifest_values(self, written, edit, match):
         _edit_manifest(written, edit)
-        with pytest.raises(F.SceneFormatError, match=match):
-            F.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError, match=match):
+            fmt.load_scene(written)
 
     def test_invalid_json_and_nan(self, written):
         path = written / "manifest.json"
         text = path.read_text()
         path.write_text(text.replace('"seed": 0', '"seed": NaN'))
-        with pytest.raises(F.SceneFormatError, match=r"manifest\.json: .*seed"):
-            F.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: .*seed"):
+            fmt.load_scene(written)
         path.write_text(text[:-30])
-        with pytest.raises(F.SceneFormatError, match=r"manifest\.json: invalid JSON"):
-            F.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: invalid JSON"):
+            fmt.load_scene(written)
 
     @pytest.mark.parametrize(
         ("rel", "changes", "match"),
@@ -547,8 +585,8 @@ class TestReaderErrors:
     )
     def test_inconsistent_arrays(self, written, rel, changes, match):
         _replace_npz(written, rel, **changes)
-        scene = F.load_scene(written)
-        with pytest.raises(F.SceneFormatError, match=re_escape_path(rel) + ".*" + match):
+        scene = fmt.load_scene(written)
+        with pytest.raises(fmt.SceneFormatError, match=re.escape(rel) + ".*" + match):
             scene.grasp_labels() if rel == "grasps.npz" else scene.view(int(rel[7]))
 
     def test_keypoint_index_out_of_range(self, written):
@@ -556,8 +594,8 @@ class TestReaderErrors:
             gi = z["grasp_index"].copy()
         gi[-1] = 10  # G = 10
         _replace_npz(written, "view_000/keypoints.npz", grasp_index=gi)
-        with pytest.raises(F.SceneFormatError, match=r"keypoints\.npz: grasp_index: must lie in \[0, 10\)"):
-            F.load_scene(written).view(0)
+        with pytest.raises(fmt.SceneFormatError, match=r"keypoints\.npz: grasp_index: must lie in \[0, 10\)"):
+            fmt.load_scene(written).view(0)
 
     def test_rgb_of_the_wrong_size(self, written):
         from PIL import Image
@@ -567,16 +605,10 @@ class TestReaderErrors:
         (written / "view_000/rgb.png").write_bytes(buf.getvalue())
         digest = hashlib.sha256(buf.getvalue()).hexdigest()
         _edit_manifest(written, lambda d: d["files"].__setitem__("view_000/rgb.png", digest))
-        with pytest.raises(F.SceneFormatError, match=r"rgb\.png: expected shape \(48, 64, 3\), got \(10, 10, 3\)"):
-            F.load_scene(written).view(0)
+        with pytest.raises(fmt.SceneFormatError, match=r"rgb\.png: expected shape \(48, 64, 3\), got \(10, 10, 3\)"):
+            fmt.load_scene(written).view(0)
         with pytest.raises(IndexError, match="view 5 out of range"):
-            F.load_scene(written).view(5)
-
-
-def re_escape_path(rel: str) -> str:
-    import re
-
-    return re.escape(rel)
+            fmt.load_scene(written).view(5)
 
 
 # ------------------------------------------------------------------------------------------ listing
@@ -589,13 +621,13 @@ class TestListing:
             1000000: {"object_split": "unfamiliar", "style_split": "unseen", "layout": "single", "n_objects": 1},
         }
         for sid, kw in specs.items():
-            F.write_scene(tmp_path, sid, synthetic_scene_data(sid, height=12, width=16, n_views=1, n_grasps=6, **kw))
+            fmt.write_scene(tmp_path, sid, synthetic_scene_data(sid, height=12, width=16, n_views=1, n_grasps=6, **kw))
         (tmp_path / ".scene_000099.tmp-1-abcd").mkdir()  # a stale temporary
         (tmp_path / "notes.txt").write_text("not a scene")
         (tmp_path / "scene_abc").mkdir()
 
         def ids(**kw):
-            return [int(p.name[6:]) for p in F.list_scenes(tmp_path, **kw)]
+            return [int(p.name[6:]) for p in fmt.list_scenes(tmp_path, **kw)]
 
         assert ids() == [2, 7, 10, 1000000]
         assert ids(object_split="familiar") == [7, 10]
@@ -604,8 +636,8 @@ class TestListing:
         assert ids(object_split="unfamiliar", layout="single") == [1000000]
         assert ids(object_split="familiar", style_split="seen", layout="clutter") == []
         with pytest.raises(ConfigError, match="object_split: expected one of"):
-            F.list_scenes(tmp_path, object_split="familar")
-        with pytest.raises(F.SceneFormatError, match="not a directory"):
-            F.list_scenes(tmp_path / "missing")
-        assert F.scene_path(tmp_path, 7) == tmp_path / "scene_000007"
-        assert F.clean_stale_temporaries(tmp_path) == [tmp_path / ".scene_000099.tmp-1-abcd"]
+            fmt.list_scenes(tmp_path, object_split="familar")
+        with pytest.raises(fmt.SceneFormatError, match="not a directory"):
+            fmt.list_scenes(tmp_path / "missing")
+        assert fmt.scene_path(tmp_path, 7) == tmp_path / "scene_000007"
+        assert fmt.clean_stale_temporaries(tmp_path) == [tmp_path / ".scene_000099.tmp-1-abcd"]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import ndimage
 
 from graspkit.core import se3
@@ -188,3 +190,23 @@ def test_table_mesh_is_a_closed_outward_box():
     assert mesh.volume == pytest.approx(0.6 * 0.4 * 0.03)  # positive volume: outward faces
     np.testing.assert_allclose(mesh.bounds, [[-0.2, -0.4, -0.03], [0.4, 0.0, 0.0]])
     np.testing.assert_allclose(uv[:4], V[:4, :2])  # top face: uv = world (x, y) in metres
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    crease=st.floats(0.0, 180.0),
+    sections=st.integers(3, 12),
+)
+def test_crease_normals_are_unit_and_rotate_with_the_mesh(seed, crease, sections):
+    mesh = trimesh.creation.cylinder(radius=0.2, height=0.3, sections=sections)
+    R = se3.random_rotmat(1, np.random.default_rng(seed))[0]
+    _, _, N = crease_vertex_normals(mesh.vertices, mesh.faces, crease)
+    _, _, N_rot = crease_vertex_normals(mesh.vertices @ R.T, mesh.faces, crease)
+    np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(N_rot, N @ R.T, atol=1e-9)
+    # With a crease angle <= 90 degrees, every face averaged into a corner is within 90 degrees of
+    # the corner's own face, so the corner normal stays in that face's front half-space.
+    if crease <= 90.0:
+        face_normals = np.repeat(mesh.face_normals, 3, axis=0)
+        assert np.all(np.sum(N * face_normals, axis=1) > 0.0)

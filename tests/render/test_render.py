@@ -35,8 +35,9 @@ def test_background_colour_is_composited_and_environment_is_hidden(oblique_camer
     )
     result = render([rt.sphere((0.02, 0.01, 0.05), 0.05)], K, T, style, table=rt.FAR_TABLE, spp=4)
     empty = ~np.any([np.roll(result.instance, s, axis=a) >= 0 for a in (0, 1) for s in (-1, 0, 1)], axis=0)
-    np.testing.assert_allclose(result.rgb_linear[empty], np.broadcast_to([0.2, 0.4, 0.6], (empty.sum(), 3)), atol=1e-6)
-    np.testing.assert_allclose(result.rgb[empty], np.broadcast_to(srgb_encode(np.array([0.2, 0.4, 0.6])), (empty.sum(), 3)), atol=1e-6)
+    background = np.array([0.2, 0.4, 0.6])
+    np.testing.assert_allclose(result.rgb_linear[empty], np.broadcast_to(background, (empty.sum(), 3)), atol=1e-6)
+    np.testing.assert_allclose(result.rgb[empty], np.broadcast_to(srgb_encode(background), (empty.sum(), 3)), atol=1e-6)
 
 
 def test_environment_seen_directly_matches_its_analytic_radiance(rt):
@@ -104,6 +105,21 @@ def test_render_is_deterministic_per_seed(tiny_camera, rt):
     np.testing.assert_array_equal(a.depth, c.depth)  # geometry does not depend on the seed
     assert a.rgb.dtype == np.float32 and a.rgb.shape == (K.height, K.width, 3)
     assert a.rgb.min() >= 0.0 and a.rgb.max() <= 1.0
+
+
+def test_table_texture_holds_linear_reflectance(tiny_camera):
+    """A texture of one colour renders like that plain colour (no sRGB decoding of the bitmap)."""
+    K, T = tiny_camera
+    base = get_style("studio_grey")
+    images = []
+    for pattern in ("plain", "checker", "stripes"):
+        table = TableAppearance(pattern=pattern, color_a=(0.6, 0.3, 0.1), color_b=(0.6, 0.3, 0.1), grain=0.0)
+        images.append(render([], K, T, base.model_copy(update={"table": table}), spp=2, seed=1).rgb_linear)
+    # Same expectation; the samples differ a little because roughplastic picks its lobe with the
+    # texture's mean. sRGB decoding would darken 0.6 to 0.32 (-45 %).
+    for image in images[1:]:
+        np.testing.assert_allclose(image.mean(axis=(0, 1)), images[0].mean(axis=(0, 1)), rtol=0.02)
+        assert np.median(np.abs(image - images[0]) / (images[0] + 1e-3)) < 0.02
 
 
 @pytest.mark.parametrize("name", ["wood_desk", "sunset_stripes"])

@@ -50,11 +50,14 @@ def test_stripes_texture_tiles_seamlessly_and_stays_between_its_colours():
     assert img.shape == (128, 128, 3)
     lo, hi = np.minimum(app.color_a, app.color_b), np.maximum(app.color_a, app.color_b)
     assert np.all(img >= lo - 1e-6) and np.all(img <= hi + 1e-6)
-    # Across the tile's seam the image changes no more than between any interior neighbours.
+    # Across the tile's seam the image changes like between interior neighbours (a pattern that
+    # is not periodic on the tile jumps by a good part of its colour range there).
     for axis in (0, 1):
-        inner = np.abs(np.diff(img, axis=axis)).max()
-        seam = np.abs(np.take(img, 0, axis=axis) - np.take(img, -1, axis=axis)).max()
-        assert seam <= inner + 1e-6
+        inner = np.abs(np.diff(img, axis=axis)).mean()
+        seam = np.abs(np.take(img, 0, axis=axis) - np.take(img, -1, axis=axis)).mean()
+        assert seam <= 1.5 * inner
+    broken = app.model_copy(update={"texture_resolution": 127}).texture_image()[:, :100]  # cut mid-tile
+    assert np.abs(broken[:, 0] - broken[:, -1]).mean() > 3 * np.abs(np.diff(broken, axis=1)).mean()
     np.testing.assert_array_equal(img, app.texture_image())  # deterministic for the seed
     assert not np.array_equal(img, app.model_copy(update={"texture_seed": 1}).texture_image())
 

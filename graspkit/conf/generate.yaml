@@ -1,0 +1,55 @@
+# graspkit generate: synthetic photometrically challenging scenes with MonoGraspNet labels.
+#   graspkit generate n_scenes=20 views=4                          # one process
+#   graspkit generate workers=2                                    # a process pool on one machine
+#   graspkit generate -m shard_index=0,1 num_shards=2 hydra/launcher=joblib      # shards in parallel
+#   graspkit generate -m 'shard_index=range(0,16)' num_shards=16 hydra/launcher=submitit_slurm
+# Resumable: finished scenes are skipped; re-run the same command after a crash or kill.
+out_dir: data/${object_split}_${style_split}
+n_scenes: 8
+first_scene: 0
+seed: 0
+object_split: familiar      # familiar | unfamiliar (held-out object families)
+style_split: seen           # seen | unseen (held-out table/lighting styles)
+layout: mixed               # single | clutter | mixed
+clutter_fraction: 0.5
+clutter_objects: [4, 5]
+min_challenging: 1          # transparent/reflective objects per clutter scene, at least
+placement: drop             # drop | upright (MuJoCo settling)
+views: 3
+table_size: [0.6, 0.6]
+camera:
+  width: 320
+  height: 240
+  fov_y_deg: 50.0
+  radius: [0.45, 0.6]
+  elevation_deg: [35.0, 70.0]
+  azimuth_span_deg: 120.0
+  target_jitter: 0.02
+render:
+  spp: 32
+  variant: scalar_rgb       # llvm_ad_rgb aborts on some CPUs; cuda_ad_rgb on a GPU machine
+  max_depth: 10
+grasps:
+  n_samples: 300
+  mu: 0.5
+  n_rotations: 8
+  opening_margin: 0.01
+  keypoint_max_distance: 0.005
+convex:
+  method: vhacd
+  max_parts: 8
+  resolution: 20000
+shard_index: 0
+num_shards: 1
+workers: 1
+progress: true
+
+hydra:
+  job:
+    name: generate
+    chdir: false
+  run:
+    dir: outputs/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,350 @@
+"""Synthetic MonoGraspNet-style scenes: objects -> physics settling -> grasp labels -> renders.
+
+One scene, following the paper's labelling procedure (``shared/REFERENCES.md``, "Labels"):
+
+1. objects from the parametric library (:mod:`graspkit.data.objects`) of the configured split;
+   a clutter scene of 4-5 objects holds at least ``min_challenging`` photometrically
+   challenging (transparent or reflective) ones;
+2. placed on the table (world = base frame, z up, table top z = 0) by MuJoCo settling
+   (:func:`graspkit.sim.settle_objects`, convex decompositions for concave shapes);
+3. antipodal grasps sampled per object mesh in the object frame (friction cone ``mu``,
+   ``n_rotations`` approaches about the contact axis, self-collision rejected), placed in the
+   scene through the object poses and collision-checked against the table and every other
+   object with the gripper's collision geometry (python-fcl);
+4. a camera trajectory on a hemisphere around the table; per view a Mitsuba render (RGB,
+   ground-truth depth, normals, instance ids), a simulated sensor depth, and the visible
+   keypoints of the collision-free grasps (nearest GT-depth point to the visible contact P1,
+   reprojected; correspondences kept);
+5. written atomically in format version 1 (:mod:`graspkit.data.format`).
+
+Everything is a deterministic function of ``(config, scene_id)``: the scene's random stream is
+``numpy.random.default_rng([seed, scene_id])``, independent of sharding and worker count.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import trimesh
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt, model_validator
+
+from graspkit.core import se3
+from graspkit.core.camera import CameraIntrinsics
+from graspkit.core.errors import ConfigError
+from graspkit.core.grasps import GraspSet
+from graspkit.core.gripper import ParallelJawGripper
+from graspkit.data.cameras import hemisphere_trajectory
+from graspkit.data.format import (
+    PlacedObject,
+    SceneData,
+    SceneGrasps,
+    StyleInfo,
+    ViewData,
+    ViewKeypoints,
+    clean_stale_temporaries,
+    scene_is_complete,
+    write_scene,
+)
+from graspkit.data.labels import collision_free_mask, place_grasps, sample_antipodal_grasps, visible_keypoints
+from graspkit.data.objects import FAMILIES, ObjectModel, families_in_split, make_object
+
+CHALLENGING = ("transparent", "reflective")
+
+
+class CameraConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    width: PositiveInt = 320
+    height: PositiveInt = 240
+    fov_y_deg: float = Field(50.0, gt=1.0, lt=170.0)
+    radius: tuple[float, float] = (0.45, 0.6)
+    elevation_deg: tuple[float, float] = (35.0, 70.0)
+    azimuth_span_deg: float = 120.0
+    target_jitter: float = Field(0.02, ge=0.0)
+
+    def intrinsics(self) -> CameraIntrinsics:
+        return CameraIntrinsics.from_fov(self.width, self.height, self.fov_y_deg)
+
+
+class RenderConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    spp: PositiveInt = 32
+    variant: str = "scalar_rgb"
+    max_depth: PositiveInt = 10
+
+
+class GraspLabelConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    n_samples: PositiveInt = 300
+    mu: float = Field(0.5, ge=0.0)
+    n_rotations: PositiveInt = 8
+    opening_margin: float = Field(0.01, ge=0.0, description="extra opening over the width for collision checks, m")
+    keypoint_max_distance: float = Field(0.005, gt=0.0, description="m")
+
+
+class ConvexConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    method: Literal["vhacd", "coacd", "hull"] = "vhacd"
+    max_parts: PositiveInt = 8
+    resolution: PositiveInt = 20000
+
+
+class GenerateConfig(BaseModel):
+    """``graspkit generate``: what to make and where (validated at the entry point)."""
+
+    model_config = ConfigDict(extra="forbid")
+    out_dir: str = "data/scenes"
+    n_scenes: PositiveInt = 4
+    first_scene: NonNegativeInt = 0
+    seed: int = 0
+    object_split: Literal["familiar", "unfamiliar"] = "familiar"
+    style_split: Literal["seen", "unseen"] = "seen"
+    layout: Literal["single", "clutter", "mixed"] = "mixed"
+    clutter_fraction: float = Field(0.5, ge=0.0, le=1.0, description="P(clutter) when layout=mixed")
+    clutter_objects: tuple[PositiveInt, PositiveInt] = (4, 5)
+    min_challenging: NonNegativeInt = 1
+    placement: Literal["drop", "upright"] = "drop"
+    views: PositiveInt = 3
+    table_size: tuple[float, float] = (0.6, 0.6)
+    camera: CameraConfig = Field(default_factory=CameraConfig)
+    render: RenderConfig = Field(default_factory=RenderConfig)
+    grasps: GraspLabelConfig = Field(default_factory=GraspLabelConfig)
+    convex: ConvexConfig = Field(default_factory=ConvexConfig)
+    shard_index: NonNegativeInt = 0
+    num_shards: PositiveInt = 1
+    workers: PositiveInt = 1
+    progress: bool = True
+
+    @model_validator(mode="after")
+    def _check(self) -> GenerateConfig:
+        if self.shard_index >= self.num_shards:
+            raise ValueError(f"shard_index {self.shard_index} must be < num_shards {self.num_shards}")
+        lo, hi = self.clutter_objects
+        if lo > hi or lo < 2:
+            raise ValueError(f"clutter_objects: need 2 <= min <= max, got {self.clutter_objects}")
+        if self.min_challenging > lo:
+            raise ValueError(f"min_challenging {self.min_challenging} exceeds the smallest clutter size {lo}")
+        return self
+
+    def scene_ids(self) -> list[int]:
+        """This shard's scene ids: ``first_scene + i`` for ``i % num_shards == shard_index``."""
+        return [
+            self.first_scene + i for i in range(self.n_scenes) if i % self.num_shards == self.shard_index
+        ]
+
+
+# ----------------------------------------------------------------------------- objects
+def choose_objects(cfg: GenerateConfig, rng: np.random.Generator, layout: str) -> list[ObjectModel]:
+    """Objects of a scene: one for ``single``; ``clutter_objects`` for clutter with at least
+    ``min_challenging`` transparent/reflective ones (forcing a challenging material on an
+    object of a family that can take it when the draw gave too few)."""
+    families = families_in_split(cfg.object_split)
+    n = 1 if layout == "single" else int(rng.integers(cfg.clutter_objects[0], cfg.clutter_objects[1] + 1))
+    picks = [str(f) for f in rng.choice(families, size=n, replace=n > len(families))]
+    objects = [make_object(f, rng, index=k) for k, f in enumerate(picks)]
+    if layout == "clutter":
+        need = cfg.min_challenging - sum(o.material in CHALLENGING for o in objects)
+        capable = [
+            k
+            for k, o in enumerate(objects)
+            if o.material not in CHALLENGING and any(FAMILIES[o.family].materials.get(m, 0) > 0 for m in CHALLENGING)
+        ]
+        if need > len(capable):
+            fams = [f for f in families if any(FAMILIES[f].materials.get(m, 0) > 0 for m in CHALLENGING)]
+            for k in [k for k, o in enumerate(objects) if o.material not in CHALLENGING][: need - len(capable)]:
+                objects[k] = make_object(str(rng.choice(fams)), rng, index=k)
+            capable = [
+                k
+                for k, o in enumerate(objects)
+                if o.material not in CHALLENGING
+                and any(FAMILIES[o.family].materials.get(m, 0) > 0 for m in CHALLENGING)
+            ]
+        for k in capable[: max(need, 0)]:
+            o = objects[k]
+            mats = [m for m in CHALLENGING if FAMILIES[o.family].materials.get(m, 0) > 0]
+            objects[k] = make_object(o.family, np.random.default_rng(o.params.get("seed", k)), material=mats[0], index=k)
+    return objects
+
+
+def table_mesh(size_xy: Sequence[float], thickness: float = 0.04) -> trimesh.Trimesh:
+    """The table as a box whose top face is ``z = 0`` (world frame)."""
+    box = trimesh.creation.box(extents=(size_xy[0], size_xy[1], thickness))
+    box.apply_translation((0.0, 0.0, -thickness / 2.0))
+    return box
+
+
+# ----------------------------------------------------------------------------- grasps
+def scene_grasps(
+    objects: Sequence[PlacedObject], gripper: ParallelJawGripper, cfg: GraspLabelConfig, table: trimesh.Trimesh,
+    rng: np.random.Generator,
+) -> tuple[GraspSet, np.ndarray, np.ndarray]:
+    """All objects' antipodal grasps in the world frame, their object index and whether they are
+    collision-free against the table and the *other* objects (self-collision is rejected while
+    sampling). Returns ``(grasps, object_index (G,), collision_free (G,))``."""
+    sets, index, free = [], [], []
+    eye = np.eye(4)
+    for k, obj in enumerate(objects):
+        g_obj = sample_antipodal_grasps(
+            obj.mesh, gripper, n_samples=cfg.n_samples, rng=rng, mu=cfg.mu, n_rotations=cfg.n_rotations,
+            opening_margin=cfg.opening_margin,
+        )
+        g = place_grasps(g_obj, obj.T_world_from_obj)
+        if len(g) == 0:
+            continue
+        obstacles = [(table, eye)] + [(o.mesh, o.T_world_from_obj) for j, o in enumerate(objects) if j != k]
+        opening = np.minimum(g.widths + cfg.opening_margin, gripper.max_width)
+        sets.append(g)
+        index.append(np.full(len(g), k, dtype=np.int32))
+        free.append(collision_free_mask(g, obstacles, gripper, opening=opening))
+    if not sets:
+        empty = GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", contacts=np.zeros((0, 2, 3)), gripper=gripper)
+        return empty, np.zeros(0, np.int32), np.zeros(0, bool)
+    return GraspSet.concatenate(sets), np.concatenate(index), np.concatenate(free)
+
+
+# ----------------------------------------------------------------------------- one scene
+def generate_scene(cfg: GenerateConfig, scene_id: int) -> SceneData:
+    """Build scene ``scene_id`` in memory (deterministic for ``(cfg, scene_id)``)."""
+    from graspkit import __version__
+    from graspkit.render import RenderObject, TableGeometry, get_style, render, simulate_sensor_depth, style_names
+    from graspkit.sim import convex_parts, settle_objects
+
+    rng = np.random.default_rng([cfg.seed, scene_id])
+    gripper = ParallelJawGripper.panda()
+    if cfg.layout == "mixed":
+        layout = "clutter" if rng.random() < cfg.clutter_fraction else "single"
+    else:
+        layout = cfg.layout
+    models = choose_objects(cfg, rng, layout)
+    parts = [convex_parts(m.mesh, method=cfg.convex.method, max_parts=cfg.convex.max_parts,
+                          resolution=cfg.convex.resolution) for m in models]
+    poses = settle_objects([m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts)
+    placed = [PlacedObject(m, np.asarray(T, dtype=np.float64)) for m, T in zip(models, poses, strict=True)]
+    style_name = str(rng.choice(style_names(cfg.style_split)))
+    style = get_style(style_name)
+
+    table_geom = TableGeometry(size_xy=(max(1.2, cfg.table_size[0]), max(0.8, cfg.table_size[1])))
+    table = table_mesh(table_geom.size_xy, table_geom.thickness)
+    grasps, object_index, collision_free = scene_grasps(placed, gripper, cfg.grasps, table, rng)
+
+    K = cfg.camera.intrinsics()
+    cams = hemisphere_trajectory(
+        cfg.views, rng, radius=cfg.camera.radius, elevation_deg=cfg.camera.elevation_deg,
+        azimuth_span_deg=cfg.camera.azimuth_span_deg, target_jitter=cfg.camera.target_jitter,
+    )
+    render_objects = [
+        RenderObject(mesh=o.mesh, T_world_from_obj=o.T_world_from_obj, material=o.material, rgb=np.asarray(o.model.color))
+        for o in placed
+    ]
+    free_idx = np.flatnonzero(collision_free)
+    free_grasps = grasps.subset(free_idx)
+    views = []
+    for i, T_world_from_cam in enumerate(cams):
+        view_seed = int(rng.integers(0, 2**31 - 1))
+        res = render(
+            render_objects, K, T_world_from_cam, style, table=table_geom, spp=cfg.render.spp,
+            seed=view_seed, variant=cfg.render.variant, max_depth=cfg.render.max_depth,
+        )
+        sensor = simulate_sensor_depth(res, seed=view_seed)
+        g_cam = free_grasps.transformed(se3.pose_inverse(T_world_from_cam), "camera")
+        kp = visible_keypoints(
+            g_cam, res.depth, K, instance=res.instance, object_ids=object_index[free_idx] + 1,
+            max_distance=cfg.grasps.keypoint_max_distance,
+        )
+        views.append(
+            ViewData(
+                T_world_from_cam=T_world_from_cam,
+                rgb=np.round(np.clip(res.rgb, 0.0, 1.0) * 255.0).astype(np.uint8),
+                depth=res.depth,
+                normals=res.normals,
+                sensor_depth=sensor,
+                instance=res.instance,
+                keypoints=ViewKeypoints.from_arrays(
+                    pixels=kp.pixels, grasp_index=free_idx[kp.grasp_index], poses_cam=kp.grasps.poses[kp.grasp_index],
+                    widths=kp.grasps.widths[kp.grasp_index], distance=kp.distance, valid=kp.valid,
+                ),
+            )
+        )
+    return SceneData(
+        seed=cfg.seed,
+        object_split=cfg.object_split,
+        style=StyleInfo(name=style_name, split=cfg.style_split),
+        layout=layout,
+        intrinsics=K,
+        objects=placed,
+        grasps=SceneGrasps.from_grasp_set(grasps, object_index, collision_free),
+        views=views,
+        gripper=gripper,
+        platform_normal=np.array([0.0, 0.0, 1.0]),
+        render=cfg.render.model_dump(),
+        generator_config={"graspkit_version": __version__, "config": cfg.model_dump(mode="json")},
+    )
+
+
+def _make_one(cfg: GenerateConfig, scene_id: int) -> tuple[int, str, float]:
+    root = Path(cfg.out_dir)
+    if scene_is_complete(root, scene_id):
+        return scene_id, "skipped", 0.0
+    t0 = time.perf_counter()
+    scene = generate_scene(cfg, scene_id)
+    write_scene(root, scene_id, scene, exist_ok=True)
+    return scene_id, "written", time.perf_counter() - t0
+
+
+def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
+    """Generate this shard's scenes into ``cfg.out_dir``, resuming: finished scenes are skipped,
+    stale temporaries of crashed runs removed. ``workers > 1`` uses a process pool.
+
+    Returns:
+        ``{"written": [...ids], "skipped": [...ids], "seconds": {...id: s}}``.
+    """
+    from tqdm import tqdm
+
+    root = Path(cfg.out_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    clean_stale_temporaries(root)
+    ids = cfg.scene_ids()
+    out: dict[str, Any] = {"written": [], "skipped": [], "seconds": {}}
+    bar = tqdm(total=len(ids), desc=f"scenes (shard {cfg.shard_index}/{cfg.num_shards})", disable=not cfg.progress)
+    if cfg.workers == 1:
+        results = (_make_one(cfg, i) for i in ids)
+        for sid, status, sec in results:
+            out[status].append(sid)
+            out["seconds"][sid] = sec
+            bar.update()
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # each worker renders on one thread; mitsuba's scalar variant is single-threaded anyway
+        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_worker_init) as pool:
+            futures = [pool.submit(_make_one, cfg, i) for i in ids]
+            for fut in as_completed(futures):
+                sid, status, sec = fut.result()
+                out[status].append(sid)
+                out["seconds"][sid] = sec
+                bar.update()
+    bar.close()
+    out["written"].sort()
+    out["skipped"].sort()
+    return out
+
+
+def _worker_init() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def validate_generate_config(data: dict[str, Any]) -> GenerateConfig:
+    try:
+        return GenerateConfig.model_validate(data)
+    except Exception as exc:  # pragma: no cover - reformatted by graspkit.config.validate_config
+        raise ConfigError(str(exc)) from exc

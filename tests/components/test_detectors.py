@@ -1,0 +1,295 @@
+"""Keypoint detectors: conventions, target rendering, NMS/top-k decoding, network, oracle, registration."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+
+import pytest
+import torch
+
+import graspkit.builtin.detectors as builtin_detectors
+from graspkit.components.detectors import (
+    HEATMAP_PRIOR_BIAS,
+    IMAGENET_MEAN,
+    Detections,
+    HeatmapDetector,
+    OracleDetector,
+    _upsample2_aligned,
+    cell_to_pixel,
+    decode_heatmap,
+    heatmap_shape,
+    pixel_to_cell,
+    render_heatmap_targets,
+)
+from graspkit.core.errors import ConfigError, FieldError, NonFiniteError, ShapeError
+from graspkit.registry import Registry
+from graspkit.registry.manager import BUILTIN_MODULES
+
+
+@pytest.fixture(scope="module")
+def detector() -> HeatmapDetector:
+    torch.manual_seed(0)
+    return HeatmapDetector(backbone="resnet18", stride=4).eval()
+
+
+# --------------------------------------------------------------------------- conventions
+def test_cell_pixel_mapping_hand_values_and_round_trip():
+    # cell (row i=2, column j=3) at stride 4 is centred on pixel (u, v) = (12, 8)
+    assert cell_to_pixel(torch.tensor([3.0, 2.0]), 4).tolist() == [12.0, 8.0]
+    assert pixel_to_cell(torch.tensor([12.0, 8.0]), 4).tolist() == [3.0, 2.0]
+    assert pixel_to_cell(torch.tensor([13.0, 6.0]), 4).tolist() == [3.25, 1.5]  # u_cell = u / s
+    uv = torch.rand(50, 2, dtype=torch.float64) * 500 - 0.5
+    for s in (1, 2, 4, 8):
+        torch.testing.assert_close(cell_to_pixel(pixel_to_cell(uv, s), s), uv, rtol=0, atol=1e-12)
+        cells = torch.randint(0, 100, (20, 2)).double()
+        torch.testing.assert_close(pixel_to_cell(cell_to_pixel(cells, s), s), cells, rtol=0, atol=0)
+
+
+def test_heatmap_shape_is_cells_with_centre_inside_image():
+    assert heatmap_shape((64, 96), 4) == (16, 24)
+    assert heatmap_shape((61, 83), 4) == (16, 21)
+    for H in range(1, 40):
+        h, _ = heatmap_shape((H, 5), 4)
+        assert (h - 1) * 4 <= H - 1 < h * 4  # last cell centre inside, next one outside
+    with pytest.raises(ConfigError, match="stride"):
+        heatmap_shape((64, 96), 0)
+
+
+# --------------------------------------------------------------------------- targets
+def test_render_peak_is_one_at_nearest_cell_with_centernet_gaussian():
+    kp = torch.tensor([[[21.3, 14.8]]])  # u / 4 = 5.325 -> column 5, v / 4 = 3.7 -> row 4
+    hm = render_heatmap_targets(kp, torch.ones(1, 1, dtype=torch.bool), (64, 96), 4, radius=2)
+    assert hm.shape == (1, 1, 16, 24) and hm.dtype == torch.float32
+    assert hm[0, 0, 4, 5] == 1.0 and int((hm == 1).sum()) == 1
+    sigma = 5 / 6
+    assert float(hm[0, 0, 4, 6]) == pytest.approx(math.exp(-1 / (2 * sigma**2)), rel=1e-6)
+    assert float(hm[0, 0, 6, 7]) == pytest.approx(math.exp(-8 / (2 * sigma**2)), rel=1e-5)
+    assert float(hm[0, 0, 7, 5]) == 0.0  # outside the (2r+1)^2 window
+    assert int((hm > 0).sum()) == 25
+
+
+def test_render_overlap_is_elementwise_max_and_mask_drops_padding():
+    kp = torch.tensor([[[20.0, 16.0], [28.0, 16.0], [1e9, math.nan]]], dtype=torch.float64)
+    mask = torch.tensor([[True, True, False]])
+    hm = render_heatmap_targets(kp, mask, (64, 96), 4)
+    one = [render_heatmap_targets(kp[:, i : i + 1], mask[:, i : i + 1], (64, 96), 4) for i in range(2)]
+    torch.testing.assert_close(hm, torch.maximum(*one), rtol=0, atol=0)
+    assert hm.dtype == torch.float64 and int((hm == 1).sum()) == 2
+    empty = render_heatmap_targets(kp, torch.zeros(1, 3, dtype=torch.bool), (64, 96), 4)
+    assert torch.equal(empty, torch.zeros_like(empty))
+
+
+def test_render_border_and_bad_keypoints():
+    # W = 67: 17 columns (centres 0..64); u = 66 rounds to column 17 -> drawn in the last one
+    hm = render_heatmap_targets(torch.tensor([[[66.0, 0.0]]]), torch.ones(1, 1, dtype=torch.bool), (5, 67), 4)
+    assert hm.shape == (1, 1, 2, 17) and hm[0, 0, 0, 16] == 1.0
+    mask = torch.ones(1, 1, dtype=torch.bool)
+    with pytest.raises(FieldError, match="outside the 64x96 image"):
+        render_heatmap_targets(torch.tensor([[[96.0, 3.0]]]), mask, (64, 96), 4)
+    with pytest.raises(NonFiniteError, match="keypoints"):
+        render_heatmap_targets(torch.tensor([[[math.nan, 3.0]]]), mask, (64, 96), 4)
+    with pytest.raises(ShapeError, match="keypoint_mask"):
+        render_heatmap_targets(torch.zeros(1, 2, 2), mask, (64, 96), 4)
+
+
+# --------------------------------------------------------------------------- decoding
+def decode_naive(probs: torch.Tensor, top_k: int, threshold: float, stride: int) -> list[list[tuple]]:
+    """Per-cell loops: a peak is >= all its 3x3 neighbours; sort by score, take top_k, threshold."""
+    out = []
+    _, _, h, w = probs.shape
+    for b in range(probs.shape[0]):
+        peaks = []
+        for i in range(h):
+            for j in range(w):
+                v = float(probs[b, 0, i, j])
+                nbrs = [
+                    float(probs[b, 0, a, c])
+                    for a in range(max(i - 1, 0), min(i + 2, h))
+                    for c in range(max(j - 1, 0), min(j + 2, w))
+                ]
+                if v >= max(nbrs):
+                    peaks.append((v, j * stride, i * stride))
+        peaks.sort(key=lambda t: -t[0])
+        out.append([p for p in peaks[:top_k] if p[0] >= threshold])
+    return out
+
+
+def test_nms_keeps_one_peak_per_blob_and_finds_two_peaks_at_their_pixels():
+    kp = torch.tensor([[[20.0, 16.0], [68.0, 44.0]]])
+    probs = render_heatmap_targets(kp, torch.ones(1, 2, dtype=torch.bool), (64, 96), 4, radius=3)
+    probs[..., :9, :10] *= 0.9  # the blob at cell (4, 5) is the weaker one
+    assert int((probs > 0.05).sum()) > 20  # both blobs cover many cells above the threshold...
+    (det,) = decode_heatmap(probs, top_k=100, threshold=0.05, stride=4)
+    assert det.keypoints.tolist() == [[68.0, 44.0], [20.0, 16.0]]  # ...but give one detection each
+    assert det.scores.tolist() == pytest.approx([1.0, 0.9])
+    (top1,) = decode_heatmap(probs, top_k=1, threshold=0.05, stride=4)
+    assert top1.keypoints.tolist() == [[68.0, 44.0]]
+    (high,) = decode_heatmap(probs, top_k=100, threshold=0.95, stride=4)
+    assert high.keypoints.tolist() == [[68.0, 44.0]]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_decode_matches_naive_reference_batched(seed):
+    g = torch.Generator().manual_seed(seed)
+    probs = torch.rand(3, 1, 9, 11, generator=g, dtype=torch.float64)
+    probs[1] = probs[1] * 0.2  # fewer detections above the threshold in image 1
+    dets = decode_heatmap(probs, top_k=7, threshold=0.5, stride=8)
+    ref = decode_naive(probs, 7, 0.5, 8)
+    assert len(dets) == 3
+    for det, r in zip(dets, ref, strict=True):
+        assert isinstance(det, Detections) and len(det) == len(r)
+        assert det.scores.tolist() == [p[0] for p in r]
+        assert det.keypoints.tolist() == [[p[1], p[2]] for p in r]
+        assert det.keypoints.dtype == torch.float64
+    assert len(dets[1]) == 0 and dets[1].keypoints.shape == (0, 2)
+
+
+def test_render_then_decode_round_trip_on_cell_centres():
+    kp = torch.tensor([[[0.0, 0.0], [40.0, 24.0], [92.0, 60.0]], [[48.0, 8.0], [0.0, 0.0], [0.0, 0.0]]])
+    mask = torch.tensor([[True, True, True], [True, False, False]])
+    hm = render_heatmap_targets(kp, mask, (64, 96), 4)
+    dets = decode_heatmap(hm, top_k=10, threshold=0.5, stride=4)
+    assert sorted(dets[0].keypoints.tolist()) == sorted(kp[0].tolist())
+    assert dets[1].keypoints.tolist() == [[48.0, 8.0]]
+
+
+def test_decode_bad_input():
+    with pytest.raises(ShapeError, match="heatmap_probs"):
+        decode_heatmap(torch.rand(2, 2, 4, 4))
+    with pytest.raises(ConfigError, match="top_k"):
+        decode_heatmap(torch.rand(1, 1, 4, 4), top_k=0)
+    with pytest.raises(ConfigError, match="threshold"):
+        decode_heatmap(torch.rand(1, 1, 4, 4), threshold=math.nan)
+
+
+# --------------------------------------------------------------------------- network
+def test_aligned_upsampling_follows_cell_convention():
+    # coarse value = coarse column j; fine column j' sits at coarse coordinate j' / 2
+    coarse = torch.arange(4.0).reshape(1, 1, 1, 4).expand(1, 1, 3, 4)
+    fine = _upsample2_aligned(coarse)
+    assert fine.shape == (1, 1, 6, 8)
+    assert fine[0, 0, 0].tolist() == [0, 0.5, 1, 1.5, 2, 2.5, 3, 3]  # last column replicated
+
+
+@pytest.mark.parametrize(("size", "stride"), [((64, 96), 4), ((61, 83), 4), ((37, 50), 8), ((40, 33), 32)])
+def test_forward_shapes_for_any_image_size(size, stride):
+    torch.manual_seed(0)
+    det = HeatmapDetector(backbone="resnet18", stride=stride, neck_channels=16, head_channels=16)
+    out = det(torch.rand(2, 3, *size))
+    assert set(out) == {"heatmap"}
+    assert out["heatmap"].shape == (2, 1, *heatmap_shape(size, stride))
+
+
+def test_padding_is_with_the_mean_colour_and_cropped_back(detector):
+    torch.manual_seed(1)
+    image = torch.rand(1, 3, 61, 83)
+    padded = torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1).expand(1, 3, 64, 96).clone()
+    padded[..., :61, :83] = image
+    with torch.no_grad():
+        small, big = detector(image)["heatmap"], detector(padded)["heatmap"]
+    assert small.shape == (1, 1, 16, 21)
+    torch.testing.assert_close(small, big[..., :16, :21], rtol=1e-5, atol=1e-5)
+
+
+def test_head_bias_prior_metadata_and_paper_preset(detector):
+    assert detector.head[-1].bias.item() == pytest.approx(HEATMAP_PRIOR_BIAS)
+    assert 1 / (1 + math.exp(2.19)) == pytest.approx(0.1, abs=1e-3)
+    assert HeatmapDetector.consumes == ("image",) and HeatmapDetector.produces == ("p",)
+    assert OracleDetector.consumes == ("keypoints",) and OracleDetector.produces == ("p",)
+    assert HeatmapDetector.PAPER_OPTIONS["backbone"] == "dla34"
+    paper = HeatmapDetector(**{**HeatmapDetector.PAPER_OPTIONS, "head_channels": 8})
+    assert paper(torch.rand(1, 3, 40, 50))["heatmap"].shape == (1, 1, 10, 13)
+
+
+def test_bad_images_and_options_raise(detector):
+    with pytest.raises(ShapeError, match="image"):
+        detector(torch.rand(1, 4, 32, 32))
+    with pytest.raises(FieldError, match="dtype"):
+        detector(torch.zeros(1, 3, 32, 32, dtype=torch.uint8))
+    with pytest.raises(FieldError, match=r"\[0, 1\]"):
+        detector(torch.rand(1, 3, 32, 32) * 255)
+    with pytest.raises(NonFiniteError, match="image"):
+        detector(torch.full((1, 3, 32, 32), math.nan))
+    with pytest.raises(ConfigError, match="stride"):
+        HeatmapDetector(stride=3)
+    with pytest.raises(ConfigError, match="backbone"):
+        HeatmapDetector(backbone="no_such_model")
+    with pytest.raises(FieldError, match="heatmap"):
+        detector.loss({"heatmap": torch.zeros(1, 1, 8, 8)}, {})
+
+
+def test_detect_restores_train_mode_and_returns_input_pixels(detector):
+    detector.train()
+    dets = detector.detect(torch.rand(2, 3, 61, 83), top_k=5, threshold=0.0)
+    assert detector.training
+    detector.eval()
+    assert len(dets) == 2 and all(len(d) == 5 for d in dets)
+    for d in dets:
+        assert torch.all(d.keypoints % 4 == 0)
+        assert torch.all(d.keypoints[:, 0] <= 82) and torch.all(d.keypoints[:, 1] <= 60)
+        assert torch.all(d.scores[:-1] >= d.scores[1:])
+
+
+def test_overfit_one_image_then_detect_its_keypoints():
+    torch.manual_seed(0)
+    H, W = 64, 96
+    keypoints = torch.tensor([[[21.3, 14.8], [69.0, 45.5]]])
+    mask = torch.ones(1, 2, dtype=torch.bool)
+    yy, xx = torch.meshgrid(torch.arange(H), torch.arange(W), indexing="ij")
+    image = torch.rand(1, 3, H, W) * 0.3
+    for u, v in keypoints[0]:
+        image[0, 0] += 0.6 * torch.exp(-((xx - u) ** 2 + (yy - v) ** 2) / 18.0)
+    image = image.clamp(0, 1)
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=32, head_channels=32)
+    batch = {"heatmap": render_heatmap_targets(keypoints, mask, (H, W), 4)}
+    opt = torch.optim.Adam(det.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(30):
+        loss = det.loss(det(image), batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < losses[0] / 50
+    (found,) = det.detect(image, top_k=10, threshold=0.3)
+    assert len(found) == 2
+    dist = torch.cdist(found.keypoints, keypoints[0])  # (detected, true)
+    assert torch.all(dist.min(dim=1).values <= 4) and torch.all(dist.min(dim=0).values <= 4)
+
+
+# --------------------------------------------------------------------------- oracle
+def test_oracle_returns_masked_ground_truth():
+    keypoints = torch.tensor([[[1.0, 2.0], [3.0, 4.0], [math.nan, 0.0]], [[5.0, 6.0], [7.0, 8.0], [9.0, 10.0]]])
+    mask = torch.tensor([[True, True, False], [False, True, True]])
+    oracle = OracleDetector()
+    dets = oracle.detect(torch.rand(2, 3, 8, 8), batch={"keypoints": keypoints, "keypoint_mask": mask})
+    assert [d.keypoints.tolist() for d in dets] == [[[1, 2], [3, 4]], [[7, 8], [9, 10]]]
+    assert all(torch.equal(d.scores, torch.ones(2)) for d in dets)
+    top1 = oracle.detect(batch={"keypoints": keypoints, "keypoint_mask": mask.int()}, top_k=1)
+    assert [d.keypoints.tolist() for d in top1] == [[[1, 2]], [[7, 8]]]
+    none = oracle.detect(batch={"keypoints": keypoints, "keypoint_mask": mask}, threshold=1.5)
+    assert [len(d) for d in none] == [0, 0]
+    with pytest.raises(FieldError, match="keypoint_mask"):
+        oracle.detect(batch={"keypoints": keypoints})
+    with pytest.raises(ShapeError, match="2 images"):
+        oracle.detect(torch.rand(3, 3, 8, 8), batch={"keypoints": keypoints, "keypoint_mask": mask})
+    with pytest.raises(NonFiniteError, match="keypoints"):
+        oracle.detect(batch={"keypoints": keypoints, "keypoint_mask": torch.ones(2, 3, dtype=torch.bool)})
+
+
+# --------------------------------------------------------------------------- registration
+def test_plugin_registers_factories_with_json_able_keyword_defaults():
+    registry = Registry(autoload=False)
+    if "graspkit.builtin.detectors" not in BUILTIN_MODULES:
+        registry.register_plugin(builtin_detectors, "builtin-detectors")
+    assert {"heatmap", "oracle"} <= set(registry.names("detector"))
+    assert registry.get("detector", "heatmap").factory is HeatmapDetector
+    assert registry.get("detector", "oracle").factory is OracleDetector
+    for cls in (HeatmapDetector, OracleDetector):
+        params = list(inspect.signature(cls).parameters.values())
+        assert all(p.default is not inspect.Parameter.empty for p in params)
+        json.dumps({p.name: p.default for p in params})
+    built = registry.create("detector", "heatmap", backbone="resnet18", stride=8, neck_channels=8, head_channels=8)
+    assert isinstance(built, HeatmapDetector) and built.stride == 8

@@ -1,0 +1,339 @@
+"""Tests of GraspSceneDataset, its heatmap targets and collate_grasp_scenes (graspkit.data.dataset)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import graspkit
+from graspkit.core.camera import CameraIntrinsics
+from graspkit.core.errors import ConfigError, ShapeError, UnknownComponentError
+from graspkit.data import format as fmt
+from graspkit.data.dataset import (
+    PER_KEYPOINT_KEYS,
+    STACKED_KEYS,
+    EmptyDatasetError,
+    GraspSceneDataset,
+    collate_grasp_scenes,
+    gaussian_heatmap,
+    pixels_to_cells,
+)
+
+
+def _builders():
+    """The synthetic-scene builders of test_format.py (tests are not importable as a package)."""
+    spec = importlib.util.spec_from_file_location(
+        "_graspkit_format_builders", Path(__file__).with_name("test_format.py")
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+B = _builders()
+H, W = 48, 64
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("ds")
+    fmt.write_scene(root, 1, B.synthetic_scene_data(1, n_views=2, n_objects=3, layout="clutter", n_grasps=12))
+    fmt.write_scene(root, 2, B.synthetic_scene_data(2, n_views=1, object_split="unfamiliar", style_split="unseen"))
+    return root
+
+
+@pytest.fixture(scope="module")
+def dataset(root) -> GraspSceneDataset:
+    return GraspSceneDataset(root)
+
+
+# ------------------------------------------------------------------------------------------ cells/heatmap
+class TestCells:
+    def test_hand_worked(self):
+        u = np.array([0.0, 3.0, 3.49, 3.5, 4.0, 5.0, 63.4])
+        px = np.stack([u, np.full_like(u, 9.0)], axis=1)
+        cells, offsets = pixels_to_cells(px, 4)
+        assert cells[:, 0].tolist() == [0, 0, 0, 1, 1, 1, 15]
+        assert cells[:, 1].tolist() == [2] * 7  # (9 + 0.5) / 4 = 2.375
+        # offset = (u + 0.5) / s - 0.5 - cell
+        assert np.allclose(offsets[:, 0], [-0.375, 0.375, 0.4975, -0.5, -0.375, -0.125, 0.475], atol=1e-6)
+        assert np.allclose(offsets[:, 1], -0.125)
+        assert cells.dtype == np.int64 and offsets.dtype == np.float32
+
+    def test_every_pixel_of_a_block_maps_to_its_cell(self):
+        s = 4
+        u = np.arange(W, dtype=np.float64)
+        cells, offsets = pixels_to_cells(np.stack([u, u], axis=1), s)
+        assert np.array_equal(cells[:, 0], np.arange(W) // s)
+        assert np.all((offsets >= -0.5) & (offsets < 0.5))
+        # inverse: u = (cell + offset + 0.5) s - 0.5
+        assert np.allclose((cells + offsets + 0.5) * s - 0.5, np.stack([u, u], axis=1), atol=1e-5)
+
+    def test_agrees_with_scaled_intrinsics(self):
+        cam = CameraIntrinsics.from_fov(W, H, 50.0)
+        rng = np.random.default_rng(0)
+        pts = np.stack([rng.uniform(-0.2, 0.2, 20), rng.uniform(-0.15, 0.15, 20), rng.uniform(0.5, 1.0, 20)], 1)
+        cells, offsets = pixels_to_cells(cam.project(pts), 4)
+        assert np.allclose(cells + offsets, cam.scaled(0.25).project(pts), atol=1e-5)
+
+
+class TestGaussianHeatmap:
+    def test_hand_worked(self):
+        hm = gaussian_heatmap(np.array([[1, 2]]), 12, 16, 2.0)
+        assert hm.shape == (12, 16) and hm.dtype == np.float32
+        assert hm[2, 1] == 1.0
+        assert hm[4, 2] == np.float32(math.exp(-(1**2 + 2**2) / (2 * 2.0**2)))  # (dcol, drow) = (1, 2)
+        assert hm[2, 7] == np.float32(math.exp(-36 / 8))  # radius ceil(3 sigma) = 6: still inside
+        assert hm[2, 8] == 0.0  # 7 cells away: cut off
+        assert hm.max() == 1.0 and (hm == 1.0).sum() == 1
+
+    def test_matches_naive_max_of_gaussians(self):
+        cells = np.array([[3, 3], [5, 4], [0, 11], [15, 0], [5, 4]])
+        sigma = 1.5
+        hm = gaussian_heatmap(cells, 12, 16, sigma)
+        r = math.ceil(3 * sigma)
+        ref = np.zeros((12, 16))
+        for row in range(12):
+            for col in range(16):
+                for c, rr in cells:
+                    if abs(col - c) <= r and abs(row - rr) <= r:
+                        ref[row, col] = max(
+                            ref[row, col], math.exp(-((col - c) ** 2 + (row - rr) ** 2) / (2 * sigma**2))
+                        )
+        assert np.allclose(hm, ref, atol=1e-7, rtol=0)
+        assert np.all(hm[cells[:, 1], cells[:, 0]] == 1.0)
+
+    def test_bad_input(self):
+        with pytest.raises(ShapeError, match="outside the 16x12 heatmap at indices \\[1\\]"):
+            gaussian_heatmap(np.array([[0, 0], [16, 0]]), 12, 16, 2.0)
+        with pytest.raises(ShapeError, match="cells: expected shape"):
+            gaussian_heatmap(np.zeros((3,)), 12, 16, 2.0)
+        with pytest.raises(ConfigError, match="sigma must be > 0"):
+            gaussian_heatmap(np.zeros((1, 2), int), 12, 16, 0.0)
+        assert gaussian_heatmap(np.zeros((0, 2), int), 3, 4, 1.0).sum() == 0
+
+
+# ------------------------------------------------------------------------------------------ dataset
+class TestDataset:
+    def test_len_and_filters(self, root, dataset):
+        assert len(dataset) == 3
+        assert [dataset.locate(i) for i in range(3)] == [
+            (root / "scene_000001", 0),
+            (root / "scene_000001", 1),
+            (root / "scene_000002", 0),
+        ]
+        assert len(GraspSceneDataset(root, object_split="unfamiliar")) == 1
+        assert len(GraspSceneDataset(root, layout="clutter", style_split="seen")) == 2
+        with pytest.raises(EmptyDatasetError, match=r"no scene under .* matches \{'style_split': 'seen', 'layout'"):
+            GraspSceneDataset(root, layout="single", style_split="seen")
+        with pytest.raises(ConfigError, match="object_split"):
+            GraspSceneDataset(root, object_split="unknown")
+
+    def test_item_shapes_and_dtypes(self, dataset):
+        item = dataset[0]
+        view = fmt.load_scene(dataset.locate(0)[0]).view(0)
+        K = int(view.keypoints.valid.sum())
+        expect = {
+            "image": ((3, H, W), torch.float32),
+            "heatmap": ((1, H // 4, W // 4), torch.float32),
+            "normals": ((3, H, W), torch.float32),
+            "normal_valid": ((1, H, W), torch.bool),
+            "depth": ((1, H, W), torch.float32),
+            "instance": ((H, W), torch.int64),
+            "keypoints": ((K, 2), torch.float32),
+            "keypoint_cells": ((K, 2), torch.int64),
+            "keypoint_offsets": ((K, 2), torch.float32),
+            "material": ((K,), torch.int64),
+            "object_index": ((K,), torch.int64),
+            "grasp_index": ((K,), torch.int64),
+            "valid": ((K,), torch.bool),
+            "K": ((3, 3), torch.float64),
+            "T_base_from_cam": ((4, 4), torch.float64),
+        }
+        for key, (shape, dtype) in expect.items():
+            assert tuple(item[key].shape) == shape and item[key].dtype == dtype, key
+        assert set(item) == set(expect) | {"fields", "scene_id", "view", "n_invalid"}
+        assert {k: tuple(v.shape) for k, v in item["fields"].items()} == {
+            "n_x": (K, 3),
+            "p": (K, 2),
+            "d": (K,),
+            "w": (K,),
+            "phi": (K,),
+        }
+        assert all(v.dtype == torch.float32 for v in item["fields"].values())
+        assert item["scene_id"] == "scene_000001" and item["view"] == 0
+        assert item["image"].min() >= 0.0 and item["image"].max() <= 1.0
+
+    def test_item_values_match_the_view(self, dataset):
+        for i in range(len(dataset)):
+            item = dataset[i]
+            path, v = dataset.locate(i)
+            view = fmt.load_scene(path).view(v)
+            keep = view.keypoints.valid
+            assert item["n_invalid"] == int((~keep).sum()) >= 1  # the builder makes keypoint 0 invalid
+            assert torch.equal(item["image"], torch.from_numpy(view.rgb).permute(2, 0, 1).float() / 255)
+            assert torch.equal(item["depth"][0], torch.from_numpy(view.depth))
+            assert torch.equal(item["normals"], torch.from_numpy(view.normals).permute(2, 0, 1))
+            assert torch.equal(item["normal_valid"][0], torch.from_numpy(view.normal_valid))
+            assert torch.equal(item["instance"], torch.from_numpy(view.instance.astype(np.int64)))
+            assert torch.equal(item["keypoints"], torch.from_numpy(view.keypoints.pixels[keep]))
+            assert torch.equal(item["material"], torch.from_numpy(view.material_index[keep]))
+            assert torch.equal(item["object_index"], torch.from_numpy(view.object_index[keep]))
+            assert torch.equal(item["grasp_index"], torch.from_numpy(view.keypoints.grasp_index[keep]))
+            assert bool(item["valid"].all())
+            assert torch.equal(item["K"], torch.from_numpy(view.intrinsics.K))
+            assert torch.equal(item["T_base_from_cam"], torch.from_numpy(view.T_base_from_cam))
+
+    def test_heatmap_peaks_at_the_keypoint_cells(self, dataset):
+        for i in range(len(dataset)):
+            item = dataset[i]
+            hm = item["heatmap"][0]
+            kp = item["keypoints"].double()
+            cells = torch.floor((kp + 0.5) / 4).long()  # documented mapping, stride 4
+            assert torch.equal(item["keypoint_cells"], cells)
+            assert torch.all(hm[cells[:, 1], cells[:, 0]] == 1.0)
+            assert int((hm == 1.0).sum()) == len(torch.unique(cells, dim=0))
+            ref = gaussian_heatmap(cells.numpy(), H // 4, W // 4, 2.0)
+            assert torch.equal(hm, torch.from_numpy(ref))
+
+    def test_heatmap_stride_and_sigma(self, root):
+        ds = GraspSceneDataset(root, heatmap_stride=8, heatmap_sigma=1.0)
+        item = ds[0]
+        assert tuple(item["heatmap"].shape) == (1, H // 8, W // 8)
+        c = item["keypoint_cells"][0]
+        assert item["heatmap"][0, c[1], c[0]] == 1.0
+
+    def test_monograsp_fields_decode_to_the_keypoint_grasps(self, dataset):
+        rep = graspkit.get_representation("monograsp")
+        for i in range(len(dataset)):
+            item = dataset[i]
+            path, v = dataset.locate(i)
+            scene = fmt.load_scene(path)
+            view = scene.view(v)
+            ctx = view.codec_context()
+            decoded = rep.decode({k: t.double().numpy() for k, t in item["fields"].items()}, ctx)
+            keep = np.flatnonzero(view.keypoints.valid)
+            want = view.keypoint_grasps().subset(keep).transformed(view.T_base_from_cam, "base")
+            dt, dr, dw = graspkit.grasp_pose_errors(decoded, want, symmetric=False)  # P1 kept: no symmetry needed
+            assert decoded.frame == "base"
+            assert dt.max() < 2e-6 and dr.max() < 1e-5 and dw.max() < 1e-7
+            # ... and those are the scene grasps (modulo the finger swap that made P1 visible)
+            ref = scene.grasps().subset(item["grasp_index"].numpy())
+            dt, dr, _ = graspkit.grasp_pose_errors(decoded, ref, symmetric=True)
+            assert dt.max() < 2e-6 and dr.max() < 1e-5
+            # p is the projection of P1, not the labelled keypoint pixel (that is the nearest depth point)
+            p1_cam = view.keypoint_grasps().subset(keep).contacts[:, 0]
+            assert np.allclose(item["fields"]["p"].numpy(), view.intrinsics.project(p1_cam), atol=1e-4)
+
+    def test_contact_graspnet_representation(self, root):
+        ds = GraspSceneDataset(root, representation="contact_graspnet")
+        rep = graspkit.get_representation("contact_graspnet")
+        item = ds[1]
+        assert set(item["fields"]) == {"P1", "n_x", "n_z", "w"}
+        path, v = ds.locate(1)
+        view = fmt.load_scene(path).view(v)
+        decoded = rep.decode({k: t.double().numpy() for k, t in item["fields"].items()}, view.codec_context())
+        want = view.keypoint_grasps().subset(np.flatnonzero(view.keypoints.valid))
+        assert decoded.frame == "camera"
+        dt, dr, dw = graspkit.grasp_pose_errors(decoded, want, symmetric=False)
+        assert dt.max() < 2e-6 and dr.max() < 1e-5 and dw.max() < 1e-7
+
+    def test_representation_instance(self, root):
+        rep = graspkit.get_representation("l2g")
+        item = GraspSceneDataset(root, representation=rep)[2]
+        assert set(item["fields"]) == {f.name for f in rep.fields}
+
+    def test_only_valid_false_and_sensor_depth(self, root):
+        ds = GraspSceneDataset(root, only_valid=False, depth_source="sensor")
+        item = ds[1]
+        view = fmt.load_scene(ds.locate(1)[0]).view(1)
+        K = len(view.keypoints)
+        assert item["keypoints"].shape == (K, 2) and item["fields"]["n_x"].shape == (K, 3)
+        assert torch.equal(item["valid"], torch.from_numpy(view.keypoints.valid))
+        assert item["n_invalid"] == int((~view.keypoints.valid).sum())
+        assert torch.equal(item["depth"][0], torch.from_numpy(view.sensor_depth))
+        assert not torch.equal(item["depth"][0], torch.from_numpy(view.depth))
+
+    def test_view_without_valid_keypoints(self, tmp_path):
+        data = B.synthetic_scene_data(5, n_views=1)
+        v0 = data.views[0]
+        kp = replace(v0.keypoints, valid=np.zeros(len(v0.keypoints), bool))
+        fmt.write_scene(tmp_path, 0, replace(data, views=[replace(v0, keypoints=kp)]))
+        item = GraspSceneDataset(tmp_path)[0]
+        assert item["keypoints"].shape == (0, 2) and item["n_invalid"] == len(kp)
+        assert {k: tuple(v.shape) for k, v in item["fields"].items()} == {
+            "n_x": (0, 3),
+            "p": (0, 2),
+            "d": (0,),
+            "w": (0,),
+            "phi": (0,),
+        }
+        assert float(item["heatmap"].sum()) == 0.0
+
+    def test_bad_arguments(self, root):
+        with pytest.raises(ConfigError, match="heatmap_stride 5 does not divide the 64x48 images of scene_000001"):
+            GraspSceneDataset(root, heatmap_stride=5)
+        for kw, match in [
+            ({"heatmap_stride": 0}, "heatmap_stride"),
+            ({"heatmap_stride": 2.0}, "heatmap_stride"),
+            ({"heatmap_sigma": -1.0}, "heatmap_sigma"),
+            ({"heatmap_sigma": float("nan")}, "heatmap_sigma"),
+            ({"depth_source": "lidar"}, "depth_source"),
+        ]:
+            with pytest.raises(ConfigError, match=match):
+                GraspSceneDataset(root, **kw)
+        with pytest.raises(UnknownComponentError, match="nope"):
+            GraspSceneDataset(root, representation="nope")
+
+
+# ------------------------------------------------------------------------------------------ collate
+class TestCollate:
+    def test_pads_with_a_mask(self, dataset):
+        items = [dataset[i] for i in range(len(dataset))]
+        counts = [int(it["keypoints"].shape[0]) for it in items]
+        assert len(set(counts)) > 1, "the fixture should give different K per item"
+        batch = collate_grasp_scenes(items)
+        k_max = max(counts)
+        for key in STACKED_KEYS:
+            assert torch.equal(batch[key], torch.stack([it[key] for it in items])), key
+        mask = batch["keypoint_mask"]
+        assert mask.dtype == torch.bool and tuple(mask.shape) == (3, k_max)
+        assert mask.sum(1).tolist() == counts and batch["num_keypoints"].tolist() == counts
+        for b, it in enumerate(items):
+            n = counts[b]
+            assert mask[b, :n].all() and not mask[b, n:].any()
+            for key in PER_KEYPOINT_KEYS:
+                assert batch[key].shape[:2] == (3, k_max) and batch[key].dtype == it[key].dtype
+                assert torch.equal(batch[key][b, :n], it[key]), key
+                assert not batch[key][b, n:].any(), key
+            for name, t in it["fields"].items():
+                assert torch.equal(batch["fields"][name][b, :n], t)
+                assert not batch["fields"][name][b, n:].any()
+        assert batch["scene_id"] == ["scene_000001", "scene_000001", "scene_000002"]
+        assert batch["view"].tolist() == [0, 1, 0]
+        assert batch["n_invalid"].tolist() == [it["n_invalid"] for it in items]
+
+    def test_with_a_dataloader(self, dataset):
+        loader = torch.utils.data.DataLoader(dataset, batch_size=2, collate_fn=collate_grasp_scenes)
+        batches = list(loader)
+        assert [b["image"].shape[0] for b in batches] == [2, 1]
+        assert sum(int(b["keypoint_mask"].sum()) for b in batches) == sum(
+            int(dataset[i]["keypoints"].shape[0]) for i in range(3)
+        )
+
+    def test_mismatched_items(self, dataset, tmp_path):
+        fmt.write_scene(tmp_path, 0, B.synthetic_scene_data(4, height=24, width=32, n_views=1))
+        small = GraspSceneDataset(tmp_path)[0]
+        with pytest.raises(ShapeError, match="image: shapes differ across the batch"):
+            collate_grasp_scenes([dataset[0], small])
+        other = GraspSceneDataset(dataset.root, representation="contact_graspnet")[0]
+        with pytest.raises(ShapeError, match="fields: items have different field names"):
+            collate_grasp_scenes([dataset[0], other])
+        with pytest.raises(ShapeError, match="empty batch"):
+            collate_grasp_scenes([])

@@ -1,0 +1,235 @@
+"""End-to-end scene generation on a tiny dataset, checked against the scene meshes.
+
+Checks the dataset issue's "done means": labels are collision-free against the scene meshes
+(re-checked with an independent trimesh/fcl CollisionManager), keypoints reproject onto their
+own object, rendered normals agree with the mesh (independent trimesh ray casting), sensor
+depth differs from ground truth on glass and agrees on diffuse objects; plus resume,
+sharding, determinism and the torch Dataset on the result.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from graspkit.core import se3
+from graspkit.data import generate as gen
+from graspkit.data.format import list_scenes, load_scene, scene_path
+
+CFG = {
+    "n_scenes": 2,
+    "views": 2,
+    "layout": "clutter",
+    "clutter_objects": (4, 4),
+    "min_challenging": 2,
+    "camera": {"width": 128, "height": 96},
+    "render": {"spp": 4},
+    "grasps": {"n_samples": 120, "n_rotations": 6},
+    "progress": False,
+}
+
+
+def make_cfg(out_dir, **kw):
+    return gen.GenerateConfig(out_dir=str(out_dir), **{**CFG, **kw})
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("scenes")
+    summary = gen.generate_dataset(make_cfg(root))
+    assert summary["written"] == [0, 1]
+    return root
+
+
+def test_manifest_and_splits(dataset):
+    scenes = list_scenes(dataset)
+    assert len(scenes) == 2
+    for p in scenes:
+        m = load_scene(p).manifest
+        assert m.layout == "clutter" and len(m.objects) == 4
+        assert m.object_split == "familiar" and m.style.split == "seen"
+        assert sum(o.material in ("transparent", "reflective") for o in m.objects) >= 2
+        assert all(o.split == "familiar" for o in m.objects)
+        assert len(m.views) == 2
+    assert list_scenes(dataset, object_split="unfamiliar") == []
+
+
+def _gripper_collides(manager, gripper, pose, width):
+    mesh = gripper.collision_mesh(width).apply_transform(pose)
+    return manager.in_collision_single(mesh)
+
+
+def test_collision_free_labels_do_not_hit_the_scene(dataset):
+    scene = load_scene(scene_path(dataset, 0))
+    labels = scene.grasp_labels()
+    g = scene.grasps()
+    gripper = scene.manifest.gripper
+    table = gen.table_mesh((1.2, 0.8))
+    rng = np.random.default_rng(0)
+    objects = scene.objects
+    free = np.flatnonzero(labels.collision_free)
+    hit = np.flatnonzero(~labels.collision_free)
+    assert free.size > 20 and hit.size > 0, "expected both free and colliding candidates"
+    verdicts = {}
+    for name, idx in (("free", rng.choice(free, 25, replace=False)), ("hit", rng.choice(hit, min(15, hit.size), replace=False))):
+        out = []
+        for i in idx:
+            k = int(labels.object_index[i])
+            manager = trimesh.collision.CollisionManager()
+            manager.add_object("table", table)
+            for j, o in enumerate(objects):
+                if j != k:
+                    manager.add_object(f"o{j}", o.world_mesh())
+            opening = min(float(g.widths[i]) + 0.01, gripper.max_width)
+            out.append(_gripper_collides(manager, gripper, g.poses[i], opening))
+        verdicts[name] = np.array(out)
+    assert not verdicts["free"].any()
+    # mesh-mesh checks cannot see a gripper box wholly inside an object, which the labeller also
+    # catches, so a few colliding labels may look free here; most must agree
+    assert verdicts["hit"].mean() >= 0.7, verdicts["hit"]
+
+
+def test_keypoints_reproject_onto_their_object(dataset):
+    scene = load_scene(scene_path(dataset, 1))
+    labels = scene.grasp_labels()
+    n_valid = 0
+    for v in range(len(scene.manifest.views)):
+        view = scene.view(v)
+        kp = view.keypoints
+        valid = kp.valid
+        n_valid += int(valid.sum())
+        u = np.rint(kp.pixels[valid, 0]).astype(int)
+        r = np.rint(kp.pixels[valid, 1]).astype(int)
+        obj = labels.object_index[kp.grasp_index[valid]]
+        np.testing.assert_array_equal(view.instance[r, u], obj + 1)
+        # P1 of the stored camera-frame pose is within max_distance of the keypoint's 3D point
+        pts = view.intrinsics.unproject(kp.pixels[valid].astype(np.float64), view.depth[r, u].astype(np.float64))
+        p1 = view.keypoint_grasps().subset(np.flatnonzero(valid)).contact_points(scene.manifest.gripper)[:, 0]
+        assert np.linalg.norm(pts - p1, axis=1).max() < 0.005 + 0.003  # label tolerance + a pixel footprint
+    assert n_valid > 10
+
+
+def test_rendered_normals_agree_with_the_mesh(dataset):
+    scene = load_scene(scene_path(dataset, 0))
+    view = scene.view(0)
+    cam = view.intrinsics
+    T_wc = np.asarray(scene.manifest.views[0].T_world_from_cam)
+    errors = []
+    for k, obj in enumerate(scene.objects):
+        mask = view.instance == k + 1
+        if mask.sum() < 20:
+            continue
+        rows, cols = np.nonzero(mask)
+        pts_cam = cam.unproject(np.stack([cols, rows], -1).astype(np.float64), view.depth[rows, cols].astype(np.float64))
+        pts_w = se3.transform_points(T_wc, pts_cam)
+        mesh = obj.world_mesh()
+        _, _, tri = trimesh.proximity.closest_point(mesh, pts_w)
+        n_mesh_cam = mesh.face_normals[tri] @ T_wc[:3, :3]
+        n_img = view.normals[rows, cols]
+        # outward, camera-facing: the mesh normal may be a back face seen through glass; compare
+        # orientation-free for transparent objects only
+        cos = np.sum(n_mesh_cam * n_img, axis=1)
+        if obj.material == "transparent":
+            cos = np.abs(cos)
+        errors.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    err = np.concatenate(errors)
+    assert np.median(err) < 5.0, np.median(err)
+
+
+def test_sensor_depth_differs_on_glass_and_agrees_on_diffuse(dataset):
+    diffs = {"transparent": [], "normal": []}
+    for p in list_scenes(dataset):
+        scene = load_scene(p)
+        for v in range(len(scene.manifest.views)):
+            view = scene.view(v)
+            for k, obj in enumerate(scene.objects):
+                if obj.material not in diffs:
+                    continue
+                m = (view.instance == k + 1) & (view.depth > 0)
+                if m.sum() < 10:
+                    continue
+                s = view.sensor_depth[m]
+                gt = view.depth[m]
+                # dropout counts as disagreement for glass; for diffuse compare valid returns
+                if obj.material == "transparent":
+                    diffs["transparent"].append(np.where(s > 0, np.abs(s - gt), np.inf))
+                else:
+                    diffs["normal"].append(np.abs(s[s > 0] - gt[s > 0]))
+    if not diffs["transparent"] or not diffs["normal"]:
+        pytest.skip("tiny dataset lacks a visible glass or diffuse object")
+    glass = np.concatenate(diffs["transparent"])
+    diffuse = np.concatenate(diffs["normal"])
+    assert np.median(glass) > 0.01  # sees through (the table behind) or no return
+    assert np.median(diffuse) < 0.004  # agrees within the noise model (~1-2 mm at 0.5 m)
+
+
+def test_resume_skips_finished_and_regenerates_identically(dataset, tmp_path):
+    cfg = make_cfg(dataset)
+    again = gen.generate_dataset(cfg)
+    assert again == {"written": [], "skipped": [0, 1], "seconds": {0: 0.0, 1: 0.0}}
+    # a crash while writing scene 1 leaves scene 0 and a loadable dataset; the rerun completes it
+    other = tmp_path / "crash"
+    calls = {"n": 0}
+    real = gen.write_scene
+
+    def flaky(root, scene_id, scene, **kw):
+        calls["n"] += 1
+        if scene_id == 1:
+            raise RuntimeError("simulated crash")
+        return real(root, scene_id, scene, **kw)
+
+    gen.write_scene = flaky
+    try:
+        with pytest.raises(RuntimeError, match="simulated crash"):
+            gen.generate_dataset(make_cfg(other))
+    finally:
+        gen.write_scene = real
+    assert [p.name for p in list_scenes(other)] == ["scene_000000"]
+    done = gen.generate_dataset(make_cfg(other))
+    assert done["written"] == [1] and done["skipped"] == [0]
+    # deterministic for a seed: the independent run wrote byte-identical files
+    for sid in (0, 1):
+        a = json.loads((scene_path(dataset, sid) / "manifest.json").read_text())
+        b = json.loads((scene_path(other, sid) / "manifest.json").read_text())
+        assert a["files"] == b["files"]
+
+
+def test_shards_partition_the_scene_ids():
+    ids = [set(gen.GenerateConfig(n_scenes=10, num_shards=3, shard_index=i).scene_ids()) for i in range(3)]
+    assert set().union(*ids) == set(range(10))
+    assert sum(len(s) for s in ids) == 10
+    with pytest.raises(ValueError, match="shard_index"):
+        gen.GenerateConfig(num_shards=2, shard_index=2)
+
+
+def test_torch_dataset_on_generated_scenes(dataset):
+    import graspkit
+    from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
+
+    ds = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4)
+    assert len(ds) == 4
+    item = ds[0]
+    assert item["image"].shape == (3, 96, 128) and item["heatmap"].shape == (1, 24, 32)
+    assert item["keypoints"].shape[0] == item["fields"]["d"].shape[0] > 0
+    rep = graspkit.get_representation("monograsp")
+    scene = load_scene(scene_path(dataset, 0))
+    ctx = scene.view(0).codec_context()
+    back = rep.decode({k: v.double().numpy() for k, v in item["fields"].items()}, ctx)
+    kp = scene.view(0).keypoint_grasps()
+    ref = kp.subset(np.flatnonzero(scene.view(0).keypoints.valid)).transformed(ctx.T_base_from_cam, "base")
+    dt, dr, _ = graspkit.grasp_pose_errors(ref, back, symmetric=False)
+    assert dt.max() < 1e-5 and dr.max() < 1e-4  # float32 fields
+    batch = collate_grasp_scenes([ds[0], ds[1]])
+    assert batch["image"].shape[0] == 2 and batch["keypoint_mask"].shape[0] == 2
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ValueError, match="clutter_objects"):
+        gen.GenerateConfig(clutter_objects=(5, 4))
+    with pytest.raises(ValueError, match="min_challenging"):
+        gen.GenerateConfig(clutter_objects=(2, 3), min_challenging=3)
+    with pytest.raises(ValueError):
+        gen.GenerateConfig(bogus=1)
