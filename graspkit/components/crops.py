@@ -139,4 +139,28 @@ def keypoint_crops(
     return roi_align(maps, rois, output_size=out_size, spatial_scale=1.0, sampling_ratio=sampling_ratio, aligned=True)
 
 
-__all__ = ["keypoint_crop_boxes", "keypoint_crops"]
+def sample_at_pixels(maps: Tensor, keypoints: Tensor, batch_index: Tensor) -> Tensor:
+    """Bilinear samples ``(K, C)`` of ``maps (B, C, H, W)`` at pixels ``(u, v)`` (pixel centres at
+    integers, as everywhere in graspkit) of image ``batch_index``; differentiable in ``maps``.
+    Border pixels are clamped (no zeros from outside the image)."""
+    check_shape(maps, (None, None, None), "maps", batch_ndim=1)
+    check_shape(keypoints, (2,), "keypoints", batch_ndim=1)
+    B, C, H, W = maps.shape
+    if keypoints.shape[0] == 0:
+        return maps.new_zeros((0, C))
+    kp = keypoints.to(device=maps.device, dtype=maps.dtype)
+    b = batch_index.to(maps.device).long()
+    u = kp[:, 0].clamp(0, W - 1)
+    v = kp[:, 1].clamp(0, H - 1)
+    u0 = u.floor().long().clamp(max=W - 2) if W > 1 else torch.zeros_like(b)
+    v0 = v.floor().long().clamp(max=H - 2) if H > 1 else torch.zeros_like(b)
+    u1 = (u0 + 1).clamp(max=W - 1)
+    v1 = (v0 + 1).clamp(max=H - 1)
+    au = (u - u0.to(u.dtype))[:, None]
+    av = (v - v0.to(v.dtype))[:, None]
+    top = maps[b, :, v0, u0] * (1 - au) + maps[b, :, v0, u1] * au
+    bottom = maps[b, :, v1, u0] * (1 - au) + maps[b, :, v1, u1] * au
+    return top * (1 - av) + bottom * av
+
+
+__all__ = ["keypoint_crop_boxes", "keypoint_crops", "sample_at_pixels"]

@@ -56,10 +56,14 @@ def default_activation(spec: FieldSpec) -> Activation:
 
 
 def _backbone(name: str, in_chans: int, kwargs: Mapping[str, Any]) -> nn.Module:
-    from graspkit.builtin.backbones import PRESETS, create_timm_backbone
+    """A registered backbone (slot ``backbone``, so third-party ones work too), else a timm name."""
+    from graspkit.builtin.backbones import create_timm_backbone
+    from graspkit.registry import get_registry
 
-    preset = dict(PRESETS.get(name, {"model_name": name}))
-    return create_timm_backbone(**{**preset, **kwargs, "in_chans": in_chans})
+    reg = get_registry()
+    if name in reg.names("backbone"):
+        return reg.create("backbone", name, **{**kwargs, "in_chans": in_chans})
+    return create_timm_backbone(name, **{**kwargs, "in_chans": in_chans})
 
 
 class DWAHead(nn.Module):

@@ -13,6 +13,13 @@ class GraspkitError(Exception):
     """Base class of every error graspkit raises on purpose."""
 
 
+class ParameterError(GraspkitError, ValueError):
+    """A parameter or input object is unusable: a value out of range, an unknown option, or an
+    object of the wrong kind. Base of the layers' specific parameter errors (e.g.
+    ``graspkit.sim.errors.SimParameterError``, ``graspkit.data.labels.LabelError``), so one
+    ``except ParameterError`` catches them all."""
+
+
 class ShapeError(GraspkitError, ValueError):
     """An array has the wrong number of dimensions or the wrong trailing shape."""
 
@@ -73,8 +80,8 @@ class UnknownComponentError(PluginError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
-class ConfigError(GraspkitError, ValueError):
-    """A composed configuration failed validation."""
+class ConfigError(ParameterError):
+    """A composed configuration, or a configuration argument of a component, failed validation."""
 
 
 def format_indices(mask_or_indices, limit: int = 10) -> str:

@@ -6,6 +6,9 @@ Conventions:
     * Rotations are ``(..., 3, 3)`` matrices whose *columns* are the source frame's
       axes written in the target frame.
     * Units: metres and radians.
+    * Quaternions are **WXYZ** (scalar first, as MuJoCo's ``xquat``; roma and scipy use XYZW):
+      ``q = (w, x, y, z)`` with ``w = cos(theta / 2)`` and ``(x, y, z) = sin(theta / 2) axis``;
+      :func:`rotmat_to_quat_wxyz` returns the representative with ``w >= 0``.
     * All functions accept numpy arrays or torch tensors (float32/float64) with any
       number of leading batch dimensions and are differentiable under torch.
 """
@@ -158,22 +161,81 @@ def rotmat_geodesic_angle(R_a: Array, R_b: Array) -> Array:
     return xp.atan2(s, c)
 
 
-def random_rotmat(n: int, rng) -> Array:
-    """``(n, 3, 3)`` float64 numpy rotations, uniform on SO(3) (unit quaternions), from a
-    ``numpy.random.Generator``."""
-    import numpy as np
+def quat_wxyz_to_rotmat(q: Array) -> Array:
+    """Rotation matrices of WXYZ quaternions (scalar first).
 
-    q = rng.normal(size=(n, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
+    Args:
+        q: ``(..., 4)`` quaternions ``(w, x, y, z)``; normalised here, so any non-zero scale is
+            accepted. ``q`` and ``-q`` give the same rotation.
+
+    Returns:
+        ``(..., 3, 3)`` rotations, same namespace and dtype as ``q``.
+
+    Example:
+        >>> import numpy as np
+        >>> R = quat_wxyz_to_rotmat(np.array([np.sqrt(0.5), 0, 0, np.sqrt(0.5)]))  # +90 deg about z
+        >>> bool(np.allclose(R @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
+        True
+    """
+    check_shape(q, (4,), "q")
+    xp = namespace(q)
+    q = q / xp.linalg.vector_norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    rows = [
+        xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        xp.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        xp.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ]
+    return xp.stack(rows, axis=-2)
+
+
+def rotmat_to_quat_wxyz(R: Array) -> Array:
+    """WXYZ unit quaternions (scalar first) of rotation matrices, with ``w >= 0``.
+
+    Shepperd's method: of the four algebraically equal expressions, the one with the largest
+    pivot (``4w^2, 4x^2, 4y^2`` or ``4z^2``) is used, which is accurate for every rotation including
+    half turns. The sign is fixed so that ``w >= 0`` (for ``w == 0``, the sign the pivot gives).
+
+    Args:
+        R: ``(..., 3, 3)`` proper rotations (not checked here; see
+            :func:`graspkit.core.checks.check_rotation`).
+
+    Returns:
+        ``(..., 4)`` unit quaternions ``(w, x, y, z)``, same namespace and dtype as ``R``.
+
+    Example:
+        >>> import numpy as np
+        >>> rotmat_to_quat_wxyz(np.diag([1.0, -1.0, -1.0])).tolist()  # half turn about x
+        [0.0, 1.0, 0.0, 0.0]
+    """
+    check_shape(R, (3, 3), "R")
+    xp = namespace(R)
+    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    pivots = xp.stack([1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22], axis=-1)
+    # Candidate k equals 4 * q_k * q (norm 2 sqrt(pivot_k)); normalising it gives +-q.
+    cands = xp.stack(
         [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+            xp.stack([pivots[..., 0], r21 - r12, r02 - r20, r10 - r01], axis=-1),
+            xp.stack([r21 - r12, pivots[..., 1], r01 + r10, r02 + r20], axis=-1),
+            xp.stack([r02 - r20, r01 + r10, pivots[..., 2], r12 + r21], axis=-1),
+            xp.stack([r10 - r01, r02 + r20, r12 + r21, pivots[..., 3]], axis=-1),
         ],
         axis=-2,
     )
+    best = xp.argmax(pivots, axis=-1)
+    mask = xp.arange(4, **_dev(R)) == best[..., None]
+    v = xp.sum(xp.where(mask[..., None], cands, xp.zeros_like(cands)), axis=-2)
+    q = v / xp.linalg.vector_norm(v, axis=-1, keepdims=True)
+    return xp.where(q[..., 0:1] < 0, -q, q)
+
+
+def random_rotmat(n: int, rng) -> Array:
+    """``(n, 3, 3)`` float64 numpy rotations, uniform on SO(3), from a ``numpy.random.Generator``:
+    :func:`quat_wxyz_to_rotmat` of ``n`` normal ``(n, 4)`` draws (a normalised isotropic Gaussian
+    is uniform on the unit 3-sphere)."""
+    return quat_wxyz_to_rotmat(rng.normal(size=(n, 4)))
 
 
 def look_at(eye: Array, target: Array, up: Array = (0.0, 0.0, 1.0)) -> Array:

@@ -176,6 +176,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
     ``scene_id``          str                             scene folder name, e.g. ``"scene_000042"``
     ``view``              int                             view index in the scene
     ``n_invalid``         int                             keypoints of the view with ``valid == False``
+    ``n_unrepresentable`` int                             valid keypoints whose grasp the representation
+                                                          cannot encode (excluded; ``representable_mask``)
     ====================  =====================  =======  ===============================================
 
     The keypoint grasps are :meth:`View.keypoint_grasps` (camera frame, ``P1`` = the visible
@@ -258,10 +260,20 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         path, v = self._index[index]
         view = load_scene(path, verify=self.verify).view(v)
         kp = view.keypoints
-        keep = kp.valid if self.only_valid else np.ones(len(kp), dtype=bool)
+        keep = kp.valid.copy() if self.only_valid else np.ones(len(kp), dtype=bool)
         n_invalid = int((~kp.valid).sum())
+        all_grasps = view.keypoint_grasps()
+        # grasps the representation cannot express (e.g. an upward approach for MonoGraspNet, whose
+        # decoder always points n_z at the platform) are excluded from this representation's
+        # targets -- and counted, never dropped silently
+        mask_fn = getattr(self.representation, "representable_mask", None)
+        representable = (
+            np.asarray(mask_fn(all_grasps, view.codec_context()), dtype=bool) if mask_fn and len(kp) else keep | True
+        )
+        n_unrepresentable = int((keep & ~representable).sum())
+        keep &= representable
         pixels = kp.pixels[keep]
-        grasps = view.keypoint_grasps().subset(np.flatnonzero(keep))
+        grasps = all_grasps.subset(np.flatnonzero(keep))
         fields = self._encode(grasps, view, path.name)
 
         H, W = view.depth.shape
@@ -290,6 +302,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             "scene_id": path.name,
             "view": v,
             "n_invalid": n_invalid,
+            "n_unrepresentable": n_unrepresentable,
         }
 
     def _encode(self, grasps: Any, view: Any, scene_name: str) -> dict[str, torch.Tensor]:
@@ -355,4 +368,5 @@ def collate_grasp_scenes(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out["scene_id"] = [item["scene_id"] for item in batch]
     out["view"] = torch.tensor([item["view"] for item in batch], dtype=torch.int64)
     out["n_invalid"] = torch.tensor([item["n_invalid"] for item in batch], dtype=torch.int64)
+    out["n_unrepresentable"] = torch.tensor([item.get("n_unrepresentable", 0) for item in batch], dtype=torch.int64)
     return out

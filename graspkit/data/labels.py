@@ -45,8 +45,15 @@ import numpy as np
 from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.checks import check_finite, check_rotation, check_shape
-from graspkit.core.errors import FrameError, GraspkitError, NonFiniteError, ShapeError, WidthError, format_indices
+from graspkit.core.checks import check_finite, check_pose, check_shape
+from graspkit.core.errors import (
+    FrameError,
+    NonFiniteError,
+    ParameterError,
+    ShapeError,
+    WidthError,
+    format_indices,
+)
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 
@@ -78,7 +85,7 @@ Obstacle = tuple[Any, Array]
 """``(trimesh.Trimesh, T_world_from_mesh (4, 4))``."""
 
 
-class LabelError(GraspkitError, ValueError):
+class LabelError(ParameterError):
     """An invalid labelling parameter or input object (a negative friction coefficient, a
     sample count below one, a mesh without faces, ...)."""
 
@@ -515,12 +522,7 @@ def _check_obstacles(obstacles) -> list[tuple[object, np.ndarray]]:
         mesh, T = item
         _check_mesh(mesh, f"obstacles[{k}] mesh")
         T = np.asarray(to_numpy(as_float_array(T)), dtype=np.float64)
-        name = f"obstacles[{k}] T_world_from_mesh"
-        check_shape(T, (4, 4), name, batch_ndim=0)
-        check_finite(T, name)
-        check_rotation(T[:3, :3], name)
-        if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
-            raise ShapeError(f"{name}: bottom row must be [0, 0, 0, 1], got {T[3].tolist()}")
+        check_pose(T, f"obstacles[{k}] T_world_from_mesh", batch_ndim=0)
         out.append((mesh, T))
     return out
 

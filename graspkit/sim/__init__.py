@@ -1,7 +1,8 @@
 """Physics simulation with MuJoCo: convex decomposition, scene building, settling objects on a table.
 
 World frame = base frame (z up, metres, table top at ``z = 0``); MuJoCo quaternions are
-``(w, x, y, z)``. See :mod:`graspkit.sim.mjcf` and :mod:`graspkit.sim.settle` for the details.
+``(w, x, y, z)``, graspkit's own convention (:func:`graspkit.core.se3.rotmat_to_quat_wxyz`).
+See :mod:`graspkit.sim.mjcf` and :mod:`graspkit.sim.settle` for the details.
 """
 
 from graspkit.sim.convex import clear_convex_cache, convex_parts
@@ -10,8 +11,6 @@ from graspkit.sim.mjcf import (
     SceneBuilder,
     body_poses,
     free_body_velocities,
-    quat_wxyz_from_rotmat,
-    rotmat_from_quat_wxyz,
     set_free_body_poses,
 )
 from graspkit.sim.settle import RestReport, SettleResult, settle_objects, settle_scene, simulate_until_rest
@@ -28,8 +27,6 @@ __all__ = [
     "clear_convex_cache",
     "convex_parts",
     "free_body_velocities",
-    "quat_wxyz_from_rotmat",
-    "rotmat_from_quat_wxyz",
     "set_free_body_poses",
     "settle_objects",
     "settle_scene",

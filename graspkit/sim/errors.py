@@ -1,26 +1,26 @@
 """Typed errors of the simulation layer.
 
-They subclass :class:`graspkit.core.errors.GraspkitError` (and ``ValueError`` for the
-input-validation ones), like every error graspkit raises on purpose. They live here until
-they are moved into :mod:`graspkit.core.errors`.
+The input-validation ones subclass :class:`graspkit.core.errors.ParameterError` (a
+:class:`~graspkit.core.errors.GraspkitError` and a ``ValueError``); :class:`SettleError` is a
+``RuntimeError``: the inputs were fine, the simulation did not come to rest.
 """
 
 from __future__ import annotations
 
-from graspkit.core.errors import GraspkitError
+from graspkit.core.errors import GraspkitError, ParameterError
 
 
-class MeshError(GraspkitError, ValueError):
+class MeshError(ParameterError):
     """A mesh is unusable for simulation: not a ``trimesh.Trimesh``, empty, non-finite,
     or of zero volume (flat or degenerate), or its convex decomposition came out empty."""
 
 
-class SimParameterError(GraspkitError, ValueError):
+class SimParameterError(ParameterError):
     """A simulation parameter is out of range (non-positive size, mass, time, friction, ...),
     names an unknown option (mode, method), or does not fit the other arguments."""
 
 
-class PlacementError(GraspkitError, ValueError):
+class PlacementError(ParameterError):
     """Objects cannot be laid out without initial overlap in the requested region."""
 
 

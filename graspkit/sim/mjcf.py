@@ -13,7 +13,8 @@ Conventions:
       its centroid and principal axes, but compensates in the geom offset, so the body frame is
       exactly the frame the parts were written in (pinned by a test).
     * MuJoCo quaternions are **(w, x, y, z)** (scalar first), as in ``MjData.xquat`` and the
-      free joint's ``qpos[3:7]``; :func:`quat_wxyz_from_rotmat` and :func:`rotmat_from_quat_wxyz`
+      free joint's ``qpos[3:7]``, which is graspkit's quaternion convention:
+      :func:`graspkit.core.se3.rotmat_to_quat_wxyz` and :func:`~graspkit.core.se3.quat_wxyz_to_rotmat`
       convert. A free joint's ``qpos`` is ``(x, y, z, qw, qx, qy, qz)`` of the body frame in the
       world; its ``qvel`` is the world-frame linear velocity of the body origin followed by the
       angular velocity in the body frame.
@@ -29,9 +30,10 @@ import mujoco
 import numpy as np
 import trimesh
 
-from graspkit.core._array import Array, is_torch, namespace
-from graspkit.core.checks import check_finite, check_rotation, check_shape
+from graspkit.core._array import Array, as_float_array, to_numpy
+from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ShapeError
+from graspkit.core.se3 import rotmat_to_quat_wxyz
 from graspkit.sim.errors import MeshError, SimParameterError
 
 Friction = float | Sequence[float]
@@ -45,87 +47,7 @@ DEFAULT_CONDIM = 4
 spinning in place on the table, which otherwise delays coming to rest."""
 
 
-# ----------------------------------------------------------------------------- quaternions
-
-
-def rotmat_from_quat_wxyz(q: Array) -> Array:
-    """Rotation matrices from MuJoCo-convention quaternions.
-
-    Args:
-        q: ``(..., 4)`` quaternions ``(w, x, y, z)``, scalar first; normalised here, so any
-            non-zero scale is accepted. ``q`` and ``-q`` give the same rotation.
-
-    Returns:
-        ``(..., 3, 3)`` rotations, same namespace and dtype as ``q``.
-
-    Example:
-        >>> import numpy as np
-        >>> R = rotmat_from_quat_wxyz(np.array([np.sqrt(0.5), 0, 0, np.sqrt(0.5)]))  # +90° about z
-        >>> bool(np.allclose(R @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
-        True
-    """
-    check_shape(q, (4,), "q")
-    xp = namespace(q)
-    q = q / xp.linalg.vector_norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    rows = [
-        xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-        xp.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-        xp.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-    ]
-    return xp.stack(rows, axis=-2)
-
-
-def quat_wxyz_from_rotmat(R: Array) -> Array:
-    """MuJoCo-convention unit quaternions ``(w, x, y, z)`` of rotation matrices.
-
-    Shepperd's method: of the four algebraically equal expressions, the one with the largest
-    pivot (``4w², 4x², 4y²`` or ``4z²``) is used, which is accurate for every rotation including
-    half turns. The sign is fixed so that ``w >= 0`` (for ``w == 0`` the sign the pivot gives).
-
-    Args:
-        R: ``(..., 3, 3)`` proper rotations (not checked here; see
-            :func:`graspkit.core.checks.check_rotation`).
-
-    Returns:
-        ``(..., 4)`` unit quaternions, same namespace and dtype as ``R``.
-    """
-    check_shape(R, (3, 3), "R")
-    xp = namespace(R)
-    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
-    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
-    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
-    pivots = xp.stack([1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22], axis=-1)
-    # Candidate k equals 4 * q_k * q (norm 2 sqrt(pivot_k)); normalising it gives +-q.
-    cands = xp.stack(
-        [
-            xp.stack([pivots[..., 0], r21 - r12, r02 - r20, r10 - r01], axis=-1),
-            xp.stack([r21 - r12, pivots[..., 1], r01 + r10, r02 + r20], axis=-1),
-            xp.stack([r02 - r20, r01 + r10, pivots[..., 2], r12 + r21], axis=-1),
-            xp.stack([r10 - r01, r02 + r20, r12 + r21, pivots[..., 3]], axis=-1),
-        ],
-        axis=-2,
-    )
-    best = xp.argmax(pivots, axis=-1)
-    onehot = xp.arange(4, **({"device": R.device} if is_torch(R) else {}))
-    mask = onehot == best[..., None]
-    v = xp.sum(xp.where(mask[..., None], cands, xp.zeros_like(cands)), axis=-2)
-    q = v / xp.linalg.vector_norm(v, axis=-1, keepdims=True)
-    return xp.where(q[..., 0:1] < 0, -q, q)
-
-
 # ----------------------------------------------------------------------------- validation
-
-
-def check_pose(T: Array, name: str) -> np.ndarray:
-    """``T`` as a float64 ``(4, 4)`` rigid transform, or a typed error naming ``name``."""
-    T = np.asarray(T, dtype=np.float64)
-    check_shape(T, (4, 4), name, batch_ndim=0)
-    check_finite(T[None], name)
-    check_rotation(T[:3, :3], name, atol=1e-6)
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
-        raise ShapeError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    return T
 
 
 def positive_float(x: object, name: str, *, allow_zero: bool = False) -> float:
@@ -276,7 +198,12 @@ class SceneBuilder:
         Returns:
             The body name.
         """
-        T = np.eye(4) if pose is None else check_pose(pose, "pose")
+        if pose is None:
+            T = np.eye(4)
+        else:
+            T = as_float_array(to_numpy(pose))
+            check_pose(T, "pose", batch_ndim=0)
+            T = T.astype(np.float64)
         parts = list(parts)
         if not parts:
             raise MeshError(f"parts of body {name!r}: expected at least one convex part, got none")
@@ -298,7 +225,7 @@ class SceneBuilder:
         name = self._claim(name)
 
         body = self.spec.worldbody.add_body(
-            name=name, pos=T[:3, 3].tolist(), quat=quat_wxyz_from_rotmat(T[:3, :3]).tolist()
+            name=name, pos=T[:3, 3].tolist(), quat=rotmat_to_quat_wxyz(T[:3, :3]).tolist()
         )
         body.add_freejoint(name=f"{name}/free")
         vsum = float(np.sum(volumes))
@@ -363,14 +290,13 @@ def _free_qpos_addresses(model: mujoco.MjModel, names: Sequence[str]) -> np.ndar
 def set_free_body_poses(model: mujoco.MjModel, data: mujoco.MjData, names: Sequence[str], poses: Array) -> None:
     """Write ``poses`` ``(N, 4, 4)`` ``T_world_from_obj`` into the free joints of ``names``,
     zero their velocities and run ``mj_forward`` so that ``data.xpos``/``xmat`` are current."""
-    T = np.asarray(poses, dtype=np.float64)
-    check_shape(T, (4, 4), "poses", batch_ndim=1)
+    T = as_float_array(to_numpy(poses))
+    check_pose(T, "poses", batch_ndim=1)
     if T.shape[0] != len(names):
         raise ShapeError(f"poses: has {T.shape[0]} entries but names has {len(names)}")
-    for i in range(T.shape[0]):
-        check_pose(T[i], f"poses[{i}]")
+    T = T.astype(np.float64)
     adr = _free_qpos_addresses(model, names)
-    q = quat_wxyz_from_rotmat(T[:, :3, :3])
+    q = rotmat_to_quat_wxyz(T[:, :3, :3])
     for (qa, da), Ti, qi in zip(adr, T, q):
         data.qpos[qa : qa + 3] = Ti[:3, 3]
         data.qpos[qa + 3 : qa + 7] = qi

@@ -1,0 +1,268 @@
+"""`GraspPipeline`: RGB -> detector -> normal source -> crops -> head -> representation decode.
+
+Data flow (MonoGraspNet, ``shared/ARCHITECTURE.md``)::
+
+    image (B,3,H,W) --detector--> keypoints p (K,2) px + scores
+                    --normal_source--> normal map (B,3,H,W) (camera frame, OpenCV, outward)
+    [image || normals] --crops (radius r, RoI Align to S x S)--> (K, 3 + c, S, S)
+                    --head (on a backbone)--> the representation's remaining fields
+    fields (p from the detector, n_x = -normal at p, the rest from the head)
+                    --representation.decode(K, T_base_from_cam, platform normal, gripper)-->
+    GraspSet per image, base frame, scored by the detector.
+
+Field provision (checked when the pipeline is composed): the detector provides ``p`` (if the
+representation has it), a normal source that produces normals provides ``n_x`` (the closing
+direction, minus the outward normal at ``p``: MonoGraspNet's ``n_x = -v*``), the head regresses
+every other field. With ``normal_source=none`` the head must regress ``n_x`` itself and the crops
+have 3 channels. A representation field nothing covers is a :class:`ConfigError` at compose time.
+
+Batches are dicts as produced by :class:`graspkit.data.dataset.GraspSceneDataset` /
+:func:`~graspkit.data.dataset.collate_grasp_scenes`: ``image (B,3,H,W)`` in [0, 1], ``K (B,3,3)``,
+``T_base_from_cam (B,4,4)``, plus what a component consumes (``depth``, ``normals``, ``keypoints``...).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt
+from torch import Tensor, nn
+
+from graspkit.components.crops import keypoint_crops, sample_at_pixels
+from graspkit.config.schema import ComponentConfig
+from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
+from graspkit.core.errors import ConfigError, FieldError
+from graspkit.registry import get_registry
+
+Batch = Mapping[str, Any]
+
+
+class CropConfig(BaseModel):
+    """Keypoint crops: window radius ``r`` px (window ``2r+1``), output side ``size`` px, border rule."""
+
+    model_config = ConfigDict(extra="forbid")
+    radius: PositiveInt = 24
+    size: PositiveInt = 112
+    border: str = Field("clip", pattern="^(clip|pad)$")
+
+
+class PipelineConfig(BaseModel):
+    """Which registered component fills each slot, and the pipeline's own settings."""
+
+    model_config = ConfigDict(extra="forbid")
+    representation: ComponentConfig
+    detector: ComponentConfig
+    normal_source: ComponentConfig
+    head: ComponentConfig
+    backbone: ComponentConfig
+    crop: CropConfig = Field(default_factory=CropConfig)
+    top_k: PositiveInt = 50
+    score_threshold: float = Field(0.1, ge=0.0, le=1.0)
+
+    def model_post_init(self, _: Any) -> None:
+        for slot in ("representation", "detector", "normal_source", "head", "backbone"):
+            getattr(self, slot).check(slot)
+
+
+@dataclass
+class Prediction:
+    """What :meth:`GraspPipeline.predict` returns for a batch of ``B`` images.
+
+    Attributes:
+        grasps: ``B`` GraspSets in the base frame, scored by the detector.
+        keypoints: ``B`` tensors ``(K_b, 2)`` px of the detections that were decoded.
+        fields: ``B`` dicts of the decoded fields ``(K_b, ...)``.
+        dropped: ``B`` dicts ``reason -> count`` of detections not decoded (e.g. degenerate
+            closing axes); nothing is dropped silently.
+        normals: ``(B, 3, H, W)`` normal map used (``None`` for ``normal_source=none``).
+    """
+
+    grasps: list[GraspSet]
+    keypoints: list[Tensor]
+    fields: list[dict[str, Tensor]]
+    dropped: list[dict[str, int]] = field(default_factory=list)
+    normals: Tensor | None = None
+
+
+class GraspPipeline(nn.Module):
+    """Detector -> normal source -> crops -> head -> representation (see module docstring)."""
+
+    def __init__(
+        self,
+        representation: Representation,
+        detector: nn.Module,
+        normal_source: nn.Module,
+        head: nn.Module,
+        *,
+        crop: CropConfig | None = None,
+        top_k: int = 50,
+        score_threshold: float = 0.1,
+        gripper: ParallelJawGripper | None = None,
+    ) -> None:
+        super().__init__()
+        self.representation = representation
+        self.detector = detector
+        self.normal_source = normal_source
+        self.head = head
+        self.crop = crop or CropConfig()
+        self.top_k = int(top_k)
+        self.score_threshold = float(score_threshold)
+        self.gripper = gripper or ParallelJawGripper.panda()
+        self.provided = provided_fields(representation, normal_source)
+        check_coverage(representation, self.provided, tuple(getattr(head, "field_names", ())))
+        want = 3 + int(getattr(normal_source, "out_channels", 0))
+        if getattr(head, "in_chans", want) != want:
+            raise ConfigError(
+                f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels"
+            )
+
+    # ------------------------------------------------------------------ composition
+    @classmethod
+    def from_config(cls, cfg: PipelineConfig, gripper: ParallelJawGripper | None = None) -> GraspPipeline:
+        """Build every component through the registry and compose (coverage checked)."""
+        reg = get_registry()
+        gripper = gripper or ParallelJawGripper.panda()
+        rep = cfg.representation.build("representation")
+        detector = reg.create("detector", cfg.detector.name, **cfg.detector.options)
+        normals = reg.create("normal_source", cfg.normal_source.name, **cfg.normal_source.options)
+        provided = provided_fields(rep, normals)
+        head_fields = [f for f in rep.fields if f.name not in provided]
+        if not head_fields:
+            raise ConfigError(f"representation {rep.name!r}: every field is provided; the head has no work")
+        backbone_kwargs = {k: v for k, v in cfg.backbone.options.items() if k not in ("in_chans", "model_name")}
+        if cfg.backbone.name == "timm" and "model_name" in cfg.backbone.options:
+            raise ConfigError("backbone=timm: give the model as backbone.options.model_name is not supported; "
+                              "use a preset name or register a backbone")
+        head = reg.create(
+            "head",
+            cfg.head.name,
+            fields=head_fields,
+            max_width=gripper.max_width,
+            backbone=cfg.backbone.name,
+            in_chans=3 + int(getattr(normals, "out_channels", 0)),
+            backbone_kwargs=backbone_kwargs or None,
+            **cfg.head.options,
+        )
+        return cls(
+            rep, detector, normals, head, crop=cfg.crop, top_k=cfg.top_k, score_threshold=cfg.score_threshold,
+            gripper=gripper,
+        )
+
+    # ------------------------------------------------------------------ per-keypoint fields
+    def normal_maps(self, batch: Batch) -> dict[str, Tensor]:
+        """The normal source's outputs for the batch (``{}`` for ``none``)."""
+        if not getattr(self.normal_source, "produces", ()):
+            return {}
+        return self.normal_source(batch)
+
+    def keypoint_fields(
+        self, batch: Batch, keypoints: Tensor, batch_index: Tensor, normal_out: Mapping[str, Tensor] | None = None
+    ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+        """Fields of the representation at ``keypoints (K, 2)`` px of images ``batch_index (K,)``.
+
+        Returns:
+            ``(fields, head_outputs)``: every representation field ``(K, ...)`` and the head's
+            raw outputs (what its loss compares with targets). Differentiable in the head's and
+            the normal network's parameters.
+        """
+        image = batch["image"]
+        normal_out = self.normal_maps(batch) if normal_out is None else normal_out
+        maps = [image]
+        if "normals" in normal_out:
+            maps.append(normal_out["normals"].to(image.dtype))
+        stacked = torch.cat(maps, dim=1)
+        crops = keypoint_crops(
+            stacked, keypoints, batch_index, radius=self.crop.radius, out_size=self.crop.size, border=self.crop.border
+        )
+        head_out = self.head(crops)
+        fields: dict[str, Tensor] = dict(head_out)
+        names = {f.name for f in self.representation.fields}
+        if "p" in self.provided:
+            fields["p"] = keypoints.to(image.dtype)
+        if "n_x" in self.provided:
+            n = sample_at_pixels(normal_out["normals"], keypoints, batch_index)
+            fields["n_x"] = -torch.nn.functional.normalize(n, dim=-1, eps=1e-12)
+        return {k: v for k, v in fields.items() if k in names}, head_out
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def predict(self, batch: Batch) -> Prediction:
+        """Grasps for every image of ``batch`` (eval mode, no autograd)."""
+        was_training = self.training
+        self.eval()
+        try:
+            image = batch["image"]
+            detect_kw: dict[str, Any] = {"top_k": self.top_k, "threshold": self.score_threshold}
+            if "keypoints" in getattr(self.detector, "consumes", ()):
+                detect_kw["batch"] = batch
+            dets = self.detector.detect(image, **detect_kw)
+            kps = [d.keypoints.to(image.device, image.dtype) for d in dets]
+            idx = torch.cat([torch.full((len(k),), b, dtype=torch.long, device=image.device) for b, k in enumerate(kps)])
+            all_kp = torch.cat(kps) if kps else image.new_zeros((0, 2))
+            normal_out = self.normal_maps(batch)
+            fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out)
+            out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"))
+            for b, det in enumerate(dets):
+                sel = idx == b
+                f_b = {k: v[sel].double().cpu().numpy() for k, v in fields.items()}
+                ctx = context_from_batch(batch, b, self.gripper)
+                keep, dropped = self.decodable(f_b, ctx)
+                f_b = {k: v[keep] for k, v in f_b.items()}
+                grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
+                out.grasps.append(grasps)
+                out.keypoints.append(kps[b][torch.as_tensor(keep, device=image.device)])
+                out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})
+                out.dropped.append(dropped)
+            return out
+        finally:
+            self.train(was_training)
+
+    def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
+        """Which predictions the representation can decode, and counts of the others by reason."""
+        n = next(iter(fields.values())).shape[0] if fields else 0
+        keep = np.ones(n, dtype=bool)
+        dropped: dict[str, int] = {}
+        mask_fn = getattr(self.representation, "degenerate_mask", None)
+        if mask_fn is not None and n:
+            bad = np.asarray(mask_fn(fields, ctx), dtype=bool)
+            dropped["degenerate"] = int(bad.sum())
+            keep &= ~bad
+        if "w" in fields:
+            over = fields["w"] > self.gripper.max_width
+            if over.any():  # cannot happen with the width activation; refuse rather than clip silently
+                raise FieldError(f"head predicted widths above the gripper maximum at {np.flatnonzero(over)[:10]}")
+        return keep, dropped
+
+
+def provided_fields(rep: Representation, normal_source: nn.Module) -> set[str]:
+    """Fields the detector and normal source provide for ``rep`` (``p``; ``n_x`` with normals)."""
+    names = {f.name for f in rep.fields}
+    provided = {"p"} & names
+    if "normals" in getattr(normal_source, "produces", ()) and "n_x" in names:
+        provided.add("n_x")
+    return provided
+
+
+def check_coverage(rep: Representation, provided: set[str], head_fields: tuple[str, ...]) -> None:
+    """Every field of ``rep`` must come from a component; raise naming the uncovered ones."""
+    names = [f.name for f in rep.fields]
+    missing = [n for n in names if n not in provided and n not in head_fields]
+    if missing:
+        raise ConfigError(
+            f"representation {rep.name!r} needs fields {names}; {missing} are covered by no component "
+            f"(detector/normal source provide {sorted(provided)}, the head regresses {list(head_fields)})"
+        )
+
+
+def context_from_batch(batch: Batch, b: int, gripper: ParallelJawGripper) -> CodecContext:
+    """The :class:`CodecContext` of image ``b`` of a batch (intrinsics, camera pose)."""
+    K = torch.as_tensor(batch["K"][b]).double().cpu().numpy()
+    H, W = batch["image"].shape[-2:]
+    T = torch.as_tensor(batch["T_base_from_cam"][b]).double().cpu().numpy()
+    normal = batch.get("platform_normal")
+    kw = {} if normal is None else {"platform_normal": torch.as_tensor(normal[b]).double().cpu().numpy()}
+    return CodecContext(intrinsics=CameraIntrinsics.from_K(K, int(W), int(H)), T_base_from_cam=T, gripper=gripper, **kw)
