@@ -128,14 +128,23 @@ class CameraIntrinsics(BaseModel):
             & (v < self.height - 0.5 - margin)
         )
 
+    def pixel_rays(self) -> np.ndarray:
+        """Camera-frame rays through every pixel centre, scaled to ``z = 1``.
+
+        Returns:
+            ``(H, W, 3)`` float64 ``K^-1 [u, v, 1]^T = ((u - cx) / fx, (v - cy) / fy, 1)`` at row
+            ``v``, column ``u``: the point at depth ``d`` seen by pixel ``(u, v)`` is ``d * ray``
+            (not unit vectors; normalise for directions).
+        """
+        v, u = np.meshgrid(
+            np.arange(self.height, dtype=np.float64), np.arange(self.width, dtype=np.float64), indexing="ij"
+        )
+        return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1)
+
     def depth_to_points(self, depth: Array) -> Array:
-        """Depth image ``(H, W)`` (camera z, metres; 0 = invalid) -> points ``(H, W, 3)``."""
+        """Depth image ``(H, W)`` (camera z, metres; 0 = invalid) -> points ``(H, W, 3)``:
+        ``depth[..., None] * pixel_rays()``, in ``depth``'s namespace and dtype."""
         depth = as_float_array(depth)
         if tuple(depth.shape) != (self.height, self.width):
             raise ShapeError(f"depth: expected shape ({self.height}, {self.width}), got {tuple(depth.shape)}")
-        xp = namespace(depth)
-        v, u = np.meshgrid(np.arange(self.height), np.arange(self.width), indexing="ij")
-        uv = as_float_array(np.stack([u, v], axis=-1), like=depth)
-        x = (uv[..., 0] - self.cx) / self.fx * depth
-        y = (uv[..., 1] - self.cy) / self.fy * depth
-        return xp.stack([x, y, depth], axis=-1)
+        return as_float_array(self.pixel_rays(), like=depth) * depth[..., None]

@@ -132,9 +132,7 @@ class GenerateConfig(BaseModel):
 
     def scene_ids(self) -> list[int]:
         """This shard's scene ids: ``first_scene + i`` for ``i % num_shards == shard_index``."""
-        return [
-            self.first_scene + i for i in range(self.n_scenes) if i % self.num_shards == self.shard_index
-        ]
+        return [self.first_scene + i for i in range(self.n_scenes) if i % self.num_shards == self.shard_index]
 
 
 # ----------------------------------------------------------------------------- objects
@@ -166,7 +164,9 @@ def choose_objects(cfg: GenerateConfig, rng: np.random.Generator, layout: str) -
         for k in capable[: max(need, 0)]:
             o = objects[k]
             mats = [m for m in CHALLENGING if FAMILIES[o.family].materials.get(m, 0) > 0]
-            objects[k] = make_object(o.family, np.random.default_rng(o.params.get("seed", k)), material=mats[0], index=k)
+            objects[k] = make_object(
+                o.family, np.random.default_rng(o.params.get("seed", k)), material=mats[0], index=k
+            )
     return objects
 
 
@@ -179,7 +179,10 @@ def table_mesh(size_xy: Sequence[float], thickness: float = 0.04) -> trimesh.Tri
 
 # ----------------------------------------------------------------------------- grasps
 def scene_grasps(
-    objects: Sequence[PlacedObject], gripper: ParallelJawGripper, cfg: GraspLabelConfig, table: trimesh.Trimesh,
+    objects: Sequence[PlacedObject],
+    gripper: ParallelJawGripper,
+    cfg: GraspLabelConfig,
+    table: trimesh.Trimesh,
     rng: np.random.Generator,
 ) -> tuple[GraspSet, np.ndarray, np.ndarray]:
     """All objects' antipodal grasps in the world frame, their object index and whether they are
@@ -189,7 +192,12 @@ def scene_grasps(
     eye = np.eye(4)
     for k, obj in enumerate(objects):
         g_obj = sample_antipodal_grasps(
-            obj.mesh, gripper, n_samples=cfg.n_samples, rng=rng, mu=cfg.mu, n_rotations=cfg.n_rotations,
+            obj.mesh,
+            gripper,
+            n_samples=cfg.n_samples,
+            rng=rng,
+            mu=cfg.mu,
+            n_rotations=cfg.n_rotations,
             opening_margin=cfg.opening_margin,
         )
         g = place_grasps(g_obj, obj.T_world_from_obj)
@@ -207,54 +215,89 @@ def scene_grasps(
 
 
 # ----------------------------------------------------------------------------- one scene
-def generate_scene(cfg: GenerateConfig, scene_id: int) -> SceneData:
-    """Build scene ``scene_id`` in memory (deterministic for ``(cfg, scene_id)``)."""
+def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] | None = None) -> SceneData:
+    """Build scene ``scene_id`` in memory (deterministic for ``(cfg, scene_id)``).
+
+    Args:
+        stats: if given, filled with per-stage wall seconds (``objects``, ``settle``, ``labels``,
+            ``render``, ``sensor``, ``keypoints``) and counts (``n_grasps``, ``n_collision_free``,
+            ``n_frames``, ``n_keypoints``) for benchmarks.
+    """
+    clock = _Clock(stats)
     from graspkit import __version__
     from graspkit.render import RenderObject, TableGeometry, get_style, render, simulate_sensor_depth, style_names
     from graspkit.sim import convex_parts, settle_objects
 
     rng = np.random.default_rng([cfg.seed, scene_id])
     gripper = ParallelJawGripper.panda()
-    if cfg.layout == "mixed":
+    layout = cfg.layout
+    if layout == "mixed":
         layout = "clutter" if rng.random() < cfg.clutter_fraction else "single"
-    else:
-        layout = cfg.layout
     models = choose_objects(cfg, rng, layout)
-    parts = [convex_parts(m.mesh, method=cfg.convex.method, max_parts=cfg.convex.max_parts,
-                          resolution=cfg.convex.resolution) for m in models]
+    clock.lap("objects")
+    parts = [
+        convex_parts(m.mesh, method=cfg.convex.method, max_parts=cfg.convex.max_parts, resolution=cfg.convex.resolution)
+        for m in models
+    ]
     poses = settle_objects([m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts)
     placed = [PlacedObject(m, np.asarray(T, dtype=np.float64)) for m, T in zip(models, poses, strict=True)]
+    clock.lap("settle")
     style_name = str(rng.choice(style_names(cfg.style_split)))
     style = get_style(style_name)
 
     table_geom = TableGeometry(size_xy=(max(1.2, cfg.table_size[0]), max(0.8, cfg.table_size[1])))
     table = table_mesh(table_geom.size_xy, table_geom.thickness)
     grasps, object_index, collision_free = scene_grasps(placed, gripper, cfg.grasps, table, rng)
+    clock.lap("labels")
+    clock.count("n_grasps", len(grasps))
+    clock.count("n_collision_free", int(collision_free.sum()))
 
     K = cfg.camera.intrinsics()
     cams = hemisphere_trajectory(
-        cfg.views, rng, radius=cfg.camera.radius, elevation_deg=cfg.camera.elevation_deg,
-        azimuth_span_deg=cfg.camera.azimuth_span_deg, target_jitter=cfg.camera.target_jitter,
+        cfg.views,
+        rng,
+        radius=cfg.camera.radius,
+        elevation_deg=cfg.camera.elevation_deg,
+        azimuth_span_deg=cfg.camera.azimuth_span_deg,
+        target_jitter=cfg.camera.target_jitter,
     )
     render_objects = [
-        RenderObject(mesh=o.mesh, T_world_from_obj=o.T_world_from_obj, material=o.material, rgb=np.asarray(o.model.color))
+        RenderObject(
+            mesh=o.mesh, T_world_from_obj=o.T_world_from_obj, material=o.material, rgb=np.asarray(o.model.color)
+        )
         for o in placed
     ]
     free_idx = np.flatnonzero(collision_free)
     free_grasps = grasps.subset(free_idx)
     views = []
-    for i, T_world_from_cam in enumerate(cams):
+    for T_world_from_cam in cams:
         view_seed = int(rng.integers(0, 2**31 - 1))
         res = render(
-            render_objects, K, T_world_from_cam, style, table=table_geom, spp=cfg.render.spp,
-            seed=view_seed, variant=cfg.render.variant, max_depth=cfg.render.max_depth,
+            render_objects,
+            K,
+            T_world_from_cam,
+            style,
+            table=table_geom,
+            spp=cfg.render.spp,
+            seed=view_seed,
+            variant=cfg.render.variant,
+            max_depth=cfg.render.max_depth,
         )
+        clock.lap("render")
+        clock.count("n_frames", 1)
         sensor = simulate_sensor_depth(res, seed=view_seed)
+        clock.lap("sensor")
         g_cam = free_grasps.transformed(se3.pose_inverse(T_world_from_cam), "camera")
         kp = visible_keypoints(
-            g_cam, res.depth, K, instance=res.instance, object_ids=object_index[free_idx] + 1,
+            g_cam,
+            res.depth,
+            K,
+            instance=res.instance,
+            object_ids=object_index[free_idx] + 1,
             max_distance=cfg.grasps.keypoint_max_distance,
         )
+        clock.lap("keypoints")
+        clock.count("n_keypoints", int(kp.valid.sum()))
         views.append(
             ViewData(
                 T_world_from_cam=T_world_from_cam,
@@ -264,8 +307,12 @@ def generate_scene(cfg: GenerateConfig, scene_id: int) -> SceneData:
                 sensor_depth=sensor,
                 instance=res.instance,
                 keypoints=ViewKeypoints.from_arrays(
-                    pixels=kp.pixels, grasp_index=free_idx[kp.grasp_index], poses_cam=kp.grasps.poses[kp.grasp_index],
-                    widths=kp.grasps.widths[kp.grasp_index], distance=kp.distance, valid=kp.valid,
+                    pixels=kp.pixels,
+                    grasp_index=free_idx[kp.grasp_index],
+                    poses_cam=kp.grasps.poses[kp.grasp_index],
+                    widths=kp.grasps.widths[kp.grasp_index],
+                    distance=kp.distance,
+                    valid=kp.valid,
                 ),
             )
         )
@@ -283,6 +330,24 @@ def generate_scene(cfg: GenerateConfig, scene_id: int) -> SceneData:
         render=cfg.render.model_dump(),
         generator_config={"graspkit_version": __version__, "config": cfg.model_dump(mode="json")},
     )
+
+
+class _Clock:
+    """Accumulates per-stage wall time and counts into an optional dict."""
+
+    def __init__(self, stats: dict[str, float] | None) -> None:
+        self.stats = stats
+        self.t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        if self.stats is not None:
+            self.stats[name] = self.stats.get(name, 0.0) + now - self.t
+        self.t = now
+
+    def count(self, name: str, n: int) -> None:
+        if self.stats is not None:
+            self.stats[name] = self.stats.get(name, 0) + n
 
 
 def _make_one(cfg: GenerateConfig, scene_id: int) -> tuple[int, str, float]:

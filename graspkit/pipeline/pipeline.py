@@ -116,9 +116,7 @@ class GraspPipeline(nn.Module):
         check_coverage(representation, self.provided, tuple(getattr(head, "field_names", ())))
         want = 3 + int(getattr(normal_source, "out_channels", 0))
         if getattr(head, "in_chans", want) != want:
-            raise ConfigError(
-                f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels"
-            )
+            raise ConfigError(f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels")
 
     # ------------------------------------------------------------------ composition
     @classmethod
@@ -135,8 +133,10 @@ class GraspPipeline(nn.Module):
             raise ConfigError(f"representation {rep.name!r}: every field is provided; the head has no work")
         backbone_kwargs = {k: v for k, v in cfg.backbone.options.items() if k not in ("in_chans", "model_name")}
         if cfg.backbone.name == "timm" and "model_name" in cfg.backbone.options:
-            raise ConfigError("backbone=timm: give the model as backbone.options.model_name is not supported; "
-                              "use a preset name or register a backbone")
+            raise ConfigError(
+                "backbone=timm: give the model as backbone.options.model_name is not supported; "
+                "use a preset name or register a backbone"
+            )
         head = reg.create(
             "head",
             cfg.head.name,
@@ -148,7 +148,13 @@ class GraspPipeline(nn.Module):
             **cfg.head.options,
         )
         return cls(
-            rep, detector, normals, head, crop=cfg.crop, top_k=cfg.top_k, score_threshold=cfg.score_threshold,
+            rep,
+            detector,
+            normals,
+            head,
+            crop=cfg.crop,
+            top_k=cfg.top_k,
+            score_threshold=cfg.score_threshold,
             gripper=gripper,
         )
 
@@ -201,7 +207,9 @@ class GraspPipeline(nn.Module):
                 detect_kw["batch"] = batch
             dets = self.detector.detect(image, **detect_kw)
             kps = [d.keypoints.to(image.device, image.dtype) for d in dets]
-            idx = torch.cat([torch.full((len(k),), b, dtype=torch.long, device=image.device) for b, k in enumerate(kps)])
+            idx = torch.cat(
+                [torch.full((len(k),), b, dtype=torch.long, device=image.device) for b, k in enumerate(kps)]
+            )
             all_kp = torch.cat(kps) if kps else image.new_zeros((0, 2))
             normal_out = self.normal_maps(batch)
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out)

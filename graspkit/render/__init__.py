@@ -10,14 +10,15 @@ and a simulated depth sensor.
 
 Frames: world = robot base frame (z up, table top at z = 0); camera = OpenCV (x right, y down,
 z forward); depth = camera z in metres, 0 = invalid; instance ids -1 nothing, 0 table,
-k = object k - 1.
+k = object k - 1 (``NO_INSTANCE`` and ``TABLE_INSTANCE``, re-exported from
+:mod:`graspkit.data.format`, the scene format the renderer writes); ``MATERIAL_CLASSES`` is
+re-exported from :mod:`graspkit.data.objects`.
 """
 
+from graspkit.data.format import NO_INSTANCE, TABLE_INSTANCE
+from graspkit.data.objects import MATERIAL_CLASSES
 from graspkit.render.mitsuba_renderer import render, render_geometry, srgb_encode
 from graspkit.render.scene import (
-    MATERIAL_CLASSES,
-    NO_INSTANCE,
-    TABLE_INSTANCE,
     GeometryLayer,
     RenderObject,
     RenderResult,

@@ -52,17 +52,17 @@ from typing import Any
 
 import numpy as np
 
+from graspkit.core._array import as_float_array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
+from graspkit.core.checks import check_pose
 from graspkit.core.errors import ConfigError, ContextError, ShapeError
+from graspkit.data.format import NO_INSTANCE, TABLE_INSTANCE
 from graspkit.render.scene import (
-    NO_INSTANCE,
-    TABLE_INSTANCE,
     GeometryLayer,
     RenderObject,
     RenderResult,
     SceneGeometry,
     TableGeometry,
-    check_rigid_transform,
 )
 from graspkit.render.styles import ENVMAP_TO_WORLD, SceneStyle
 
@@ -128,7 +128,9 @@ def _check_inputs(
             f"intrinsics: Mitsuba's perspective camera has square pixels; fx ({intrinsics.fx}) must equal "
             f"fy ({intrinsics.fy})"
         )
-    return objects, check_rigid_transform(T_world_from_cam, "T_world_from_cam")
+    T = as_float_array(to_numpy(T_world_from_cam))
+    check_pose(T, "T_world_from_cam", batch_ndim=0)
+    return objects, T.astype(np.float64)
 
 
 def _sensor_dict(

@@ -6,7 +6,9 @@ Conventions:
     * An object is a :class:`trimesh.Trimesh` in its own frame, placed by ``T_world_from_obj``
       (``(4, 4)`` rigid transform, ``p_world = R p_obj + t``).
     * Instance ids used by every render output: ``-1`` = nothing, ``0`` = table,
-      ``k = object index + 1`` for ``objects[k - 1]``.
+      ``k = object index + 1`` for ``objects[k - 1]`` (:data:`graspkit.data.format.NO_INSTANCE`,
+      :data:`~graspkit.data.format.TABLE_INSTANCE`: the renderer writes what the scene format stores).
+    * Material classes are :data:`graspkit.data.objects.MATERIAL_CLASSES`.
     * Faces wind counter-clockwise seen from outside (trimesh's convention); closed meshes are
       needed for physically meaningful glass (a ray must leave what it entered).
 """
@@ -14,44 +16,16 @@ Conventions:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, get_args
 
 import numpy as np
 import trimesh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from graspkit.core._array import as_float_array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.checks import check_finite, check_rotation, check_shape
+from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ConfigError, NonFiniteError, ShapeError
-
-MaterialClass = Literal["normal", "reflective", "transparent"]
-"""Photometric class of an object: ``normal`` (diffuse/rough plastic), ``reflective`` (metal),
-``transparent`` (glass)."""
-
-MATERIAL_CLASSES: tuple[str, ...] = get_args(MaterialClass)
-
-TABLE_INSTANCE = 0
-"""Instance id of the table."""
-
-NO_INSTANCE = -1
-"""Instance id of pixels whose ray hits nothing."""
-
-
-def check_rigid_transform(T: np.ndarray, name: str) -> np.ndarray:
-    """Return ``T`` as a ``(4, 4)`` float64 array after checking it is a finite rigid transform.
-
-    Raises:
-        ShapeError: not ``(4, 4)`` or bottom row not ``[0, 0, 0, 1]``.
-        NonFiniteError: NaN or inf entries.
-        NotARotationError: rotation block not orthonormal with det +1 (tolerance 1e-6).
-    """
-    T = np.asarray(T, dtype=np.float64)
-    check_shape(T, (4, 4), name, batch_ndim=0)
-    check_finite(T, name)
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
-        raise ShapeError(f"{name}: bottom row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    check_rotation(T[:3, :3], name, atol=1e-6)
-    return T
+from graspkit.data.objects import MATERIAL_CLASSES
 
 
 def check_rgb(rgb, name: str) -> np.ndarray:
@@ -74,7 +48,8 @@ class RenderObject:
 
     Attributes:
         mesh: triangle mesh in the object frame (metres), at least one face, finite vertices.
-        T_world_from_obj: ``(4, 4)`` rigid transform object -> world (base) frame.
+        T_world_from_obj: ``(4, 4)`` rigid transform object -> world (base) frame (checked with
+            :func:`graspkit.core.checks.check_pose` in the given dtype, stored as float64).
         material: ``"normal"`` | ``"reflective"`` | ``"transparent"`` (see
             :mod:`graspkit.render.mitsuba_renderer` for the BSDFs they map to).
         rgb: ``(3,)`` colour in ``[0, 1]``, linear: diffuse albedo (normal), tint of the
@@ -104,7 +79,9 @@ class RenderObject:
             raise ShapeError("mesh: has no faces")
         if not np.all(np.isfinite(self.mesh.vertices)):
             raise NonFiniteError("mesh: vertices contain NaN or inf")
-        object.__setattr__(self, "T_world_from_obj", check_rigid_transform(self.T_world_from_obj, "T_world_from_obj"))
+        T = as_float_array(to_numpy(self.T_world_from_obj))
+        check_pose(T, "T_world_from_obj", batch_ndim=0)
+        object.__setattr__(self, "T_world_from_obj", T.astype(np.float64))
         if self.material not in MATERIAL_CLASSES:
             raise ConfigError(f"material: expected one of {list(MATERIAL_CLASSES)}, got {self.material!r}")
         object.__setattr__(self, "rgb", check_rgb(self.rgb, "rgb"))

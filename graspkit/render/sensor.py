@@ -129,13 +129,6 @@ def correlated_uniform(rng: np.random.Generator, shape: tuple[int, int], sigma_p
     return special.ndtr(g)
 
 
-def _pixel_rays(geometry: SceneGeometry) -> np.ndarray:
-    K = geometry.intrinsics
-    v, u = np.meshgrid(np.arange(K.height, dtype=np.float64), np.arange(K.width, dtype=np.float64), indexing="ij")
-    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], axis=-1)
-    return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
-
-
 def _incidence(normals: np.ndarray, rays: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(-np.sum(normals.astype(np.float64) * rays, axis=-1), 0.0, 1.0))
 
@@ -185,7 +178,8 @@ def simulate_sensor_depth(
         if np.shape(arr) != (H, W):
             raise ShapeError(f"geometry.{name}: expected shape ({H}, {W}) from the intrinsics, got {np.shape(arr)}")
     rng = np.random.default_rng(seed)
-    rays = _pixel_rays(geometry)
+    rays = K.pixel_rays()
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)  # unit viewing directions
 
     # 1. Glass: measure what lies behind it.
     glass = geometry.material_of_instance(geometry.instance) == "transparent"

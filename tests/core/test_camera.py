@@ -251,6 +251,26 @@ class TestContains:
         np.testing.assert_array_equal(got.numpy(), expected)
 
 
+# ------------------------------------------------------------------------------ pixel_rays
+class TestPixelRays:
+    def test_hand_worked(self, odd_cam):
+        rays = odd_cam.pixel_rays()
+        assert rays.shape == (5, 7, 3) and rays.dtype == np.float64
+        # row v = 1, column u = 4: ((4 - 2.25) / 6, (1 - 1.75) / 4.5, 1)
+        np.testing.assert_allclose(rays[1, 4], [1.75 / 6.0, -0.75 / 4.5, 1.0], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(rays[..., 2], 1.0)
+
+    def test_is_K_inv_times_pixel_centres_and_projects_back(self, odd_cam):
+        ref = np.zeros((5, 7, 3))
+        for v in range(odd_cam.height):
+            for u in range(odd_cam.width):
+                ref[v, u] = odd_cam.K_inv @ [u, v, 1.0]
+        rays = odd_cam.pixel_rays()
+        np.testing.assert_allclose(rays, ref, rtol=0, atol=1e-15)
+        vv, uu = np.mgrid[0:5, 0:7]
+        np.testing.assert_allclose(odd_cam.project(2.5 * rays), np.stack([uu, vv], axis=-1), atol=1e-12)
+
+
 # --------------------------------------------------------------------------- depth_to_points
 class TestDepthToPoints:
     def test_vs_per_pixel_loop(self, backend, odd_cam):

@@ -196,10 +196,15 @@ class TestErrorHierarchy:
             errors.DegenerateGraspError,
             errors.InfeasibleAngleError,
             errors.ConfigError,
+            errors.ParameterError,
         ],
     )
     def test_validation_errors_are_value_errors(self, cls):
         assert issubclass(cls, errors.GraspkitError) and issubclass(cls, ValueError)
+
+    def test_config_error_is_a_parameter_error(self):
+        assert issubclass(errors.ConfigError, errors.ParameterError)
+        assert str(errors.ParameterError("x: bad")) == "x: bad"
 
     def test_plugin_errors(self):
         for cls in (errors.DuplicateComponentError, errors.PluginLoadError, errors.UnknownComponentError):

@@ -74,7 +74,10 @@ def test_collision_free_labels_do_not_hit_the_scene(dataset):
     hit = np.flatnonzero(~labels.collision_free)
     assert free.size > 20 and hit.size > 0, "expected both free and colliding candidates"
     verdicts = {}
-    for name, idx in (("free", rng.choice(free, 25, replace=False)), ("hit", rng.choice(hit, min(15, hit.size), replace=False))):
+    for name, idx in (
+        ("free", rng.choice(free, 25, replace=False)),
+        ("hit", rng.choice(hit, min(15, hit.size), replace=False)),
+    ):
         out = []
         for i in idx:
             k = int(labels.object_index[i])
@@ -123,7 +126,9 @@ def test_rendered_normals_agree_with_the_mesh(dataset):
         if mask.sum() < 20:
             continue
         rows, cols = np.nonzero(mask)
-        pts_cam = cam.unproject(np.stack([cols, rows], -1).astype(np.float64), view.depth[rows, cols].astype(np.float64))
+        pts_cam = cam.unproject(
+            np.stack([cols, rows], -1).astype(np.float64), view.depth[rows, cols].astype(np.float64)
+        )
         pts_w = se3.transform_points(T_wc, pts_cam)
         mesh = obj.world_mesh()
         _, _, tri = trimesh.proximity.closest_point(mesh, pts_w)

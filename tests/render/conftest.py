@@ -26,12 +26,6 @@ def box(center, extents, material: str = "normal", rgb=(0.8, 0.8, 0.8)) -> Rende
     return RenderObject(trimesh.creation.box(extents), translation(*center), material, rgb)
 
 
-def pixel_rays(K: CameraIntrinsics) -> np.ndarray:
-    """``(H, W, 3)`` camera-frame rays ``K^-1 [u, v, 1]`` through the pixel centres (z = 1)."""
-    v, u = np.meshgrid(np.arange(K.height), np.arange(K.width), indexing="ij")
-    return np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(u.shape)], axis=-1)
-
-
 def ray_sphere_naive(K: CameraIntrinsics, center_cam: np.ndarray, radius: float):
     """Reference, pixel by pixel from the equations: hit mask, depth z and outward unit normal of
     the first intersection of each pixel-centre ray with a sphere (camera frame)."""
@@ -86,6 +80,5 @@ def rt():
         translation=translation,
         sphere=sphere,
         box=box,
-        pixel_rays=pixel_rays,
         ray_sphere_naive=ray_sphere_naive,
     )

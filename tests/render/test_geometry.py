@@ -50,7 +50,7 @@ class TestSphereAgainstAnalyticRayCast:
     def test_depth_is_camera_z(self, scene):
         K, _, geom, center_cam, (hit, depth, normal) = scene
         both = hit & (geom.instance == 1)
-        cos_incidence = -np.sum(normal * _unit(self._rays(K)), axis=-1)
+        cos_incidence = -np.sum(normal * _unit(K.pixel_rays()), axis=-1)
         frontal = both & (cos_incidence > 0.5)
         # Icosphere of 5120 faces inscribed in the sphere: sag <= 4e-5 m, / cos(incidence) <= 2.
         np.testing.assert_allclose(geom.depth[frontal], depth[frontal], atol=1e-4)
@@ -71,13 +71,8 @@ class TestSphereAgainstAnalyticRayCast:
         assert np.median(err) < 0.2
         np.testing.assert_allclose(np.linalg.norm(geom.normals[geom.instance == 1], axis=-1), 1.0, atol=1e-5)
         # Towards the camera: n . view_ray <= 0 on every valid pixel; zero where nothing is hit.
-        assert np.all(np.sum(geom.normals * self._rays(K), axis=-1) <= 1e-7)
+        assert np.all(np.sum(geom.normals * K.pixel_rays(), axis=-1) <= 1e-7)
         assert np.all(geom.normals[geom.instance == -1] == 0.0)
-
-    @staticmethod
-    def _rays(K: CameraIntrinsics) -> np.ndarray:
-        v, u = np.meshgrid(np.arange(K.height), np.arange(K.width), indexing="ij")
-        return np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(u.shape)], axis=-1)
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -90,7 +85,7 @@ def test_table_top_depth_and_normal_are_the_plane_z0(rt):
     T = se3.look_at([0.05, -0.3, 0.6], [0.0, 0.0, 0.0])
     table = TableGeometry(size_xy=(0.5, 0.4), center_xy=(0.02, -0.01), thickness=0.05)
     geom = render_geometry([], K, T, table=table)
-    rays_cam = rt.pixel_rays(K)
+    rays_cam = K.pixel_rays()
     rays_world = rays_cam @ T[:3, :3].T
     s = -T[2, 3] / rays_world[..., 2]  # ray parameter where world z = 0 (ray z_cam = 1 -> depth = s)
     p = T[:3, 3] + s[..., None] * rays_world

@@ -53,7 +53,7 @@ def test_environment_seen_directly_matches_its_analytic_radiance(rt):
     )
     style = SceneStyle(name="sky", environment=env)
     result = render([], K, T, style, table=TableGeometry(center_xy=(0.0, -5.0)), spp=4)
-    rays_world = rt.pixel_rays(K) @ T[:3, :3].T
+    rays_world = K.pixel_rays() @ T[:3, :3].T
     rays_world /= np.linalg.norm(rays_world, axis=-1, keepdims=True)
     expected = env.radiance(rays_world)
     box_angle = np.degrees(np.arccos(np.clip(rays_world @ env.softboxes[0].direction(), -1, 1)))

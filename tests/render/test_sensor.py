@@ -80,7 +80,7 @@ def test_glass_rule_without_random_missing_returns_exactly_what_is_behind(glass_
     depth = sense(geom, noiseless, seed=0)
     glass = geom.instance == 2
     np.testing.assert_array_equal(depth[glass], geom.see_through.depth[glass])
-    rays = rt.pixel_rays(geom.intrinsics)
+    rays = geom.intrinsics.pixel_rays()
     cos_incidence = -np.sum(geom.normals * rays, axis=-1) / np.linalg.norm(rays, axis=-1)
     opaque = (geom.instance >= 0) & ~glass
     frontal = cos_incidence > np.cos(np.deg2rad(noiseless.max_incidence_deg))
@@ -95,7 +95,7 @@ def test_metal_dropout_increases_at_grazing_angles(rt):
     K = CameraIntrinsics(fx=110.0, fy=110.0, cx=32.0, cy=24.0, width=64, height=48)
     T = se3.look_at([0.0, -0.45, 0.45], [0.0, 0.0, 0.06])
     geom = render_geometry([rt.sphere((0.0, 0.0, 0.06), 0.06, "reflective")], K, T, table=TableGeometry())
-    rays = rt.pixel_rays(K)
+    rays = K.pixel_rays()
     rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
     theta = np.degrees(np.arccos(np.clip(-np.sum(geom.normals * rays, axis=-1), 0, 1)))
     metal = geom.instance == 1

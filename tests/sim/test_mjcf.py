@@ -6,9 +6,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from graspkit.core.errors import NotARotationError, ShapeError
+from graspkit.core.errors import GraspkitError, NotARotationError, ParameterError, ShapeError
 from graspkit.core.se3 import random_rotmat, transform_points
-from graspkit.sim import MeshError, SceneBuilder, SimParameterError, body_poses, set_free_body_poses
+from graspkit.sim import (
+    MeshError,
+    PlacementError,
+    SceneBuilder,
+    SettleError,
+    SimParameterError,
+    body_poses,
+    set_free_body_poses,
+)
 from graspkit.sim.mjcf import free_body_velocities
 
 from .conftest import make_box
@@ -125,3 +133,13 @@ def test_bad_inputs():
     model = b.compile()
     with pytest.raises(SimParameterError, match="no body named"):
         body_poses(model, mujoco.MjData(model), ["nope"])
+    bad = np.stack([np.eye(4), np.diag([1.0, 1.0, -1.0, 1.0])])
+    with pytest.raises(NotARotationError, match=r"poses: .* at indices \[1\]"):  # core check_pose, batched
+        set_free_body_poses(model, mujoco.MjData(model), ["x", "x"], bad)
+
+
+def test_error_hierarchy():
+    for cls in (MeshError, SimParameterError, PlacementError):
+        assert issubclass(cls, ParameterError) and issubclass(cls, ValueError)
+    assert issubclass(SettleError, GraspkitError) and issubclass(SettleError, RuntimeError)
+    assert not issubclass(SettleError, ParameterError)
