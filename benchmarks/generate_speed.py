@@ -35,18 +35,16 @@ def main() -> None:
         generate_dataset(GenerateConfig(out_dir=tmp, n_scenes=args.scenes, workers=args.workers, **base))
         wall = time.perf_counter() - t0
     frames, grasps = stats["n_frames"], stats["n_grasps"]
-    print(
-        f"default config: {cfg.camera.width}x{cfg.camera.height}, {args.spp} spp, {cfg.views} views, {cfg.layout} layout"
-    )
+    cam = cfg.camera
+    print(f"default config: {cam.width}x{cam.height}, {args.spp} spp, {cfg.views} views, {cfg.layout} layout")
     print()
     print("| figure | value |")
     print("|---|---|")
     print(f"| render (path-traced RGB + GT geometry), 1 process | {frames / stats['render']:.2f} frames/s |")
     print(f"| sensor depth simulation | {frames / stats['sensor']:.1f} frames/s |")
     print(f"| labels (antipodal sampling + scene collision check) | {grasps / stats['labels']:.0f} labels/s |")
-    print(
-        f"| visible-keypoint labelling | {frames / stats['keypoints']:.1f} views/s, {stats['n_keypoints'] / frames:.0f} keypoints/view |"
-    )
+    kps = stats["n_keypoints"] / frames
+    print(f"| visible-keypoint labelling | {frames / stats['keypoints']:.1f} views/s, {kps:.0f} keypoints/view |")
     print(f"| physics settling | {stats['settle'] / args.scenes:.2f} s/scene |")
     print(f"| one scene in memory, 1 process (writing excluded) | {single / args.scenes:.1f} s |")
     print(f"| scenes/hour, {args.workers} worker processes | {3600 * args.scenes / wall:.0f} |")

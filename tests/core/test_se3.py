@@ -367,6 +367,93 @@ class TestRandomRotmat:
         assert abs(cos_theta.mean() + 0.5) < 0.02  # std of cos is 0.5 -> 0.0035
 
 
+# ------------------------------------------------------------------------------ quaternions
+S = math.sqrt(0.5)
+QUAT_HAND_WORKED = [
+    # (rotation, WXYZ quaternion (w, x, y, z))
+    (np.eye(3), [1.0, 0.0, 0.0, 0.0]),
+    (np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), [S, 0.0, 0.0, S]),  # +90 deg about z
+    (np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]), [S, S, 0.0, 0.0]),  # +90 deg about x
+    (np.diag([1.0, -1.0, -1.0]), [0.0, 1.0, 0.0, 0.0]),  # 180 deg about x
+    (np.diag([-1.0, -1.0, 1.0]), [0.0, 0.0, 0.0, 1.0]),  # 180 deg about z
+]
+
+
+def edge_rotations() -> np.ndarray:
+    """Half turns and near-half turns about axes and diagonals (where naive formulas break)."""
+    axes = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, -1, 1], [0, 1, -1]], dtype=np.float64)
+    angles = np.array([np.pi, np.pi - 1e-7, 1e-9, 0.0, 2.0])
+    return se3.rotmat_from_axis_angle(np.repeat(axes, len(angles), axis=0), np.tile(angles, len(axes)))
+
+
+def same_rotation_quat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|<a, b>| == 1 iff unit quaternions a and b are the same rotation (q ~ -q)."""
+    return np.abs(np.sum(a * b, axis=-1))
+
+
+class TestQuaternions:
+    @pytest.mark.parametrize(("R", "q"), QUAT_HAND_WORKED)
+    def test_hand_worked_wxyz(self, R, q):
+        np.testing.assert_allclose(se3.rotmat_to_quat_wxyz(R), q, atol=1e-15)
+        np.testing.assert_allclose(se3.quat_wxyz_to_rotmat(np.asarray(q)), R, atol=1e-15)
+
+    def test_matches_axis_angle_definition(self):
+        """q = (cos(theta/2), sin(theta/2) k) is the rotation by theta about unit k."""
+        rng = np.random.default_rng(30)
+        k = rng.normal(size=(50, 3))
+        k /= np.linalg.norm(k, axis=1, keepdims=True)
+        theta = rng.uniform(0.0, np.pi, 50)
+        q = np.concatenate([np.cos(theta / 2)[:, None], np.sin(theta / 2)[:, None] * k], axis=1)
+        R = se3.rotmat_from_axis_angle(k, theta)
+        np.testing.assert_allclose(se3.quat_wxyz_to_rotmat(q), R, atol=1e-14)
+        np.testing.assert_allclose(se3.rotmat_to_quat_wxyz(R), q, atol=1e-12)  # w = cos(theta/2) >= 0
+
+    def test_round_trip_and_sign_convention(self):
+        R = np.concatenate([se3.random_rotmat(500, np.random.default_rng(31)), edge_rotations()])
+        q = se3.rotmat_to_quat_wxyz(R)
+        np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-14)
+        assert np.all(q[:, 0] >= 0.0)
+        np.testing.assert_allclose(se3.quat_wxyz_to_rotmat(q), R, atol=1e-12)
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-3))
+    def test_quat_to_rotmat_to_quat(self, qv):
+        q = np.asarray(qv) / np.linalg.norm(qv)
+        R = se3.quat_wxyz_to_rotmat(np.asarray(qv))  # any non-zero scale
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+        assert same_rotation_quat(se3.rotmat_to_quat_wxyz(R), q) == pytest.approx(1.0, abs=1e-12)
+
+    def test_batch_dims_dtypes_and_torch(self, backend):
+        R = se3.random_rotmat(6, np.random.default_rng(32)).reshape(2, 3, 3, 3)
+        q = se3.rotmat_to_quat_wxyz(backend(R))
+        backend.assert_native(q)
+        assert tuple(q.shape) == (2, 3, 4)
+        backend.assert_close(q, se3.rotmat_to_quat_wxyz(R))
+        back = se3.quat_wxyz_to_rotmat(q)
+        backend.assert_native(back)
+        backend.assert_close(back, R, scale=2)
+
+    def test_gradcheck_quat_to_rotmat(self):
+        (q,) = double(np.random.default_rng(33).normal(size=(4, 4)))
+        assert torch.autograd.gradcheck(se3.quat_wxyz_to_rotmat, (q,))
+
+    def test_bad_shapes(self):
+        with pytest.raises(ShapeError, match="q: expected shape"):
+            se3.quat_wxyz_to_rotmat(np.zeros(3))
+        with pytest.raises(ShapeError, match="R: expected shape"):
+            se3.rotmat_to_quat_wxyz(np.eye(4))
+
+    def test_random_rotmat_is_quat_to_rotmat_of_normal_draws(self):
+        q = np.random.default_rng(34).normal(size=(7, 4))
+        np.testing.assert_array_equal(se3.random_rotmat(7, np.random.default_rng(34)), se3.quat_wxyz_to_rotmat(q))
+
+    def test_docstring_examples(self):
+        import doctest
+
+        assert doctest.testmod(se3).failed == 0
+
+
 # ---------------------------------------------------------------------------------- look_at
 class TestLookAt:
     def test_opencv_axes_looking_horizontally(self):

@@ -1,28 +1,18 @@
-"""MuJoCo quaternion convention (w, x, y, z) and the converters."""
+"""MuJoCo's quaternion convention is graspkit's WXYZ (graspkit.core.se3; the converters
+themselves are tested in tests/core/test_se3.py)."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 import pytest
-import torch
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
-from graspkit.core.se3 import random_rotmat, rotmat_from_axis_angle
-from graspkit.sim import SceneBuilder, quat_wxyz_from_rotmat, rotmat_from_quat_wxyz
+from graspkit.core.se3 import quat_wxyz_to_rotmat, random_rotmat, rotmat_from_axis_angle, rotmat_to_quat_wxyz
+from graspkit.sim import SceneBuilder
 
 from .conftest import make_box
 
 S = np.sqrt(0.5)
-HAND_WORKED = [
-    # (rotation, quaternion (w, x, y, z))
-    (np.eye(3), [1.0, 0.0, 0.0, 0.0]),
-    (np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), [S, 0.0, 0.0, S]),  # +90° about z
-    (np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]), [S, S, 0.0, 0.0]),  # +90° about x
-    (np.diag([1.0, -1.0, -1.0]), [0.0, 1.0, 0.0, 0.0]),  # 180° about x
-    (np.diag([-1.0, -1.0, 1.0]), [0.0, 0.0, 0.0, 1.0]),  # 180° about z
-]
 
 
 def _edge_rotations() -> np.ndarray:
@@ -34,56 +24,17 @@ def _edge_rotations() -> np.ndarray:
     return rotmat_from_axis_angle(ax, an)
 
 
-def _same_rotation_quat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """|<a, b>| == 1 iff a and b are the same rotation (q ~ -q)."""
-    return np.abs(np.sum(a * b, axis=-1))
-
-
-@pytest.mark.parametrize(("R", "q"), HAND_WORKED)
-def test_hand_worked_examples(R, q):
-    np.testing.assert_allclose(quat_wxyz_from_rotmat(R), q, atol=1e-15)
-    np.testing.assert_allclose(rotmat_from_quat_wxyz(np.asarray(q)), R, atol=1e-15)
-
-
 def test_matches_mujoco_own_converters():
     R = np.concatenate([random_rotmat(200, np.random.default_rng(0)), _edge_rotations()])
-    q = quat_wxyz_from_rotmat(R)
+    q = rotmat_to_quat_wxyz(R)
     for Ri, qi in zip(R, q):
         q_mj = np.zeros(4)
         mujoco.mju_mat2Quat(q_mj, Ri.ravel())
-        assert _same_rotation_quat(qi, q_mj) == pytest.approx(1.0, abs=1e-12)
+        assert np.abs(np.dot(qi, q_mj)) == pytest.approx(1.0, abs=1e-12)  # q ~ -q
         R_mj = np.zeros(9)
         mujoco.mju_quat2Mat(R_mj, qi)
         np.testing.assert_allclose(R_mj.reshape(3, 3), Ri, atol=1e-12)
-
-
-def test_round_trip_and_sign_convention():
-    R = np.concatenate([random_rotmat(500, np.random.default_rng(1)), _edge_rotations()])
-    q = quat_wxyz_from_rotmat(R)
-    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-14)
-    assert np.all(q[:, 0] >= 0.0)
-    np.testing.assert_allclose(rotmat_from_quat_wxyz(q), R, atol=1e-12)
-
-
-@settings(max_examples=50, deadline=None)
-@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-3))
-def test_quat_to_rotmat_to_quat(qv):
-    q = np.asarray(qv) / np.linalg.norm(qv)
-    R = rotmat_from_quat_wxyz(np.asarray(qv))
-    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
-    assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
-    assert _same_rotation_quat(quat_wxyz_from_rotmat(R), q) == pytest.approx(1.0, abs=1e-12)
-
-
-def test_dtypes_and_torch():
-    R = random_rotmat(10, np.random.default_rng(2))
-    q32 = quat_wxyz_from_rotmat(R.astype(np.float32))
-    assert q32.dtype == np.float32
-    np.testing.assert_allclose(q32, quat_wxyz_from_rotmat(R), atol=1e-6)
-    qt = quat_wxyz_from_rotmat(torch.as_tensor(R))
-    assert isinstance(qt, torch.Tensor) and qt.dtype == torch.float64
-    np.testing.assert_allclose(qt.numpy(), quat_wxyz_from_rotmat(R), atol=1e-15)
-    np.testing.assert_allclose(rotmat_from_quat_wxyz(qt).numpy(), R, atol=1e-12)
+        np.testing.assert_allclose(quat_wxyz_to_rotmat(q_mj), Ri, atol=1e-12)
 
 
 def test_compiled_model_uses_wxyz():
