@@ -1,21 +1,29 @@
-"""Test and benchmark utilities: reproducible random grasps and a standard camera set-up.
+"""Test and benchmark utilities: reproducible random grasps, a standard camera set-up and
+synthetic on-disk scenes.
 
 Like ``numpy.testing``: public, imported only by tests, benchmarks and examples.
-Hypothesis strategies are in :func:`grasp_arrays` (imports hypothesis lazily).
+The hypothesis strategy :func:`tabletop_grasp_sets` imports hypothesis lazily; the scene builders
+(:func:`synthetic_scene_data`, :func:`synthetic_view`) import the data layer lazily, so importing
+this module stays as light as the math core.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
+from graspkit.core.errors import ParameterError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.representation import CodecContext
+
+if TYPE_CHECKING:  # pragma: no cover
+    from graspkit.data import format as fmt
 
 
 def tabletop_context(
@@ -103,3 +111,177 @@ def tabletop_grasp_sets(n_max: int = 8, frame: str = "base"):
         return random_tabletop_grasps(n, np.random.default_rng(seed), ctx, frame=frame)
 
     return st.tuples(st.integers(0, 2**32 - 1), st.integers(1, n_max)).map(build)
+
+
+# --------------------------------------------------------------------------- synthetic scenes
+_SYNTHETIC_EYES = ((0.0, -0.45, 0.55), (0.35, -0.3, 0.5), (-0.3, -0.35, 0.6))
+"""Camera positions (base frame, m) of the views of :func:`synthetic_scene_data`, in turn."""
+
+
+def _box_object(name: str, material: str, split: str, extents, xy, yaw: float) -> fmt.PlacedObject:
+    """A box standing on the table (object frame at its bottom-face centre), rotated by ``yaw``."""
+    import trimesh
+
+    from graspkit.data import format as fmt
+    from graspkit.data.objects import ObjectModel
+
+    mesh = trimesh.creation.box(extents=extents)
+    mesh.apply_translation((0.0, 0.0, extents[2] / 2.0))
+    model = ObjectModel(
+        name=name,
+        family="box",
+        material=material,
+        split=split,
+        mesh=mesh,
+        params={"extents": [float(e) for e in extents]},
+        color=(0.8, 0.2, 0.1),
+    )
+    R = se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array(yaw))
+    return fmt.PlacedObject(model=model, T_world_from_obj=se3.pose_from_rotmat_translation(R, np.array([*xy, 0.0])))
+
+
+def synthetic_view(
+    rng: np.random.Generator,
+    intrinsics: CameraIntrinsics,
+    T_world_from_cam: np.ndarray,
+    grasps: fmt.SceneGrasps,
+    objects: Sequence[fmt.PlacedObject],
+    gripper: ParallelJawGripper,
+) -> fmt.ViewData:
+    """One view of a synthetic scene, by analytic ray casting (no renderer).
+
+    Depth and normals are those of the table plane ``z = 0`` within ``|x|, |y| <= 0.4`` m (nothing
+    elsewhere); each object is a 5 x 5 instance square around the projection of a point 3 cm above
+    its origin; RGB and the sensor depth (10 % dropout, 1 mm noise) are random. Keypoints are the
+    pixels of the visible contact ``P1`` (the contact nearer the camera; fingers swapped where
+    needed) of a random ~85 % of the grasps that project inside the image, always including the
+    first two; keypoint 0 is marked invalid and keypoint 1 valid.
+
+    Args:
+        rng: randomness of the images and of the keypoint subset.
+        intrinsics: the camera.
+        T_world_from_cam: ``(4, 4)`` OpenCV camera pose in the world (base) frame.
+        grasps: the scene's grasps (world frame).
+        objects: the placed objects (only their poses are used).
+        gripper: gripper of the grasps.
+
+    Returns:
+        A :class:`graspkit.data.format.ViewData` that :func:`graspkit.data.format.write_scene` accepts.
+
+    Raises:
+        ParameterError: fewer than two grasps project inside the image.
+    """
+    from graspkit.data import format as fmt
+
+    H, W = intrinsics.height, intrinsics.width
+    rays = intrinsics.pixel_rays()
+    R, eye = T_world_from_cam[:3, :3], T_world_from_cam[:3, 3]
+    d_world = rays @ R.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -eye[2] / d_world[..., 2]
+    hit = eye + t[..., None] * d_world
+    valid = (d_world[..., 2] < 0) & (np.abs(hit[..., 0]) <= 0.4) & (np.abs(hit[..., 1]) <= 0.4)
+    depth = np.where(valid, t, 0.0).astype(np.float32)
+    normals = np.where(valid[..., None], R.T @ np.array([0.0, 0.0, 1.0]), 0.0).astype(np.float32)
+    sensor = np.where(rng.uniform(size=depth.shape) < 0.1, 0.0, depth + rng.normal(0, 1e-3, depth.shape) * valid)
+    instance = np.where(valid, 0, -1).astype(np.int16)
+    T_cam_from_world = se3.pose_inverse(T_world_from_cam)
+    for k, obj in enumerate(objects):
+        c = se3.transform_points(T_cam_from_world, obj.T_world_from_obj[:3, 3] + [0, 0, 0.03])
+        cu, cv = np.round(intrinsics.project(c)).astype(int)
+        instance[max(cv - 2, 0) : cv + 3, max(cu - 2, 0) : cu + 3] = k + 1
+    rgb = rng.integers(0, 256, size=(H, W, 3), dtype=np.uint8)
+
+    poses_cam = T_cam_from_world @ grasps.poses
+    contacts = gripper.contact_points(poses_cam, grasps.widths)
+    swap = contacts[:, 1, 2] < contacts[:, 0, 2]  # make P1 the contact nearer to the camera
+    poses_cam[swap] = poses_cam[swap] @ np.diag([-1.0, -1.0, 1.0, 1.0])
+    p1 = gripper.contact_points(poses_cam, grasps.widths)[:, 0]
+    pixels = intrinsics.project(p1)
+    keep = intrinsics.contains(pixels) & (rng.uniform(size=len(grasps)) < 0.85)
+    keep[:2] = intrinsics.contains(pixels[:2])
+    idx = np.flatnonzero(keep)
+    if idx.size < 2:
+        raise ParameterError(f"synthetic_view: only {idx.size} keypoints inside the image, need at least two")
+    distance = rng.uniform(0.0, 0.01, size=idx.size)
+    valid_kp = distance < 0.007
+    valid_kp[0], valid_kp[1] = False, True
+    keypoints = fmt.ViewKeypoints.from_arrays(
+        pixels=pixels[idx],
+        grasp_index=idx,
+        poses_cam=poses_cam[idx],
+        widths=grasps.widths[idx],
+        distance=distance,
+        valid=valid_kp,
+    )
+    return fmt.ViewData(
+        T_world_from_cam=T_world_from_cam,
+        rgb=rgb,
+        depth=depth,
+        normals=normals,
+        sensor_depth=sensor.astype(np.float32),
+        instance=instance,
+        keypoints=keypoints,
+    )
+
+
+def synthetic_scene_data(
+    seed: int = 0,
+    *,
+    height: int = 48,
+    width: int = 64,
+    n_views: int = 2,
+    n_objects: int = 1,
+    layout: str = "single",
+    object_split: str = "familiar",
+    style_split: str = "seen",
+    n_grasps: int = 10,
+    materials: tuple[str, ...] = ("normal", "reflective", "transparent"),
+) -> fmt.SceneData:
+    """A small, valid synthetic scene for :func:`graspkit.data.format.write_scene`, in milliseconds.
+
+    ``n_objects`` boxes (materials cycling through ``materials``) on a table, ``n_grasps`` grasps
+    from :func:`random_tabletop_grasps` (object ``k % n_objects``, ~70 % collision-free) and
+    ``n_views`` views from :func:`synthetic_view` of a :func:`tabletop_context` camera of
+    ``width x height`` pixels placed in turn at three eye positions. Everything is a function of
+    ``seed``.
+    """
+    from graspkit.data import format as fmt
+
+    rng = np.random.default_rng(seed)
+    ctx = tabletop_context(width=width, height=height)
+    objects = [
+        _box_object(
+            f"box_{k:04d}",
+            materials[k % len(materials)],
+            object_split,
+            (0.05, 0.04, 0.1 - 0.01 * k),
+            (0.1 * k - 0.05, 0.02 * k),
+            0.3 * k,
+        )
+        for k in range(n_objects)
+    ]
+    gs = random_tabletop_grasps(n_grasps, rng, ctx)
+    grasps = fmt.SceneGrasps.from_grasp_set(
+        gs, object_index=np.arange(n_grasps) % n_objects, collision_free=rng.uniform(size=n_grasps) < 0.7
+    )
+    eyes = _SYNTHETIC_EYES
+    views = [
+        synthetic_view(
+            rng, ctx.intrinsics, se3.look_at(eyes[i % len(eyes)], (0.0, 0.0, 0.0)), grasps, objects, ctx.gripper
+        )
+        for i in range(n_views)
+    ]
+    return fmt.SceneData(
+        seed=seed,
+        object_split=object_split,
+        style=fmt.StyleInfo(name="wood_01", split=style_split),
+        layout=layout,
+        intrinsics=ctx.intrinsics,
+        objects=objects,
+        grasps=grasps,
+        views=views,
+        gripper=ctx.gripper,
+        render={"spp": 16, "variant": "scalar_rgb", "max_depth": 8},
+        generator_config={"n_views": n_views, "seed": seed},
+    )

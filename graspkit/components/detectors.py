@@ -6,33 +6,29 @@
   3x3 max-pool NMS followed by top-k (:func:`decode_heatmap`).
 * :class:`OracleDetector` — returns the ground-truth keypoints of a batch (ablations, tests).
 
-Pixel <-> heatmap-cell convention (used by every function here and by the targets):
-    Pixels follow OpenCV / :class:`graspkit.core.CameraIntrinsics`: ``(u, v) = (column, row)``,
-    the centre of the top-left pixel is ``(0, 0)``, pixel ``u`` covers ``[u - 0.5, u + 0.5)``.
-    A heatmap at output stride ``s`` has cell ``(i, j)`` = ``(row, column)`` centred on pixel
-    ``(u, v) = (j * s, i * s)``; conversely a pixel has continuous cell coordinates
-    ``(u / s, v / s)`` (the "``u_cell = u / s``" rule) and its target peak is drawn in the nearest
-    cell ``floor(u / s + 0.5)``. This is where stride-2 convolutions with "same" padding (kernel
-    ``k``, padding ``(k - 1) / 2``) put their output samples, so ResNet-family features and the
-    aligned upsampling of the neck agree with it exactly. A ``(H, W)`` image has a
-    ``(ceil(H / s), ceil(W / s))`` heatmap (:func:`heatmap_shape`): exactly the cells whose
-    centre pixel lies inside the image.
+Pixel <-> heatmap-cell convention and targets: :mod:`graspkit.data.heatmaps`, the one home
+shared with the dataset. In short, cell ``(i, j)`` = ``(row, column)`` of a stride-``s`` heatmap
+is centred on pixel ``(u, v) = (j * s, i * s)`` (OpenCV pixel centres), which is where the
+stride-2 "same"-padded convolutions of the backbone sample; a ``(H, W)`` image has a
+``(ceil(H / s), ceil(W / s))`` heatmap; targets are
+:func:`graspkit.data.heatmaps.render_heatmap_targets`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import torch
-import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
+import torch.nn.functional as F
 from torch import nn
 
 from graspkit.components.losses import focal_loss
 from graspkit.core.checks import check_finite
-from graspkit.core.errors import ConfigError, FieldError, ShapeError, format_indices
+from graspkit.core.errors import ConfigError, FieldError, ShapeError
+from graspkit.data.heatmaps import as_keypoint_mask, cell_to_pixel, check_stride, heatmap_shape
 
 __all__ = [
     "HEATMAP_PRIOR_BIAS",
@@ -41,11 +37,7 @@ __all__ = [
     "Detections",
     "HeatmapDetector",
     "OracleDetector",
-    "cell_to_pixel",
     "decode_heatmap",
-    "heatmap_shape",
-    "pixel_to_cell",
-    "render_heatmap_targets",
 ]
 
 HEATMAP_PRIOR_BIAS = -2.19
@@ -53,119 +45,6 @@ HEATMAP_PRIOR_BIAS = -2.19
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-
-
-# --------------------------------------------------------------------------- conventions
-def heatmap_shape(image_size: Sequence[int], stride: int) -> tuple[int, int]:
-    """Heatmap size ``(ceil(H / s), ceil(W / s))`` of an ``(H, W)`` image at output stride ``s``."""
-    H, W = (int(n) for n in image_size)
-    _check_stride(stride)
-    return -(-H // stride), -(-W // stride)
-
-
-def pixel_to_cell(uv: torch.Tensor, stride: int) -> torch.Tensor:
-    """Continuous heatmap-cell coordinates ``(x, y) = (u / s, v / s)`` of pixels.
-
-    Args:
-        uv: ``(..., 2)`` pixel coordinates ``(u, v) = (column, row)``, OpenCV pixel centres.
-        stride: output stride ``s`` of the heatmap.
-    Returns:
-        ``(..., 2)`` cell coordinates ``(column, row)``; cell ``(i, j)`` has centre ``(j, i)``.
-    """
-    _check_stride(stride)
-    return uv / stride
-
-
-def cell_to_pixel(cell_xy: torch.Tensor, stride: int) -> torch.Tensor:
-    """Pixel ``(u, v) = (x * s, y * s)`` of cell coordinates ``(x, y) = (column, row)``.
-
-    Inverse of :func:`pixel_to_cell`; integer cells map to their centre pixel.
-    """
-    _check_stride(stride)
-    return cell_xy * stride
-
-
-def _check_stride(stride: int) -> None:
-    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
-        raise ConfigError(f"stride: expected a positive integer, got {stride!r}")
-
-
-# --------------------------------------------------------------------------- targets
-def render_heatmap_targets(
-    keypoints: torch.Tensor,
-    keypoint_mask: torch.Tensor,
-    image_size: Sequence[int],
-    stride: int,
-    *,
-    radius: int = 2,
-) -> torch.Tensor:
-    """Gaussian keypoint heatmap targets, CenterNet ``draw_umich_gaussian`` style.
-
-    Each valid keypoint draws ``exp(-(dx^2 + dy^2) / (2 sigma^2))`` with ``sigma = (2 r + 1) / 6``
-    on the ``(2 r + 1) x (2 r + 1)`` cell window centred on its nearest cell
-    ``floor(u / s + 0.5)`` (zero outside the window), so the peak is exactly 1 at that cell.
-    Overlapping Gaussians are combined with an element-wise max. A keypoint in the last
-    half-cell at the right/bottom border (``u / s`` rounding past the last cell) is drawn in
-    the last cell.
-
-    Args:
-        keypoints: ``(B, K, 2)`` pixels ``(u, v)``, OpenCV convention (module docstring).
-        keypoint_mask: ``(B, K)`` bool, True for real keypoints (padding entries are ignored
-            and may hold any value).
-        image_size: ``(H, W)`` of the images in pixels.
-        stride: heatmap output stride ``s``.
-        radius: window half-width ``r`` in cells.
-    Returns:
-        ``(B, 1, ceil(H / s), ceil(W / s))`` targets in ``[0, 1]``, dtype of ``keypoints``
-        (float32 for integer input).
-    Raises:
-        ShapeError: bad shapes. NonFiniteError: a valid keypoint is NaN/inf.
-        FieldError: a valid keypoint outside the image ``[-0.5, W - 0.5) x [-0.5, H - 0.5)``.
-    """
-    if keypoints.ndim != 3 or keypoints.shape[-1] != 2:
-        raise ShapeError(f"keypoints: expected shape (B, K, 2), got {tuple(keypoints.shape)}")
-    mask = _as_bool_mask(keypoint_mask, tuple(keypoints.shape[:2]), "keypoint_mask")
-    if isinstance(radius, bool) or not isinstance(radius, int) or radius < 0:
-        raise ConfigError(f"radius: expected a non-negative integer, got {radius!r}")
-    h, w = heatmap_shape(image_size, stride)
-    H, W = (int(n) for n in image_size)
-    if not keypoints.is_floating_point():
-        keypoints = keypoints.to(torch.float32)
-    valid_kp = keypoints[mask]
-    check_finite(valid_kp, "keypoints (where keypoint_mask)")
-    limit = torch.tensor([W - 0.5, H - 0.5], dtype=keypoints.dtype, device=keypoints.device)
-    outside = ((keypoints < -0.5) | (keypoints >= limit)).any(-1) & mask
-    if bool(outside.any()):
-        raise FieldError(
-            f"keypoints: {int(outside.sum())} valid keypoints lie outside the {H}x{W} image "
-            f"at flat (batch * K + k) indices {format_indices(outside.reshape(-1))}"
-        )
-    cell = torch.floor(pixel_to_cell(keypoints, stride) + 0.5)
-    cx = cell[..., 0].clamp(0, w - 1)
-    cy = cell[..., 1].clamp(0, h - 1)
-    dtype, device = keypoints.dtype, keypoints.device
-    xs = torch.arange(w, dtype=dtype, device=device)
-    ys = torch.arange(h, dtype=dtype, device=device)
-    dx = xs[None, None, None, :] - cx[..., None, None]  # (B, K, 1, w)
-    dy = ys[None, None, :, None] - cy[..., None, None]  # (B, K, h, 1)
-    sigma = (2 * radius + 1) / 6.0
-    g = torch.exp(-(dx**2 + dy**2) / (2 * sigma**2))
-    inside = (dx.abs() <= radius) & (dy.abs() <= radius) & mask[..., None, None]
-    g = torch.where(inside, g, torch.zeros((), dtype=dtype, device=device))
-    if g.shape[1] == 0:
-        return torch.zeros((keypoints.shape[0], 1, h, w), dtype=dtype, device=device)
-    return g.amax(dim=1, keepdim=True)
-
-
-def _as_bool_mask(mask: torch.Tensor, shape: tuple[int, ...], name: str) -> torch.Tensor:
-    mask = torch.as_tensor(mask)
-    if tuple(mask.shape) != shape:
-        raise ShapeError(f"{name}: expected shape {shape}, got {tuple(mask.shape)}")
-    if mask.dtype != torch.bool:
-        if not bool(((mask == 0) | (mask == 1)).all()):
-            raise FieldError(f"{name}: expected booleans (or 0/1), got other values")
-        mask = mask != 0
-    return mask
 
 
 # --------------------------------------------------------------------------- decoding
@@ -199,7 +78,8 @@ def decode_heatmap(
     A cell is a peak iff it equals the maximum of its 3x3 neighbourhood (CenterNet ``_nms``;
     cells of a plateau of equal maxima are all kept). The ``top_k`` highest peaks per image are
     taken with one batched ``topk`` and those with ``score >= threshold`` are returned; non-peak
-    cells never are, whatever the threshold. Cell ``(i, j)`` maps to pixel ``(j * s, i * s)``.
+    cells never are, whatever the threshold. Cell ``(i, j)`` maps to pixel ``(j * s, i * s)``
+    (:func:`graspkit.data.heatmaps.cell_to_pixel`).
 
     Args:
         heatmap_probs: ``(B, 1, h, w)`` probabilities (sigmoid of the logits).
@@ -215,7 +95,7 @@ def decode_heatmap(
         raise ConfigError(f"top_k: expected a positive integer, got {top_k!r}")
     if not math.isfinite(threshold):
         raise ConfigError(f"threshold: expected a finite number, got {threshold!r}")
-    _check_stride(stride)
+    check_stride(stride)
     check_finite(heatmap_probs, "heatmap_probs")
     B, _, h, w = heatmap_probs.shape
     probs = heatmap_probs.detach()
@@ -301,7 +181,7 @@ class HeatmapDetector(nn.Module):
         super().__init__()
         from graspkit.builtin.backbones import create_timm_backbone
 
-        _check_stride(stride)
+        check_stride(stride)
         try:
             self.backbone = create_timm_backbone(backbone, features_only=True)
         except Exception as exc:  # timm raises RuntimeError for unknown names
@@ -364,7 +244,8 @@ class HeatmapDetector(nn.Module):
         """CornerNet focal loss of ``outputs["heatmap"]`` against ``batch["heatmap"]`` targets.
 
         ``batch["heatmap"]`` is ``(B, 1, ceil(H / s), ceil(W / s))`` in ``[0, 1]`` with peaks 1 (see
-        :func:`render_heatmap_targets`); an optional ``batch["heatmap_mask"]`` weights cells.
+        :func:`graspkit.data.heatmaps.render_heatmap_targets`, which the dataset's ``heatmap`` item
+        is); an optional ``batch["heatmap_mask"]`` weights cells.
         """
         for key, src in (("heatmap", outputs), ("heatmap", batch)):
             if key not in src:
@@ -448,7 +329,7 @@ class OracleDetector(nn.Module):
             raise ShapeError(f"batch['keypoints']: expected shape (B, Kmax, 2), got {tuple(keypoints.shape)}")
         if not keypoints.is_floating_point():
             keypoints = keypoints.to(torch.float32)
-        mask = _as_bool_mask(batch["keypoint_mask"], tuple(keypoints.shape[:2]), "batch['keypoint_mask']")
+        mask = as_keypoint_mask(batch["keypoint_mask"], tuple(keypoints.shape[:2]), "batch['keypoint_mask']")
         mask = mask.to(keypoints.device)
         if image is not None and image.shape[0] != keypoints.shape[0]:
             raise ShapeError(f"batch['keypoints']: has {keypoints.shape[0]} images but image has {image.shape[0]}")

@@ -1,24 +1,17 @@
 """A torch ``Dataset`` over (scene, view) pairs of the on-disk scene format, with keypoint heatmap
 targets and per-keypoint fields of any registered grasp representation.
 
-Heatmap cells (pixel-centre convention, as :meth:`CameraIntrinsics.scaled`): a heatmap of stride
-``s`` has ``(H / s, W / s)`` cells; cell ``(i, j)`` (column, row) covers the ``s x s`` pixel block
-``[i s, i s + s - 1] x [j s, j s + s - 1]`` and its centre lies at pixel
-``(i s + (s - 1) / 2, j s + (s - 1) / 2)``. A pixel ``(u, v)`` therefore has the continuous
-cell coordinate ``u_cell = (u + 0.5) / s - 0.5`` (likewise ``v``), and its *nearest cell*
-(the one whose block contains it) is ``floor((u + 0.5) / s)``. The sub-cell remainder
-``u_cell - floor((u + 0.5) / s)`` lies in ``[-0.5, 0.5)`` and is returned as ``keypoint_offsets``
-(CenterNet's offset target). Inverse: ``u = (i + offset + 0.5) s - 0.5``.
-
-Heatmap targets (CenterNet / CornerNet): a Gaussian per keypoint centred *on its nearest cell*,
-``exp(-(di^2 + dj^2) / (2 sigma^2))`` with ``di, dj`` in cells, so the target is exactly 1.0 at
-that cell; where Gaussians overlap the element-wise maximum is kept. Each Gaussian is cut off
-beyond ``ceil(3 sigma)`` cells along either axis (values there are below ``exp(-4.5) = 0.011``).
+Heatmap cells and targets follow :mod:`graspkit.data.heatmaps`, the convention the detector
+(:class:`graspkit.components.detectors.HeatmapDetector`) predicts and is trained with: cell
+``(i, j)`` = ``(row, column)`` of a stride-``s`` heatmap is centred on pixel ``(j s, i s)``, a
+pixel ``(u, v)`` has cell coordinates ``(u / s, v / s)`` and its nearest cell is
+``floor(u / s + 0.5)``; the item's ``heatmap`` is exactly
+:func:`~graspkit.data.heatmaps.render_heatmap_targets` of its keypoints (CenterNet Gaussians of
+window radius ``heatmap_radius``, peak 1 at each nearest cell).
 """
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -30,6 +23,7 @@ import torch
 from graspkit.core.errors import ConfigError, GraspkitError, ShapeError
 from graspkit.core.representation import Representation
 from graspkit.data.format import _scan, load_scene
+from graspkit.data.heatmaps import DEFAULT_RADIUS, heatmap_shape, nearest_cells, render_heatmap_targets
 
 __all__ = [
     "PER_KEYPOINT_KEYS",
@@ -37,8 +31,6 @@ __all__ = [
     "EmptyDatasetError",
     "GraspSceneDataset",
     "collate_grasp_scenes",
-    "gaussian_heatmap",
-    "pixels_to_cells",
 ]
 
 DepthSource = Literal["gt", "sensor"]
@@ -71,70 +63,6 @@ class EmptyDatasetError(GraspkitError, ValueError):
     """No (scene, view) pair under the root matches the filters."""
 
 
-def pixels_to_cells(pixels: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest heatmap cells and sub-cell offsets of pixels (see the module docstring).
-
-    Args:
-        pixels: ``(K, 2)`` ``(u, v)`` px, pixel-centre convention.
-        stride: heatmap stride ``s`` (pixels per cell along each axis).
-
-    Returns:
-        ``cells (K, 2)`` int64 ``(column, row) = floor((p + 0.5) / s)`` and
-        ``offsets (K, 2)`` float32 ``(p + 0.5) / s - 0.5 - cells`` in ``[-0.5, 0.5)``.
-
-    Example:
-        >>> cells, offsets = pixels_to_cells(np.array([[5.0, 9.0]]), 4)
-        >>> cells.tolist(), offsets.tolist()
-        ([[1, 2]], [[-0.125, -0.125]])
-    """
-    p = np.asarray(pixels, dtype=np.float64)
-    scaled = (p + 0.5) / stride
-    cells = np.floor(scaled)
-    return cells.astype(np.int64), (scaled - 0.5 - cells).astype(np.float32)
-
-
-def gaussian_heatmap(cells: np.ndarray, height: int, width: int, sigma: float) -> np.ndarray:
-    """CenterNet-style targets: max over keypoints of ``exp(-(di^2 + dj^2) / (2 sigma^2))``.
-
-    Args:
-        cells: ``(K, 2)`` integer ``(column, row)`` cells inside the heatmap.
-        height, width: heatmap size in cells.
-        sigma: Gaussian standard deviation in cells, ``> 0``.
-
-    Returns:
-        ``(height, width)`` float32, exactly 1.0 at every keypoint cell, 0 beyond ``ceil(3 sigma)``
-        cells (per axis) from every keypoint.
-
-    Raises:
-        ShapeError: ``cells`` not ``(K, 2)`` or outside the heatmap.
-        ConfigError: ``sigma <= 0``.
-    """
-    if not sigma > 0:
-        raise ConfigError(f"gaussian_heatmap: sigma must be > 0, got {sigma!r}")
-    cells = np.asarray(cells)
-    if cells.ndim != 2 or cells.shape[1] != 2:
-        raise ShapeError(f"cells: expected shape (K, 2), got {cells.shape}")
-    out = np.zeros((height, width), dtype=np.float32)
-    if cells.shape[0] == 0:
-        return out
-    col, row = cells[:, 0].astype(np.int64), cells[:, 1].astype(np.int64)
-    outside = (col < 0) | (col >= width) | (row < 0) | (row >= height)
-    if outside.any():
-        raise ShapeError(
-            f"cells: outside the {width}x{height} heatmap at indices {np.flatnonzero(outside)[:10].tolist()}"
-        )
-    r = math.ceil(3.0 * sigma)
-    d = np.arange(-r, r + 1)
-    di, dj = np.meshgrid(d, d, indexing="xy")  # di along columns, dj along rows
-    g = np.exp(-(di**2 + dj**2) / (2.0 * sigma**2)).astype(np.float32).ravel()
-    cols = col[:, None] + di.ravel()[None, :]
-    rows = row[:, None] + dj.ravel()[None, :]
-    inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
-    vals = np.broadcast_to(g, cols.shape)
-    np.maximum.at(out, (rows[inside], cols[inside]), vals[inside])
-    return out
-
-
 class GraspSceneDataset(torch.utils.data.Dataset):
     """(scene, view) pairs of a scene-format dataset as dicts of torch tensors.
 
@@ -145,8 +73,10 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         layout: ``"single"``/``"clutter"`` or None.
         representation: a registered representation name or a :class:`Representation` instance;
             its ``encode`` turns each view's keypoint grasps into ``fields``.
-        heatmap_stride: pixels per heatmap cell ``s``; must divide the image height and width.
-        heatmap_sigma: Gaussian standard deviation in heatmap cells.
+        heatmap_stride: heatmap output stride ``s`` (pixels per cell); must divide the image height
+            and width (the heatmap is then ``(H / s, W / s)``, :func:`~graspkit.data.heatmaps.heatmap_shape`).
+        heatmap_radius: Gaussian window radius ``r`` in cells (``sigma = (2 r + 1) / 6``), as
+            :func:`~graspkit.data.heatmaps.render_heatmap_targets`; the default is the detector's.
         depth_source: ``"gt"`` (rendered depth) or ``"sensor"`` (simulated sensor, 0 = dropout).
         only_valid: drop keypoints whose ``valid`` flag is False (they are counted in ``n_invalid``).
         verify: check file checksums as files are read (see :func:`graspkit.data.format.load_scene`).
@@ -157,14 +87,15 @@ class GraspSceneDataset(torch.utils.data.Dataset):
     key                   shape                  dtype    meaning
     ====================  =====================  =======  ===============================================
     ``image``             ``(3, H, W)``          float32  sRGB / 255 in ``[0, 1]`` (not linearised)
-    ``heatmap``           ``(1, H/s, W/s)``      float32  Gaussian keypoint targets (module docstring)
+    ``heatmap``           ``(1, H/s, W/s)``      float32  ``render_heatmap_targets`` of the keypoints
     ``normals``           ``(3, H, W)``          float32  outward unit normals, OpenCV camera frame; 0 invalid
     ``normal_valid``      ``(1, H, W)``          bool     pixels with a normal
     ``depth``             ``(1, H, W)``          float32  m, camera z; 0 = none (``depth_source``)
     ``instance``          ``(H, W)``             int64    -1 nothing, 0 table, ``k`` = object ``k - 1``
     ``keypoints``         ``(K, 2)``             float32  ``(u, v)`` px, pixel-centre convention
-    ``keypoint_cells``    ``(K, 2)``             int64    nearest heatmap cell ``(column, row)``
-    ``keypoint_offsets``  ``(K, 2)``             float32  sub-cell offset in ``[-0.5, 0.5)`` cells
+    ``keypoint_cells``    ``(K, 2)``             int64    nearest heatmap cell ``(column, row)`` (peak 1)
+    ``keypoint_offsets``  ``(K, 2)``             float32  ``keypoints / s - keypoint_cells`` (cells; see
+                                                          :func:`~graspkit.data.heatmaps.nearest_cells`)
     ``fields``            name -> ``(K, *shape)`` float32 ``representation.encode(keypoint grasps)``
     ``material``          ``(K,)``               int64    index into ``MATERIAL_CLASSES`` (normal, reflective,
                                                           transparent)
@@ -204,15 +135,15 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         layout: str | None = None,
         representation: str | Representation = "monograsp",
         heatmap_stride: int = 4,
-        heatmap_sigma: float = 2.0,
+        heatmap_radius: int = DEFAULT_RADIUS,
         depth_source: DepthSource = "gt",
         only_valid: bool = True,
         verify: bool = True,
     ) -> None:
         if isinstance(heatmap_stride, bool) or not isinstance(heatmap_stride, int) or heatmap_stride < 1:
             raise ConfigError(f"GraspSceneDataset: heatmap_stride must be an int >= 1, got {heatmap_stride!r}")
-        if not (isinstance(heatmap_sigma, (int, float)) and math.isfinite(heatmap_sigma) and heatmap_sigma > 0):
-            raise ConfigError(f"GraspSceneDataset: heatmap_sigma must be a finite number > 0, got {heatmap_sigma!r}")
+        if isinstance(heatmap_radius, bool) or not isinstance(heatmap_radius, int) or heatmap_radius < 0:
+            raise ConfigError(f"GraspSceneDataset: heatmap_radius must be an int >= 0, got {heatmap_radius!r}")
         if depth_source not in ("gt", "sensor"):
             raise ConfigError(f"GraspSceneDataset: depth_source must be 'gt' or 'sensor', got {depth_source!r}")
         if isinstance(representation, str):
@@ -222,7 +153,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         self.root = Path(root)
         self.representation: Representation = representation
         self.heatmap_stride = heatmap_stride
-        self.heatmap_sigma = float(heatmap_sigma)
+        self.heatmap_radius = heatmap_radius
         self.depth_source = depth_source
         self.only_valid = bool(only_valid)
         self.verify = bool(verify)
@@ -249,7 +180,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
     def __repr__(self) -> str:
         return (
             f"GraspSceneDataset({self.root}, {len(self)} views, representation={self.representation.name!r}, "
-            f"stride={self.heatmap_stride}, sigma={self.heatmap_sigma}, depth={self.depth_source!r})"
+            f"stride={self.heatmap_stride}, radius={self.heatmap_radius}, depth={self.depth_source!r})"
         )
 
     def locate(self, index: int) -> tuple[Path, int]:
@@ -278,20 +209,23 @@ class GraspSceneDataset(torch.utils.data.Dataset):
 
         H, W = view.depth.shape
         s = self.heatmap_stride
-        cells, offsets = pixels_to_cells(pixels, s)
-        heatmap = gaussian_heatmap(cells, H // s, W // s, self.heatmap_sigma)
+        kp_px = torch.from_numpy(np.ascontiguousarray(pixels, dtype=np.float32))
+        cells, offsets = nearest_cells(kp_px, s, heatmap_shape((H, W), s))
+        heatmap = render_heatmap_targets(
+            kp_px[None], torch.ones((1, len(kp_px)), dtype=torch.bool), (H, W), s, radius=self.heatmap_radius
+        )[0]
         depth = view.depth if self.depth_source == "gt" else view.sensor_depth
         image = np.ascontiguousarray(view.rgb.transpose(2, 0, 1))
         return {
             "image": torch.from_numpy(image).to(torch.float32).div_(255.0),
-            "heatmap": torch.from_numpy(heatmap)[None],
+            "heatmap": heatmap,
             "normals": torch.from_numpy(np.ascontiguousarray(view.normals.transpose(2, 0, 1))),
             "normal_valid": torch.from_numpy(view.normal_valid)[None],
             "depth": torch.from_numpy(np.ascontiguousarray(depth))[None],
             "instance": torch.from_numpy(view.instance.astype(np.int64)),
-            "keypoints": torch.from_numpy(np.ascontiguousarray(pixels)),
-            "keypoint_cells": torch.from_numpy(cells),
-            "keypoint_offsets": torch.from_numpy(offsets),
+            "keypoints": kp_px,
+            "keypoint_cells": cells,
+            "keypoint_offsets": offsets,
             "fields": fields,
             "material": torch.from_numpy(view.material_index[keep]),
             "object_index": torch.from_numpy(view.object_index[keep]),

@@ -1,4 +1,8 @@
-"""Keypoint detectors: conventions, target rendering, NMS/top-k decoding, network, oracle, registration."""
+"""Keypoint detectors: NMS/top-k decoding, network, oracle, registration.
+
+The pixel <-> cell convention and the targets are graspkit.data.heatmaps' (tests/data/test_heatmaps.py);
+here decoding is checked to be their inverse.
+"""
 
 from __future__ import annotations
 
@@ -17,13 +21,10 @@ from graspkit.components.detectors import (
     HeatmapDetector,
     OracleDetector,
     _upsample2_aligned,
-    cell_to_pixel,
     decode_heatmap,
-    heatmap_shape,
-    pixel_to_cell,
-    render_heatmap_targets,
 )
 from graspkit.core.errors import ConfigError, FieldError, NonFiniteError, ShapeError
+from graspkit.data.heatmaps import heatmap_shape, render_heatmap_targets
 from graspkit.registry import Registry
 from graspkit.registry.manager import BUILTIN_MODULES
 
@@ -32,66 +33,6 @@ from graspkit.registry.manager import BUILTIN_MODULES
 def detector() -> HeatmapDetector:
     torch.manual_seed(0)
     return HeatmapDetector(backbone="resnet18", stride=4).eval()
-
-
-# --------------------------------------------------------------------------- conventions
-def test_cell_pixel_mapping_hand_values_and_round_trip():
-    # cell (row i=2, column j=3) at stride 4 is centred on pixel (u, v) = (12, 8)
-    assert cell_to_pixel(torch.tensor([3.0, 2.0]), 4).tolist() == [12.0, 8.0]
-    assert pixel_to_cell(torch.tensor([12.0, 8.0]), 4).tolist() == [3.0, 2.0]
-    assert pixel_to_cell(torch.tensor([13.0, 6.0]), 4).tolist() == [3.25, 1.5]  # u_cell = u / s
-    uv = torch.rand(50, 2, dtype=torch.float64) * 500 - 0.5
-    for s in (1, 2, 4, 8):
-        torch.testing.assert_close(cell_to_pixel(pixel_to_cell(uv, s), s), uv, rtol=0, atol=1e-12)
-        cells = torch.randint(0, 100, (20, 2)).double()
-        torch.testing.assert_close(pixel_to_cell(cell_to_pixel(cells, s), s), cells, rtol=0, atol=0)
-
-
-def test_heatmap_shape_is_cells_with_centre_inside_image():
-    assert heatmap_shape((64, 96), 4) == (16, 24)
-    assert heatmap_shape((61, 83), 4) == (16, 21)
-    for H in range(1, 40):
-        h, _ = heatmap_shape((H, 5), 4)
-        assert (h - 1) * 4 <= H - 1 < h * 4  # last cell centre inside, next one outside
-    with pytest.raises(ConfigError, match="stride"):
-        heatmap_shape((64, 96), 0)
-
-
-# --------------------------------------------------------------------------- targets
-def test_render_peak_is_one_at_nearest_cell_with_centernet_gaussian():
-    kp = torch.tensor([[[21.3, 14.8]]])  # u / 4 = 5.325 -> column 5, v / 4 = 3.7 -> row 4
-    hm = render_heatmap_targets(kp, torch.ones(1, 1, dtype=torch.bool), (64, 96), 4, radius=2)
-    assert hm.shape == (1, 1, 16, 24) and hm.dtype == torch.float32
-    assert hm[0, 0, 4, 5] == 1.0 and int((hm == 1).sum()) == 1
-    sigma = 5 / 6
-    assert float(hm[0, 0, 4, 6]) == pytest.approx(math.exp(-1 / (2 * sigma**2)), rel=1e-6)
-    assert float(hm[0, 0, 6, 7]) == pytest.approx(math.exp(-8 / (2 * sigma**2)), rel=1e-5)
-    assert float(hm[0, 0, 7, 5]) == 0.0  # outside the (2r+1)^2 window
-    assert int((hm > 0).sum()) == 25
-
-
-def test_render_overlap_is_elementwise_max_and_mask_drops_padding():
-    kp = torch.tensor([[[20.0, 16.0], [28.0, 16.0], [1e9, math.nan]]], dtype=torch.float64)
-    mask = torch.tensor([[True, True, False]])
-    hm = render_heatmap_targets(kp, mask, (64, 96), 4)
-    one = [render_heatmap_targets(kp[:, i : i + 1], mask[:, i : i + 1], (64, 96), 4) for i in range(2)]
-    torch.testing.assert_close(hm, torch.maximum(*one), rtol=0, atol=0)
-    assert hm.dtype == torch.float64 and int((hm == 1).sum()) == 2
-    empty = render_heatmap_targets(kp, torch.zeros(1, 3, dtype=torch.bool), (64, 96), 4)
-    assert torch.equal(empty, torch.zeros_like(empty))
-
-
-def test_render_border_and_bad_keypoints():
-    # W = 67: 17 columns (centres 0..64); u = 66 rounds to column 17 -> drawn in the last one
-    hm = render_heatmap_targets(torch.tensor([[[66.0, 0.0]]]), torch.ones(1, 1, dtype=torch.bool), (5, 67), 4)
-    assert hm.shape == (1, 1, 2, 17) and hm[0, 0, 0, 16] == 1.0
-    mask = torch.ones(1, 1, dtype=torch.bool)
-    with pytest.raises(FieldError, match="outside the 64x96 image"):
-        render_heatmap_targets(torch.tensor([[[96.0, 3.0]]]), mask, (64, 96), 4)
-    with pytest.raises(NonFiniteError, match="keypoints"):
-        render_heatmap_targets(torch.tensor([[[math.nan, 3.0]]]), mask, (64, 96), 4)
-    with pytest.raises(ShapeError, match="keypoint_mask"):
-        render_heatmap_targets(torch.zeros(1, 2, 2), mask, (64, 96), 4)
 
 
 # --------------------------------------------------------------------------- decoding
@@ -257,6 +198,27 @@ def test_overfit_one_image_then_detect_its_keypoints():
     assert len(found) == 2
     dist = torch.cdist(found.keypoints, keypoints[0])  # (detected, true)
     assert torch.all(dist.min(dim=1).values <= 4) and torch.all(dist.min(dim=0).values <= 4)
+
+
+def test_dataset_batch_is_what_the_loss_expects(tmp_path):
+    """GraspSceneDataset's heatmap has the detector's output shape and is its target for the batch's
+    keypoints; decoding the target gives back the keypoints' nearest cells in pixels (u = j s)."""
+    from graspkit.data import format as fmt
+    from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
+    from graspkit.testing import synthetic_scene_data
+
+    fmt.write_scene(tmp_path, 0, synthetic_scene_data(3, n_views=2, n_objects=2, layout="clutter", n_grasps=12))
+    batch = collate_grasp_scenes([item for item in GraspSceneDataset(tmp_path)])
+    H, W = batch["image"].shape[-2:]
+    torch.manual_seed(0)
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8)
+    out = det(batch["image"])
+    assert out["heatmap"].shape == batch["heatmap"].shape == (2, 1, *heatmap_shape((H, W), det.stride))
+    assert torch.equal(batch["heatmap"], render_heatmap_targets(batch["keypoints"], batch["keypoint_mask"], (H, W), 4))
+    assert torch.isfinite(det.loss(out, batch))
+    for b, found in enumerate(decode_heatmap(batch["heatmap"], top_k=100, threshold=1.0, stride=det.stride)):
+        cells = batch["keypoint_cells"][b][batch["keypoint_mask"][b]]
+        assert sorted(found.keypoints.tolist()) == sorted(torch.unique(cells * 4, dim=0).float().tolist())
 
 
 # --------------------------------------------------------------------------- oracle

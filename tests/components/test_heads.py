@@ -202,8 +202,10 @@ def test_composes_with_a_normal_source_and_crops():
 
 
 def test_registered_through_the_hook():
+    # graspkit registers its built-in plugin modules itself, through the same hook
     reg = Registry(autoload=False)
-    reg.register_plugin(heads_plugin, "test-builtin-heads")
+    assert reg.pm.get_plugin("graspkit.builtin.heads") is heads_plugin
+    assert reg.get("head", reg.names("head")[0]).distribution == "graspkit"
     assert reg.names("head") == ["dwa"]
     fields = [f for f in graspkit.get_representation("monograsp").fields if f.name not in ("p", "n_x")]
     head = reg.create("head", "dwa", fields=fields, max_width=MAX_WIDTH, backbone="resnet18", in_chans=3)

@@ -401,8 +401,10 @@ class TestOracleAndNone:
 
 
 def test_registered_through_the_hook():
+    # graspkit registers its built-in plugin modules itself, through the same hook
     reg = Registry(autoload=False)
-    reg.register_plugin(normals_plugin, "test-builtin-normals")
+    assert reg.pm.get_plugin("graspkit.builtin.normals") is normals_plugin
+    assert reg.get("normal_source", reg.names("normal_source")[0]).distribution == "graspkit"
     assert reg.names("normal_source") == ["from_depth", "learned", "none", "oracle"]
     src = reg.create("normal_source", "from_depth", depth_key="sensor_depth", max_relative_jump=0.05)
     assert isinstance(src, FromDepthNormalSource) and src.consumes == ("sensor_depth", "K")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,24 +18,14 @@ from graspkit.data.contact_sheet import (
     main,
     save_contact_sheet,
 )
-
-
-def _builders():
-    """The synthetic-scene builders of test_format.py (tests are not importable as a package)."""
-    spec = importlib.util.spec_from_file_location(
-        "_graspkit_format_builders", Path(__file__).with_name("test_format.py")
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
+from graspkit.testing import synthetic_scene_data
 
 H, W = 48, 64
 
 
 @pytest.fixture(scope="module")
 def scene_dir(tmp_path_factory) -> Path:
-    data = _builders().synthetic_scene_data(11, n_views=2, n_objects=3, layout="clutter", n_grasps=12)
+    data = synthetic_scene_data(11, n_views=2, n_objects=3, layout="clutter", n_grasps=12)
     return fmt.write_scene(tmp_path_factory.mktemp("ds"), 3, data)
 
 
@@ -93,7 +82,7 @@ def test_keypoints_coloured_by_material(scene_dir):
 
 def test_contact_line_of_a_single_keypoint(tmp_path):
     h, w = 120, 160  # large enough for contact lines of several pixels
-    data = _builders().synthetic_scene_data(12, n_views=1, height=h, width=w)
+    data = synthetic_scene_data(12, n_views=1, height=h, width=w)
     kp = data.views[0].keypoints
     ends = data.intrinsics.project(data.gripper.contact_points(kp.poses_cam, kp.widths))  # (K, 2, 2)
     k = int(np.argmax(np.where(kp.valid, np.abs(ends[:, 1] - ends[:, 0]).max(axis=1), -1.0)))  # longest valid

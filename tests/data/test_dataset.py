@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,7 +10,6 @@ import pytest
 import torch
 
 import graspkit
-from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import ConfigError, ShapeError, UnknownComponentError
 from graspkit.data import format as fmt
 from graspkit.data.dataset import (
@@ -21,102 +18,24 @@ from graspkit.data.dataset import (
     EmptyDatasetError,
     GraspSceneDataset,
     collate_grasp_scenes,
-    gaussian_heatmap,
-    pixels_to_cells,
 )
+from graspkit.data.heatmaps import heatmap_shape, nearest_cells, render_heatmap_targets
+from graspkit.testing import synthetic_scene_data
 
-
-def _builders():
-    """The synthetic-scene builders of test_format.py (tests are not importable as a package)."""
-    spec = importlib.util.spec_from_file_location(
-        "_graspkit_format_builders", Path(__file__).with_name("test_format.py")
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-B = _builders()
 H, W = 48, 64
 
 
 @pytest.fixture(scope="module")
 def root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("ds")
-    fmt.write_scene(root, 1, B.synthetic_scene_data(1, n_views=2, n_objects=3, layout="clutter", n_grasps=12))
-    fmt.write_scene(root, 2, B.synthetic_scene_data(2, n_views=1, object_split="unfamiliar", style_split="unseen"))
+    fmt.write_scene(root, 1, synthetic_scene_data(1, n_views=2, n_objects=3, layout="clutter", n_grasps=12))
+    fmt.write_scene(root, 2, synthetic_scene_data(2, n_views=1, object_split="unfamiliar", style_split="unseen"))
     return root
 
 
 @pytest.fixture(scope="module")
 def dataset(root) -> GraspSceneDataset:
     return GraspSceneDataset(root)
-
-
-# ------------------------------------------------------------------------------------------ cells/heatmap
-class TestCells:
-    def test_hand_worked(self):
-        u = np.array([0.0, 3.0, 3.49, 3.5, 4.0, 5.0, 63.4])
-        px = np.stack([u, np.full_like(u, 9.0)], axis=1)
-        cells, offsets = pixels_to_cells(px, 4)
-        assert cells[:, 0].tolist() == [0, 0, 0, 1, 1, 1, 15]
-        assert cells[:, 1].tolist() == [2] * 7  # (9 + 0.5) / 4 = 2.375
-        # offset = (u + 0.5) / s - 0.5 - cell
-        assert np.allclose(offsets[:, 0], [-0.375, 0.375, 0.4975, -0.5, -0.375, -0.125, 0.475], atol=1e-6)
-        assert np.allclose(offsets[:, 1], -0.125)
-        assert cells.dtype == np.int64 and offsets.dtype == np.float32
-
-    def test_every_pixel_of_a_block_maps_to_its_cell(self):
-        s = 4
-        u = np.arange(W, dtype=np.float64)
-        cells, offsets = pixels_to_cells(np.stack([u, u], axis=1), s)
-        assert np.array_equal(cells[:, 0], np.arange(W) // s)
-        assert np.all((offsets >= -0.5) & (offsets < 0.5))
-        # inverse: u = (cell + offset + 0.5) s - 0.5
-        assert np.allclose((cells + offsets + 0.5) * s - 0.5, np.stack([u, u], axis=1), atol=1e-5)
-
-    def test_agrees_with_scaled_intrinsics(self):
-        cam = CameraIntrinsics.from_fov(W, H, 50.0)
-        rng = np.random.default_rng(0)
-        pts = np.stack([rng.uniform(-0.2, 0.2, 20), rng.uniform(-0.15, 0.15, 20), rng.uniform(0.5, 1.0, 20)], 1)
-        cells, offsets = pixels_to_cells(cam.project(pts), 4)
-        assert np.allclose(cells + offsets, cam.scaled(0.25).project(pts), atol=1e-5)
-
-
-class TestGaussianHeatmap:
-    def test_hand_worked(self):
-        hm = gaussian_heatmap(np.array([[1, 2]]), 12, 16, 2.0)
-        assert hm.shape == (12, 16) and hm.dtype == np.float32
-        assert hm[2, 1] == 1.0
-        assert hm[4, 2] == np.float32(math.exp(-(1**2 + 2**2) / (2 * 2.0**2)))  # (dcol, drow) = (1, 2)
-        assert hm[2, 7] == np.float32(math.exp(-36 / 8))  # radius ceil(3 sigma) = 6: still inside
-        assert hm[2, 8] == 0.0  # 7 cells away: cut off
-        assert hm.max() == 1.0 and (hm == 1.0).sum() == 1
-
-    def test_matches_naive_max_of_gaussians(self):
-        cells = np.array([[3, 3], [5, 4], [0, 11], [15, 0], [5, 4]])
-        sigma = 1.5
-        hm = gaussian_heatmap(cells, 12, 16, sigma)
-        r = math.ceil(3 * sigma)
-        ref = np.zeros((12, 16))
-        for row in range(12):
-            for col in range(16):
-                for c, rr in cells:
-                    if abs(col - c) <= r and abs(row - rr) <= r:
-                        ref[row, col] = max(
-                            ref[row, col], math.exp(-((col - c) ** 2 + (row - rr) ** 2) / (2 * sigma**2))
-                        )
-        assert np.allclose(hm, ref, atol=1e-7, rtol=0)
-        assert np.all(hm[cells[:, 1], cells[:, 0]] == 1.0)
-
-    def test_bad_input(self):
-        with pytest.raises(ShapeError, match="outside the 16x12 heatmap at indices \\[1\\]"):
-            gaussian_heatmap(np.array([[0, 0], [16, 0]]), 12, 16, 2.0)
-        with pytest.raises(ShapeError, match="cells: expected shape"):
-            gaussian_heatmap(np.zeros((3,)), 12, 16, 2.0)
-        with pytest.raises(ConfigError, match="sigma must be > 0"):
-            gaussian_heatmap(np.zeros((1, 2), int), 12, 16, 0.0)
-        assert gaussian_heatmap(np.zeros((0, 2), int), 3, 4, 1.0).sum() == 0
 
 
 # ------------------------------------------------------------------------------------------ dataset
@@ -190,24 +109,34 @@ class TestDataset:
             assert torch.equal(item["K"], torch.from_numpy(view.intrinsics.K))
             assert torch.equal(item["T_base_from_cam"], torch.from_numpy(view.T_base_from_cam))
 
-    def test_heatmap_peaks_at_the_keypoint_cells(self, dataset):
+    def test_heatmap_is_the_detector_target_of_the_keypoints(self, dataset):
+        """graspkit.data.heatmaps' convention: nearest cell floor(u / s + 0.5), offset u / s - cell,
+        and the heatmap is render_heatmap_targets of the keypoints (what HeatmapDetector.loss expects)."""
         for i in range(len(dataset)):
             item = dataset[i]
             hm = item["heatmap"][0]
-            kp = item["keypoints"].double()
-            cells = torch.floor((kp + 0.5) / 4).long()  # documented mapping, stride 4
+            kp = item["keypoints"]
+            assert tuple(hm.shape) == heatmap_shape((H, W), 4)
+            cells = torch.floor(kp.double() / 4 + 0.5).long().clamp(max=torch.tensor([W // 4 - 1, H // 4 - 1]))
             assert torch.equal(item["keypoint_cells"], cells)
+            torch.testing.assert_close(item["keypoint_offsets"], (kp.double() / 4 - cells).float(), rtol=0, atol=1e-6)
+            torch.testing.assert_close(item["keypoint_cells"] * 4 + item["keypoint_offsets"] * 4, kp, rtol=0, atol=1e-5)
             assert torch.all(hm[cells[:, 1], cells[:, 0]] == 1.0)
             assert int((hm == 1.0).sum()) == len(torch.unique(cells, dim=0))
-            ref = gaussian_heatmap(cells.numpy(), H // 4, W // 4, 2.0)
-            assert torch.equal(hm, torch.from_numpy(ref))
+            ref = render_heatmap_targets(kp[None], torch.ones(1, len(kp), dtype=torch.bool), (H, W), 4)[0]
+            assert torch.equal(item["heatmap"], ref)
+            ref_cells, ref_offsets = nearest_cells(kp, 4, heatmap_shape((H, W), 4))
+            assert torch.equal(item["keypoint_cells"], ref_cells) and torch.equal(item["keypoint_offsets"], ref_offsets)
 
-    def test_heatmap_stride_and_sigma(self, root):
-        ds = GraspSceneDataset(root, heatmap_stride=8, heatmap_sigma=1.0)
+    def test_heatmap_stride_and_radius(self, root):
+        ds = GraspSceneDataset(root, heatmap_stride=8, heatmap_radius=1)
         item = ds[0]
         assert tuple(item["heatmap"].shape) == (1, H // 8, W // 8)
         c = item["keypoint_cells"][0]
         assert item["heatmap"][0, c[1], c[0]] == 1.0
+        kp = item["keypoints"]
+        ref = render_heatmap_targets(kp[None], torch.ones(1, len(kp), dtype=torch.bool), (H, W), 8, radius=1)[0]
+        assert torch.equal(item["heatmap"], ref)
 
     def test_monograsp_fields_decode_to_the_keypoint_grasps(self, dataset):
         rep = graspkit.get_representation("monograsp")
@@ -261,7 +190,7 @@ class TestDataset:
         assert not torch.equal(item["depth"][0], torch.from_numpy(view.depth))
 
     def test_view_without_valid_keypoints(self, tmp_path):
-        data = B.synthetic_scene_data(5, n_views=1)
+        data = synthetic_scene_data(5, n_views=1)
         v0 = data.views[0]
         kp = replace(v0.keypoints, valid=np.zeros(len(v0.keypoints), bool))
         fmt.write_scene(tmp_path, 0, replace(data, views=[replace(v0, keypoints=kp)]))
@@ -282,8 +211,9 @@ class TestDataset:
         for kw, match in [
             ({"heatmap_stride": 0}, "heatmap_stride"),
             ({"heatmap_stride": 2.0}, "heatmap_stride"),
-            ({"heatmap_sigma": -1.0}, "heatmap_sigma"),
-            ({"heatmap_sigma": float("nan")}, "heatmap_sigma"),
+            ({"heatmap_radius": -1}, "heatmap_radius"),
+            ({"heatmap_radius": 1.5}, "heatmap_radius"),
+            ({"heatmap_radius": True}, "heatmap_radius"),
             ({"depth_source": "lidar"}, "depth_source"),
         ]:
             with pytest.raises(ConfigError, match=match):
@@ -328,7 +258,7 @@ class TestCollate:
         )
 
     def test_mismatched_items(self, dataset, tmp_path):
-        fmt.write_scene(tmp_path, 0, B.synthetic_scene_data(4, height=24, width=32, n_views=1))
+        fmt.write_scene(tmp_path, 0, synthetic_scene_data(4, height=24, width=32, n_views=1))
         small = GraspSceneDataset(tmp_path)[0]
         with pytest.raises(ShapeError, match="image: shapes differ across the batch"):
             collate_grasp_scenes([dataset[0], small])

@@ -1,8 +1,7 @@
 """Tests of the on-disk scene format (graspkit.data.format): round trip, atomicity, validation.
 
-Scenes are synthetic: a box (or several) on a table seen by analytic ray casting against the
-table plane, hand-made grasps from graspkit.testing. ``synthetic_scene_data`` is also used by
-test_dataset.py and test_contact_sheet.py (loaded from this file).
+Scenes are synthetic: :func:`graspkit.testing.synthetic_scene_data` (a box or several on a table
+seen by analytic ray casting against the table plane, grasps from graspkit.testing).
 """
 
 from __future__ import annotations
@@ -21,141 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 
 import graspkit.data.format as fmt
-from graspkit.core import se3
-from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import ConfigError, GraspkitError
-from graspkit.data.objects import ObjectModel
-from graspkit.testing import random_tabletop_grasps, tabletop_context
-
-EYES = [(0.0, -0.45, 0.55), (0.35, -0.3, 0.5), (-0.3, -0.35, 0.6)]
-
-
-# ------------------------------------------------------------------------------------------ builders
-def box_object(name: str, material: str, split: str, extents, xy, yaw: float) -> fmt.PlacedObject:
-    mesh = trimesh.creation.box(extents=extents)
-    mesh.apply_translation((0.0, 0.0, extents[2] / 2.0))
-    model = ObjectModel(
-        name=name,
-        family="box",
-        material=material,
-        split=split,
-        mesh=mesh,
-        params={"extents": [float(e) for e in extents]},
-        color=(0.8, 0.2, 0.1),
-    )
-    R = se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array(yaw))
-    return fmt.PlacedObject(model=model, T_world_from_obj=se3.pose_from_rotmat_translation(R, np.array([*xy, 0.0])))
-
-
-def synthetic_view(rng, intrinsics: CameraIntrinsics, T_world_from_cam, grasps: fmt.SceneGrasps, objects, gripper):
-    """Depth/normals of the table plane z = 0 (|x|, |y| <= 0.4), objects as instance squares,
-    keypoints = pixels of the visible contacts of a random subset of the grasps."""
-    H, W = intrinsics.height, intrinsics.width
-    v, u = np.meshgrid(np.arange(H), np.arange(W), indexing="ij")
-    rays = np.stack(
-        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u, float)], -1
-    )
-    R, eye = T_world_from_cam[:3, :3], T_world_from_cam[:3, 3]
-    d_world = rays @ R.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -eye[2] / d_world[..., 2]
-    hit = eye + t[..., None] * d_world
-    valid = (d_world[..., 2] < 0) & (np.abs(hit[..., 0]) <= 0.4) & (np.abs(hit[..., 1]) <= 0.4)
-    depth = np.where(valid, t, 0.0).astype(np.float32)
-    normals = np.where(valid[..., None], R.T @ np.array([0.0, 0.0, 1.0]), 0.0).astype(np.float32)
-    sensor = np.where(rng.uniform(size=depth.shape) < 0.1, 0.0, depth + rng.normal(0, 1e-3, depth.shape) * valid)
-    instance = np.where(valid, 0, -1).astype(np.int16)
-    T_cam_from_world = se3.pose_inverse(T_world_from_cam)
-    for k, obj in enumerate(objects):
-        c = se3.transform_points(T_cam_from_world, obj.T_world_from_obj[:3, 3] + [0, 0, 0.03])
-        cu, cv = np.round(intrinsics.project(c)).astype(int)
-        instance[max(cv - 2, 0) : cv + 3, max(cu - 2, 0) : cu + 3] = k + 1
-    rgb = rng.integers(0, 256, size=(H, W, 3), dtype=np.uint8)
-
-    poses_cam = T_cam_from_world @ grasps.poses
-    contacts = gripper.contact_points(poses_cam, grasps.widths)
-    swap = contacts[:, 1, 2] < contacts[:, 0, 2]  # make P1 the contact nearer to the camera
-    poses_cam[swap] = poses_cam[swap] @ np.diag([-1.0, -1.0, 1.0, 1.0])
-    p1 = gripper.contact_points(poses_cam, grasps.widths)[:, 0]
-    pixels = intrinsics.project(p1)
-    keep = intrinsics.contains(pixels) & (rng.uniform(size=len(grasps)) < 0.85)
-    keep[:2] = intrinsics.contains(pixels[:2])
-    idx = np.flatnonzero(keep)
-    assert idx.size >= 2, "synthetic view needs at least two keypoints"
-    distance = rng.uniform(0.0, 0.01, size=idx.size)
-    valid_kp = distance < 0.007
-    valid_kp[0], valid_kp[1] = False, True
-    keypoints = fmt.ViewKeypoints.from_arrays(
-        pixels=pixels[idx],
-        grasp_index=idx,
-        poses_cam=poses_cam[idx],
-        widths=grasps.widths[idx],
-        distance=distance,
-        valid=valid_kp,
-    )
-    return fmt.ViewData(
-        T_world_from_cam=T_world_from_cam,
-        rgb=rgb,
-        depth=depth,
-        normals=normals,
-        sensor_depth=sensor.astype(np.float32),
-        instance=instance,
-        keypoints=keypoints,
-    )
-
-
-def synthetic_scene_data(
-    seed: int = 0,
-    *,
-    height: int = 48,
-    width: int = 64,
-    n_views: int = 2,
-    n_objects: int = 1,
-    layout: str = "single",
-    object_split: str = "familiar",
-    style_split: str = "seen",
-    n_grasps: int = 10,
-    materials: tuple[str, ...] = ("normal", "reflective", "transparent"),
-) -> fmt.SceneData:
-    rng = np.random.default_rng(seed)
-    ctx = tabletop_context(width=width, height=height)
-    objects = [
-        box_object(
-            f"box_{k:04d}",
-            materials[k % len(materials)],
-            object_split,
-            (0.05, 0.04, 0.1 - 0.01 * k),
-            (0.1 * k - 0.05, 0.02 * k),
-            0.3 * k,
-        )
-        for k in range(n_objects)
-    ]
-    gs = random_tabletop_grasps(n_grasps, rng, ctx)
-    grasps = fmt.SceneGrasps.from_grasp_set(
-        gs, object_index=np.arange(n_grasps) % n_objects, collision_free=rng.uniform(size=n_grasps) < 0.7
-    )
-    views = [
-        synthetic_view(
-            rng, ctx.intrinsics, se3.look_at(EYES[i % len(EYES)], (0.0, 0.0, 0.0)), grasps, objects, ctx.gripper
-        )
-        for i in range(n_views)
-    ]
-    return fmt.SceneData(
-        seed=seed,
-        object_split=object_split,
-        style=fmt.StyleInfo(name="wood_01", split=style_split),
-        layout=layout,
-        intrinsics=ctx.intrinsics,
-        objects=objects,
-        grasps=grasps,
-        views=views,
-        gripper=ctx.gripper,
-        render={"spp": 16, "variant": "scalar_rgb", "max_depth": 8},
-        generator_config={"n_views": n_views, "seed": seed},
-    )
+from graspkit.testing import synthetic_scene_data
 
 
 # ------------------------------------------------------------------------------------------ helpers

@@ -238,3 +238,38 @@ def test_bad_config_is_rejected():
         gen.GenerateConfig(clutter_objects=(2, 3), min_challenging=3)
     with pytest.raises(ValueError):
         gen.GenerateConfig(bogus=1)
+
+
+@pytest.mark.slow
+def test_cli_shards_in_parallel_with_the_joblib_launcher(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "data"
+    args = [
+        sys.executable,
+        "-m",
+        "graspkit.cli",
+        "generate",
+        "-m",
+        "shard_index=0,1",
+        "num_shards=2",
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        f"out_dir={out}",
+        "n_scenes=2",
+        "views=1",
+        "layout=single",
+        "camera.width=64",
+        "camera.height=48",
+        "render.spp=2",
+        "grasps.n_samples=60",
+        "progress=false",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+    ]
+    res = subprocess.run(args, capture_output=True, text=True, timeout=600, env={**os.environ, "HYDRA_FULL_ERROR": "1"})
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert [p.name for p in list_scenes(out)] == ["scene_000000", "scene_000001"]
+    summaries = [json.loads(p.read_text()) for p in sorted((tmp_path / "sweep").glob("*/generate.json"))]
+    assert sorted(s["written"][0] for s in summaries) == [0, 1]  # one scene per shard, no overlap

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import (
     ConfigError,
@@ -45,6 +46,20 @@ def test_render_object_validation(kwargs, error, match):
 def test_render_object_accepts_good_input():
     obj = RenderObject(MESH, np.eye(4).tolist(), "reflective", [1, 1, 1])
     assert obj.T_world_from_obj.dtype == np.float64 and obj.rgb.shape == (3,)
+
+
+def test_pose_is_checked_in_its_own_dtype_then_stored_as_float64():
+    """graspkit.core.checks.check_pose with its dtype tolerance (1e-4 float32, 1e-8 float64)."""
+    R = se3.rotmat_from_axis_angle(np.array([1.0, 2.0, 3.0]), np.array(0.7))
+    T32 = se3.pose_from_rotmat_translation(R, np.array([0.1, 0.2, 0.3])).astype(np.float32)
+    obj = RenderObject(MESH, T32)  # float32 rounding (~1e-7) is within float32's tolerance
+    assert obj.T_world_from_obj.dtype == np.float64
+    np.testing.assert_array_equal(obj.T_world_from_obj, T32.astype(np.float64))
+    off = np.eye(4)
+    off[0, 0] = 1.0 + 1e-6
+    with pytest.raises(NotARotationError, match=r"T_world_from_obj: .*tolerance 1e-08"):
+        RenderObject(MESH, off)
+    RenderObject(MESH, off.astype(np.float32))
 
 
 @pytest.fixture

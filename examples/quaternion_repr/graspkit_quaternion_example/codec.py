@@ -9,50 +9,19 @@ from graspkit.core._array import Array, namespace
 
 
 def rotmat_to_quat_xyzw(R: Array) -> Array:
-    """``(N, 3, 3)`` rotations -> ``(N, 4)`` XYZW unit quaternions with ``w >= 0``.
+    """``(..., 3, 3)`` rotations -> ``(..., 4)`` XYZW unit quaternions with ``w >= 0``.
 
-    Uses the numerically stable largest-diagonal branch (Shepperd) for every matrix and
-    selects per row, so it stays vectorised.
+    graspkit's :func:`graspkit.core.se3.rotmat_to_quat_wxyz` (WXYZ, scalar first, ``w >= 0``)
+    with the scalar moved last.
     """
-    xp = namespace(R)
-    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    tr = m00 + m11 + m22
-    # four candidate (unnormalised) quaternions, each accurate when its pivot is large
-    cands = xp.stack(
-        [
-            xp.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1], 1.0 + tr], -1),
-            xp.stack(
-                [1.0 + m00 - m11 - m22, R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 2, 1] - R[:, 1, 2]], -1
-            ),
-            xp.stack(
-                [R[:, 0, 1] + R[:, 1, 0], 1.0 - m00 + m11 - m22, R[:, 1, 2] + R[:, 2, 1], R[:, 0, 2] - R[:, 2, 0]], -1
-            ),
-            xp.stack(
-                [R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1], 1.0 - m00 - m11 + m22, R[:, 1, 0] - R[:, 0, 1]], -1
-            ),
-        ],
-        axis=1,
-    )
-    pivots = xp.stack([tr, m00, m11, m22], axis=-1)
-    best = xp.argmax(pivots, axis=-1)
-    q = xp.take_along_axis(cands, best[:, None, None] * xp.ones_like(cands[:, :1, :], dtype=best.dtype), axis=1)[:, 0]
-    q = se3.normalize(q)
-    return q * xp.where(q[:, 3:4] < 0, -1.0, 1.0)
+    q = se3.rotmat_to_quat_wxyz(R)
+    return namespace(q).concat([q[..., 1:], q[..., :1]], axis=-1)
 
 
 def quat_xyzw_to_rotmat(q: Array) -> Array:
-    """``(N, 4)`` XYZW quaternions (normalised here) -> ``(N, 3, 3)`` rotations."""
-    xp = namespace(q)
-    q = se3.normalize(q)
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return xp.stack(
-        [
-            xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            xp.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            xp.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
+    """``(..., 4)`` XYZW quaternions (normalised here) -> ``(..., 3, 3)`` rotations, via
+    :func:`graspkit.core.se3.quat_wxyz_to_rotmat` with the scalar moved first."""
+    return se3.quat_wxyz_to_rotmat(namespace(q).concat([q[..., 3:], q[..., :3]], axis=-1))
 
 
 class QuaternionRepresentation(BaseRepresentation):

@@ -1,0 +1,768 @@
+"""``graspkit infer``: grasps for one image, written as grasp files, an overlay and a 3D scene.
+
+Input (exactly one of):
+    * ``scene=<dataset scene folder> view=<k>``: the view's RGB, intrinsics and ``T_base_from_cam``
+      and the scene's platform normal. Per-pixel ground truth (``depth``, ``sensor_depth``,
+      ``normals``, ``normal_valid``) and the valid keypoints are handed to the pipeline **only**
+      when one of its components consumes them (``normal_source=from_depth`` / ``oracle``,
+      ``detector=oracle``); the scene's object meshes go into the 3D scene.
+    * ``image=<rgb png/jpg> intrinsics=[fx,fy,cx,cy] T_base_from_cam=<4x4 nested list | .npy>``, and
+      optionally ``depth=<.npy in metres | 16-bit png times depth_scale>`` (handed to a
+      depth-consuming normal source and back-projected into the 3D scene) and ``platform_normal``.
+
+Pipeline: ``checkpoint=<dir>`` (:func:`graspkit.train.load_pipeline`), or the pipeline config
+groups (``representation``, ``detector``, ``normal_source``, ``head``, ``backbone``, ``crop``) for
+oracle or untrained runs. ``top_k`` / ``score_threshold`` override the pipeline's when set.
+
+Outputs, in ``out_dir`` (default: the Hydra run directory):
+
+=======================  =======  ============================================================
+file                     frame    content (:mod:`graspkit.infer.exports` documents the formats)
+=======================  =======  ============================================================
+``grasps.npz``           base     graspkit npz: poses, widths, scores, contacts, gripper
+``grasps.json``          base     the same as JSON (frame and units stated)
+``grasps_graspnet.npy``  camera   GraspNet-1Billion ``(N, 17)`` (``graspnet_frame`` to change)
+``grasps_acronym.npz``   base     ACRONYM key names (npz; HDF5 needs h5py)
+``overlay.png``          image    contact lines, approach stubs, keypoints, score colours
+``scene.glb``            base     table, objects or point cloud, one gripper node per grasp
+``summary.json``                  counts, per-stage latency (ms), files and frames, config
+=======================  =======  ============================================================
+
+The function API (:func:`infer`) takes a batch of :class:`InferenceInput` (same image size) and
+returns one :class:`InferenceResult` per image; :func:`write_outputs` writes one of them.
+Device-agnostic: ``device=auto`` picks CUDA when available.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveFloat, PositiveInt, model_validator
+
+from graspkit.config.schema import ComponentConfig
+from graspkit.core import se3
+from graspkit.core._array import to_numpy
+from graspkit.core.camera import CameraIntrinsics
+from graspkit.core.checks import check_finite, check_pose, check_shape
+from graspkit.core.errors import ConfigError, FieldError, ParameterError, ShapeError
+from graspkit.core.grasps import GraspSet
+from graspkit.infer.exports import save_acronym, save_graspnet, save_grasps_json, save_grasps_npz
+from graspkit.infer.overlay import draw_grasp_overlay, save_overlay
+from graspkit.infer.scene3d import depth_to_base_points, grasp_scene, save_glb
+from graspkit.infer.timing import timed_predict
+from graspkit.io import atomic_write_json
+from graspkit.pipeline.pipeline import CropConfig, GraspPipeline, PipelineConfig
+
+__all__ = [
+    "MAP_KEYS",
+    "OUTPUT_FILES",
+    "InferConfig",
+    "InferInputError",
+    "InferenceInput",
+    "InferenceResult",
+    "build_pipeline",
+    "infer",
+    "infer_task",
+    "load_image_input",
+    "load_scene_input",
+    "make_batch",
+    "resolve_device",
+    "resolve_out_dir",
+    "write_outputs",
+]
+
+MAP_KEYS: dict[str, str] = {
+    "depth": "(H, W) float32 m, camera z, 0 = none (ground truth for scenes)",
+    "sensor_depth": "(H, W) float32 m, simulated sensor, 0 = dropout",
+    "normals": "(H, W, 3) float32 outward unit normals, OpenCV camera frame, 0 = invalid",
+    "normal_valid": "(H, W) bool",
+}
+"""Per-pixel inputs an :class:`InferenceInput` may carry, by the batch key components consume."""
+
+OUTPUT_FILES: dict[str, str] = {
+    "grasps_npz": "grasps.npz",
+    "grasps_json": "grasps.json",
+    "graspnet": "grasps_graspnet.npy",
+    "acronym": "grasps_acronym.npz",
+    "overlay": "overlay.png",
+    "scene": "scene.glb",
+    "summary": "summary.json",
+}
+
+# head options that GraspPipeline.from_config supplies itself (from the backbone group, the normal
+# source and the gripper); the Hydra `head` group node lists the factory's defaults for them
+_PIPELINE_SUPPLIED_HEAD_OPTIONS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
+
+
+class InferInputError(ParameterError):
+    """An inference input is missing or unusable: an unreadable image / depth / pose file, a view
+    that does not exist, a batch of differently sized images, or a key a component needs that the
+    input does not provide."""
+
+
+# ============================================================================================ config
+class InferConfig(BaseModel):
+    """The ``graspkit infer`` job (``conf/infer.yaml``; see the module docstring)."""
+
+    model_config = ConfigDict(extra="forbid")
+    # input: a dataset scene view ...
+    scene: str | None = None
+    view: NonNegativeInt = 0
+    verify: bool = True
+    # ... or an image with its camera
+    image: str | None = None
+    intrinsics: tuple[float, float, float, float] | None = Field(None, description="[fx, fy, cx, cy] px")
+    T_base_from_cam: list[list[float]] | str | None = Field(None, description="4x4 nested list or a .npy path")
+    depth: str | None = Field(None, description=".npy (metres) or 16-bit .png (times depth_scale)")
+    depth_scale: PositiveFloat = 0.001
+    platform_normal: tuple[float, float, float] | None = None
+    # pipeline
+    checkpoint: str | None = None
+    representation: ComponentConfig
+    detector: ComponentConfig
+    normal_source: ComponentConfig
+    head: ComponentConfig
+    backbone: ComponentConfig
+    crop: CropConfig = Field(default_factory=CropConfig)
+    top_k: PositiveInt | None = None
+    score_threshold: float | None = Field(None, ge=0.0, le=1.0)
+    device: str = "auto"
+    warmup: NonNegativeInt = 0
+    # outputs
+    out_dir: str | None = None
+    graspnet_frame: Literal["camera", "base"] = "camera"
+    graspnet_height: PositiveFloat = 0.02
+    overlay_scale: PositiveInt = 4
+    point_stride: PositiveInt = 2
+
+    @model_validator(mode="after")
+    def _check(self) -> InferConfig:
+        if (self.scene is None) == (self.image is None):
+            raise ValueError("give exactly one input: scene=<scene folder> (with view=<k>) or image=<rgb file>")
+        if self.scene is not None:
+            given = [k for k in ("intrinsics", "T_base_from_cam", "depth", "platform_normal") if getattr(self, k)]
+            if given:
+                raise ValueError(f"{given}: come from the scene with scene=...; only an image input takes them")
+        else:
+            missing = [k for k in ("intrinsics", "T_base_from_cam") if getattr(self, k) is None]
+            if missing:
+                raise ValueError(f"image=... needs {missing} too")
+            fx, fy, cx, cy = self.intrinsics  # type: ignore[misc]
+            if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+                raise ValueError(f"intrinsics: need finite [fx, fy, cx, cy], fx, fy > 0; got {list(self.intrinsics)}")
+            if isinstance(self.T_base_from_cam, list):
+                _as_pose(self.T_base_from_cam, "T_base_from_cam")
+            if self.platform_normal is not None:
+                n = np.asarray(self.platform_normal, dtype=np.float64)
+                if abs(np.linalg.norm(n) - 1.0) > 1e-6:
+                    raise ValueError(f"platform_normal: must be a unit vector, got {list(self.platform_normal)}")
+        resolve_device(self.device, check_available=False)
+        self.pipeline_config()  # component names and options are checked now
+        return self
+
+    def pipeline_config(self) -> PipelineConfig:
+        """The :class:`PipelineConfig` of the config groups (used when there is no checkpoint).
+
+        The ``head`` group's node repeats the head factory's defaults for options the pipeline
+        supplies itself (``backbone``, ``in_chans``, ...); those are dropped when they still hold
+        the default and refused otherwise (set the backbone with the ``backbone`` group).
+        """
+        from graspkit.config.store import component_node
+
+        defaults = component_node("head", self.head.name)["options"]
+        options = dict(self.head.options)
+        for key in _PIPELINE_SUPPLIED_HEAD_OPTIONS:
+            if key in options:
+                if key in defaults and options[key] == defaults[key]:
+                    del options[key]
+                else:
+                    raise ConfigError(
+                        f"head.options.{key}={options[key]!r}: set by the pipeline (backbone group, normal source, "
+                        "gripper), not by the head's options"
+                    )
+        extra = {k: v for k, v in (("top_k", self.top_k), ("score_threshold", self.score_threshold)) if v is not None}
+        return PipelineConfig(
+            representation=self.representation,
+            detector=self.detector,
+            normal_source=self.normal_source,
+            head=ComponentConfig(name=self.head.name, options=options),
+            backbone=self.backbone,
+            crop=self.crop,
+            **extra,
+        )
+
+
+def _as_pose(value: Any, name: str) -> np.ndarray:
+    T = np.asarray(value, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ShapeError(f"{name}: expected a 4x4 matrix, got shape {T.shape}")
+    check_pose(T, name, batch_ndim=0)
+    return T
+
+
+def resolve_device(spec: str, *, check_available: bool = True) -> torch.device:
+    """``"auto"`` -> CUDA when available, else CPU; otherwise ``torch.device(spec)``.
+
+    Raises:
+        ConfigError: an invalid device string, or CUDA asked for but not available.
+    """
+    if spec == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(spec)
+    except (RuntimeError, ValueError) as e:
+        raise ConfigError(f"device: {spec!r} is not a torch device ({e})") from e
+    if check_available and device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device: {spec!r} requested but CUDA is not available")
+    return device
+
+
+def resolve_out_dir(out_dir: str | None) -> Path:
+    """``out_dir`` if given, else the Hydra run's output directory.
+
+    Raises:
+        ConfigError: no ``out_dir`` and no Hydra run (Hydra's compose API sets no HydraConfig).
+    """
+    if out_dir:
+        return Path(out_dir)
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except (ImportError, ValueError) as e:
+        raise ConfigError(
+            "out_dir: not set and there is no Hydra run directory (e.g. a config made with Hydra's compose API); "
+            "pass out_dir=<dir>"
+        ) from e
+
+
+def build_pipeline(conf: InferConfig) -> GraspPipeline:
+    """The pipeline: :func:`graspkit.train.load_pipeline` of ``conf.checkpoint``, else composed from
+    the config groups (:meth:`InferConfig.pipeline_config`). Explicit ``top_k`` /
+    ``score_threshold`` override a checkpoint's.
+
+    Raises:
+        InferInputError: the checkpoint directory does not exist.
+        ConfigError: a checkpoint is given but ``graspkit.train.load_pipeline`` cannot be imported;
+            a composition error of the pipeline.
+    """
+    if conf.checkpoint is None:
+        return GraspPipeline.from_config(conf.pipeline_config())
+    path = Path(conf.checkpoint)
+    if not path.is_dir():
+        raise InferInputError(f"checkpoint: {path} is not a directory")
+    try:
+        from graspkit.train import load_pipeline
+    except ImportError as e:
+        raise ConfigError(
+            f"checkpoint={conf.checkpoint!r}: loading a checkpoint needs graspkit.train.load_pipeline, which cannot be "
+            f"imported ({type(e).__name__}: {e}); without checkpoint= the pipeline is composed from its config groups"
+        ) from e
+    pipeline = load_pipeline(path)
+    if conf.top_k is not None:
+        pipeline.top_k = int(conf.top_k)
+    if conf.score_threshold is not None:
+        pipeline.score_threshold = float(conf.score_threshold)
+    return pipeline
+
+
+# ============================================================================================ inputs
+@dataclass(frozen=True, eq=False)
+class InferenceInput:
+    """One image to run the pipeline on, with its camera (validated on construction).
+
+    Attributes:
+        rgb: ``(H, W, 3)`` uint8 sRGB.
+        intrinsics: camera of the image (``H = height``, ``W = width``).
+        T_base_from_cam: ``(4, 4)`` float64 camera pose in the base frame.
+        platform_normal: ``(3,)`` unit normal of the table, base frame.
+        maps: per-pixel inputs by batch key (:data:`MAP_KEYS`), handed to components that consume them.
+        keypoints: ``(K, 2)`` px ground-truth keypoints ``(u, v)`` (for ``detector=oracle``), or ``None``.
+        objects: ``name -> mesh`` in the base frame for the 3D scene, or ``None``.
+        table_size: table extent for the 3D scene, metres (``None``: no table).
+        name: label used in summaries.
+    """
+
+    rgb: np.ndarray
+    intrinsics: CameraIntrinsics
+    T_base_from_cam: np.ndarray
+    platform_normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    maps: Mapping[str, np.ndarray] = field(default_factory=dict)
+    keypoints: np.ndarray | None = None
+    objects: Mapping[str, Any] | None = None
+    table_size: tuple[float, float] | None = (0.6, 0.6)
+    name: str = "image"
+
+    def __post_init__(self) -> None:
+        H, W = self.intrinsics.height, self.intrinsics.width
+        rgb = np.asarray(self.rgb)
+        if rgb.shape != (H, W, 3) or rgb.dtype != np.uint8:
+            raise ShapeError(
+                f"{self.name}: rgb: expected ({H}, {W}, 3) uint8 (the intrinsics' size), got {rgb.dtype} {rgb.shape}"
+            )
+        T = _as_pose(self.T_base_from_cam, f"{self.name}: T_base_from_cam")
+        n = np.asarray(self.platform_normal, dtype=np.float64)
+        check_shape(n, (3,), f"{self.name}: platform_normal", batch_ndim=0)
+        check_finite(n, f"{self.name}: platform_normal")
+        if abs(np.linalg.norm(n) - 1.0) > 1e-6:
+            raise ShapeError(f"{self.name}: platform_normal: must be a unit vector, got {n.tolist()}")
+        maps = {}
+        for key, value in self.maps.items():
+            if key not in MAP_KEYS:
+                raise FieldError(f"{self.name}: maps: unknown key {key!r}; known: {sorted(MAP_KEYS)}")
+            a = np.asarray(value)
+            want = (H, W, 3) if key == "normals" else (H, W)
+            if a.shape != want:
+                raise ShapeError(f"{self.name}: maps[{key!r}]: expected shape {want}, got {a.shape}")
+            if key == "normal_valid":
+                if a.dtype != bool:
+                    raise FieldError(f"{self.name}: maps['normal_valid']: expected bool, got {a.dtype}")
+            else:
+                a = a.astype(np.float32)
+                check_finite(a, f"{self.name}: maps[{key!r}]")
+                if key != "normals" and (a < 0).any():
+                    raise FieldError(f"{self.name}: maps[{key!r}]: negative depth (0 marks a missing value)")
+            maps[key] = a
+        kp = None
+        if self.keypoints is not None:
+            kp = np.asarray(self.keypoints, dtype=np.float32)
+            check_shape(kp, (2,), f"{self.name}: keypoints", batch_ndim=1)
+            check_finite(kp, f"{self.name}: keypoints")
+        object.__setattr__(self, "rgb", rgb)
+        object.__setattr__(self, "T_base_from_cam", T)
+        object.__setattr__(self, "platform_normal", n)
+        object.__setattr__(self, "maps", maps)
+        object.__setattr__(self, "keypoints", kp)
+
+
+def load_scene_input(path: str | os.PathLike, view: int = 0, *, verify: bool = True) -> InferenceInput:
+    """An :class:`InferenceInput` from view ``view`` of a dataset scene folder (module docstring).
+
+    Raises:
+        SceneFormatError: no such scene folder, or a corrupt one.
+        InferInputError: no such view.
+    """
+    from graspkit.data.format import load_scene
+
+    scene = load_scene(path, verify=verify)
+    try:
+        v = scene.view(view)
+    except IndexError as e:
+        raise InferInputError(f"view: {e}") from e
+    objects = {}
+    for k, obj in enumerate(scene.objects):
+        mesh = obj.world_mesh()
+        mesh.visual.face_colors = np.append(np.round(np.asarray(obj.model.color) * 255.0), 255).astype(np.uint8)
+        objects[f"{k:02d}_{obj.name}"] = mesh
+    table = scene.manifest.generator.config.get("table_size", (0.6, 0.6))
+    return InferenceInput(
+        rgb=v.rgb,
+        intrinsics=v.intrinsics,
+        T_base_from_cam=v.T_base_from_cam,
+        platform_normal=v.platform_normal,
+        maps={
+            "depth": v.depth,
+            "sensor_depth": v.sensor_depth,
+            "normals": v.normals,
+            "normal_valid": v.normal_valid,
+        },
+        keypoints=v.keypoints.pixels[v.keypoints.valid],
+        objects=objects,
+        table_size=(float(table[0]), float(table[1])),
+        name=f"{Path(path).name} view {view}",
+    )
+
+
+def _read_image(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    if not path.is_file():
+        raise InferInputError(f"image: {path} does not exist")
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except OSError as e:
+        raise InferInputError(f"image: {path} is not a readable image ({e})") from e
+
+
+def _read_depth(path: Path, depth_scale: float, H: int, W: int) -> np.ndarray:
+    if not path.is_file():
+        raise InferInputError(f"depth: {path} does not exist")
+    try:
+        if path.suffix.lower() == ".npy":
+            raw = np.load(path, allow_pickle=False)
+        else:
+            from PIL import Image
+
+            with Image.open(path) as im:
+                raw = np.asarray(im)
+    except (OSError, ValueError) as e:
+        raise InferInputError(f"depth: {path} is not readable ({e})") from e
+    if path.suffix.lower() == ".npy":
+        if raw.dtype.kind != "f":
+            raise InferInputError(f"depth: {path}: a .npy depth must hold float metres, got {raw.dtype}")
+        d = raw.astype(np.float32)
+    elif raw.dtype.kind in "ui" and raw.ndim == 2:
+        d = (raw.astype(np.float64) * depth_scale).astype(np.float32)
+    else:
+        raise InferInputError(f"depth: {path}: expected a one-channel integer image, got {raw.dtype} {raw.shape}")
+    if d.shape != (H, W):
+        raise InferInputError(f"depth: {path} has shape {d.shape}, the image is ({H}, {W})")
+    return d
+
+
+def load_image_input(
+    image: str | os.PathLike,
+    intrinsics: Sequence[float],
+    T_base_from_cam: Any,
+    *,
+    depth: str | os.PathLike | None = None,
+    depth_scale: float = 0.001,
+    platform_normal: Sequence[float] | None = None,
+) -> InferenceInput:
+    """An :class:`InferenceInput` from an RGB file (any PIL format; alpha is dropped).
+
+    Args:
+        image: RGB image file.
+        intrinsics: ``[fx, fy, cx, cy]`` px (OpenCV; the image size comes from the file).
+        T_base_from_cam: ``(4, 4)`` (nested list or array) or the path of a ``.npy`` holding it.
+        depth: optional depth file: ``.npy`` float metres, or a 16-bit PNG times ``depth_scale``.
+        depth_scale: metres per unit of an integer depth image.
+        platform_normal: ``(3,)`` unit table normal in the base frame (default ``+z``).
+
+    Raises:
+        InferInputError: missing or unreadable files. ConfigError: bad intrinsics.
+        ShapeError, NotARotationError, NonFiniteError: a bad pose.
+    """
+    path = Path(image)
+    rgb = _read_image(path)
+    H, W = rgb.shape[:2]
+    vals = [float(v) for v in intrinsics]
+    if len(vals) != 4:
+        raise ConfigError(f"intrinsics: expected [fx, fy, cx, cy], got {list(intrinsics)}")
+    try:
+        cam = CameraIntrinsics(fx=vals[0], fy=vals[1], cx=vals[2], cy=vals[3], width=W, height=H)
+    except ValueError as e:
+        raise ConfigError(f"intrinsics: {vals} are not valid pinhole intrinsics ({e})") from e
+    if isinstance(T_base_from_cam, str | os.PathLike):
+        tpath = Path(T_base_from_cam)
+        if not tpath.is_file():
+            raise InferInputError(f"T_base_from_cam: {tpath} does not exist")
+        try:
+            T_base_from_cam = np.load(tpath, allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise InferInputError(f"T_base_from_cam: {tpath} is not a readable .npy ({e})") from e
+    maps = {} if depth is None else {"depth": _read_depth(Path(depth), depth_scale, H, W)}
+    return InferenceInput(
+        rgb=rgb,
+        intrinsics=cam,
+        T_base_from_cam=_as_pose(T_base_from_cam, "T_base_from_cam"),
+        platform_normal=np.asarray(platform_normal if platform_normal is not None else (0.0, 0.0, 1.0), float),
+        maps=maps,
+        table_size=None if depth is None else (0.6, 0.6),
+        name=path.name,
+    )
+
+
+def consumed_keys(pipeline: GraspPipeline) -> dict[str, str]:
+    """Batch keys the pipeline's detector and normal source read, beyond ``image`` and ``K``,
+    mapped to the consumer's slot."""
+    out: dict[str, str] = {}
+    for slot in ("detector", "normal_source"):
+        for key in getattr(getattr(pipeline, slot), "consumes", ()):
+            if key not in ("image", "K"):
+                out.setdefault(key, slot)
+    return out
+
+
+def make_batch(
+    inputs: Sequence[InferenceInput], consumes: Mapping[str, str] | Iterable[str] = (), device: Any = "cpu"
+) -> dict[str, Any]:
+    """The pipeline batch of ``B`` inputs (the layout of :func:`graspkit.data.dataset.collate_grasp_scenes`).
+
+    Always ``image (B, 3, H, W)`` float32 in ``[0, 1]``, ``K (B, 3, 3)`` and ``T_base_from_cam
+    (B, 4, 4)`` float64, ``platform_normal (B, 3)`` float64; and, only for the consumed keys:
+    ``depth`` / ``sensor_depth (B, 1, H, W)`` float32, ``normals (B, 3, H, W)`` float32 (with
+    ``normal_valid (B, 1, H, W)`` bool when the inputs have it), ``keypoints (B, Kmax, 2)`` float32
+    zero-padded with ``keypoint_mask (B, Kmax)`` bool.
+
+    Raises:
+        InferInputError: no inputs, different image sizes, or a consumed key an input lacks.
+    """
+    if not inputs:
+        raise InferInputError("make_batch: no inputs")
+    sizes = {(i.intrinsics.height, i.intrinsics.width) for i in inputs}
+    if len(sizes) != 1:
+        raise InferInputError(f"make_batch: images of one batch must have one size, got {sorted(sizes)}")
+    who = dict(consumes) if isinstance(consumes, Mapping) else {k: "pipeline" for k in consumes}
+
+    def tensor(a: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
+        return torch.as_tensor(np.ascontiguousarray(a)).to(device=device, dtype=dtype)
+
+    batch: dict[str, Any] = {
+        "image": tensor(np.stack([i.rgb.transpose(2, 0, 1) for i in inputs]), torch.float32) / 255.0,
+        "K": tensor(np.stack([i.intrinsics.K for i in inputs]), torch.float64),
+        "T_base_from_cam": tensor(np.stack([i.T_base_from_cam for i in inputs]), torch.float64),
+        "platform_normal": tensor(np.stack([i.platform_normal for i in inputs]), torch.float64),
+    }
+    for key, slot in who.items():
+        if key in ("image", "K", "T_base_from_cam", "platform_normal", "keypoint_mask", "normal_valid"):
+            continue
+        if key == "keypoints":
+            lacking = [i.name for i in inputs if i.keypoints is None]
+            if lacking:
+                raise InferInputError(f"the {slot} consumes 'keypoints' (ground truth), which {lacking} do not provide")
+            counts = [len(i.keypoints) for i in inputs]  # type: ignore[arg-type]
+            k_max = max(counts)
+            kp = np.zeros((len(inputs), k_max, 2), dtype=np.float32)
+            for b, i in enumerate(inputs):
+                kp[b, : counts[b]] = i.keypoints
+            batch["keypoints"] = tensor(kp, torch.float32)
+            num = torch.tensor(counts, device=device)
+            batch["keypoint_mask"] = torch.arange(k_max, device=device)[None] < num[:, None]
+            continue
+        if key not in MAP_KEYS:
+            raise InferInputError(f"the {slot} consumes {key!r}, which inference inputs cannot provide")
+        lacking = [i.name for i in inputs if key not in i.maps]
+        if lacking:
+            raise InferInputError(f"the {slot} consumes {key!r}, which {lacking} do not provide")
+        stacked = np.stack([i.maps[key] for i in inputs])
+        if key == "normals":
+            batch[key] = tensor(stacked.transpose(0, 3, 1, 2), torch.float32)
+            if all("normal_valid" in i.maps for i in inputs):
+                batch["normal_valid"] = tensor(np.stack([i.maps["normal_valid"] for i in inputs])[:, None], torch.bool)
+        else:
+            batch[key] = tensor(stacked[:, None], torch.float32)
+    return batch
+
+
+# ============================================================================================ running
+@dataclass(frozen=True, eq=False)
+class InferenceResult:
+    """The pipeline's output for one :class:`InferenceInput`.
+
+    Attributes:
+        input: the input.
+        grasps: scored grasps in the base frame (float64, with contacts ``[P1, P2]``).
+        keypoints: ``(N, 2)`` px of the detections that were decoded (row ``i`` = grasp ``i``).
+        fields: the decoded representation fields ``(N, ...)``.
+        dropped: ``reason -> count`` of detections not decoded.
+        latency_ms: stage times of the batch the image was in (:mod:`graspkit.infer.timing`).
+        batch_size: images in that batch.
+        device: where the pipeline ran.
+    """
+
+    input: InferenceInput
+    grasps: GraspSet
+    keypoints: np.ndarray
+    fields: dict[str, np.ndarray]
+    dropped: dict[str, int]
+    latency_ms: dict[str, float]
+    batch_size: int
+    device: str
+
+
+def _pipeline_device(pipeline: torch.nn.Module) -> torch.device:
+    for t in (*pipeline.parameters(), *pipeline.buffers()):
+        return t.device
+    return torch.device("cpu")
+
+
+def infer(
+    pipeline: GraspPipeline, inputs: Sequence[InferenceInput], *, device: Any = None, warmup: int = 0
+) -> list[InferenceResult]:
+    """Run ``pipeline`` on a batch of inputs (one forward pass), timing each stage.
+
+    Args:
+        pipeline: the pipeline (moved to ``device`` if given; otherwise its device is used).
+        inputs: ``B >= 1`` inputs of one image size.
+        device: torch device (``None``: the pipeline's).
+        warmup: untimed passes before the timed one (one-time costs: allocation, cuDNN autotuning).
+
+    Returns:
+        ``B`` results, in input order.
+    """
+    if device is not None:
+        pipeline.to(device)
+    dev = _pipeline_device(pipeline) if device is None else torch.device(device)
+    batch = make_batch(inputs, consumed_keys(pipeline), dev)
+    for _ in range(int(warmup)):
+        pipeline.predict(batch)
+    pred, ms = timed_predict(pipeline, batch)
+    return [
+        InferenceResult(
+            input=inp,
+            grasps=pred.grasps[b],
+            keypoints=pred.keypoints[b].detach().cpu().double().numpy(),
+            fields={k: to_numpy(v) for k, v in pred.fields[b].items()},
+            dropped=dict(pred.dropped[b]),
+            latency_ms=dict(ms),
+            batch_size=len(inputs),
+            device=str(dev),
+        )
+        for b, inp in enumerate(inputs)
+    ]
+
+
+def write_outputs(
+    result: InferenceResult,
+    out_dir: str | os.PathLike,
+    *,
+    graspnet_frame: Literal["camera", "base"] = "camera",
+    graspnet_height: float = 0.02,
+    overlay_scale: int = 4,
+    point_stride: int = 2,
+    extra_summary: Mapping[str, Any] | None = None,
+) -> dict[str, Path]:
+    """Write every file of :data:`OUTPUT_FILES` for ``result`` into ``out_dir`` (atomically each).
+
+    Returns:
+        ``{kind: path}`` of the files written (kinds as in :data:`OUTPUT_FILES`).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    inp, grasps = result.input, result.grasps
+    T_cam_from_base = se3.pose_inverse(inp.T_base_from_cam)
+    paths = {k: out / name for k, name in OUTPUT_FILES.items()}
+    gripper = grasps.gripper
+
+    save_grasps_npz(paths["grasps_npz"], grasps)
+    save_grasps_json(paths["grasps_json"], grasps)
+    if graspnet_frame == "camera":
+        to_cam = {"T_target_from_frame": T_cam_from_base, "target_frame": "camera"}
+        save_graspnet(paths["graspnet"], grasps, height=graspnet_height, **to_cam)
+    else:
+        save_graspnet(paths["graspnet"], grasps, height=graspnet_height)
+    save_acronym(paths["acronym"], grasps)
+    overlay = draw_grasp_overlay(
+        inp.rgb,
+        grasps,
+        inp.intrinsics,
+        T_cam_from_frame=T_cam_from_base,
+        keypoints=result.keypoints,
+        scale=overlay_scale,
+        title=inp.name,
+    )
+    save_overlay(paths["overlay"], overlay)
+    points = colors = None
+    if not inp.objects and "depth" in inp.maps:
+        points, colors = depth_to_base_points(
+            inp.maps["depth"], inp.intrinsics, inp.T_base_from_cam, rgb=inp.rgb, stride=point_stride
+        )
+    scene = grasp_scene(
+        grasps,
+        gripper=gripper,
+        objects=inp.objects,
+        points=points,
+        point_colors=colors,
+        table_size=inp.table_size,
+        platform_normal=inp.platform_normal,
+    )
+    save_glb(paths["scene"], scene)
+
+    scores = np.asarray(to_numpy(grasps.scores), dtype=np.float64) if grasps.scores is not None else np.zeros(0)
+    widths = np.asarray(to_numpy(grasps.widths), dtype=np.float64)
+    frames = {
+        "grasps_npz": "base",
+        "grasps_json": "base",
+        "graspnet": graspnet_frame,
+        "acronym": "base",
+        "overlay": "image",
+        "scene": "base",
+    }
+    summary = {
+        "input": inp.name,
+        "image_size": [inp.intrinsics.width, inp.intrinsics.height],
+        "num_grasps": len(grasps),
+        "num_detections": len(grasps) + sum(result.dropped.values()),
+        "dropped": result.dropped,
+        "scores": _stats(scores),
+        "widths_m": _stats(widths),
+        "latency_ms": result.latency_ms,
+        "batch_size": result.batch_size,
+        "device": result.device,
+        "files": {k: {"path": paths[k].name, "frame": f} for k, f in frames.items()},
+        **dict(extra_summary or {}),
+    }
+    atomic_write_json(paths["summary"], summary, allow_nan=False)
+    return paths
+
+
+def _stats(a: np.ndarray) -> dict[str, float] | None:
+    if a.size == 0:
+        return None
+    return {"min": float(a.min()), "max": float(a.max()), "mean": float(a.mean())}
+
+
+def format_summary_line(result: InferenceResult, out_dir: Path) -> str:
+    """The one-line report ``graspkit infer`` prints."""
+    ms = result.latency_ms
+    n = len(result.grasps)
+    scores = result.grasps.scores
+    best = f"best {float(np.max(to_numpy(scores))):.2f}, " if n and scores is not None else ""
+    dropped = sum(result.dropped.values())
+    return (
+        f"infer {result.input.name}: {n} grasps ({best}{dropped} dropped) in {ms['total']:.1f} ms "
+        f"[detector {ms['detector']:.1f} | normals {ms['normal_source']:.1f} | crops+head {ms['crops_head']:.1f} | "
+        f"decode {ms['decode']:.1f}] on {result.device} -> {out_dir}"
+    )
+
+
+def load_input(conf: InferConfig) -> InferenceInput:
+    """The input named by ``conf`` (scene view or image)."""
+    if conf.scene is not None:
+        return load_scene_input(conf.scene, conf.view, verify=conf.verify)
+    assert conf.image is not None and conf.intrinsics is not None and conf.T_base_from_cam is not None
+    return load_image_input(
+        conf.image,
+        conf.intrinsics,
+        conf.T_base_from_cam,
+        depth=conf.depth,
+        depth_scale=conf.depth_scale,
+        platform_normal=conf.platform_normal,
+    )
+
+
+def infer_task(cfg: Any) -> int:
+    """The ``graspkit infer`` Hydra task: validate, run, write the outputs, print one line.
+
+    Args:
+        cfg: the composed ``infer`` config (``DictConfig``, or a plain mapping).
+
+    Returns:
+        The number of grasps written.
+
+    Raises:
+        ConfigError: an invalid config (every problem listed). InferInputError, SceneFormatError:
+            unusable inputs. Errors of the pipeline's components as they are.
+    """
+    from graspkit.config import validate_config
+
+    conf = validate_config(InferConfig, cfg)
+    out_dir = resolve_out_dir(conf.out_dir)
+    device = resolve_device(conf.device)
+    inp = load_input(conf)
+    pipeline = build_pipeline(conf)
+    [result] = infer(pipeline, [inp], device=device, warmup=conf.warmup)
+    write_outputs(
+        result,
+        out_dir,
+        graspnet_frame=conf.graspnet_frame,
+        graspnet_height=conf.graspnet_height,
+        overlay_scale=conf.overlay_scale,
+        point_stride=conf.point_stride,
+        extra_summary={
+            "config": conf.model_dump(mode="json"),
+            "pipeline": "checkpoint" if conf.checkpoint else "config groups (untrained unless oracle)",
+            "torch": torch.__version__,
+        },
+    )
+    print(format_summary_line(result, out_dir))
+    return len(result.grasps)
