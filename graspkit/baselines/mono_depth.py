@@ -407,13 +407,14 @@ def train_mono_depth(
             image = batch["image"].to(device)
             target = batch["depth"].to(device)
             loss = mono_depth_loss(model.forward_log(image), target, lam=lam, l1_weight=l1_weight)
-            if not bool(torch.isfinite(loss)):
-                raise NonFiniteError(f"train_mono_depth: loss became {float(loss)} at step {len(losses)}")
+            if not bool(torch.isfinite(loss.detach())):
+                raise NonFiniteError(f"train_mono_depth: loss became {float(loss.detach())} at step {len(losses)}")
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()
-            losses.append(float(loss))
-            this_epoch.append(float(loss))
+            value = float(loss.detach())
+            losses.append(value)
+            this_epoch.append(value)
             if max_steps is not None and len(losses) >= max_steps:
                 done = True
                 break

@@ -214,6 +214,40 @@ def scene_grasps(
     return GraspSet.concatenate(sets), np.concatenate(index), np.concatenate(free)
 
 
+# ----------------------------------------------------------------------------- scene pieces
+def settle_scene_objects(
+    cfg: GenerateConfig, models: Sequence[ObjectModel], rng: np.random.Generator
+) -> list[PlacedObject]:
+    """Place ``models`` on the table by MuJoCo settling (convex parts per ``cfg.convex``)."""
+    from graspkit.sim import convex_parts, settle_objects
+
+    parts = [
+        convex_parts(m.mesh, method=cfg.convex.method, max_parts=cfg.convex.max_parts, resolution=cfg.convex.resolution)
+        for m in models
+    ]
+    poses = settle_objects([m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts)
+    return [PlacedObject(m, np.asarray(T, dtype=np.float64)) for m, T in zip(models, poses, strict=True)]
+
+
+def scene_table(cfg: GenerateConfig) -> Any:
+    """The rendered table box (at least 1.2 x 0.8 m so the background is table, not sky)."""
+    from graspkit.render import TableGeometry
+
+    return TableGeometry(size_xy=(max(1.2, cfg.table_size[0]), max(0.8, cfg.table_size[1])))
+
+
+def render_objects_of(placed: Sequence[PlacedObject]) -> list[Any]:
+    """Renderer inputs of placed objects (mesh, pose, material class, colour)."""
+    from graspkit.render import RenderObject
+
+    return [
+        RenderObject(
+            mesh=o.mesh, T_world_from_obj=o.T_world_from_obj, material=o.material, rgb=np.asarray(o.model.color)
+        )
+        for o in placed
+    ]
+
+
 # ----------------------------------------------------------------------------- one scene
 def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] | None = None) -> SceneData:
     """Build scene ``scene_id`` in memory (deterministic for ``(cfg, scene_id)``).
@@ -225,8 +259,7 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
     """
     clock = _Clock(stats)
     from graspkit import __version__
-    from graspkit.render import RenderObject, TableGeometry, get_style, render, simulate_sensor_depth, style_names
-    from graspkit.sim import convex_parts, settle_objects
+    from graspkit.render import get_style, render, simulate_sensor_depth, style_names
 
     rng = np.random.default_rng([cfg.seed, scene_id])
     gripper = ParallelJawGripper.panda()
@@ -235,17 +268,12 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
         layout = "clutter" if rng.random() < cfg.clutter_fraction else "single"
     models = choose_objects(cfg, rng, layout)
     clock.lap("objects")
-    parts = [
-        convex_parts(m.mesh, method=cfg.convex.method, max_parts=cfg.convex.max_parts, resolution=cfg.convex.resolution)
-        for m in models
-    ]
-    poses = settle_objects([m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts)
-    placed = [PlacedObject(m, np.asarray(T, dtype=np.float64)) for m, T in zip(models, poses, strict=True)]
+    placed = settle_scene_objects(cfg, models, rng)
     clock.lap("settle")
     style_name = str(rng.choice(style_names(cfg.style_split)))
     style = get_style(style_name)
 
-    table_geom = TableGeometry(size_xy=(max(1.2, cfg.table_size[0]), max(0.8, cfg.table_size[1])))
+    table_geom = scene_table(cfg)
     table = table_mesh(table_geom.size_xy, table_geom.thickness)
     grasps, object_index, collision_free = scene_grasps(placed, gripper, cfg.grasps, table, rng)
     clock.lap("labels")
@@ -261,12 +289,7 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
         azimuth_span_deg=cfg.camera.azimuth_span_deg,
         target_jitter=cfg.camera.target_jitter,
     )
-    render_objects = [
-        RenderObject(
-            mesh=o.mesh, T_world_from_obj=o.T_world_from_obj, material=o.material, rgb=np.asarray(o.model.color)
-        )
-        for o in placed
-    ]
+    render_objects = render_objects_of(placed)
     free_idx = np.flatnonzero(collision_free)
     free_grasps = grasps.subset(free_idx)
     views = []

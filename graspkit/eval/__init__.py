@@ -15,7 +15,9 @@ from typing import Any
 
 _METRICS_EXPORTS = (
     "CLASS_NAMES",
+    "METRIC_HEADERS",
     "METRIC_NAMES",
+    "KeypointCounts",
     "angle_error_deg",
     "depth_abs_rel",
     "evaluate_pipeline",

@@ -53,6 +53,7 @@ from graspkit.data.objects import MATERIAL_CLASSES
 
 __all__ = [
     "CLASS_NAMES",
+    "METRIC_HEADERS",
     "METRIC_NAMES",
     "KeypointCounts",
     "angle_error_deg",
@@ -86,7 +87,7 @@ METRIC_NAMES: tuple[str, ...] = (
 
 COUNT_NAMES: tuple[str, ...] = ("n_gt", "n_det", "n_tp", "n_normal")
 
-_HEADERS: dict[str, tuple[str, str]] = {
+METRIC_HEADERS: dict[str, tuple[str, str]] = {  # column header ("@r": the radius) and number format
     "n_gt": ("GT kps", "d"),
     "n_det": ("dets", "d"),
     "kp_precision": ("P@r", ".3f"),
@@ -515,15 +516,15 @@ def format_metrics_table(result: Mapping[str, Any], *, metrics: Sequence[str] | 
         metrics: columns to show (default: the counts ``n_gt``, ``n_det`` and every metric).
     """
     cols = list(metrics) if metrics is not None else ["n_gt", "n_det", *METRIC_NAMES]
-    unknown = [c for c in cols if c not in _HEADERS]
+    unknown = [c for c in cols if c not in METRIC_HEADERS]
     if unknown:
-        raise ConfigError(f"format_metrics_table: unknown columns {unknown}; known: {list(_HEADERS)}")
+        raise ConfigError(f"format_metrics_table: unknown columns {unknown}; known: {list(METRIC_HEADERS)}")
     r = result.get("radius_px")
-    head = [_HEADERS[c][0].replace("@r", f"@{r:g}px" if r is not None else "") for c in cols]
+    head = [METRIC_HEADERS[c][0].replace("@r", f"@{r:g}px" if r is not None else "") for c in cols]
     lines = ["| class | " + " | ".join(head) + " |", "|---" * (len(cols) + 1) + "|"]
     for cls in result.get("classes", CLASS_NAMES):
         row = result["metrics"].get(cls, {})
-        lines.append(f"| {cls} | " + " | ".join(_fmt(row.get(c), _HEADERS[c][1]) for c in cols) + " |")
+        lines.append(f"| {cls} | " + " | ".join(_fmt(row.get(c), METRIC_HEADERS[c][1]) for c in cols) + " |")
     return "\n".join(lines)
 
 

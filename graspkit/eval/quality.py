@@ -3,8 +3,8 @@ swept over friction coefficients (GraspNet-1Billion style), and ranked-set preci
 
 Conventions:
     * Units: metres, radians. Poses are ``T_target_from_source`` ``(4, 4)``; grasps are canonical
-      gripper poses (:mod:`graspkit.core.gripper`): ``+z`` approach, ``+x`` closing from finger 1
-      (contact ``P1``, at ``x = -opening/2``) to finger 2 (``P2``, at ``x = +opening/2``), origin at
+      gripper poses (:mod:`graspkit.core.gripper`): ``+z`` approach, ``+x`` closing from finger 0
+      (contact ``P1``, at ``x = -opening/2``) to finger 1 (``P2``, at ``x = +opening/2``), origin at
       the hand base ``contact_depth`` behind the contact baseline.
     * A scene is a list of ``(trimesh.Trimesh, T_world_from_mesh)`` pairs in the grasps' frame
       (any frame name; typically ``"base"``). Mesh face normals point outwards (trimesh's winding
@@ -15,7 +15,11 @@ Conventions:
 
 Pipeline (:func:`quality_score`):
 
-1. :func:`gripper_collision` — palm and fingers (the gripper's collision boxes) at the grasp's
+0. The jaws start from the grasp's *opening*: its width (contact-to-contact, as
+   :class:`~graspkit.core.grasps.GraspSet` stores it) plus :data:`OPENING_MARGIN` (default 1 cm,
+   the labelling's own margin), at most ``max_width`` — at the bare width a perfect grasp's pads
+   lie on the surface, which python-fcl counts as collision.
+1. :func:`gripper_collision` — palm and fingers (the gripper's collision boxes) at that
    opening against every scene mesh (objects and obstacles such as the table), by
    :func:`graspkit.data.labels.collision_free_mask` (python-fcl).
 2. :func:`finger_contacts` — each jaw closes along the closing axis from the opening until its
@@ -60,6 +64,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "CONTACT_TOL",
     "GRASPNET_MUS",
+    "OPENING_MARGIN",
     "FingerContacts",
     "GraspQuality",
     "average_precision",
@@ -85,6 +90,10 @@ INSIDE_TOL = 1e-9
 """A ray starts inside a mesh if it meets a back face of it more than this (m) before its first
 front face of it (a ray grazing an edge enters and leaves at one point)."""
 
+OPENING_MARGIN = 0.01
+"""Default extra opening (m) over a grasp's width that the jaws start from
+(``graspkit.data.labels.sample_antipodal_grasps`` checks collisions with the same margin)."""
+
 MU_RTOL = 1e-6
 """Relative slack of the success test ``mu_min <= threshold_mu`` so that a float32 copy of a
 friction coefficient still compares equal to the float64 threshold."""
@@ -102,19 +111,22 @@ def gripper_collision(
     gripper: ParallelJawGripper,
     *,
     opening: float | Array | None = None,
+    opening_margin: float = OPENING_MARGIN,
 ) -> np.ndarray:
     """Which grasps' gripper (palm and both fingers, opened to ``opening``) intersects the scene.
 
     A thin wrapper of :func:`graspkit.data.labels.collision_free_mask` (python-fcl; touching
     counts as collision) that returns the *collision* mask and defaults the opening to the
-    grasps' own widths.
+    grasps' widths plus ``opening_margin``.
 
     Args:
         grasps: ``N`` grasps in the scene frame.
         obstacles: ``(mesh, T_world_from_mesh)`` pairs: the objects and e.g. the table.
         gripper: gripper whose :meth:`~ParallelJawGripper.collision_boxes` are tested.
         opening: contact-to-contact finger opening, m, scalar or ``(N,)``; ``None`` (default) =
-            ``grasps.widths`` (note: ``collision_free_mask``'s own default is fully open).
+            ``min(grasps.widths + opening_margin, max_width)`` (``collision_free_mask``'s own
+            default is fully open).
+        opening_margin: extra opening over the widths when ``opening`` is None, m, ``>= 0``.
 
     Returns:
         ``(N,)`` numpy bool, ``True`` = in collision.
@@ -124,7 +136,7 @@ def gripper_collision(
         NonFiniteError: bad grasps, obstacles or opening.
     """
     _check_grasps(grasps)
-    openings = _openings(grasps, gripper, opening)
+    openings = _openings(grasps, gripper, opening, opening_margin)
     return ~collision_free_mask(grasps, obstacles, gripper, opening=openings)
 
 
@@ -217,6 +229,7 @@ def finger_contacts(
     gripper: ParallelJawGripper,
     *,
     opening: float | Array | None = None,
+    opening_margin: float = OPENING_MARGIN,
     pad_rays: tuple[int, int] = (3, 3),
     contact_tol: float = CONTACT_TOL,
 ) -> FingerContacts:
@@ -236,7 +249,9 @@ def finger_contacts(
         meshes: ``(mesh, T_world_from_mesh)`` pairs the jaws may touch; ``object_index`` refers
             to this list.
         gripper: finger geometry (pad size) and ``max_width``.
-        opening: opening the jaws close from, m, scalar or ``(N,)``; ``None`` = ``grasps.widths``.
+        opening: opening the jaws close from, m, scalar or ``(N,)``; ``None`` =
+            ``min(grasps.widths + opening_margin, max_width)``.
+        opening_margin: extra opening over the widths when ``opening`` is None, m, ``>= 0``.
         pad_rays: ``(ny, nz)`` rays per pad across its breadth and along the approach.
         contact_tol: contact-patch tolerance, m, ``>= 0``.
 
@@ -248,7 +263,7 @@ def finger_contacts(
         ``pad_rays`` or ``contact_tol``. ShapeError, NonFiniteError: bad poses or opening.
     """
     _check_grasps(grasps)
-    openings = _openings(grasps, gripper, opening)
+    openings = _openings(grasps, gripper, opening, opening_margin)
     prepared = _check_meshes(meshes, "meshes")
     contact_tol = _check_real(contact_tol, "contact_tol", minimum=0.0)
     grid = pad_ray_grid(gripper, pad_rays)
@@ -502,6 +517,7 @@ def quality_score(
     obstacles: Sequence[Mesh] = (),
     mus: Sequence[float] = GRASPNET_MUS,
     opening: float | Array | None = None,
+    opening_margin: float = OPENING_MARGIN,
     pad_rays: tuple[int, int] = (3, 3),
     contact_tol: float = CONTACT_TOL,
 ) -> GraspQuality:
@@ -521,11 +537,24 @@ def quality_score(
         gripper: the gripper (collision boxes, pads, ``max_width``).
         obstacles: non-graspable scene meshes (the table), same form.
         mus: friction sweep, positive, finite, distinct (default GraspNet-1Billion's).
-        opening: the jaws' starting opening, m, scalar or ``(N,)``; ``None`` = ``grasps.widths``.
+        opening: the jaws' starting opening, m, scalar or ``(N,)``; ``None`` =
+            ``min(grasps.widths + opening_margin, max_width)``.
+        opening_margin: extra opening over the widths when ``opening`` is None, m, ``>= 0``.
         pad_rays, contact_tol: as :func:`finger_contacts`.
 
     Returns:
         :class:`GraspQuality`.
+
+    Example:
+        >>> import numpy as np, trimesh
+        >>> g = ParallelJawGripper.panda()
+        >>> box = trimesh.creation.box(extents=(0.04, 0.06, 0.06))  # on the table, centre z = 3 cm
+        >>> T_box = np.eye(4); T_box[2, 3] = 0.03
+        >>> pose = np.diag([1.0, -1.0, -1.0, 1.0]); pose[2, 3] = 0.04 + g.contact_depth  # top-down
+        >>> grasps = GraspSet(poses=pose[None], widths=[0.04], frame="base")
+        >>> q = quality_score(grasps, [(box, T_box)], g)
+        >>> q.mu_min.tolist(), q.quality.tolist(), q.contacts.points[0, :, 0].round(6).tolist()
+        ([0.2], [1.0], [-0.02, 0.02])
 
     Raises:
         ParameterError: no objects, bad meshes or ``mus``; WidthError, ShapeError,
@@ -537,7 +566,7 @@ def quality_score(
     if not objects:
         raise ParameterError("objects: need at least one graspable (mesh, T_world_from_mesh) pair")
     scene = objects + obstacles
-    openings = _openings(grasps, gripper, opening)
+    openings = _openings(grasps, gripper, opening, opening_margin)
     collision = gripper_collision(grasps, scene, gripper, opening=openings)
     contacts = finger_contacts(grasps, scene, gripper, opening=openings, pad_rays=pad_rays, contact_tol=contact_tol)
     on_object = contacts.object_index[:, 0] < len(objects)
@@ -659,23 +688,27 @@ def _check_grasps(grasps) -> None:
         raise ParameterError(f"grasps: expected a GraspSet, got {type(grasps).__name__}")
 
 
-def _openings(grasps: GraspSet, gripper: ParallelJawGripper, opening) -> np.ndarray:
-    """``(N,)`` float64 openings (default: the grasps' widths), checked against ``[0, max_width]``."""
+def _openings(grasps: GraspSet, gripper: ParallelJawGripper, opening, opening_margin) -> np.ndarray:
+    """``(N,)`` float64 openings, checked against ``[0, max_width]``: ``opening`` as given, or
+    (``None``) the grasps' widths plus ``opening_margin``, clipped to ``max_width``."""
     if not isinstance(gripper, ParallelJawGripper):
         raise ParameterError(f"gripper: expected a ParallelJawGripper, got {type(gripper).__name__}")
+    margin = _check_real(opening_margin, "opening_margin", minimum=0.0)
     n = len(grasps)
     src = grasps.widths if opening is None else opening
+    name = "grasps.widths" if opening is None else "opening"
     openings = np.asarray(to_numpy(as_float_array(src)), dtype=np.float64)
     if openings.ndim == 0:
         openings = np.full(n, float(openings))
-    check_shape(openings, (), "opening", batch_ndim=1)
+    check_shape(openings, (), name, batch_ndim=1)
     if openings.shape[0] != n:
-        raise ShapeError(f"opening: has {openings.shape[0]} entries but grasps has {n}")
-    check_finite(openings, "opening")
+        raise ShapeError(f"{name}: has {openings.shape[0]} entries but grasps has {n}")
+    check_finite(openings, name)
     bad = (openings < 0) | (openings > gripper.max_width * (1 + 1e-9))
     if bad.any():
-        what = "grasps.widths (the default opening)" if opening is None else "opening"
-        raise WidthError(f"{what}: outside [0, {gripper.max_width}] at indices {format_indices(bad)}")
+        raise WidthError(f"{name}: outside [0, {gripper.max_width}] at indices {format_indices(bad)}")
+    if opening is None:
+        openings = openings + margin
     return np.minimum(openings, gripper.max_width)
 
 

@@ -31,12 +31,12 @@ Hand model (built from :class:`~graspkit.core.gripper.ParallelJawGripper`'s coll
       Cartesian impedance control: stiffness ``arm_stiffness`` N/m, ``arm_rot_stiffness`` N m/rad,
       critically damped, forces capped at ``arm_force`` N and ``arm_torque`` N m). The hand and
       fingers are gravity-compensated (``gravcomp = 1``), as an arm holds its hand up.
-      Why not a free joint welded to a mocap body: a weld constraint has no force limit, so a hand
-      pushed into the table or an object is pulled through it with unbounded force, and its
-      softness couples to the contact solver's; the joint chain gives the same reach (the
-      chain is re-based per trial by moving the mocap body, and only the small lift/shake motions
-      are in joint space, so the Euler-like hinge chain is far from gimbal lock) with bounded,
-      known actuator forces and exactly the hand's dynamics.
+      Why not a free joint welded to a mocap body: MuJoCo's weld constraint has no force limit,
+      so a hand driven into the table or an object is pulled on with whatever force the solver
+      needs, and its stiffness is a constraint softness rather than a servo gain. The joint chain
+      reaches every pose (it is re-based per trial by moving the mocap body; only the lift and
+      the small shake motions happen in joint space, so the hinge chain stays far from gimbal
+      lock) with bounded, known actuator forces, like a real arm's.
     * The palm (``"hand/palm"``) and the fingers ``"hand/finger_1"`` (at ``-x``, the ``P1`` side) and
       ``"hand/finger_2"`` (at ``+x``) are the gripper's collision boxes. The fingers' inner faces are
       the pads; they slide on prismatic joints along the closing axis, ``q = 0`` fully open
@@ -153,11 +153,22 @@ class TrialConfig(BaseModel):
             coefficient or ``(sliding, torsional, rolling)`` for every hand contact.
         condim: MuJoCo contact dimensionality of the hand geoms (4 = with torsional friction,
             which resists an object pivoting about the closing axis).
-    Solver:
-        timestep: physics step (s). control_steps: physics steps per set-point update.
+        contact_solref, contact_solimp: MuJoCo ``solref``/``solimp`` of every contact of the trial
+            (table, objects, hand) and of the finger joint limits. MuJoCo's defaults
+            (``(0.02, 1)``, ``(0.9, 0.95, 0.001)``) let a 40 N pad sink about 1 mm into the object
+            (measured); the stiffer defaults here keep it to about 0.2 mm (``timeconst`` stays
+            >= 2 ``timestep``, as MuJoCo requires for stability).
+    Solver (Newton, elliptic friction cones, ``implicitfast`` integrator):
+        timestep: physics step (s). Measured on 128 noisy probe trials (8 grasps, shake on):
+            0.002 s gives the same outcome as 0.001 s in 127, while 0.004 s lets a third of the
+            held objects slip. control_steps: physics steps per set-point
+            update (and per approach-collision check).
         iterations, ls_iterations: Newton solver and line-search iteration caps.
-        impratio: frictional-to-normal impedance ratio (elliptic cones); > 1 reduces slip, as
-            MuJoCo recommends for grasping.
+        impratio: frictional-to-normal impedance ratio. MuJoCo suggests > 1 against slip in
+            grasping, but with MuJoCo 4.0.1's warm-started Newton solver ``impratio = 10``
+            converged to wrong solutions when contacts appeared or vanished (objects squeezed out
+            of the grip or thrown upwards; cold-start Newton and PGS disagreed with it), while
+            ``impratio = 1`` agrees with both on every probe, so 1 is the default.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -185,8 +196,8 @@ class TrialConfig(BaseModel):
     finger_armature: float = Field(0.05, ge=0)
     arm_stiffness: float = Field(5000.0, gt=0)
     arm_rot_stiffness: float = Field(100.0, gt=0)
-    arm_force: float = Field(200.0, gt=0)
-    arm_torque: float = Field(20.0, gt=0)
+    arm_force: float = Field(100.0, gt=0)
+    arm_torque: float = Field(10.0, gt=0)
     pad_friction: float | tuple[float, float, float] | None = None
     condim: int = 4
     contact_solref: tuple[float, float] = (0.005, 1.0)
@@ -196,7 +207,7 @@ class TrialConfig(BaseModel):
     control_steps: int = Field(5, ge=1)
     iterations: int = Field(50, ge=1)
     ls_iterations: int = Field(20, ge=1)
-    impratio: float = Field(10.0, ge=1)
+    impratio: float = Field(1.0, ge=1)
 
 
 def _make_config(config: TrialConfig | None, overrides: dict[str, Any]) -> TrialConfig:
@@ -257,7 +268,7 @@ class TrialResult:
         outcome: how the trial ended; ``outcome.value`` is the reason in words.
         detail: what exactly happened (what was hit, what the fingers touch, heights).
         target: index of the target object in the scene.
-        seed: the trial's seed.
+        seed: the trial's integer seed (``None`` when a ``Generator`` was passed).
         grasp_pose: ``(4, 4)`` ``T_world_from_grasp`` executed (after pose noise).
         width_closed: finger opening (m) at the end of the close phase; ``None`` if not reached.
         grip_force: total normal force (N) of finger 1's pad on the target at the end of the close
@@ -273,7 +284,7 @@ class TrialResult:
     outcome: TrialOutcome
     detail: str
     target: int
-    seed: int
+    seed: int | None
     grasp_pose: np.ndarray
     width_closed: float | None
     grip_force: float | None
@@ -357,7 +368,9 @@ class GraspTrialSim:
 
     Attributes:
         model: the compiled :class:`mujoco.MjModel` (shared, read-only during trials).
-        config, gripper, object_names.
+        config, gripper: as given (defaults filled in).
+        objects: the :class:`SceneObject` s; initial_poses: ``(N, 4, 4)`` their poses.
+        object_names: MuJoCo body names ``("obj0", ...)``.
 
     Raises:
         MeshError: an object mesh or its parts are unusable, or there are no objects.
@@ -419,6 +432,12 @@ class GraspTrialSim:
         self.model = b.compile()
         self._index_model()
         self._data = mujoco.MjData(self.model)
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The ``MjData`` single-worker trials run in: after :meth:`run` it holds that trial's
+        final state (for inspection or rendering; the next trial resets it)."""
+        return self._data
 
     # ------------------------------------------------------------------ building
     def _table_size(self, table_size: Sequence[float] | None) -> tuple[float, float]:
@@ -522,7 +541,10 @@ class GraspTrialSim:
             [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"hand/{j}")] for j in _HAND_JOINTS]
         )
         self._finger_qpos = np.array(
-            [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"hand/{f}")] for f in ("finger_1", "finger_2")]
+            [
+                m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"hand/{f}")]
+                for f in ("finger_1", "finger_2")
+            ]
         )
         self._mocap = int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "hand/base")])
         self._hand_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "hand")
@@ -557,13 +579,14 @@ class GraspTrialSim:
         self, grasp_pose: Array, width: float, *, seed: int | np.random.Generator = 0, target: int | None = None
     ) -> TrialResult:
         """Run one trial. See :func:`run_grasp_trial`."""
-        batch = self.run_batch(
-            as_float_array(to_numpy(grasp_pose))[None] if np.ndim(to_numpy(grasp_pose)) == 2 else grasp_pose,
-            np.atleast_1d(np.asarray(width, dtype=np.float64)),
+        T = as_float_array(to_numpy(grasp_pose))
+        check_pose(T, "grasp_pose", batch_ndim=0)
+        return self.run_batch(
+            T[None],
+            np.array([positive_float(width, "width", allow_zero=True)]),
             seeds=seed if isinstance(seed, np.random.Generator) else [seed],
             targets=None if target is None else [target],
-        )
-        return batch.results[0]
+        ).results[0]
 
     def run_batch(
         self,
@@ -592,7 +615,7 @@ class GraspTrialSim:
             if n != 1:
                 raise SimParameterError("seeds: a Generator is accepted for a single trial only; pass integer seeds")
             rngs = [seeds]
-            seed_list = [-1]
+            seed_list: list[int | None] = [None]
         else:
             if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
                 seed_list = [_coerce_seed(seeds, "seeds") + i for i in range(n)]
@@ -612,7 +635,7 @@ class GraspTrialSim:
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
             raise SimParameterError(f"workers: expected an integer >= 1, got {workers!r}")
         # Draw everything random up front, in grasp order: results do not depend on scheduling.
-        jobs = [self._plan(T[i], float(w[i]), rngs[i]) + (int(tgt[i]), seed_list[i]) for i in range(n)]
+        jobs = [(*self._plan(T[i], float(w[i]), rngs[i]), int(tgt[i]), seed_list[i]) for i in range(n)]
         t0 = time.perf_counter()
         if workers == 1 or n <= 1:
             results = [self._execute(self._data, *job) for job in jobs]
@@ -686,7 +709,7 @@ class GraspTrialSim:
         return (T, width, phases)
 
     def _with_dwell(self, sp: np.ndarray) -> np.ndarray:
-        k = int(round(self.config.dwell_time / self._chunk_dt))
+        k = round(self.config.dwell_time / self._chunk_dt)
         return np.concatenate([sp, np.tile(sp[-1], (k, 1))]) if k else sp
 
     # ------------------------------------------------------------------ execution
@@ -704,7 +727,9 @@ class GraspTrialSim:
         f6 = np.zeros(6)
         total = 0.0
         own = self._contacts(data)
-        for c in np.flatnonzero(((own[:, 0] == finger) & (own[:, 1] == target)) | ((own[:, 1] == finger) & (own[:, 0] == target))):
+        for c in np.flatnonzero(
+            ((own[:, 0] == finger) & (own[:, 1] == target)) | ((own[:, 1] == finger) & (own[:, 0] == target))
+        ):
             mujoco.mj_contactForce(self.model, data, int(c), f6)
             total += float(f6[0])
         return total
@@ -722,7 +747,7 @@ class GraspTrialSim:
         width: float,
         phases: list,
         target: int,
-        seed: int,
+        seed: int | None,
     ) -> TrialResult:
         m, cfg = self.model, self.config
         mujoco.mj_resetData(m, data)
@@ -779,7 +804,9 @@ class GraspTrialSim:
                 info["grip_force"] = self._pad_force(data, _FINGER_1, target)
                 if not (t1 and t2):
                     own = self._contacts(data)
-                    touched = sorted({self._owner_name(o) for row in own for o in row if (row <= _PALM).any() and o > _PALM})
+                    touched = sorted(
+                        {self._owner_name(o) for row in own for o in row if (row <= _PALM).any() and o > _PALM}
+                    )
                     what = ", ".join(touched) if touched else "nothing"
                     return finish(
                         TrialOutcome.NO_CONTACT,

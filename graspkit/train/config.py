@@ -127,12 +127,6 @@ class TrainingConfig(BaseModel):
             truth decouples the stage from the normal network's quality) or ``"source"`` (the
             configured normal source's output, frozen, e.g. after its own stage). At inference the
             pipeline always uses the normal source.
-        heatmap_targets: ``"detector"`` renders the heatmap targets with
-            :func:`graspkit.components.detectors.render_heatmap_targets` in the detector's own cell
-            convention (cell ``j`` centred on pixel ``j * s``, the one :func:`decode_heatmap` maps
-            back with); ``"dataset"`` uses ``batch["heatmap"]`` of :class:`GraspSceneDataset`, whose
-            cells are centred on pixel ``j * s + (s - 1) / 2`` (1.5 px off at stride 4).
-        heatmap_radius: Gaussian window half-width in cells for ``"detector"`` targets.
         max_steps: stop once this many optimizer steps have run in total (counted across stages
             and resumptions), after finishing the image batch that reaches it; a checkpoint is
             written and ``resume=true`` continues. None: run to the end.
@@ -146,8 +140,6 @@ class TrainingConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     stages: list[StageName] = Field(default_factory=lambda: list(STAGE_ORDER))
     dwa_normals: Literal["gt", "source"] = "gt"
-    heatmap_targets: Literal["detector", "dataset"] = "detector"
-    heatmap_radius: NonNegativeInt = 2
     detector: StageConfig = Field(default_factory=StageConfig)
     normals: StageConfig = Field(default_factory=StageConfig)
     dwa: DWAStageConfig = Field(default_factory=DWAStageConfig)
@@ -177,7 +169,8 @@ class DataConfig(BaseModel):
     Attributes:
         train: training root. test: held-out root for the per-epoch loss and the final metrics
             (None: no evaluation). Relative paths resolve against the working directory.
-        heatmap_stride, heatmap_sigma, depth_source, verify: :class:`GraspSceneDataset` options.
+        heatmap_stride, heatmap_radius, depth_source, verify: :class:`GraspSceneDataset` options
+            (the detector trains on the dataset's heatmaps: ``heatmap_stride`` must equal its stride).
         num_workers: DataLoader worker processes.
     """
 
@@ -185,7 +178,7 @@ class DataConfig(BaseModel):
     train: str = "data/familiar_seen"
     test: str | None = "data/familiar_unseen"
     heatmap_stride: PositiveInt = 4
-    heatmap_sigma: PositiveFloat = 2.0
+    heatmap_radius: NonNegativeInt = 2
     depth_source: Literal["gt", "sensor"] = "gt"
     num_workers: NonNegativeInt = 0
     verify: bool = True

@@ -3,8 +3,9 @@ ranked-set metrics.
 
 Hand-worked geometry (Panda gripper: contact baseline 0.1034 m, pad from 0.0946 to 0.1122 m
 along the approach, 2 cm broad):
-    * a 4 x 6 x 6 cm box on the table, grasped top-down at mid height from a 6 cm opening:
-      contacts (-+0.02, 0, 0.04), outward normals -+x, each jaw travels 1 cm, width 4 cm;
+    * a 4 x 6 x 6 cm box on the table, grasped top-down at mid height with width 4 cm: the jaws
+      start 5 cm apart (width + the 1 cm opening margin), each travels 5 mm, contacts
+      (-+0.02, 0, 0.04), outward normals -+x, width at contact 4 cm;
     * a trapezoid prism whose side faces lean in by ``alpha``: a vertical pad first touches it
       with its lowest (fingertip) row, the contact line is horizontal and makes the angle
       ``alpha`` with the inward normal, so the grasp is force closure exactly for
@@ -30,10 +31,11 @@ from graspkit.core import se3
 from graspkit.core.errors import NonFiniteError, ParameterError, ShapeError, WidthError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
-from graspkit.data.labels import ANGLE_TOL, collision_free_mask, place_grasps, sample_antipodal_grasps
+from graspkit.data.labels import ANGLE_TOL, collision_free_mask
 from graspkit.eval.quality import (
     CONTACT_TOL,
     GRASPNET_MUS,
+    OPENING_MARGIN,
     FingerContacts,
     GraspQuality,
     average_precision,
@@ -127,7 +129,7 @@ def finger_contacts_naive(grasps, meshes, gripper, opening, pad_rays=(3, 3), tol
     result = []
     for pose, w in zip(np.asarray(grasps.poses, dtype=np.float64), opening):
         jaws = []
-        for f, sign in enumerate((-1.0, 1.0)):
+        for sign in (-1.0, 1.0):
             direction = -sign * pose[:3, 0]
             rays = []
             for y in ys:
@@ -193,21 +195,21 @@ class TestBoxGrasp:
     scene_objects = staticmethod(lambda: [box_on_table()])
 
     def test_contacts_at_hand_computed_points(self):
-        g = grasps_at([0.0, 0.0, 0.04], 0.06)
+        g = grasps_at([0.0, 0.0, 0.04], 0.04)
         c = finger_contacts(g, self.scene_objects(), GRIPPER)
         assert isinstance(c, FingerContacts) and len(c) == 1
         np.testing.assert_allclose(c.points[0], [[-0.02, 0.0, 0.04], [0.02, 0.0, 0.04]], atol=1e-12)
         np.testing.assert_allclose(c.normals[0], [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]], atol=1e-12)
-        np.testing.assert_allclose(c.travel[0], [0.01, 0.01], atol=1e-12)
+        np.testing.assert_allclose(c.travel[0], [0.005, 0.005], atol=1e-12)
         np.testing.assert_allclose(c.width, [0.04], atol=1e-12)
-        np.testing.assert_allclose(c.opening, [0.06])
+        np.testing.assert_allclose(c.opening, [0.04 + OPENING_MARGIN])
         assert c.object_index.tolist() == [[0, 0]]
         assert c.touched.all() and not c.penetrating.any()
         assert c.patch_size.tolist() == [[9, 9]]  # the whole pad lies on the face
         assert c.same_object.all() and c.width_ok.all() and c.valid.all()
 
     def test_force_closure_for_every_mu_and_top_quality(self):
-        g = grasps_at([0.0, 0.0, 0.04], 0.06)
+        g = grasps_at([0.0, 0.0, 0.04], 0.04)
         q = quality_score(g, self.scene_objects(), GRIPPER, obstacles=[table()])
         assert isinstance(q, GraspQuality) and len(q) == 1
         assert q.force_closure.shape == (6, 1) and q.force_closure.all()
@@ -220,7 +222,7 @@ class TestBoxGrasp:
     def test_partial_pad_contact_centroid(self):
         # baseline 2 mm above the box top (z = 0.06): of the ray rows at z = 0.0532, 0.062, 0.0708
         # only the fingertip row reaches the face, so the patch is its 3 rays, centred at y = 0
-        g = grasps_at([0.0, 0.0, 0.062], 0.06)
+        g = grasps_at([0.0, 0.0, 0.062], 0.04)
         c = finger_contacts(g, self.scene_objects(), GRIPPER)
         assert c.patch_size.tolist() == [[3, 3]]
         np.testing.assert_allclose(c.points[0], [[-0.02, 0.0, 0.062 - PAD_HALF_Z], [0.02, 0.0, 0.062 - PAD_HALF_Z]])
@@ -229,7 +231,7 @@ class TestBoxGrasp:
         # fingertips 8.8 mm below the baseline: a baseline at z = 5 mm puts them 3.8 mm into the
         # table, one at 9.5 mm keeps them 0.7 mm above it (the palm, 4.5 cm above the baseline,
         # clears the 4 cm box)
-        g = grasps_at([[0.0, 0.0, 0.005], [0.0, 0.0, 0.0095]], 0.06)
+        g = grasps_at([[0.0, 0.0, 0.005], [0.0, 0.0, 0.0095]], 0.04)
         assert gripper_collision(g, [table()], GRIPPER).tolist() == [True, False]
         q = quality_score(g, [box_on_table((0.04, 0.06, 0.04))], GRIPPER, obstacles=[table()])
         assert q.collision.tolist() == [True, False]
@@ -239,18 +241,20 @@ class TestBoxGrasp:
         assert not q.force_closure[:, 0].any()
 
     def test_collision_uses_the_grasp_opening(self):
-        # box 7 cm wide: the 8 cm opening clears it, a 6.8 cm opening puts the fingers into it
+        # box 7 cm wide: width 7 cm opens to 8 cm and clears it; width 5.8 cm opens to 6.8 cm and
+        # puts the fingers into it; at the bare width 7 cm the pads touch it (fcl: collision)
         objects = [box_on_table((0.07, 0.06, 0.06))]
-        g = grasps_at([[0.0, 0.0, 0.04]] * 2, [0.08, 0.068])
+        g = grasps_at([[0.0, 0.0, 0.04]] * 2, [0.07, 0.058])
         assert gripper_collision(g, objects, GRIPPER).tolist() == [False, True]
-        expected = ~collision_free_mask(g, objects, GRIPPER, opening=np.asarray(g.widths))
+        expected = ~collision_free_mask(g, objects, GRIPPER, opening=np.asarray(g.widths) + OPENING_MARGIN)
         assert gripper_collision(g, objects, GRIPPER).tolist() == expected.tolist()
         assert gripper_collision(g, objects, GRIPPER, opening=0.08).tolist() == [False, False]
+        assert gripper_collision(g, objects, GRIPPER, opening_margin=0.0).tolist() == [True, True]
         q = quality_score(g, objects, GRIPPER)
         assert q.rejected.tolist() == [False, True] and q.collision.tolist() == [False, True]
 
     def test_miss_gets_no_contacts_and_zero_quality(self):
-        g = grasps_at([0.3, 0.3, 0.04], 0.08)
+        g = grasps_at([0.3, 0.3, 0.04], 0.07)
         q = quality_score(g, self.scene_objects(), GRIPPER, obstacles=[table()])
         c = q.contacts
         assert not c.touched.any() and c.object_index.tolist() == [[-1, -1]]
@@ -264,7 +268,7 @@ class TestBoxGrasp:
     def test_different_objects_rejected(self):
         # two boxes 1 cm apart; the jaws close across both
         objects = [box_on_table((0.02, 0.06, 0.06), x=-0.015), box_on_table((0.02, 0.06, 0.06), x=0.015)]
-        g = grasps_at([0.0, 0.0, 0.04], 0.07)
+        g = grasps_at([0.0, 0.0, 0.04], 0.05)
         q = quality_score(g, objects, GRIPPER, obstacles=[table()])
         assert q.contacts.object_index.tolist() == [[0, 1]]
         assert q.contacts.width_ok.all() and not q.contacts.same_object.any()
@@ -272,7 +276,7 @@ class TestBoxGrasp:
 
     def test_obstacle_is_not_an_object(self):
         far = box_on_table(x=0.4)
-        g = grasps_at([0.0, 0.0, 0.04], 0.06)
+        g = grasps_at([0.0, 0.0, 0.04], 0.04)
         q = quality_score(g, [far], GRIPPER, obstacles=[box_on_table()])
         assert q.contacts.object_index.tolist() == [[1, 1]] and q.contacts.valid.all()
         assert q.rejected.all() and q.quality.tolist() == [0.0]
@@ -283,7 +287,7 @@ class TestBoxGrasp:
         theta, a, b = math.radians(20.0), 0.02, GRIPPER.finger_breadth
         box = trimesh.creation.box(extents=(2 * a, 0.1, 0.06))
         objects = [(box, yaw(theta, (0.0, 0.0, 0.03)))]
-        g = grasps_at([0.0, 0.0, 0.04], 0.08)
+        g = grasps_at([0.0, 0.0, 0.04], 0.07)
         c = finger_contacts(g, objects, GRIPPER)
         # finger 0 (from x = -4 cm along +x) first reaches the face n.p = -a, n = (cos, sin, 0), where
         # x = (-a - y sin) / cos is smallest: at world y = +b/2; finger 1 symmetrically at y = -b/2
@@ -307,7 +311,7 @@ class TestSlantedFace:
         alpha = math.radians(alpha_deg)
         prism = trapezoid_prism(alpha)
         zc = 0.015
-        g = grasps_at([0.0, 0.0, zc], 0.08)
+        g = grasps_at([0.0, 0.0, zc], 0.07)
         c = finger_contacts(g, [(prism, np.eye(4))], GRIPPER)
         z_touch = zc - PAD_HALF_Z  # the fingertip row touches first
         half = 0.03 - z_touch * math.tan(alpha)
@@ -335,7 +339,7 @@ class TestSlantedFace:
     )
     def test_property_threshold(self, alpha_deg, zc, y, rel):
         alpha = math.radians(alpha_deg)
-        g = grasps_at([0.0, y, zc], 0.08)
+        g = grasps_at([0.0, y, zc], 0.07)
         c = finger_contacts(g, [(trapezoid_prism(alpha), np.eye(4))], GRIPPER)
         assert c.valid.all()
         np.testing.assert_allclose(c.points[0, :, 2], zc - PAD_HALF_Z, atol=1e-12)
@@ -377,7 +381,9 @@ class TestAgainstReference:
         scene = [*objects, table()]
         q = quality_score(grasps, objects, GRIPPER, obstacles=[table()])
         c = q.contacts
-        ref = finger_contacts_naive(grasps, scene, GRIPPER, np.asarray(grasps.widths))
+        openings = np.minimum(np.asarray(grasps.widths) + OPENING_MARGIN, GRIPPER.max_width)
+        np.testing.assert_array_equal(c.opening, openings)
+        ref = finger_contacts_naive(grasps, scene, GRIPPER, openings)
         n_valid = 0
         for i, jaws in enumerate(ref):
             for f, jaw in enumerate(jaws):
@@ -390,7 +396,7 @@ class TestAgainstReference:
                     np.testing.assert_allclose(c.normals[i, f], jaw["normal"], atol=1e-12)
                     assert c.patch_size[i, f] == jaw["patch"]
             both = jaws[0]["touched"] and jaws[1]["touched"]
-            width = np.asarray(grasps.widths)[i] - jaws[0]["travel"] - jaws[1]["travel"] if both else 0.0
+            width = openings[i] - jaws[0]["travel"] - jaws[1]["travel"] if both else 0.0
             np.testing.assert_allclose(c.width[i], width, atol=1e-12)
             valid = (
                 both
@@ -400,8 +406,11 @@ class TestAgainstReference:
             )
             rejected = q.collision[i] or not valid
             assert q.rejected[i] == rejected, i
-            fc = [not rejected and force_closure_naive(jaws[0]["point"], jaws[1]["point"],
-                                                     jaws[0]["normal"], jaws[1]["normal"], m) for m in GRASPNET_MUS]  # fmt: skip
+            j0, j1 = jaws
+            fc = [
+                not rejected and force_closure_naive(j0["point"], j1["point"], j0["normal"], j1["normal"], m)
+                for m in GRASPNET_MUS
+            ]
             assert q.force_closure[:, i].tolist() == fc, i
             mu_min = min((m for m, ok in zip(GRASPNET_MUS, fc) if ok), default=np.inf)
             assert q.mu_min[i] == mu_min
@@ -410,6 +419,16 @@ class TestAgainstReference:
         assert 0 < q.collision.sum() < len(grasps) and n_valid > 5
         assert (q.quality > 0).sum() >= 3 and len(set(q.mu_min[np.isfinite(q.mu_min)].tolist())) >= 2
         assert c.penetrating.any() and (~c.touched).any()
+
+    def test_scene_ap_matches_graspnet_loop(self):
+        grasps, objects = cluttered_scene()
+        q = quality_score(grasps, objects, GRIPPER, obstacles=[table()])
+        confidence = np.random.default_rng(3).uniform(size=len(q))
+        ranked = rank_by_confidence(q.mu_min, confidence)
+        order = sorted(range(len(q)), key=lambda i: -confidence[i])
+        naive = [[precision_naive([q.mu_min[i] for i in order], k, m) for m in GRASPNET_MUS] for k in range(1, 51)]
+        np.testing.assert_allclose(average_precision(ranked), np.mean(naive), atol=1e-15)
+        assert 0.0 < float(average_precision(ranked)) < 1.0
 
     def test_swap_fingers_symmetry(self):
         grasps, objects = cluttered_scene()
@@ -444,13 +463,13 @@ class TestPadsAndBackends:
         assert pad_ray_grid(GRIPPER, (2, 5)).shape == (10, 2)
 
     def test_single_ray_pads_give_nominal_contacts(self):
-        g = grasps_at([0.0, 0.0, 0.04], 0.06)
+        g = grasps_at([0.0, 0.0, 0.04], 0.04)
         c = finger_contacts(g, [box_on_table()], GRIPPER, pad_rays=(1, 1))
         np.testing.assert_allclose(c.points[0], [[-0.02, 0.0, 0.04], [0.02, 0.0, 0.04]], atol=1e-12)
         assert c.patch_size.tolist() == [[1, 1]]
 
     def test_float32_and_torch_grasps(self):
-        g64 = grasps_at([[0.0, 0.0, 0.04], [0.3, 0.0, 0.04]], 0.06)
+        g64 = grasps_at([[0.0, 0.0, 0.04], [0.3, 0.0, 0.04]], 0.04)
         objects = [box_on_table()]
         ref = quality_score(g64, objects, GRIPPER, obstacles=[table()])
         for g in (
@@ -463,10 +482,12 @@ class TestPadsAndBackends:
             np.testing.assert_allclose(q.contacts.points, ref.contacts.points, atol=1e-6)
 
     def test_explicit_opening(self):
-        g = grasps_at([0.0, 0.0, 0.04], 0.04)  # the grasp's own width is the box's: jaws start on it
-        c = finger_contacts(g, [box_on_table()], GRIPPER)
+        g = grasps_at([0.0, 0.0, 0.04], 0.04)
+        c = finger_contacts(g, [box_on_table()], GRIPPER, opening_margin=0.0)  # the pads start on the faces
         np.testing.assert_allclose(c.travel, [[0.0, 0.0]], atol=1e-12)
         assert c.valid.all()
+        c = finger_contacts(g, [box_on_table()], GRIPPER, opening_margin=0.5)  # clipped to max_width
+        np.testing.assert_allclose(c.opening, [GRIPPER.max_width])
         c = finger_contacts(g, [box_on_table()], GRIPPER, opening=[0.08])
         np.testing.assert_allclose(c.travel, [[0.02, 0.02]], atol=1e-12)
         np.testing.assert_allclose(c.width, [0.04], atol=1e-12)
@@ -539,7 +560,7 @@ class TestMetrics:
 # ------------------------------------------------------------------------------------ bad input
 class TestBadInput:
     def setup_method(self):
-        self.g = grasps_at([0.0, 0.0, 0.04], 0.06)
+        self.g = grasps_at([0.0, 0.0, 0.04], 0.04)
         self.objects = [box_on_table()]
 
     def test_bad_mu(self):
@@ -567,8 +588,10 @@ class TestBadInput:
             finger_contacts(self.g, self.objects, GRIPPER, opening=[0.05, 0.06])
         with pytest.raises(NonFiniteError, match="opening"):
             finger_contacts(self.g, self.objects, GRIPPER, opening=[float("nan")])
+        with pytest.raises(ParameterError, match="opening_margin"):
+            quality_score(self.g, self.objects, GRIPPER, opening_margin=-0.01)
         wide = GraspSet(poses=self.g.poses, widths=[0.09], frame="base")  # no gripper: not checked there
-        with pytest.raises(WidthError, match="grasps.widths"):
+        with pytest.raises(WidthError, match=r"grasps\.widths"):
             quality_score(wide, self.objects, GRIPPER)
 
     def test_bad_meshes(self):

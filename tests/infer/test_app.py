@@ -22,8 +22,8 @@ from graspkit.infer import exports as ex
 from graspkit.infer.app import (
     OUTPUT_FILES,
     InferConfig,
-    InferInputError,
     InferenceInput,
+    InferInputError,
     build_pipeline,
     infer,
     infer_task,
@@ -84,13 +84,15 @@ def test_end_to_end_oracle_scene(scene_dir, tmp_path, capsys):
 
 
 def test_batch_api_matches_single_images(scene_dir, oracle_pipeline, tmp_path):
-    single = load_scene_input(scene_dir, 0)
+    full = load_scene_input(scene_dir, 0)
+    cam = (full.rgb, full.intrinsics, full.T_base_from_cam)
+    single = InferenceInput(*cam, maps=full.maps, keypoints=full.keypoints[:10])
     other = InferenceInput(
         rgb=single.rgb[:, ::-1].copy(),  # a different image of the same size, half the keypoints
         intrinsics=single.intrinsics,
         T_base_from_cam=single.T_base_from_cam,
         maps=single.maps,
-        keypoints=single.keypoints[::2],
+        keypoints=full.keypoints[1:12:2],
         name="flipped",
     )
     [a] = infer(oracle_pipeline, [single])
@@ -178,7 +180,7 @@ def test_missing_scene_and_view(scene_dir, tmp_path):
         (["device=potato"], "device"),
         (["head.options.backbone=resnet34"], "head.options.backbone"),
         (["top_k=0"], "top_k"),
-        (["detector=nonexistent"], "nonexistent"),
+        (["detector.name=nonexistent"], "nonexistent"),
     ],
 )
 def test_bad_configs_raise_config_errors(overrides, message, tmp_path):
@@ -203,10 +205,8 @@ def test_bad_image_inputs(scene_dir, tmp_path):
     with pytest.raises(InferInputError, match="shape"):
         load_image_input(tmp_path / "rgb.png", [500, 500, 48, 32], good_T, depth=tmp_path / "depth.npy")
     # an oracle detector has no keypoints to read on a plain image
-    cfg = _compose(
-        f"image={tmp_path / 'rgb.png'}", "intrinsics=[500,500,48,32]", f"T_base_from_cam={good_T}", f"out_dir={tmp_path}",
-        *ORACLE,
-    )
+    image = [f"image={tmp_path / 'rgb.png'}", "intrinsics=[500,500,48,32]", f"T_base_from_cam={good_T}"]
+    cfg = _compose(*image, f"out_dir={tmp_path}", *ORACLE)
     with pytest.raises(InferInputError, match="keypoints"):
         infer_task(cfg)
 
@@ -240,6 +240,10 @@ def test_input_validation():
     with pytest.raises(FieldError, match="negative"):
         InferenceInput(rgb, cam, np.eye(4), maps={"depth": -np.ones((6, 8))})
     with pytest.raises(InferInputError, match="one size"):
-        make_batch([InferenceInput(rgb, cam, np.eye(4)), InferenceInput(np.zeros((12, 16, 3), np.uint8),
-                    cam.scaled(2.0), np.eye(4))])
+        make_batch(
+            [
+                InferenceInput(rgb, cam, np.eye(4)),
+                InferenceInput(np.zeros((12, 16, 3), np.uint8), cam.scaled(2.0), np.eye(4)),
+            ]
+        )
     assert isinstance(GraspSet, type)

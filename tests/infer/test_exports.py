@@ -34,9 +34,7 @@ def test_graspnet_identity_pose_hand_worked():
     row = ex.to_graspnet_array(g)[0]
     # graspnet x = approach = (0,0,1), y = closing = (1,0,0), z = x cross y = (0,1,0): columns of R
     R_gn = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
-    expected = np.concatenate(
-        [[0.9, 0.04, 0.02, 0.1122 - 0.1034], R_gn.reshape(9), [0.0, 0.0, 0.1034], [-1.0]]
-    )
+    expected = np.concatenate([[0.9, 0.04, 0.02, 0.1122 - 0.1034], R_gn.reshape(9), [0.0, 0.0, 0.1034], [-1.0]])
     np.testing.assert_allclose(row, expected, atol=1e-15)
     assert ex.GRASPNET_COLUMNS[4:7] == ("rotation_00", "rotation_01", "rotation_02")  # row-major
 
@@ -242,13 +240,16 @@ def test_acronym_export_keys_and_identity_mapping(tmp_path):
 
 def test_acronym_object_frame_and_acronym_native_arrays():
     g = _grasps(4)
-    T_obj_from_base = se3.pose_inverse(se3.pose_from_rotmat_translation(se3.rotmat_from_axis_angle(
-        np.array([0.0, 0.0, 1.0]), np.array(0.3)), np.array([0.1, 0.0, 0.02])))
+    T_obj_from_base = se3.pose_inverse(
+        se3.pose_from_rotmat_translation(
+            se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array(0.3)), np.array([0.1, 0.0, 0.02])
+        )
+    )
     arrays = ex.to_acronym_arrays(g, T_target_from_frame=T_obj_from_base, target_frame="object")
     np.testing.assert_allclose(arrays["grasps/transforms"], T_obj_from_base @ g.poses, atol=1e-15)
     # a file of ACRONYM's own (transforms + success only): frame "object", widths = full opening
     native = {"grasps/transforms": arrays["grasps/transforms"], "grasps/qualities/flex/object_in_gripper": np.ones(4)}
-    back, info = ex.from_acronym_arrays(native)
+    back, _ = ex.from_acronym_arrays(native)
     assert back.frame == "object" and np.all(back.widths == PANDA.max_width) and back.scores is None
     with pytest.raises(FieldError, match="success"):
         ex.to_acronym_arrays(g, success=np.array([0, 1, 2, 1]))

@@ -56,21 +56,22 @@ def test_lines_are_drawn_at_the_projected_contacts(scale):
         p1, p2 = g.contact_points()[i]
         for point in (p1, p2, (p1 + p2) / 2):  # P1 (under the keypoint dot), P2, the line's middle
             u, v = (_project(point) + 0.5) * scale - 0.5
-            np.testing.assert_array_equal(img[int(round(v)), int(round(u))], colours[i])
+            np.testing.assert_array_equal(img[round(v), round(u)], colours[i])
     # far from both grasps the image is untouched
     np.testing.assert_array_equal(img[2 * scale, 2 * scale], GREY)
 
 
 def test_approach_stub_points_back_along_the_approach():
     # a grasp approaching along -y (upwards in the image): the stub goes from the centre towards +v
-    g = GraspSet(_grasp([0.0, 0.0, 0.5], [1, 0, 0], [0, -1, 0], 0.03)[None], np.array([0.03]), "camera",
-                 scores=np.array([0.5]))
+    g = GraspSet(
+        _grasp([0.0, 0.0, 0.5], [1, 0, 0], [0, -1, 0], 0.03)[None], np.array([0.03]), "camera", scores=np.array([0.5])
+    )
     uv, in_front = project_grasp_lines(g, CAM, stub_length=0.05)
     assert in_front.all()
     np.testing.assert_allclose(uv[0, 3], _project(np.array([0.0, 0.05, 0.5])), atol=1e-9)
     img = np.asarray(draw_grasp_overlay(_image(), g, CAM, stub_length=0.05))
     u, v = _project(np.array([0.0, 0.03, 0.5]))
-    np.testing.assert_array_equal(img[int(round(v)), int(round(u))], score_colors([0.5])[0])
+    np.testing.assert_array_equal(img[round(v), round(u)], score_colors([0.5])[0])
 
 
 def test_base_frame_grasps_need_the_camera_pose():
@@ -97,8 +98,9 @@ def test_no_grasps_and_grasps_behind_the_camera(tmp_path):
     img = np.asarray(draw_grasp_overlay(rgb, empty, CAM))
     np.testing.assert_array_equal(img[: CAM.height], rgb)
     assert (img[CAM.height :, 70:].min(axis=-1) > 128).sum() > 20  # legend text (light grey on black) is drawn
-    behind = GraspSet(_grasp([0.0, 0.0, -0.5], [1, 0, 0], [0, 0, 1], 0.03)[None], np.array([0.03]), "camera",
-                      scores=np.array([0.9]))
+    behind = GraspSet(
+        _grasp([0.0, 0.0, -0.5], [1, 0, 0], [0, 0, 1], 0.03)[None], np.array([0.03]), "camera", scores=np.array([0.9])
+    )
     img = np.asarray(draw_grasp_overlay(rgb, behind, CAM))
     np.testing.assert_array_equal(img[: CAM.height], rgb)
     path = save_overlay(tmp_path / "o.png", draw_grasp_overlay(rgb, behind, CAM))

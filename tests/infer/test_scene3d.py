@@ -76,8 +76,9 @@ def test_depth_back_projection_hand_worked():
     depth[1, 2] = 0.25
     rgb = np.zeros((6, 8, 3), np.uint8)
     rgb[3, 5] = (10, 20, 30)
-    T = se3.pose_from_rotmat_translation(se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array(np.pi / 2)),
-                                         np.array([1.0, 2.0, 3.0]))
+    T = se3.pose_from_rotmat_translation(
+        se3.rotmat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array(np.pi / 2)), np.array([1.0, 2.0, 3.0])
+    )
     points, colors = depth_to_base_points(depth, cam, T, rgb=rgb)
     assert points.shape == (2, 3)
     p_cam = np.array([0.5 * (5 - 4.0) / 100.0, 0.5 * (3 - 3.0) / 120.0, 0.5])  # d K^-1 [u, v, 1]

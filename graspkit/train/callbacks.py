@@ -1,0 +1,143 @@
+"""Hydra callback of ``graspkit train -m``: one comparable metrics table for a whole sweep.
+
+``conf/train.yaml`` configures it under ``hydra.callbacks``; at ``on_multirun_end`` (after every
+job, whatever the launcher: basic, joblib, submitit) it gathers each job's ``metrics.json`` under
+the sweep directory and writes ``metrics_table.md`` and ``metrics_table.csv`` there, one row per
+job with the job's overrides as columns (from ``metrics.json``'s ``overrides``, else the job's
+``.hydra/overrides.yaml``). Job directories without a ``metrics.json`` (a failed or interrupted
+job) get a row saying so rather than being left out. This module imports no torch.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
+__all__ = ["MetricsTableCallback", "collect_job_metrics", "write_metrics_table"]
+
+
+def _override_pairs(overrides: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for o in overrides:
+        key, sep, value = str(o).partition("=")
+        key = key.lstrip("+~")
+        out[key] = value if sep else ""
+    return out
+
+
+def _job_overrides(job_dir: Path, doc: dict[str, Any] | None) -> list[str]:
+    if doc is not None and isinstance(doc.get("overrides"), list) and doc["overrides"]:
+        return [str(o) for o in doc["overrides"]]
+    p = job_dir / ".hydra" / "overrides.yaml"
+    if p.is_file():
+        from omegaconf import OmegaConf
+
+        return [str(o) for o in OmegaConf.load(p)]
+    return []
+
+
+def _sort_key(rel: str) -> tuple:
+    return tuple((0, int(part), "") if part.isdigit() else (1, 0, part) for part in Path(rel).parts)
+
+
+def collect_job_metrics(sweep_dir: str | Path, metrics_file: str = "metrics.json") -> list[dict[str, Any]]:
+    """One record per job directory under ``sweep_dir``: ``{"job", "dir", "overrides": {key: value},
+    "metrics": evaluate_pipeline result or None, "status"}``, sorted by job number."""
+    root = Path(sweep_dir)
+    job_dirs = {p.parent.parent for p in root.rglob(".hydra/overrides.yaml")}
+    job_dirs |= {p.parent for p in root.rglob(metrics_file)}
+    records = []
+    for d in sorted(job_dirs, key=lambda p: _sort_key(str(p.relative_to(root)))):
+        doc = None
+        status = "ok"
+        mf = d / metrics_file
+        if mf.is_file():
+            try:
+                doc = json.loads(mf.read_text())
+            except (OSError, ValueError) as exc:
+                status = f"unreadable {metrics_file}: {exc}"
+        else:
+            status = f"no {metrics_file}"
+        rel = str(d.relative_to(root)) or "."
+        records.append(
+            {
+                "job": rel,
+                "dir": str(d),
+                "overrides": _override_pairs(_job_overrides(d, doc)),
+                "metrics": doc if doc is not None and "metrics" in doc else None,
+                "status": status if doc is None or "metrics" in doc else f"{metrics_file} has no metrics",
+            }
+        )
+    return records
+
+
+def write_metrics_table(
+    sweep_dir: str | Path, metrics_file: str = "metrics.json", name: str = "metrics_table"
+) -> tuple[Path, Path]:
+    """Write ``<name>.md`` (one table per material class, overall first) and ``<name>.csv`` (every
+    ``class/metric``) in ``sweep_dir``. Returns the two paths."""
+    from graspkit.eval.metrics import METRIC_HEADERS, CLASS_NAMES, METRIC_NAMES, flatten_metrics
+    from graspkit.io import atomic_write_text
+
+    root = Path(sweep_dir)
+    records = collect_job_metrics(root, metrics_file)
+    keys: list[str] = []
+    for r in records:
+        keys += [k for k in r["overrides"] if k not in keys]
+    radius = next((r["metrics"].get("radius_px") for r in records if r["metrics"]), None)
+    cols = ["n_gt", "n_det", *METRIC_NAMES]
+    heads = [METRIC_HEADERS[c][0].replace("@r", f"@{radius:g}px" if radius is not None else "") for c in cols]
+
+    lines = [f"# Metrics of the sweep {root}", "", f"{len(records)} job(s); metrics on each job's held-out root."]
+    for cls in CLASS_NAMES:
+        lines += ["", f"## {cls}", "", "| job | " + " | ".join([*keys, *heads]) + " |", "|---" * (1 + len(keys) + len(cols)) + "|"]
+        for r in records:
+            cells = [r["overrides"].get(k, "") for k in keys]
+            if r["metrics"] is None:
+                cells += [r["status"]] + [""] * (len(cols) - 1)
+            else:
+                row = r["metrics"]["metrics"].get(cls, {})
+                cells += ["-" if row.get(c) is None else format(row[c], METRIC_HEADERS[c][1]) for c in cols]
+            lines.append(f"| {r['job']} | " + " | ".join(cells) + " |")
+    md = atomic_write_text(root / f"{name}.md", "\n".join(lines) + "\n")
+
+    flat_keys: list[str] = []
+    flats = []
+    for r in records:
+        flat = flatten_metrics(r["metrics"]) if r["metrics"] is not None else {}
+        flats.append(flat)
+        flat_keys += [k for k in flat if k not in flat_keys]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["job", "status", *keys, *flat_keys])
+    for r, flat in zip(records, flats):
+        w.writerow([r["job"], r["status"], *(r["overrides"].get(k, "") for k in keys),
+                    *("" if flat.get(k) is None else flat[k] for k in flat_keys)])  # fmt: skip
+    csv_path = atomic_write_text(root / f"{name}.csv", buf.getvalue())
+    return md, csv_path
+
+
+class MetricsTableCallback(Callback):
+    """Write the sweep's metrics table at the end of a multirun (see the module docstring).
+
+    Args:
+        metrics_file: each job's metrics file name (relative to its output directory).
+        name: base name of the table files in the sweep directory.
+    """
+
+    def __init__(self, metrics_file: str = "metrics.json", name: str = "metrics_table") -> None:
+        self.metrics_file = metrics_file
+        self.name = name
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        if not sweep_dir.is_dir():
+            return
+        md, csv_path = write_metrics_table(sweep_dir, self.metrics_file, self.name)
+        print(f"\n{md.read_text()}\nwrote {md} and {csv_path}")

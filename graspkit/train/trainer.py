@@ -1,0 +1,495 @@
+"""Stage-wise training of a :class:`~graspkit.pipeline.GraspPipeline`, checkpointed and resumable, then
+evaluation on the held-out root (:func:`run_training`).
+
+Order of events (see :mod:`graspkit.train.stages` for the stages themselves):
+
+1. torch.distributed is initialised under torchrun (``WORLD_SIZE > 1``; rank 0's output directory
+   is used by every rank); seeds are set; the pipeline is built from the config (weights
+   initialised from ``seed``) and the crops are checked against the head with one dry forward.
+2. With ``resume=true`` the newest checkpoint of ``<output_dir>/checkpoints`` is loaded: every
+   weight, the position (stage, epoch, batch, global step), the current stage's optimizer and
+   scheduler state, the RNG states. Its config must agree with the current one except for the
+   run-only keys (:data:`graspkit.train.config.RUN_ONLY_KEYS`).
+3. For each stage: the other components are frozen (eval mode, not optimised), the stage's
+   component is wrapped in ``DistributedDataParallel`` when distributed, and trained for its
+   epochs with Adam/AdamW. Each epoch's image order comes from the run seed and the position
+   only; torch's global RNG is re-seeded per image batch likewise (:mod:`graspkit.train.runtime`),
+   so resuming at any checkpoint reproduces the uninterrupted run exactly on deterministic ops.
+   A checkpoint is written after every epoch, every ``checkpoint_every_n_steps`` steps, at the end
+   of each stage, and when ``max_steps`` stops the run.
+4. Rank 0 writes the final model (``<output_dir>/model``), evaluates it on ``data.test`` and writes
+   ``metrics.json`` / ``metrics.md``; TensorBoard scalars go to ``<output_dir>/tensorboard``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from graspkit.core.errors import ConfigError
+from graspkit.io import atomic_write_json, atomic_write_text
+from graspkit.train import runtime as rt
+from graspkit.train.checkpoint import (
+    CONFIG_FILE,
+    MODEL_DIR,
+    Checkpointer,
+    checkpoint_name,
+    config_document,
+    load_state_dict_strict,
+    load_weights,
+    read_config,
+    save_model,
+)
+from graspkit.train.config import STAGE_ORDER, TrainConfig
+from graspkit.train.stages import Stage, make_stage
+
+METRICS_FILE = "metrics.json"
+METRICS_TABLE_FILE = "metrics.md"
+TENSORBOARD_DIR = "tensorboard"
+
+
+@dataclass
+class Position:
+    """Where a run stands: the next image batch to run is ``batch`` of ``epoch`` of ``stages[stage]``."""
+
+    stage: int = 0
+    epoch: int = 0
+    batch: int = 0
+    global_step: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {"stage": self.stage, "epoch": self.epoch, "batch": self.batch, "global_step": self.global_step}
+
+
+@dataclass
+class TrainResult:
+    """What :func:`run_training` returns.
+
+    Attributes:
+        output_dir: where everything was written.
+        completed: every stage finished (False when ``max_steps`` stopped the run).
+        position: where the run stopped.
+        stages: per stage ``{"status": "trained" | "skipped", "reason", "epochs", "steps", "items",
+            "seconds", "items_per_s", "unit", "train_loss", "val_loss", "skipped_items"}``.
+        metrics: the :func:`evaluate_pipeline` result (None when not evaluated).
+        objective: ``metrics["metrics"]["overall"][eval.objective]``; ``inf`` when there is none
+            (not evaluated, interrupted, or the metric is undefined).
+    """
+
+    output_dir: Path
+    completed: bool
+    position: Position
+    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+    metrics: dict[str, Any] | None = None
+    objective: float = math.inf
+
+
+# ----------------------------------------------------------------------------------- helpers
+def _make_optimizer(cfg: Any, params: Any) -> torch.optim.Optimizer:
+    cls = torch.optim.Adam if cfg.optimizer == "adam" else torch.optim.AdamW
+    return cls(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
+
+
+def _make_scheduler(cfg: Any, optimizer: torch.optim.Optimizer, steps_per_epoch: int) -> Any:
+    if cfg.scheduler == "multistep":
+        return torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(cfg.milestones), gamma=cfg.gamma)
+    if cfg.scheduler == "onecycle":
+        return torch.optim.lr_scheduler.OneCycleLR(
+            optimizer, max_lr=cfg.lr, epochs=max(1, cfg.epochs), steps_per_epoch=max(1, steps_per_epoch),
+            div_factor=cfg.div_factor, final_div_factor=cfg.final_div_factor,
+        )  # fmt: skip
+    return None
+
+
+def _datasets(conf: TrainConfig, representation: Any) -> tuple[Any, Any]:
+    from graspkit.data.dataset import GraspSceneDataset
+
+    kw = {
+        "representation": representation,
+        "heatmap_stride": conf.data.heatmap_stride,
+        "heatmap_radius": conf.data.heatmap_radius,
+        "depth_source": conf.data.depth_source,
+        "verify": conf.data.verify,
+    }
+    train = GraspSceneDataset(conf.data.train, **kw)
+    test = GraspSceneDataset(conf.data.test, **kw) if conf.data.test else None
+    return train, test
+
+
+def _check_crops(pipeline: nn.Module, in_chans: int) -> None:
+    """One dry forward of the head on a crop of the configured size (e.g. Swin-B needs 112 px)."""
+    size = pipeline.crop.size
+    was = pipeline.head.training
+    pipeline.head.eval()
+    try:
+        param = next(iter(pipeline.head.parameters()))
+        with torch.no_grad():
+            pipeline.head(torch.zeros((1, in_chans, size, size), device=param.device, dtype=param.dtype))
+    except Exception as exc:
+        raise ConfigError(
+            f"crop.size={size}: the head's backbone cannot take {in_chans}x{size}x{size} crops ({exc}); "
+            "e.g. backbone=swin_base_paper needs crop.size=112"
+        ) from exc
+    finally:
+        pipeline.head.train(was)
+
+
+def _loader(dataset: Any, batches: list[list[int]], conf: TrainConfig, seed: int) -> Any:
+    from torch.utils.data import DataLoader
+
+    from graspkit.data.dataset import collate_grasp_scenes
+
+    return DataLoader(
+        dataset, batch_sampler=batches, collate_fn=collate_grasp_scenes, num_workers=conf.data.num_workers,
+        worker_init_fn=rt.seed_worker, generator=torch.Generator().manual_seed(seed),
+    )  # fmt: skip
+
+
+class _Writer:
+    """TensorBoard on rank 0; no-op elsewhere."""
+
+    def __init__(self, directory: Path | None, purge_step: int) -> None:
+        self.w = None
+        if directory is not None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.w = SummaryWriter(log_dir=str(directory), purge_step=purge_step or None)
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        if self.w is not None and value is not None and math.isfinite(float(value)):
+            self.w.add_scalar(tag, float(value), step)
+
+    def close(self) -> None:
+        if self.w is not None:
+            self.w.close()
+
+
+# ----------------------------------------------------------------------------------- the trainer
+class Trainer:
+    """The state of one training run (use :func:`run_training`)."""
+
+    def __init__(self, conf: TrainConfig, output_dir: Path, dist: rt.DistInfo, overrides: list[str]) -> None:
+        from graspkit.pipeline import GraspPipeline
+
+        self.conf = conf
+        self.out = output_dir
+        self.dist = dist
+        self.overrides = overrides
+        self.device = dist.device
+        self.pipeline_config = conf.pipeline_config()
+        torch.manual_seed(conf.seed)  # deterministic initial weights
+        self.pipeline = GraspPipeline.from_config(self.pipeline_config).to(self.device)
+        self.in_chans = 3 + int(getattr(self.pipeline.normal_source, "out_channels", 0))
+        _check_crops(self.pipeline, self.in_chans)
+        self.train_set, self.test_set = _datasets(conf, self.pipeline.representation)
+        self.config_doc = config_document(
+            self.pipeline_config.model_dump(mode="json"), conf.model_dump(mode="json")
+        )  # fmt: skip
+        self.ckpt = Checkpointer(output_dir / "checkpoints", keep=conf.train.keep_checkpoints)
+        self.position = Position()
+        self.history: dict[str, dict[str, Any]] = {}
+        self.resume_state: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ resume
+    def restore(self) -> None:
+        latest = self.ckpt.latest()
+        if latest is None:
+            if self.conf.resume and self.dist.is_main:
+                print(f"resume=true: no checkpoint in {self.ckpt.root}; starting afresh")
+            return
+        if not self.conf.resume:
+            raise ConfigError(
+                f"{self.out} already holds checkpoints ({latest.name}); pass resume=true to continue that run "
+                "or choose another output directory"
+            )
+        saved = read_config(latest)
+        want = self.conf.resume_key()
+        have = TrainConfig.model_validate(saved["train"]).resume_key()
+        if want != have:
+            diff = sorted(_diff_keys(have, want))
+            raise ConfigError(f"resume=true: the config differs from the interrupted run's ({latest}) at {diff}")
+        load_state_dict_strict(self.pipeline, load_weights(latest / "weights.safetensors", self.device), str(latest))
+        state = self.ckpt.load_state(latest)
+        self.position = Position(**state["position"])
+        self.history = dict(state.get("history", {}))
+        self.resume_state = state
+        rt.restore_rng_state(state["rng"])
+        if self.dist.is_main:
+            print(f"resumed from {latest} at {self.position.as_dict()}")
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, stage: Stage | None, optimizer: Any, scheduler: Any, running: tuple[float, int]) -> None:
+        if not self.dist.is_main:
+            return
+        state = {
+            "position": self.position.as_dict(),
+            "stage_name": stage.name if stage is not None else None,
+            "optimizer": optimizer.state_dict() if optimizer is not None else None,
+            "scheduler": scheduler.state_dict() if scheduler is not None else None,
+            "running": {"loss_sum": float(running[0]), "items": int(running[1])},
+            "rng": rt.capture_rng_state(),
+            "history": self.history,
+        }
+        self.ckpt.save(checkpoint_name(self.position.global_step), self.pipeline, self.config_doc, state)
+
+    # ------------------------------------------------------------------ stages
+    def run(self, writer: _Writer) -> bool:
+        """Train every remaining stage; False when ``max_steps`` stopped the run."""
+        stages = self.conf.train.stages
+        while self.position.stage < len(stages):
+            stage = make_stage(stages[self.position.stage], self.pipeline, self.conf)
+            reason = stage.skip_reason()
+            cfg = self.conf.train.stage(stage.name)
+            if reason is not None or cfg.epochs == 0:
+                self.history[stage.name] = {"status": "skipped", "reason": reason or "epochs=0"}
+                if self.dist.is_main:
+                    print(f"stage {stage.name}: skipped ({self.history[stage.name]['reason']})")
+                self.position = Position(self.position.stage + 1, 0, 0, self.position.global_step)
+                continue
+            if not self._run_stage(stage, writer):
+                return False
+            self.position = Position(self.position.stage + 1, 0, 0, self.position.global_step)
+            self.save_checkpoint(None, None, None, (0.0, 0))
+        return True
+
+    def _run_stage(self, stage: Stage, writer: _Writer) -> bool:
+        conf, dist = self.conf, self.dist
+        cfg = conf.train.stage(stage.name)
+        module = stage.module
+        for p in self.pipeline.parameters():
+            p.requires_grad_(False)
+        for p in module.parameters():
+            p.requires_grad_(True)
+        self.pipeline.eval()
+        module.train()
+        forward: nn.Module = module
+        if dist.enabled:
+            from torch.nn.parallel import DistributedDataParallel
+
+            forward = DistributedDataParallel(
+                module, device_ids=[self.device.index] if self.device.type == "cuda" else None,
+                find_unused_parameters=conf.train.find_unused_parameters,
+            )  # fmt: skip
+        si = self.position.stage
+        stage_index = STAGE_ORDER.index(stage.name)  # seeds depend on the stage's identity, not its slot
+        n_batches = len(self._batches(stage, stage_index, 0))
+        optimizer = _make_optimizer(cfg, [p for p in module.parameters() if p.requires_grad])
+        scheduler = _make_scheduler(cfg, optimizer, n_batches)
+        running = (0.0, 0)
+        rec = self.history.setdefault(stage.name, {"status": "running", "unit": stage.unit, "steps": 0,
+                                                    "items": 0, "seconds": 0.0, "skipped_items": 0})  # fmt: skip
+        if self.resume_state is not None and self.resume_state["position"]["stage"] == si:
+            if self.resume_state.get("optimizer") is not None:
+                optimizer.load_state_dict(self.resume_state["optimizer"])
+            if scheduler is not None and self.resume_state.get("scheduler") is not None:
+                scheduler.load_state_dict(self.resume_state["scheduler"])
+            r = self.resume_state.get("running", {})
+            running = (float(r.get("loss_sum", 0.0)), int(r.get("items", 0)))
+        self.resume_state = None
+        stage.skipped_items = int(rec.get("skipped_items", 0))
+        max_steps = conf.train.max_steps
+        every = conf.train.checkpoint_every_n_steps
+
+        for epoch in range(self.position.epoch, cfg.epochs):
+            batches = self._batches(stage, stage_index, epoch)
+            start = self.position.batch
+            loader = _loader(self.train_set, batches[start:], conf, rt.derive_seed(conf.seed, stage_index, epoch, 2))
+            bar = _progress(conf.progress and dist.is_main, len(batches), start, f"{stage.name} {epoch + 1}/{cfg.epochs}")
+            t0 = time.perf_counter()
+            items0, steps0 = rec["items"], rec["steps"]
+            for bi, raw in enumerate(loader, start=start):
+                torch.manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi))
+                batch = rt.move_to_device(raw, self.device)
+                gen = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 1))
+                # a stage whose step count depends on the batch (dwa) takes the maximum over ranks, so
+                # every rank joins every gradient all-reduce
+                n_steps = rt.all_reduce_max_int(dist, stage.n_steps(batch)) if dist.enabled and stage.variable_steps else None
+                for loss, logs, n in stage.losses(batch, forward, gen, n_steps=n_steps):
+                    optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+                    if cfg.grad_clip_norm is not None:
+                        torch.nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip_norm)
+                    optimizer.step()
+                    if cfg.scheduler == "onecycle":
+                        scheduler.step()
+                    self.position.global_step += 1
+                    rec["steps"] += 1
+                    rec["items"] += n
+                    if n:
+                        running = (running[0] + float(logs["loss"]) * n, running[1] + n)
+                    if n and self.position.global_step % conf.train.log_every_n_steps == 0:
+                        for k, v in logs.items():
+                            writer.scalar(f"train/{stage.name}/{k}", float(v), self.position.global_step)
+                        writer.scalar(f"train/{stage.name}/lr", optimizer.param_groups[0]["lr"], self.position.global_step)
+                    if bar is not None and n:
+                        bar.set_postfix(loss=f"{float(logs['loss']):.4g}", refresh=False)
+                self.position.batch = bi + 1
+                if bar is not None:
+                    bar.update(1)
+                rec["skipped_items"] = stage.skipped_items
+                stop = max_steps is not None and self.position.global_step >= max_steps
+                if stop or (every and self.position.global_step // every > (self.position.global_step - 1) // every):
+                    rec["seconds"] += time.perf_counter() - t0
+                    t0 = time.perf_counter()
+                    self.save_checkpoint(stage, optimizer, scheduler, running)
+                if stop:
+                    if bar is not None:
+                        bar.close()
+                    if dist.is_main:
+                        print(f"stopped at max_steps={max_steps} (stage {stage.name}, epoch {epoch + 1}, batch "
+                              f"{bi + 1}); continue with resume=true")  # fmt: skip
+                    return False
+            if bar is not None:
+                bar.close()
+            rec["seconds"] += time.perf_counter() - t0
+            loss_sum, items = rt.all_reduce_sum(dist, running)
+            train_loss = loss_sum / items if items else None
+            rec.update(epochs=epoch + 1, train_loss=train_loss)
+            if scheduler is not None and cfg.scheduler == "multistep":
+                scheduler.step()
+            writer.scalar(f"epoch/{stage.name}/train_loss", train_loss, epoch + 1)
+            val_every = conf.train.val_every_n_epochs
+            if self.test_set is not None and val_every and (epoch + 1) % val_every == 0:
+                if dist.is_main:
+                    rec["val_loss"] = self.validate(stage, stage_index, epoch)
+                    writer.scalar(f"epoch/{stage.name}/val_loss", rec["val_loss"], epoch + 1)
+                rt.barrier(dist)
+            if dist.is_main:
+                done = rec["items"] - items0
+                print(f"stage {stage.name} epoch {epoch + 1}/{cfg.epochs}: train loss {_f(train_loss)}, "
+                      f"val loss {_f(rec.get('val_loss'))}, {rec['steps'] - steps0} steps, {done} {stage.unit}")  # fmt: skip
+            running = (0.0, 0)
+            self.position.epoch, self.position.batch = epoch + 1, 0
+            self.save_checkpoint(stage, optimizer, scheduler, running)
+        rec["status"] = "trained"
+        rec["items_per_s"] = rec["items"] / rec["seconds"] if rec["seconds"] > 0 else None
+        for p in self.pipeline.parameters():
+            p.requires_grad_(True)
+        self.pipeline.eval()
+        return True
+
+    def _batches(self, stage: Stage, stage_index: int, epoch: int) -> list[list[int]]:
+        return rt.epoch_batches(
+            len(self.train_set), stage.images_per_batch, seed=self.conf.seed, position=(stage_index, epoch),
+            rank=self.dist.rank, world_size=self.dist.world_size,
+        )  # fmt: skip
+
+    @torch.no_grad()
+    def validate(self, stage: Stage, stage_index: int, epoch: int) -> float | None:
+        """Mean stage loss on the held-out root (eval mode, rank 0, no DDP)."""
+        module = stage.module
+        module.eval()
+        total, items = 0.0, 0
+        skipped = stage.skipped_items
+        try:
+            batches = [list(range(i, min(i + stage.images_per_batch, len(self.test_set))))
+                       for i in range(0, len(self.test_set), stage.images_per_batch)]  # fmt: skip
+            for bi, raw in enumerate(_loader(self.test_set, batches, self.conf, 0)):
+                batch = rt.move_to_device(raw, self.device)
+                gen = torch.Generator().manual_seed(rt.derive_seed(self.conf.seed, stage_index, epoch, bi, 3))
+                for loss, _, n in stage.losses(batch, module, gen):
+                    total += float(loss) * n
+                    items += n
+        finally:
+            stage.skipped_items = skipped  # held-out skips are not training skips
+            module.train()
+        return total / items if items else None
+
+
+def _progress(enabled: bool, total: int, initial: int, desc: str) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, unit="batch", leave=False, dynamic_ncols=True)
+
+
+def _f(x: float | None) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def _diff_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out: list[str] = []
+        for k in sorted(set(a) | set(b)):
+            out += _diff_keys(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+# ----------------------------------------------------------------------------------- entry point
+def run_training(conf: TrainConfig, output_dir: str | Path, *, overrides: list[str] | None = None) -> TrainResult:
+    """Train ``conf``'s pipeline stage by stage, checkpointing into ``output_dir``, then evaluate.
+
+    Runs unchanged in one process or under ``torchrun`` (module docstring). Rank 0 writes
+    ``config.json``, checkpoints, ``model/``, ``metrics.json``, ``metrics.md`` and TensorBoard
+    events; every rank returns the same :class:`TrainResult` fields it knows (metrics on rank 0).
+
+    Args:
+        conf: the validated job configuration.
+        output_dir: the run's directory (created).
+        overrides: the Hydra overrides of the job, recorded in ``metrics.json``.
+    """
+    dist = rt.init_distributed(conf.device)
+    try:
+        out = Path(rt.broadcast_object(dist, str(Path(output_dir).resolve())))
+        if conf.threads is not None:
+            torch.set_num_threads(conf.threads)
+        if conf.deterministic:
+            torch.use_deterministic_algorithms(True)
+            torch.backends.cudnn.deterministic = True
+            torch.backends.cudnn.benchmark = False
+        rt.seed_everything(conf.seed)
+        trainer = Trainer(conf, out, dist, list(overrides or []))
+        trainer.restore()
+        if dist.is_main:
+            out.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(out / CONFIG_FILE, trainer.config_doc)
+        writer = _Writer(out / TENSORBOARD_DIR if dist.is_main else None, trainer.position.global_step)
+        try:
+            completed = trainer.run(writer)
+            result = TrainResult(out, completed, trainer.position, dict(trainer.history))
+            if completed:
+                if dist.is_main:
+                    save_model(out / MODEL_DIR, trainer.pipeline, trainer.config_doc)
+                    if conf.eval.enabled and trainer.test_set is not None:
+                        result.metrics = _evaluate(trainer, result, writer)
+                rt.barrier(dist)
+        finally:
+            writer.close()
+        return result
+    finally:
+        rt.shutdown_distributed(dist)
+
+
+def _evaluate(trainer: Trainer, result: TrainResult, writer: _Writer) -> dict[str, Any]:
+    from graspkit.eval.metrics import evaluate_pipeline, flatten_metrics, format_metrics_table
+
+    conf = trainer.conf
+    metrics = evaluate_pipeline(
+        trainer.pipeline, trainer.test_set, radius_px=conf.eval.radius_px, batch_size=conf.eval.batch_size,
+        device=trainer.device, num_workers=conf.data.num_workers, progress=conf.progress,
+    )  # fmt: skip
+    value = metrics["metrics"]["overall"].get(conf.eval.objective)
+    result.objective = float(value) if value is not None else math.inf
+    for tag, v in flatten_metrics(metrics).items():
+        if v is not None:
+            writer.scalar(f"eval/{tag}", v, trainer.position.global_step)
+    doc = {
+        **metrics,
+        "overrides": trainer.overrides,
+        "objective": {"name": conf.eval.objective, "value": value},
+        "training": {"stages": trainer.history, "global_step": trainer.position.global_step},
+        "data": {"train": conf.data.train, "test": conf.data.test},
+    }
+    table = format_metrics_table(metrics)
+    atomic_write_json(trainer.out / METRICS_FILE, doc)
+    atomic_write_text(trainer.out / METRICS_TABLE_FILE, table + "\n")
+    print(f"\nHeld-out metrics ({conf.data.test}, {metrics['n_images']} images):\n\n{table}")
+    return metrics
