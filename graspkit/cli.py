@@ -54,9 +54,23 @@ def _generate_task(cfg: Any) -> int:
     return len(summary["written"])
 
 
+def _infer_task(cfg: Any) -> int:
+    from graspkit.infer.app import infer_task
+
+    return infer_task(cfg)
+
+
+def _train_task(cfg: Any) -> float:
+    from graspkit.train.app import train_task
+
+    return train_task(cfg)
+
+
 HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "roundtrip": ("roundtrip", _roundtrip_task),
     "generate": ("generate", _generate_task),
+    "train": ("train", _train_task),
+    "infer": ("infer", _infer_task),
 }
 
 

@@ -9,35 +9,45 @@
   detector ("monocular depth + grasp detector").
 
 Layering: this package sits beside :mod:`graspkit.pipeline` (it imports the math core, the data
-layer's friction-cone test and torch), and nothing below it imports it.
+layer's friction-cone test and torch), and nothing below it imports it. The names below are
+imported on first access, so ``import graspkit.baselines`` stays light and
+``python -m graspkit.baselines.depth_grasps`` runs the module once.
 """
 
 from __future__ import annotations
 
-from graspkit.baselines.depth_grasps import (
-    DepthAntipodalDetector,
-    DepthGraspConfig,
-    DepthGraspPipeline,
-    DepthGraspStats,
-    DepthPrediction,
-    SupportPlane,
-    depth_to_cloud,
-    estimate_normals,
-    fit_support_plane,
-    gripper_collisions_with_points,
-    voxel_downsample,
-)
+import importlib
+from typing import Any
 
-__all__ = [
-    "DepthAntipodalDetector",
-    "DepthGraspConfig",
-    "DepthGraspPipeline",
-    "DepthGraspStats",
-    "DepthPrediction",
-    "SupportPlane",
-    "depth_to_cloud",
-    "estimate_normals",
-    "fit_support_plane",
-    "gripper_collisions_with_points",
-    "voxel_downsample",
-]
+_EXPORTS = {
+    "BaselineError": "depth_grasps",
+    "DepthAntipodalDetector": "depth_grasps",
+    "DepthGraspConfig": "depth_grasps",
+    "DepthGraspPipeline": "depth_grasps",
+    "DepthGraspStats": "depth_grasps",
+    "DepthPrediction": "depth_grasps",
+    "SupportPlane": "depth_grasps",
+    "depth_to_cloud": "depth_grasps",
+    "estimate_normals": "depth_grasps",
+    "fit_support_plane": "depth_grasps",
+    "gripper_collisions_with_points": "depth_grasps",
+    "voxel_downsample": "depth_grasps",
+    "MonoDepthConfig": "mono_depth",
+    "MonoDepthNet": "mono_depth",
+    "load_mono_depth": "mono_depth",
+    "predict_depth": "mono_depth",
+    "train_mono_depth": "mono_depth",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'graspkit.baselines' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"graspkit.baselines.{module}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

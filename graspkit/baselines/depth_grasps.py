@@ -52,9 +52,11 @@ defaults):
    ``R = [x, z x x, z]``, origin ``(P1 + P2) / 2 - contact_depth z``, contacts ``[P1, P2]``.
 7. **Collisions** (:func:`gripper_collisions_with_points`): the gripper's collision boxes (palm
    and fingers, opened to ``min(w + opening_margin, max_width)``) must contain no point of the
-   collision cloud (completed surface plus the object points above ``max_object_height`` or
-   outside ``workspace_radius``, voxel-averaged at ``collision_voxel`` [4 mm]), and no box corner
-   may lie less than ``table_clearance`` [0] above the support plane (exact for boxes vs. a plane).
+   collision cloud (every observed object point, including those above ``max_object_height`` or
+   outside ``workspace_radius``, and the wall points, voxel-averaged at ``collision_voxel`` [4 mm]) within
+   ``collision_margin`` [3 mm] (boxes inflated by it: a sampled surface can cut a box corner
+   between samples), and no box corner may lie less than ``table_clearance`` [0] above the support
+   plane (exact for boxes vs. a plane).
 8. **Scores** in ``[0, 1]``: a weighted mean (``score_weights`` [0.4, 0.3, 0.3]) of
    antipodality ``1 - max(a1, a2) / atan(mu)`` (``a1, a2`` the friction-cone angles at the
    contacts; 1 for ``mu = 0``), approach alignment ``-z . n``, and support ``s / (s + support_half)``
@@ -116,6 +118,7 @@ __all__ = [
     "estimate_normals",
     "fit_support_plane",
     "gripper_collisions_with_points",
+    "render_box_scene_depth",
     "voxel_downsample",
 ]
 
@@ -166,6 +169,7 @@ class DepthGraspConfig(BaseModel):
     opening_margin: float = Field(0.01, ge=0.0)
     table_clearance: float = 0.0
     collision_voxel: float | None = Field(0.004, gt=0.0)
+    collision_margin: float = Field(0.003, ge=0.0)
     support_half: float = Field(10.0, gt=0.0)
     score_weights: tuple[float, float, float] = (0.4, 0.3, 0.3)
     max_grasps: PositiveInt | None = 300
@@ -180,8 +184,6 @@ class DepthGraspConfig(BaseModel):
         w = self.score_weights
         if any(not math.isfinite(x) or x < 0 for x in w) or sum(w) <= 0:
             raise ValueError(f"score_weights: need finite non-negative weights with a positive sum, got {w}")
-        if self.grid_cell > self.normal_radius * 4:
-            raise ValueError("grid_cell: should not exceed 4 * normal_radius")
         return self
 
     @property
@@ -439,12 +441,15 @@ def gripper_collisions_with_points(
     gripper: ParallelJawGripper,
     *,
     support_mask: np.ndarray | None = None,
+    margin: float = 0.0,
     chunk_elements: int = 2_000_000,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Points inside the gripper's collision boxes, and points between its finger pads.
 
     A point ``p`` is inside box ``b`` (centre ``c_b(opening)``, half extents ``h_b``, gripper
-    frame) of grasp ``T`` when ``|T^-1 p - c_b| <= h_b`` component-wise (boundary included).
+    frame) of grasp ``T`` when ``|T^-1 p - c_b| <= h_b + margin`` component-wise (boundary
+    included). A sampled surface can cut a box's corner between its samples; ``margin`` (about the
+    sample spacing) makes such cuts count.
     The closing region is ``|x| < opening / 2``, ``|y| <= finger_breadth / 2``,
     ``finger_base_depth <= z <= fingertip_depth`` (gripper frame).
 
@@ -455,6 +460,7 @@ def gripper_collisions_with_points(
         gripper: the gripper (its :meth:`~ParallelJawGripper.collision_boxes`).
         support_mask: ``(M,)`` bool, which points count towards the closing-region support;
             default all.
+        margin: inflation of every box on every side (m, ``>= 0``); the closing region is not inflated.
         chunk_elements: grasps are processed in chunks of about ``chunk_elements / M`` (memory).
 
     Returns:
@@ -476,7 +482,9 @@ def gripper_collisions_with_points(
         return collides, support
     mask = np.ones(m, dtype=bool) if support_mask is None else np.asarray(support_mask, dtype=bool)
     extents, centres = _gripper_boxes(gripper, np.minimum(openings, gripper.max_width))  # (B, 3), (N, B, 3)
-    half = extents / 2.0
+    if not margin >= 0:
+        raise BaselineError(f"margin: must be >= 0, got {margin!r}")
+    half = extents / 2.0 + margin
     step = max(1, int(chunk_elements // max(m, 1)))
     for s in range(0, n, step):  # chunks of grasps (memory), each fully vectorised
         R = poses[s : s + step, :3, :3]
@@ -664,7 +672,6 @@ class DepthAntipodalDetector:
         stats["n_wall"] = len(wall_pts)
         surf_pts = np.concatenate([obj_pts[obj_has_n], wall_pts])
         surf_nrm = np.concatenate([obj_nrm[obj_has_n], wall_nrm])
-        observed = np.concatenate([np.ones(int(obj_has_n.sum()), bool), np.zeros(len(wall_pts), bool)])
         # 5. contacts
         sin_max = math.sin(math.radians(cfg.max_approach_angle_deg))
         cand = np.flatnonzero(np.abs(surf_nrm @ n_plat) <= sin_max)
@@ -695,9 +702,16 @@ class DepthAntipodalDetector:
         free = _box_corners_min_height(poses, openings, g, plane) >= cfg.table_clearance
         stats["n_table_free"] = int(free.sum())
         poses, pair, widths, openings = poses[free], pair[free], widths[free], openings[free]
-        coll_pts, coll_obs = self._collision_cloud(surf_pts, observed, pts_b[is_object & ~used])
+        # every observed object point (with or without a normal, in the workspace or not) is an obstacle
+        coll_pts, coll_obs = self._collision_cloud(pts_b[is_object], wall_pts)
         hits, support = gripper_collisions_with_points(
-            poses, openings, coll_pts, g, support_mask=coll_obs, chunk_elements=cfg.chunk_elements
+            poses,
+            openings,
+            coll_pts,
+            g,
+            support_mask=coll_obs,
+            margin=cfg.collision_margin,
+            chunk_elements=cfg.chunk_elements,
         )
         stats["n_collision_free"] = int((~hits).sum())
         poses, pair, widths, support = poses[~hits], pair[~hits], widths[~hits], support[~hits]
@@ -872,16 +886,15 @@ class DepthAntipodalDetector:
         poses[:, 3, 3] = 1.0
         return poses, pair
 
-    def _collision_cloud(
-        self, surf_pts: np.ndarray, observed: np.ndarray, extra: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        pts = np.concatenate([surf_pts, extra])
-        obs = np.concatenate([observed, np.ones(len(extra), dtype=bool)])
+    def _collision_cloud(self, observed: np.ndarray, walls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observed object points and synthetic wall points, voxel-averaged at ``collision_voxel``;
+        and which voxels hold an observed point (those count as support between the fingers)."""
+        pts = np.concatenate([observed, walls])
+        obs = np.concatenate([np.ones(len(observed), dtype=bool), np.zeros(len(walls), dtype=bool)])
         voxel = self.config.collision_voxel
         if voxel is None or len(pts) == 0:
             return pts, obs
         means, inverse = voxel_downsample(pts, voxel)
-        # a voxel counts as observed support if any of its points was observed
         obs_v = np.zeros(len(means), dtype=bool)
         np.logical_or.at(obs_v, inverse, obs)
         return means, obs_v
@@ -1088,7 +1101,9 @@ def render_box_scene_depth(
     *,
     table_half_size: float = 0.3,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact depth of axis-aligned boxes on the table ``z = 0`` (ray casting, slab method).
+    """Exact depth of axis-aligned boxes on the table ``z = 0`` (ray casting, slab method): the
+    analytic scenes of the tests and of the speed check. A pixel ray lying exactly in a box face's
+    plane is undefined (NaN in the slab test).
 
     Args:
         intrinsics: camera intrinsics.

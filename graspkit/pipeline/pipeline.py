@@ -39,6 +39,9 @@ from graspkit.core.errors import ConfigError, FieldError
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
+PIPELINE_HEAD_ARGS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
+"""Head factory arguments the pipeline fills in (from the representation, gripper, backbone group
+and normal source); a head plugin's factory must accept them as keywords."""
 
 
 class CropConfig(BaseModel):
@@ -137,6 +140,9 @@ class GraspPipeline(nn.Module):
                 "backbone=timm: give the model as backbone.options.model_name is not supported; "
                 "use a preset name or register a backbone"
             )
+        # the pipeline supplies these head arguments itself (the config node of a head lists its
+        # factory's defaults for them, which the backbone group and normal source override)
+        head_options = {k: v for k, v in cfg.head.options.items() if k not in PIPELINE_HEAD_ARGS}
         head = reg.create(
             "head",
             cfg.head.name,
@@ -145,7 +151,7 @@ class GraspPipeline(nn.Module):
             backbone=cfg.backbone.name,
             in_chans=3 + int(getattr(normals, "out_channels", 0)),
             backbone_kwargs=backbone_kwargs or None,
-            **cfg.head.options,
+            **head_options,
         )
         return cls(
             rep,

@@ -24,8 +24,12 @@ from graspkit.core.errors import ConfigError
 
 
 def derive_seed(seed: int, *position: int) -> int:
-    """A 63-bit seed for ``position`` (e.g. ``(stage, epoch, batch)``) of a run seeded with ``seed``."""
-    state = np.random.SeedSequence([int(seed) % 2**63, *(int(p) for p in position)]).generate_state(2, np.uint32)
+    """A 63-bit seed for ``position`` (e.g. ``(stage, epoch, batch)``) of a run seeded with ``seed``.
+
+    The position's length is hashed too: ``SeedSequence`` pads its entropy with zeros, so
+    ``(0, 0)`` and ``(0, 0, 0)`` would otherwise collide."""
+    entropy = [int(seed) % 2**63, len(position), *(int(p) for p in position)]
+    state = np.random.SeedSequence(entropy).generate_state(2, np.uint32)
     return int((int(state[0]) << 31) ^ int(state[1])) & (2**63 - 1)
 
 

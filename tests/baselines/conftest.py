@@ -12,6 +12,18 @@ SMALL_BOX = ((-0.02, -0.05, 0.0), (0.02, 0.05, 0.05))
 """A 4 x 10 x 5 cm box on the table (base frame): graspable only across its 4 cm width."""
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """One intra-op thread for these modules: on a shared 2-core machine, two threads contend and a
+    training step gets several times slower; restored afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> str:
     """Two single-object scenes, one view each, 128x96 (about 5 s). With the generator's seed 0

@@ -14,7 +14,6 @@ from graspkit.baselines.depth_grasps import (
     BaselineError,
     DepthAntipodalDetector,
     DepthGraspConfig,
-    SupportPlane,
     depth_to_cloud,
     estimate_normals,
     fit_support_plane,
@@ -86,7 +85,11 @@ def test_depth_to_cloud_hand_example():
     depth = np.array([[1.0, 0.0, 2.0], [0.0, 0.5, 3.5]])
     pts = depth_to_cloud(depth, intr, max_depth=3.0)
     # (u, v, d): (0, 0, 1), (2, 0, 2), (1, 1, 0.5); (2, 1) is deeper than max_depth
-    expected = [[(0 - 1) / 2 * 1, (0 - 0.5) / 4 * 1, 1.0], [(2 - 1) / 2 * 2, (0 - 0.5) / 4 * 2, 2.0], [0.0, 0.0625, 0.5]]
+    expected = [
+        [(0 - 1) / 2 * 1, (0 - 0.5) / 4 * 1, 1.0],
+        [(2 - 1) / 2 * 2, (0 - 0.5) / 4 * 2, 2.0],
+        [(1 - 1) / 2 * 0.5, (1 - 0.5) / 4 * 0.5, 0.5],
+    ]
     np.testing.assert_allclose(pts, expected, atol=1e-15)
 
 
@@ -191,13 +194,13 @@ def test_detector_removes_the_table(box_scene):
 
 
 # ------------------------------------------------------------------------------- collisions
-def _points_in_boxes_naive(pose, opening, points, gripper):
+def _points_in_boxes_naive(pose, opening, points, gripper, margin=0.0):
     """Per grasp, per box, from the Box definitions (reference)."""
     inv = np.linalg.inv(pose)
     local = points @ inv[:3, :3].T + inv[:3, 3]
     hit = np.zeros(len(points), dtype=bool)
     for box in gripper.collision_boxes(opening):
-        hit |= np.all(np.abs(local - np.array(box.center)) <= np.array(box.extents) / 2.0, axis=1)
+        hit |= np.all(np.abs(local - np.array(box.center)) <= np.array(box.extents) / 2.0 + margin, axis=1)
     between = (
         (np.abs(local[:, 0]) < opening / 2)
         & (np.abs(local[:, 1]) <= gripper.finger_breadth / 2)
@@ -207,22 +210,27 @@ def _points_in_boxes_naive(pose, opening, points, gripper):
     return hit.any(), int(between.sum())
 
 
-def test_point_collisions_match_a_per_grasp_reference():
+@pytest.mark.parametrize("margin", [0.0, 0.005])
+def test_point_collisions_match_a_per_grasp_reference(margin):
     rng = np.random.default_rng(3)
     n = 40
     R = np.asarray(se3.random_rotmat(n, rng))
     poses = np.asarray(se3.pose_from_rotmat_translation(R, rng.uniform(-0.1, 0.1, size=(n, 3))))
     openings = rng.uniform(0.0, GRIPPER.max_width, size=n)
-    points = rng.uniform(-0.2, 0.2, size=(300, 3))
-    collides, support = gripper_collisions_with_points(poses, openings, points, GRIPPER, chunk_elements=2000)
-    ref = [_points_in_boxes_naive(poses[i], openings[i], points, GRIPPER) for i in range(n)]
+    points = rng.uniform(-0.3, 0.3, size=(150, 3))
+    collides, support = gripper_collisions_with_points(
+        poses, openings, points, GRIPPER, margin=margin, chunk_elements=2000
+    )
+    ref = [_points_in_boxes_naive(poses[i], openings[i], points, GRIPPER, margin) for i in range(n)]
     assert collides.tolist() == [r[0] for r in ref]
     assert support.tolist() == [r[1] for r in ref]
-    assert collides.any() and not collides.all()
+    assert collides.any() and not collides.all() and support.any()
     with pytest.raises(WidthError):
         gripper_collisions_with_points(poses, openings + 1.0, points, GRIPPER)
     with pytest.raises(ShapeError):
         gripper_collisions_with_points(poses, openings[:3], points, GRIPPER)
+    with pytest.raises(BaselineError):
+        gripper_collisions_with_points(poses, openings, points, GRIPPER, margin=-1.0)
 
 
 # ------------------------------------------------------------------------------- detection
@@ -267,6 +275,21 @@ def test_grasps_avoid_a_neighbouring_object(box_camera):
     openings = np.minimum(grasps.widths + 0.01, GRIPPER.max_width)
     obstacles = [(box_mesh(*SMALL_BOX), np.eye(4)), (box_mesh(*big), np.eye(4)), (table_mesh(), np.eye(4))]
     assert collision_free_mask(grasps, obstacles, GRIPPER, opening=openings).all()
+
+
+def test_a_tilted_base_frame_with_its_platform_normal(box_scene):
+    """The same scene in a base frame rotated 30 degrees (support normal no longer +z): the grasps,
+    mapped back, are still on the box's 4 cm faces and approach against the given normal."""
+    intr, T, depth, _ = box_scene
+    W = np.eye(4)
+    W[:3, :3] = np.asarray(se3.rotmat_from_axis_angle(np.array([1.0, 0.5, 0.0]), np.radians(30.0)))
+    normal = W[:3, 2]
+    grasps = DepthAntipodalDetector().detect(depth, intr, W @ T, platform_normal=normal, seed=0)
+    assert len(grasps) >= 20
+    assert (grasps.approach @ normal <= -0.5 + 1e-12).all()
+    back = grasps.transformed(np.linalg.inv(W), "base")
+    np.testing.assert_array_less(np.abs(np.abs(back.contacts[:, :, 0]) - 0.02), 0.004)
+    np.testing.assert_array_less(np.abs(back.widths - 0.04), 0.006)
 
 
 def test_an_object_wider_than_the_gripper_gives_no_grasps(box_camera):

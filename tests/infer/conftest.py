@@ -46,8 +46,14 @@ def scene_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def oracle_pipeline() -> GraspPipeline:
+def oracle_config() -> PipelineConfig:
+    """Oracle detector and normals, an untrained DWA head on ResNet-18 over 32x32 crops."""
+    return pipeline_config()
+
+
+@pytest.fixture(scope="session")
+def oracle_pipeline(oracle_config) -> GraspPipeline:
     import torch
 
     torch.manual_seed(0)
-    return GraspPipeline.from_config(pipeline_config())
+    return GraspPipeline.from_config(oracle_config)

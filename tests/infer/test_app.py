@@ -247,3 +247,18 @@ def test_input_validation():
             ]
         )
     assert isinstance(GraspSet, type)
+
+
+def test_checkpoint_pipeline_gives_the_saved_pipelines_grasps(scene_dir, oracle_pipeline, oracle_config, tmp_path):
+    ckpt = pytest.importorskip("graspkit.train.checkpoint")
+    model = tmp_path / "model"
+    doc = ckpt.config_document(oracle_config.model_dump(mode="json"), None)
+    ckpt.save_model(model, oracle_pipeline, doc)
+    out = tmp_path / "run"
+    # the config groups say heatmap/learned: with checkpoint= the saved (oracle) pipeline is used
+    n = infer_task(_compose(f"scene={scene_dir}", f"checkpoint={model}", f"out_dir={out}", *SMALL))
+    [ref] = infer(oracle_pipeline, [load_scene_input(scene_dir, 0)])
+    got = ex.load_grasps_npz(out / "grasps.npz")
+    assert n == len(ref.grasps) == len(got)
+    np.testing.assert_allclose(got.poses, ref.grasps.poses, atol=1e-6)
+    np.testing.assert_allclose(got.widths, ref.grasps.widths, atol=1e-7)

@@ -11,8 +11,9 @@ import trimesh
 from graspkit.core.errors import ShapeError, WidthError
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.se3 import rotmat_to_quat_wxyz
-from graspkit.sim import MeshError, SimParameterError
+from graspkit.sim import MeshError, SimParameterError, body_poses
 from graspkit.sim.grasp_trial import (
+    ROLLOUT_CONTROL_SPEC,
     GraspTrialSim,
     SceneObject,
     TrialConfig,
@@ -188,10 +189,10 @@ def test_overrides_set_motion_parameters(box_sim):
     assert r.outcome is TrialOutcome.SUCCESS
     assert abs(r.lift - 0.15) < 0.01
     # The schedule is longer than the default one by the extra 0.03 m approach and 0.05 m lift
-    # and shorter by 4 x 0.05 s of dwell.
+    # and shorter by 3 x 0.05 s of dwell (after approach, close and lift).
     default = box_sim.run(top_down(), 0.05)
     cfg = box_sim.config
-    extra = 0.03 / cfg.approach_speed + 0.05 / cfg.lift_speed - 4 * 0.05
+    extra = 0.03 / cfg.approach_speed + 0.05 / cfg.lift_speed - 3 * 0.05
     assert abs((r.sim_time - default.sim_time) - extra) < 2 * box_sim.model.opt.timestep * cfg.control_steps
 
 
@@ -199,7 +200,7 @@ def test_overrides_set_motion_parameters(box_sim):
 
 
 def test_same_seed_same_trial_and_batches_equal_single_runs():
-    scene = [(make_box(BOX), np.eye(4), 0.3), (make_cylinder(), np.diag([1.0, 1.0, 1.0, 1.0]) @ _shift(0.0, 0.15), 0.3)]
+    scene = [(make_box(BOX), np.eye(4), 0.3), (make_cylinder(), _shift(0.0, 0.15), 0.3)]
     cfg = TrialConfig(shake=True, pose_noise_translation=0.003, pose_noise_rotation=0.05)
     sim = GraspTrialSim(scene, config=cfg)
     poses = np.stack([top_down(), top_down(y=0.15, z=0.1), top_down(closing=(0.0, 1.0, 0.0))])
@@ -223,6 +224,25 @@ def test_same_seed_same_trial_and_batches_equal_single_runs():
             np.testing.assert_array_equal(r.object_poses, r1.object_poses)
     assert batch.counts()[TrialOutcome.SUCCESS] == int(batch.success.sum())
     assert sum(batch.counts().values()) == 3 and batch.success_rate == batch.success.mean()
+
+
+def test_rollout_inputs_replay_the_trial_exactly(box_sim):
+    """mujoco.rollout of the open-loop schedule reproduces a full-length trial bit for bit."""
+    from mujoco import rollout
+
+    m = box_sim.model
+    x0, ctrl = box_sim.rollout_inputs(top_down()[None], [0.05], seeds=0)
+    states, _ = rollout.rollout(
+        m, mujoco.MjData(m), x0, ctrl, control_spec=ROLLOUT_CONTROL_SPEC, initial_warmstart=np.zeros((1, m.nv))
+    )
+    r = box_sim.run(top_down(), 0.05, seed=0)
+    assert r.outcome is TrialOutcome.SUCCESS
+    assert ctrl.shape[1] * m.opt.timestep == pytest.approx(r.sim_time)
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, states[0, -1], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    np.testing.assert_array_equal(d.qpos, box_sim.data.qpos)
+    mujoco.mj_kinematics(m, d)
+    np.testing.assert_array_equal(body_poses(m, d, box_sim.object_names), r.object_poses)
 
 
 def _shift(x: float, y: float) -> np.ndarray:

@@ -1,17 +1,55 @@
-"""A tiny generated dataset shared by the evaluation tests (about 10 s, once per session)."""
+"""Fixtures of the training tests: a tiny generated dataset (once per session) and a tiny config."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 import torch
 
+TINY_BACKBONE = "tiny_test"
+"""A backbone registered by these tests only (timm's ``test_resnet``, 0.4 M parameters)."""
+
+TINY_DETECTOR = ("detector.options.backbone=test_resnet", "detector.options.neck_channels=16",
+                 "detector.options.head_channels=16")  # fmt: skip
+TINY_NORMALS = ("normal_source.options.backbone=test_resnet",)
+TINY_MODELS: tuple[str, ...] = (
+    # light enough for a shared 2-core CPU: timm's test network everywhere, 32 px crops
+    f"backbone={TINY_BACKBONE}",
+    "head.options.hidden_dim=32",
+    "crop.size=32",
+    "crop.radius=8",
+)
+
+
+class _TinyBackbonePlugin:
+    """An in-process plugin, registered the way a third party's would be (no installation)."""
+
+    from graspkit import hookimpl
+
+    @hookimpl
+    def graspkit_backbones(self):
+        from functools import partial
+
+        from graspkit.builtin.backbones import create_timm_backbone
+
+        return {TINY_BACKBONE: partial(create_timm_backbone, "test_resnet")}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def tiny_backbone():
+    """Register :data:`TINY_BACKBONE` for the whole session (subprocess tests use registered ones)."""
+    from graspkit.registry import get_registry
+
+    with get_registry().plugin(_TinyBackbonePlugin(), "graspkit-tests-tiny-backbone") as name:
+        yield name
+
 
 @pytest.fixture(scope="session")
 def tiny_root(tmp_path_factory) -> Path:
-    """2 clutter scenes x 2 views of 96x64 px. The folder name is shared with tests/train's fixture:
-    generation is resumable, so a session running both suites generates it once."""
+    """2 clutter scenes x 2 views of 96x64 px (about 10 s). The folder name is shared with
+    tests/eval's fixture: generation is resumable, so a session running both generates it once."""
     from graspkit.data.generate import GenerateConfig, generate_dataset
 
     root = tmp_path_factory.getbasetemp() / "graspkit_tiny_scenes"
@@ -24,9 +62,48 @@ def tiny_root(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.fixture(scope="session")
+def tiny_overrides(tiny_root) -> Callable[..., list[str]]:
+    """``tiny_overrides(out_dir, *extra)``: overrides of a 1-epoch run of every stage on the tiny set
+    (train and held-out root are the same folder: these tests check mechanics, not generalisation)."""
+
+    def make(out_dir: Path | str | None, *extra: str) -> list[str]:
+        choice = {e.split("=")[0]: e.split("=", 1)[1] for e in extra if e.startswith(("detector=", "normal_source="))}
+        base = [
+            f"data.train={tiny_root}",
+            f"data.test={tiny_root}",
+            *TINY_MODELS,
+            *(TINY_DETECTOR if choice.get("detector", "heatmap") == "heatmap" else ()),
+            *(TINY_NORMALS if choice.get("normal_source", "learned") == "learned" else ()),
+            "train.detector.epochs=1",
+            "train.normals.epochs=1",
+            "train.dwa.epochs=1",
+            "train.dwa.batch_size=16",
+            "train.dwa.images_per_batch=2",
+            "progress=false",
+        ]
+        if out_dir is not None:
+            base.append(f"output_dir={out_dir}")
+        return [*base, *extra]
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def tiny_config(tiny_overrides) -> Callable[..., object]:
+    """``tiny_config(out_dir, *extra)``: the validated :class:`TrainConfig` of :func:`tiny_overrides`."""
+    from graspkit.config import compose_config, validate_config
+    from graspkit.train.config import TrainConfig
+
+    def make(out_dir: Path | str | None, *extra: str):
+        return validate_config(TrainConfig, compose_config("train", tiny_overrides(out_dir, *extra)))
+
+    return make
+
+
 @pytest.fixture(autouse=True)
 def _one_thread():
-    """The CPU is shared: keep torch to one thread in these tests."""
+    """The CPU is shared: one torch thread in these tests (also keeps CPU results bit-reproducible)."""
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
