@@ -32,6 +32,7 @@ SLOT_HOOKS: dict[str, str] = {
     "normal_source": "graspkit_normal_sources",
     "backbone": "graspkit_backbones",
     "head": "graspkit_heads",
+    "method": "graspkit_methods",
 }
 """Plugin slot -> hook name. Each slot is also a Hydra config group."""
 
@@ -59,3 +60,10 @@ def graspkit_backbones() -> Mapping[str, Factory]:
 @hookspec
 def graspkit_heads() -> Mapping[str, Factory]:
     """Per-keypoint geometry heads regressing a representation's fields."""
+
+
+@hookspec
+def graspkit_methods() -> Mapping[str, Factory]:
+    """Complete grasp methods for evaluation protocols: a factory builds an object with
+    ``predict_grasps(batch) -> list[GraspSet]`` (base frame, scored), e.g. a trained MonoGraspNet
+    pipeline or a depth-based baseline."""

@@ -7,6 +7,16 @@ See :mod:`graspkit.sim.mjcf` and :mod:`graspkit.sim.settle` for the details.
 
 from graspkit.sim.convex import clear_convex_cache, convex_parts
 from graspkit.sim.errors import MeshError, PlacementError, SettleError, SimParameterError
+from graspkit.sim.grasp_trial import (
+    GraspTrialSim,
+    SceneObject,
+    TrialBatch,
+    TrialConfig,
+    TrialOutcome,
+    TrialResult,
+    run_grasp_trial,
+    run_trials,
+)
 from graspkit.sim.mjcf import (
     SceneBuilder,
     body_poses,
@@ -16,17 +26,25 @@ from graspkit.sim.mjcf import (
 from graspkit.sim.settle import RestReport, SettleResult, settle_objects, settle_scene, simulate_until_rest
 
 __all__ = [
+    "GraspTrialSim",
     "MeshError",
     "PlacementError",
     "RestReport",
     "SceneBuilder",
+    "SceneObject",
     "SettleError",
     "SettleResult",
     "SimParameterError",
+    "TrialBatch",
+    "TrialConfig",
+    "TrialOutcome",
+    "TrialResult",
     "body_poses",
     "clear_convex_cache",
     "convex_parts",
     "free_body_velocities",
+    "run_grasp_trial",
+    "run_trials",
     "set_free_body_poses",
     "settle_objects",
     "settle_scene",

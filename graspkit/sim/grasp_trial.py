@@ -7,8 +7,9 @@ is still held after lifting (and, optionally, shaking):
    grasp pose; any contact of the hand there fails the trial with
    :attr:`TrialOutcome.COLLISION_PREGRASP`.
 2. **approach**: the hand moves along ``+approach`` to the grasp pose; any hand contact with
-   anything (table, target or another object) fails with :attr:`TrialOutcome.COLLISION_APPROACH`
-   (VGN's rule: grasps must be reachable without touching the scene).
+   anything (table, target or another object), checked every ``control_steps`` physics steps
+   (10 ms by default), fails with :attr:`TrialOutcome.COLLISION_APPROACH` (VGN's rule: grasps
+   must be reachable without touching the scene).
 3. **close**: both fingers close with a force-limited position servo (``grip_force`` per pad);
    unless the target touches both fingers afterwards the trial fails with
    :attr:`TrialOutcome.NO_CONTACT`.
@@ -53,6 +54,13 @@ Hand model (built from :class:`~graspkit.core.gripper.ParallelJawGripper`'s coll
 Frames and units: world = base frame, z up, metres, table top ``z = 0``; poses are ``(4, 4)``
 ``T_world_from_x``; MuJoCo quaternions are ``(w, x, y, z)``. Time in seconds, forces in N.
 
+Speed (``python benchmarks/trial_speed.py``; 2 shared cores, MuJoCo 4.0.1): 8-16 ms of CPU per
+trial without shaking (one box; four objects with labelled grasps), 20-32 ms with shaking, i.e.
+about 2000-4000 trials per minute per free core. About 90 % of it is MuJoCo's step (collision
+detection ~40 %, constraint solver ~25 %), ~10 % the Python control loop (a
+:func:`mujoco.rollout` replay of :meth:`GraspTrialSim.rollout_inputs` is that much faster).
+Sleeping islands (``sleep``) cut the four-object case by 3x.
+
 Determinism: MuJoCo is deterministic and each trial starts from ``mj_resetData``, so a trial is a
 function of (scene, grasp, width, seed, config) only, whichever worker thread runs it and in
 whatever order. The seed drives the optional pose noise and the shake axes.
@@ -81,13 +89,20 @@ import trimesh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from graspkit.core._array import Array, as_float_array, to_numpy
-from graspkit.core.checks import check_pose
-from graspkit.core.errors import ShapeError, WidthError
+from graspkit.core.checks import check_finite, check_pose
+from graspkit.core.errors import ShapeError, WidthError, format_indices
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.se3 import rotmat_from_axis_angle, rotmat_to_quat_wxyz
 from graspkit.sim.convex import check_mesh, convex_parts
 from graspkit.sim.errors import MeshError, SimParameterError
-from graspkit.sim.mjcf import DEFAULT_FRICTION, Friction, SceneBuilder, body_poses, friction_triple, positive_float
+from graspkit.sim.mjcf import (
+    DEFAULT_FRICTION,
+    Friction,
+    SceneBuilder,
+    _size2,
+    body_poses,
+    friction_triple,
+)
 
 __all__ = [
     "ROLLOUT_CONTROL_SPEC",
@@ -103,6 +118,12 @@ __all__ = [
 
 # Owners of geoms (what a contact touched): objects are 0..N-1, the rest negative.
 _TABLE, _PALM, _FINGER_1, _FINGER_2 = -1, -2, -3, -4
+
+
+def _is_hand(owner: np.ndarray) -> np.ndarray:
+    return (owner >= _FINGER_2) & (owner <= _PALM)
+
+
 _HAND_JOINTS = ("slide_x", "slide_y", "slide_z", "hinge_x", "hinge_y", "hinge_z")
 _OBJECT_PRIORITY, _PAD_PRIORITY = 1, 2
 
@@ -167,8 +188,8 @@ class TrialConfig(BaseModel):
     Solver (Newton, elliptic friction cones, ``implicitfast`` integrator):
         timestep: physics step (s). Measured on 128 noisy probe trials (8 grasps, shake on):
             0.002 s gives the same outcome as 0.001 s in 127, while 0.004 s lets a third of the
-            held objects slip. control_steps: physics steps per set-point
-            update (and per approach-collision check).
+            held objects slip.
+        control_steps: physics steps per set-point update and approach-collision check.
         iterations, ls_iterations: Newton solver and line-search iteration caps.
         impratio: frictional-to-normal impedance ratio. MuJoCo suggests > 1 against slip in
             grasping, but with MuJoCo 4.0.1's warm-started Newton solver ``impratio = 10``
@@ -360,6 +381,20 @@ def _coerce_seed(seed: object, name: str) -> int:
     return int(seed)
 
 
+def _seed_list(seeds: int | Sequence[int], n: int) -> list[int]:
+    """Per-trial seeds: an int ``s`` means ``s, s + 1, ..., s + n - 1``."""
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        base = _coerce_seed(seeds, "seeds")
+        return [base + i for i in range(n)]
+    try:
+        out = [_coerce_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]  # type: ignore[union-attr]
+    except TypeError as exc:
+        raise SimParameterError(f"seeds: expected an int or a sequence of ints, got {seeds!r}") from exc
+    if len(out) != n:
+        raise ShapeError(f"seeds: has {len(out)} entries but grasp_poses has {n}")
+    return out
+
+
 # ----------------------------------------------------------------------------- simulator
 
 
@@ -367,7 +402,8 @@ class GraspTrialSim:
     """A compiled trial scene (objects, table, floating hand) that runs many grasp trials.
 
     Build once per scene and call :meth:`run` / :meth:`run_batch`: the model is compiled once and
-    every trial starts from ``mj_resetData``.
+    every trial starts from ``mj_resetData``. One call at a time per instance (calls share the
+    ``MjData`` of :attr:`data`); :meth:`run_batch` runs its own worker threads.
 
     Args:
         scene_objects: :class:`SceneObject` s or tuples ``(mesh, T_world_from_obj[, mass[, friction]])``;
@@ -455,10 +491,7 @@ class GraspTrialSim:
     # ------------------------------------------------------------------ building
     def _table_size(self, table_size: Sequence[float] | None) -> tuple[float, float]:
         if table_size is not None:
-            arr = np.asarray(table_size, dtype=np.float64)
-            if arr.shape != (2,):
-                raise ShapeError(f"table_size: expected (2,) extents (x, y), got shape {arr.shape}")
-            return positive_float(arr[0], "table_size[0]"), positive_float(arr[1], "table_size[1]")
+            return _size2(table_size, "table_size")
         reach = 0.0
         for o, T in zip(self.objects, self.initial_poses):
             v = np.asarray(o.mesh.vertices) @ T[:3, :3].T + T[:3, 3]
@@ -594,9 +627,12 @@ class GraspTrialSim:
         """Run one trial. See :func:`run_grasp_trial`."""
         T = as_float_array(to_numpy(grasp_pose))
         check_pose(T, "grasp_pose", batch_ndim=0)
+        w = np.asarray(width, dtype=np.float64)
+        if w.shape != ():
+            raise ShapeError(f"width: expected a scalar, got shape {w.shape}")
         return self.run_batch(
             T[None],
-            np.array([positive_float(width, "width", allow_zero=True)]),
+            w[None],
             seeds=seed if isinstance(seed, np.random.Generator) else [seed],
             targets=None if target is None else [target],
         ).results[0]
@@ -611,31 +647,15 @@ class GraspTrialSim:
         workers: int = 1,
     ) -> TrialBatch:
         """Run one trial per grasp on this scene. See :func:`run_trials`."""
-        T = as_float_array(to_numpy(grasp_poses))
-        check_pose(T, "grasp_poses", batch_ndim=1)
-        T = T.astype(np.float64)
+        T, w = self._batch_inputs(grasp_poses, widths)
         n = T.shape[0]
-        w = np.asarray(to_numpy(widths), dtype=np.float64)
-        if w.shape != (n,):
-            raise ShapeError(f"widths: expected shape ({n},), got {w.shape}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0) or np.any(w > self.gripper.max_width * (1 + 1e-9)):
-            bad = np.flatnonzero(~((w >= 0) & (w <= self.gripper.max_width * (1 + 1e-9))))
-            raise WidthError(
-                f"widths: outside [0, {self.gripper.max_width}] for gripper {self.gripper.name!r} at indices "
-                f"{bad[:10].tolist()}"
-            )
         if isinstance(seeds, np.random.Generator):
             if n != 1:
                 raise SimParameterError("seeds: a Generator is accepted for a single trial only; pass integer seeds")
             rngs = [seeds]
             seed_list: list[int | None] = [None]
         else:
-            if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-                seed_list = [_coerce_seed(seeds, "seeds") + i for i in range(n)]
-            else:
-                seed_list = [_coerce_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]  # type: ignore[union-attr]
-                if len(seed_list) != n:
-                    raise ShapeError(f"seeds: has {len(seed_list)} entries but grasp_poses has {n}")
+            seed_list = list(_seed_list(seeds, n))
             rngs = [np.random.default_rng(s) for s in seed_list]
         if targets is None:
             tgt = self.nearest_objects(T) if n else np.zeros(0, dtype=np.int64)
@@ -682,15 +702,8 @@ class GraspTrialSim:
             ``(N, nstep, nu + 7)`` per physics step, laid out as :data:`ROLLOUT_CONTROL_SPEC`
             (actuator set points, then the mocap position and ``(w, x, y, z)`` quaternion).
         """
-        T = as_float_array(to_numpy(grasp_poses)).astype(np.float64)
-        check_pose(T, "grasp_poses", batch_ndim=1)
-        w = np.asarray(to_numpy(widths), dtype=np.float64)
-        if w.shape != (T.shape[0],):
-            raise ShapeError(f"widths: expected shape ({T.shape[0]},), got {w.shape}")
-        if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-            seed_list = [_coerce_seed(seeds, "seeds") + i for i in range(len(T))]
-        else:
-            seed_list = [_coerce_seed(x, f"seeds[{i}]") for i, x in enumerate(seeds)]
+        T, w = self._batch_inputs(grasp_poses, widths)
+        seed_list = _seed_list(seeds, len(T))
         full = mujoco.mjtState.mjSTATE_FULLPHYSICS
         d = mujoco.MjData(self.model)
         states, controls = [], []
@@ -704,6 +717,23 @@ class GraspTrialSim:
             mujoco.mj_getState(self.model, d, x0, full)
             states.append(x0)
         return np.stack(states), np.stack(controls)
+
+    def _batch_inputs(self, grasp_poses: Array, widths: Array) -> tuple[np.ndarray, np.ndarray]:
+        """Validated float64 ``(N, 4, 4)`` poses and ``(N,)`` widths in ``[0, max_width]``."""
+        T = as_float_array(to_numpy(grasp_poses))
+        check_pose(T, "grasp_poses", batch_ndim=1)
+        T = T.astype(np.float64)
+        w = np.asarray(to_numpy(widths), dtype=np.float64)
+        if w.shape != (T.shape[0],):
+            raise ShapeError(f"widths: expected shape ({T.shape[0]},), got {w.shape}")
+        check_finite(w, "widths")
+        bad = np.flatnonzero((w < 0) | (w > self.gripper.max_width * (1 + 1e-9)))
+        if bad.size:
+            raise WidthError(
+                f"widths: outside [0, {self.gripper.max_width}] for gripper {self.gripper.name!r} at indices "
+                f"{format_indices(bad)} (e.g. {w[bad[0]]})"
+            )
+        return T, w
 
     def _plan(self, T_grasp: np.ndarray, width: float, rng: np.random.Generator) -> tuple:
         """Executed grasp pose and the set-point schedule ``(phases)`` of one trial."""
@@ -836,7 +866,7 @@ class GraspTrialSim:
             )
 
         own = self._contacts(data)
-        hit = own[(own <= _PALM).any(axis=1)]
+        hit = own[_is_hand(own).any(axis=1)]
         if hit.size:
             return finish(TrialOutcome.COLLISION_PREGRASP, self._hit_detail(hit, "at the pre-grasp pose"))
 
@@ -848,7 +878,7 @@ class GraspTrialSim:
                 mujoco.mj_step(m, data, nstep=nstep)
                 if check == "approach":
                     own = self._contacts(data)
-                    hit = own[(own <= _PALM).any(axis=1)]
+                    hit = own[_is_hand(own).any(axis=1)]
                     if hit.size:
                         return finish(TrialOutcome.COLLISION_APPROACH, self._hit_detail(hit, "while approaching"))
             if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > bad0 or not np.all(np.isfinite(data.qpos)):
@@ -861,7 +891,7 @@ class GraspTrialSim:
                 if not (t1 and t2):
                     own = self._contacts(data)
                     touched = sorted(
-                        {self._owner_name(o) for row in own for o in row if (row <= _PALM).any() and o > _PALM}
+                        {self._owner_name(o) for row in own[_is_hand(own).any(axis=1)] for o in row if not _is_hand(o)}
                     )
                     what = ", ".join(touched) if touched else "nothing"
                     return finish(

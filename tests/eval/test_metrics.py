@@ -53,7 +53,7 @@ def tiny_root(tmp_path_factory):
     return root
 
 
-@pytest.fixture(autouse=True)
+@pytest.fixture(scope="session", autouse=True)
 def _one_thread():
     """The CPU is shared: one torch thread in these tests."""
     n = torch.get_num_threads()

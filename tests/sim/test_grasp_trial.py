@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from graspkit.core.errors import ShapeError, WidthError
+from graspkit.core.errors import NonFiniteError, ShapeError, WidthError
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.se3 import rotmat_to_quat_wxyz
 from graspkit.sim import MeshError, SimParameterError, body_poses
@@ -262,8 +262,12 @@ def test_no_noise_executes_the_given_pose(box_sim):
 def test_bad_input_raises_typed_errors(box_sim):
     with pytest.raises(WidthError, match="widths"):
         box_sim.run(top_down(), 0.09)
-    with pytest.raises(SimParameterError, match="width"):
+    with pytest.raises(WidthError, match="widths"):
         box_sim.run(top_down(), -0.01)
+    with pytest.raises(NonFiniteError, match="widths"):
+        box_sim.run(top_down(), float("nan"))
+    with pytest.raises(ShapeError, match="seeds"):
+        box_sim.run_batch(np.stack([top_down()] * 2), np.array([0.05, 0.05]), seeds=[1])
     with pytest.raises(ShapeError, match="grasp_pose"):
         box_sim.run(np.eye(3), 0.05)
     with pytest.raises(ShapeError, match="widths"):

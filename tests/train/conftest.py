@@ -101,7 +101,7 @@ def tiny_config(tiny_overrides) -> Callable[..., object]:
     return make
 
 
-@pytest.fixture(autouse=True)
+@pytest.fixture(scope="session", autouse=True)
 def _one_thread():
     """The CPU is shared: one torch thread in these tests (also keeps CPU results bit-reproducible)."""
     n = torch.get_num_threads()
