@@ -131,7 +131,9 @@ class DWAHead(nn.Module):
         self.min_depth = float(min_depth)
         self.in_chans = in_chans
         self.backbone = _backbone(backbone, in_chans, dict(backbone_kwargs or {}))
-        features = int(self.backbone.num_features)
+        # pooled feature width: timm models with a pre-logits head (e.g. MobileNetV3) report it as
+        # head_hidden_size, which differs from num_features (the last feature map)
+        features = int(getattr(self.backbone, "head_hidden_size", None) or self.backbone.num_features)
         self.branches = nn.ModuleDict(
             {
                 f.name: nn.Sequential(

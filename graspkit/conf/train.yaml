@@ -17,6 +17,10 @@ defaults:
   - backbone: resnet18
   - _self_
   - preset: quick           # quick | paper: optimisation settings (conf/preset/*.yaml), applied last
+  # a preset's options for one component choice (conf/preset/components/<preset>_<slot>_<choice>.yaml),
+  # merged only when that component is selected (e.g. DLA-34 for detector=heatmap under preset=paper)
+  - optional preset/components@detector.options: ${preset}_detector_${detector}
+  - optional preset/components@normal_source.options: ${preset}_normal_source_${normal_source}
 
 data:
   train: data/familiar_seen

@@ -80,6 +80,11 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         depth_source: ``"gt"`` (rendered depth) or ``"sensor"`` (simulated sensor, 0 = dropout).
         only_valid: drop keypoints whose ``valid`` flag is False (they are counted in ``n_invalid``).
         verify: check file checksums as files are read (see :func:`graspkit.data.format.load_scene`).
+        one_grasp_per_pixel: keep one labelled grasp per keypoint pixel -- the one approaching the
+            platform most directly. The labeller samples several approach rotations about each
+            contact axis, so one contact pixel carries grasps that differ only in the angle; a
+            per-keypoint regressor (the DWA head) would learn their mean angle. Dropped duplicates
+            are counted in ``n_duplicates``.
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):
 
@@ -109,6 +114,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
     ``n_invalid``         int                             keypoints of the view with ``valid == False``
     ``n_unrepresentable`` int                             valid keypoints whose grasp the representation
                                                           cannot encode (excluded; ``representable_mask``)
+    ``n_duplicates``      int                             keypoints sharing a pixel with a more top-down
+                                                          grasp (excluded; ``one_grasp_per_pixel``)
     ====================  =====================  =======  ===============================================
 
     The keypoint grasps are :meth:`View.keypoint_grasps` (camera frame, ``P1`` = the visible
@@ -139,6 +146,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         depth_source: DepthSource = "gt",
         only_valid: bool = True,
         verify: bool = True,
+        one_grasp_per_pixel: bool = True,
     ) -> None:
         if isinstance(heatmap_stride, bool) or not isinstance(heatmap_stride, int) or heatmap_stride < 1:
             raise ConfigError(f"GraspSceneDataset: heatmap_stride must be an int >= 1, got {heatmap_stride!r}")
@@ -157,6 +165,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         self.depth_source = depth_source
         self.only_valid = bool(only_valid)
         self.verify = bool(verify)
+        self.one_grasp_per_pixel = bool(one_grasp_per_pixel)
         self.filters = {"object_split": object_split, "style_split": style_split, "layout": layout}
 
         index: list[tuple[Path, int]] = []
@@ -203,6 +212,11 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         )
         n_unrepresentable = int((keep & ~representable).sum())
         keep &= representable
+        n_duplicates = 0
+        if self.one_grasp_per_pixel and keep.any():
+            unique = _most_top_down_per_pixel(kp.pixels, all_grasps, view.codec_context(), keep)
+            n_duplicates = int((keep & ~unique).sum())
+            keep &= unique
         pixels = kp.pixels[keep]
         grasps = all_grasps.subset(np.flatnonzero(keep))
         fields = self._encode(grasps, view, path.name)
@@ -237,6 +251,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             "view": v,
             "n_invalid": n_invalid,
             "n_unrepresentable": n_unrepresentable,
+            "n_duplicates": n_duplicates,
         }
 
     def _encode(self, grasps: Any, view: Any, scene_name: str) -> dict[str, torch.Tensor]:
@@ -252,6 +267,23 @@ class GraspSceneDataset(torch.utils.data.Dataset):
                 raise e from None
             raise err from e
         return {k: torch.as_tensor(np.asarray(a), dtype=torch.float32) for k, a in encoded.items()}
+
+
+def _most_top_down_per_pixel(pixels: np.ndarray, grasps: Any, ctx: Any, keep: np.ndarray) -> np.ndarray:
+    """``(K,)`` bool: among the kept keypoints sharing one pixel (labelled grasps differ only by
+    their approach rotation about the contact axis), the one whose approach points most directly
+    at the platform (smallest ``approach . n`` in the base frame); ties keep the first."""
+    H_W = np.rint(pixels).astype(np.int64)
+    pix = H_W[:, 1] * (int(H_W[:, 0].max(initial=0)) + 1) + H_W[:, 0]
+    approach = grasps.transformed(ctx.T_base_from_cam, "base").approach
+    down = np.asarray(approach) @ np.asarray(ctx.platform_normal)
+    idx = np.flatnonzero(keep)
+    order = idx[np.lexsort((idx, down[idx], pix[idx]))]
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = pix[order[1:]] != pix[order[:-1]]
+    out = np.zeros(keep.shape, dtype=bool)
+    out[order[first]] = True
+    return out
 
 
 def _pad(tensors: Sequence[torch.Tensor], k_max: int, key: str) -> torch.Tensor:
@@ -303,4 +335,5 @@ def collate_grasp_scenes(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out["view"] = torch.tensor([item["view"] for item in batch], dtype=torch.int64)
     out["n_invalid"] = torch.tensor([item["n_invalid"] for item in batch], dtype=torch.int64)
     out["n_unrepresentable"] = torch.tensor([item.get("n_unrepresentable", 0) for item in batch], dtype=torch.int64)
+    out["n_duplicates"] = torch.tensor([item.get("n_duplicates", 0) for item in batch], dtype=torch.int64)
     return out

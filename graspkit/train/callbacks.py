@@ -4,8 +4,10 @@
 job, whatever the launcher: basic, joblib, submitit) it gathers each job's ``metrics.json`` under
 the sweep directory and writes ``metrics_table.md`` and ``metrics_table.csv`` there, one row per
 job with the job's overrides as columns (from ``metrics.json``'s ``overrides``, else the job's
-``.hydra/overrides.yaml``). Job directories without a ``metrics.json`` (a failed or interrupted
-job) get a row saying so rather than being left out. This module imports no torch.
+``.hydra/overrides.yaml``; the Markdown shows the overrides that differ between jobs as columns
+and lists the shared ones once, the CSV has them all). Job directories without a ``metrics.json``
+(a failed or interrupted job) get a row saying so rather than being left out. This module imports
+no torch.
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ def write_metrics_table(
 ) -> tuple[Path, Path]:
     """Write ``<name>.md`` (one table per material class, overall first) and ``<name>.csv`` (every
     ``class/metric``) in ``sweep_dir``. Returns the two paths."""
-    from graspkit.eval.metrics import METRIC_HEADERS, CLASS_NAMES, METRIC_NAMES, flatten_metrics
+    from graspkit.eval.metrics import CLASS_NAMES, METRIC_HEADERS, METRIC_NAMES, flatten_metrics
     from graspkit.io import atomic_write_text
 
     root = Path(sweep_dir)
@@ -94,11 +96,22 @@ def write_metrics_table(
     cols = ["n_gt", "n_det", *METRIC_NAMES]
     heads = [METRIC_HEADERS[c][0].replace("@r", f"@{radius:g}px" if radius is not None else "") for c in cols]
 
+    # the Markdown table shows the overrides that differ between jobs; the shared ones are listed once
+    varying = [k for k in keys if len({r["overrides"].get(k) for r in records}) > 1]
+    shared = [f"`{k}={records[0]['overrides'][k]}`" for k in keys if k not in varying]
     lines = [f"# Metrics of the sweep {root}", "", f"{len(records)} job(s); metrics on each job's held-out root."]
+    if shared:
+        lines += ["", "Overrides shared by every job: " + " ".join(shared)]
     for cls in CLASS_NAMES:
-        lines += ["", f"## {cls}", "", "| job | " + " | ".join([*keys, *heads]) + " |", "|---" * (1 + len(keys) + len(cols)) + "|"]
+        lines += [
+            "",
+            f"## {cls}",
+            "",
+            "| job | " + " | ".join([*varying, *heads]) + " |",
+            "|---" * (1 + len(varying) + len(cols)) + "|",
+        ]
         for r in records:
-            cells = [r["overrides"].get(k, "") for k in keys]
+            cells = [r["overrides"].get(k, "") for k in varying]
             if r["metrics"] is None:
                 cells += [r["status"]] + [""] * (len(cols) - 1)
             else:

@@ -92,7 +92,9 @@ class StageConfig(BaseModel):
         if self.scheduler == "multistep" and not self.milestones:
             raise ValueError("scheduler 'multistep' needs milestones (epochs at which lr *= gamma)")
         if self.milestones and self.scheduler != "multistep":
-            raise ValueError(f"milestones {self.milestones} are only used by scheduler 'multistep', not {self.scheduler!r}")
+            raise ValueError(
+                f"milestones {self.milestones} are only used by scheduler 'multistep', not {self.scheduler!r}"
+            )
         if not all(0.0 <= b < 1.0 for b in self.betas):
             raise ValueError(f"betas must lie in [0, 1), got {self.betas}")
         return self
@@ -111,7 +113,9 @@ class DWAStageConfig(StageConfig):
         if self.batch_size < 2:
             raise ValueError("batch_size (crops per step) must be >= 2: BatchNorm needs more than one crop")
         if self.scheduler == "onecycle":
-            raise ValueError("scheduler 'onecycle' is not supported for dwa (its steps per epoch depend on the keypoints)")
+            raise ValueError(
+                "scheduler 'onecycle' is not supported for dwa (its steps per epoch depend on the keypoints)"
+            )
         return self
 
 
@@ -154,9 +158,9 @@ class TrainingConfig(BaseModel):
     def _check(self) -> TrainingConfig:
         if len(set(self.stages)) != len(self.stages):
             raise ValueError(f"stages: each stage at most once, got {self.stages}")
-        if self.dwa_normals == "source" and "normals" in self.stages and "dwa" in self.stages:
-            if self.stages.index("normals") > self.stages.index("dwa"):
-                raise ValueError("stages: with dwa_normals=source the normals stage must run before dwa")
+        both = "normals" in self.stages and "dwa" in self.stages
+        if self.dwa_normals == "source" and both and self.stages.index("normals") > self.stages.index("dwa"):
+            raise ValueError("stages: with dwa_normals=source the normals stage must run before dwa")
         return self
 
     def stage(self, name: str) -> StageConfig:

@@ -113,7 +113,6 @@ def init_distributed(device_spec: str) -> DistInfo:
     A single process (no torchrun, or ``WORLD_SIZE=1``) gets ``enabled=False`` and no process group.
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
     local = int(os.environ.get("LOCAL_RANK", "0"))
     device = resolve_device(device_spec, local)
     if world <= 1:
@@ -207,7 +206,9 @@ def move_to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, 
         if isinstance(v, torch.Tensor):
             out[k] = v.to(device, non_blocking=True)
         elif isinstance(v, Mapping):
-            out[k] = {kk: vv.to(device, non_blocking=True) if isinstance(vv, torch.Tensor) else vv for kk, vv in v.items()}
+            out[k] = {
+                kk: vv.to(device, non_blocking=True) if isinstance(vv, torch.Tensor) else vv for kk, vv in v.items()
+            }
         else:
             out[k] = v
     return out

@@ -18,12 +18,15 @@ Order of events (see :mod:`graspkit.train.stages` for the stages themselves):
    A checkpoint is written after every epoch, every ``checkpoint_every_n_steps`` steps, at the end
    of each stage, and when ``max_steps`` stops the run.
 4. Rank 0 writes the final model (``<output_dir>/model``), evaluates it on ``data.test`` and writes
-   ``metrics.json`` / ``metrics.md``; TensorBoard scalars go to ``<output_dir>/tensorboard``.
+   ``metrics.json`` / ``metrics.md``; TensorBoard scalars (x axis: the global optimizer step) go to
+   ``<output_dir>/tensorboard``: ``train/<stage>/<loss, loss_<field>, lr>`` per step,
+   ``epoch/<stage>/<train_loss, val_loss>`` per epoch, ``eval/<class>/<metric>`` at the end.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -159,7 +162,7 @@ class _Writer:
         if directory is not None:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.w = SummaryWriter(log_dir=str(directory), purge_step=purge_step or None)
+            self.w = SummaryWriter(log_dir=str(directory), purge_step=purge_step if purge_step > 1 else None)
 
     def scalar(self, tag: str, value: float, step: int) -> None:
         if self.w is not None and value is not None and math.isfinite(float(value)):
@@ -300,7 +303,9 @@ class Trainer:
             batches = self._batches(stage, stage_index, epoch)
             start = self.position.batch
             loader = _loader(self.train_set, batches[start:], conf, rt.derive_seed(conf.seed, stage_index, epoch, 2))
-            bar = _progress(conf.progress and dist.is_main, len(batches), start, f"{stage.name} {epoch + 1}/{cfg.epochs}")
+            bar = _progress(
+                conf.progress and dist.is_main, len(batches), start, f"{stage.name} {epoch + 1}/{cfg.epochs}"
+            )
             t0 = time.perf_counter()
             items0, steps0 = rec["items"], rec["steps"]
             for bi, raw in enumerate(loader, start=start):
@@ -309,7 +314,9 @@ class Trainer:
                 gen = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 1))
                 # a stage whose step count depends on the batch (dwa) takes the maximum over ranks, so
                 # every rank joins every gradient all-reduce
-                n_steps = rt.all_reduce_max_int(dist, stage.n_steps(batch)) if dist.enabled and stage.variable_steps else None
+                n_steps = (
+                    rt.all_reduce_max_int(dist, stage.n_steps(batch)) if dist.enabled and stage.variable_steps else None
+                )
                 for loss, logs, n in stage.losses(batch, forward, gen, n_steps=n_steps):
                     optimizer.zero_grad(set_to_none=True)
                     loss.backward()
@@ -326,7 +333,9 @@ class Trainer:
                     if n and self.position.global_step % conf.train.log_every_n_steps == 0:
                         for k, v in logs.items():
                             writer.scalar(f"train/{stage.name}/{k}", float(v), self.position.global_step)
-                        writer.scalar(f"train/{stage.name}/lr", optimizer.param_groups[0]["lr"], self.position.global_step)
+                        writer.scalar(
+                            f"train/{stage.name}/lr", optimizer.param_groups[0]["lr"], self.position.global_step
+                        )
                     if bar is not None and n:
                         bar.set_postfix(loss=f"{float(logs['loss']):.4g}", refresh=False)
                 self.position.batch = bi + 1
@@ -353,17 +362,19 @@ class Trainer:
             rec.update(epochs=epoch + 1, train_loss=train_loss)
             if scheduler is not None and cfg.scheduler == "multistep":
                 scheduler.step()
-            writer.scalar(f"epoch/{stage.name}/train_loss", train_loss, epoch + 1)
+            writer.scalar(f"epoch/{stage.name}/train_loss", train_loss, self.position.global_step)
             val_every = conf.train.val_every_n_epochs
             if self.test_set is not None and val_every and (epoch + 1) % val_every == 0:
                 if dist.is_main:
                     rec["val_loss"] = self.validate(stage, stage_index, epoch)
-                    writer.scalar(f"epoch/{stage.name}/val_loss", rec["val_loss"], epoch + 1)
+                    writer.scalar(f"epoch/{stage.name}/val_loss", rec["val_loss"], self.position.global_step)
                 rt.barrier(dist)
             if dist.is_main:
-                done = rec["items"] - items0
-                print(f"stage {stage.name} epoch {epoch + 1}/{cfg.epochs}: train loss {_f(train_loss)}, "
-                      f"val loss {_f(rec.get('val_loss'))}, {rec['steps'] - steps0} steps, {done} {stage.unit}")  # fmt: skip
+                done, steps = rec["items"] - items0, rec["steps"] - steps0
+                print(
+                    f"stage {stage.name} epoch {epoch + 1}/{cfg.epochs}: train loss {_f(train_loss)}, "
+                    f"val loss {_f(rec.get('val_loss'))}, {steps} steps, {done} {stage.unit}"
+                )
             running = (0.0, 0)
             self.position.epoch, self.position.batch = epoch + 1, 0
             self.save_checkpoint(stage, optimizer, scheduler, running)
@@ -442,6 +453,7 @@ def run_training(conf: TrainConfig, output_dir: str | Path, *, overrides: list[s
         if conf.threads is not None:
             torch.set_num_threads(conf.threads)
         if conf.deterministic:
+            os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")  # cuBLAS needs it for determinism
             torch.use_deterministic_algorithms(True)
             torch.backends.cudnn.deterministic = True
             torch.backends.cudnn.benchmark = False
@@ -451,7 +463,8 @@ def run_training(conf: TrainConfig, output_dir: str | Path, *, overrides: list[s
         if dist.is_main:
             out.mkdir(parents=True, exist_ok=True)
             atomic_write_json(out / CONFIG_FILE, trainer.config_doc)
-        writer = _Writer(out / TENSORBOARD_DIR if dist.is_main else None, trainer.position.global_step)
+        # on resume, drop events logged after the checkpoint (every scalar is indexed by the global step)
+        writer = _Writer(out / TENSORBOARD_DIR if dist.is_main else None, trainer.position.global_step + 1)
         try:
             completed = trainer.run(writer)
             result = TrainResult(out, completed, trainer.position, dict(trainer.history))

@@ -214,7 +214,7 @@ def test_torch_dataset_on_generated_scenes(dataset):
     import graspkit
     from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
 
-    ds = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4)
+    ds = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4, one_grasp_per_pixel=False)
     assert len(ds) == 4
     item = ds[0]
     assert item["image"].shape == (3, 96, 128) and item["heatmap"].shape == (1, 24, 32)
@@ -224,11 +224,18 @@ def test_torch_dataset_on_generated_scenes(dataset):
     ctx = scene.view(0).codec_context()
     back = rep.decode({k: v.double().numpy() for k, v in item["fields"].items()}, ctx)
     kp = scene.view(0).keypoint_grasps()
-    ref = kp.subset(np.flatnonzero(scene.view(0).keypoints.valid)).transformed(ctx.T_base_from_cam, "base")
+    keep = scene.view(0).keypoints.valid & rep.representable_mask(kp, ctx)
+    assert item["n_unrepresentable"] == int((scene.view(0).keypoints.valid & ~keep).sum())
+    ref = kp.subset(np.flatnonzero(keep)).transformed(ctx.T_base_from_cam, "base")
     dt, dr, _ = graspkit.grasp_pose_errors(ref, back, symmetric=False)
     assert dt.max() < 1e-5 and dr.max() < 1e-4  # float32 fields
     batch = collate_grasp_scenes([ds[0], ds[1]])
     assert batch["image"].shape[0] == 2 and batch["keypoint_mask"].shape[0] == 2
+    # one grasp per keypoint pixel (the most top-down one), duplicates counted
+    dedup = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4)[0]
+    pix = np.rint(dedup["keypoints"].numpy()).astype(int)
+    assert len({tuple(p) for p in pix}) == len(pix)
+    assert dedup["keypoints"].shape[0] + dedup["n_duplicates"] == item["keypoints"].shape[0]
 
 
 def test_bad_config_is_rejected():

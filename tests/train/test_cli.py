@@ -83,15 +83,20 @@ def _metrics(recall: float) -> dict:
 
 
 def test_metrics_table_of_a_sweep(tmp_path):
-    _fake_job(tmp_path, 0, ["normal_source=learned", "backbone=resnet18"], _metrics(0.25))
-    _fake_job(tmp_path, 10, ["normal_source=none", "backbone=resnet18"], _metrics(0.5))
-    _fake_job(tmp_path, 2, ["normal_source=none", "+seed=3"], None)  # a job that died
+    _fake_job(tmp_path, 0, ["normal_source=learned", "backbone=resnet18", "threads=1"], _metrics(0.25))
+    _fake_job(tmp_path, 10, ["normal_source=none", "backbone=resnet18", "threads=1"], _metrics(0.5))
+    _fake_job(tmp_path, 2, ["normal_source=none", "+seed=3", "threads=1"], None)  # a job that died
     records = collect_job_metrics(tmp_path)
     assert [r["job"] for r in records] == ["0", "2", "10"]  # by job number
-    assert records[1]["status"] == "no metrics.json" and records[1]["overrides"] == {"normal_source": "none", "seed": "3"}
+    assert records[1]["status"] == "no metrics.json" and records[1]["overrides"] == {
+        "normal_source": "none",
+        "seed": "3",
+        "threads": "1",
+    }
     md, csv_path = write_metrics_table(tmp_path)
     text = md.read_text()
     assert "## overall" in text and "## transparent" in text
+    assert "Overrides shared by every job: `threads=1`" in text  # not a column of the Markdown
     header = next(line for line in text.splitlines() if line.startswith("| job |"))
     assert header.startswith("| job | normal_source | backbone | seed | GT kps | dets | P@4px | R@4px |")
     overall = text.split("## overall")[1].split("##")[0]
@@ -101,6 +106,7 @@ def test_metrics_table_of_a_sweep(tmp_path):
     assert [r["job"] for r in rows] == ["0", "2", "10"]
     assert rows[2]["overall/kp_recall"] == "0.5" and rows[0]["transparent/depth_rmse_m"] == "0.5"
     assert rows[1]["status"] == "no metrics.json" and rows[1]["overall/kp_recall"] == ""
+    assert all(r["threads"] == "1" for r in rows)  # the CSV keeps every override
 
 
 @pytest.mark.slow

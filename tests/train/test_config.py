@@ -16,7 +16,11 @@ def _conf(*overrides: str) -> TrainConfig:
 
 def test_defaults_are_the_quick_preset_on_the_paper_pipeline():
     conf = _conf()
-    assert (conf.representation.name, conf.detector.name, conf.normal_source.name) == ("monograsp", "heatmap", "learned")
+    assert (conf.representation.name, conf.detector.name, conf.normal_source.name) == (
+        "monograsp",
+        "heatmap",
+        "learned",
+    )
     assert (conf.head.name, conf.backbone.name) == ("dwa", "resnet18")
     assert conf.train.stages == ["detector", "normals", "dwa"] and conf.train.dwa_normals == "gt"
     assert conf.crop.size == 48 and conf.train.dwa.batch_size == 32
@@ -33,8 +37,16 @@ def test_paper_preset_pins_the_reference_settings():
     assert (nrm.optimizer, nrm.scheduler, nrm.batch_size, nrm.grad_clip_norm) == ("adamw", "onecycle", 4, 0.1)
     assert conf.backbone.name == "swin_base_paper" and conf.crop.size == 112
     assert conf.detector.options["backbone"] == "dla34" and conf.detector.options["head_channels"] == 256
-    # a command-line choice wins over the preset's
+    assert conf.normal_source.options["backbone"] == "tf_efficientnet_b5"  # Bae et al.'s encoder
+    # a command-line choice or option wins over the preset's
     assert _conf("preset=paper", "backbone=resnet18").backbone.name == "resnet18"
+    assert _conf("preset=paper", "detector.options.backbone=resnet34").detector.options["backbone"] == "resnet34"
+
+
+def test_paper_component_options_apply_only_to_their_component():
+    conf = _conf("preset=paper", "detector=oracle", "normal_source=none")  # validates: nothing stray added
+    assert conf.detector.options == {} and conf.normal_source.options == {}
+    assert _conf("detector=oracle").detector.options == {}
 
 
 def test_pipeline_config_drops_the_head_options_the_pipeline_supplies():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 
@@ -39,6 +41,12 @@ def test_interrupt_and_resume_equals_the_uninterrupted_run(tmp_path, tiny_config
     state = ckpts.load_state(ckpts.latest())
     assert state["stage_name"] == "detector" and state["position"]["global_step"] == 3
     assert {int(s["step"]) for s in state["optimizer"]["state"].values()} == {3}  # Adam's step counters
+    # pretend the run died before writing its last checkpoint: resume from the epoch-1 one (step 2),
+    # so step 3 is trained -- and logged -- a second time
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert (out / "checkpoints" / "step_000000002").is_dir()
+    latest["name"] = "step_000000002"
+    (out / "checkpoints" / "latest.json").write_text(json.dumps(latest))
     # 2) resume, stop again inside the DWA stage's first epoch
     dwa_start = full.stages["detector"]["steps"] + full.stages["normals"]["steps"]
     second = run_training(tiny_config(out, *EPOCHS, "resume=true", f"train.max_steps={dwa_start + 2}"), out)
@@ -53,6 +61,16 @@ def test_interrupt_and_resume_equals_the_uninterrupted_run(tmp_path, tiny_config
     for name in ("detector", "normals", "dwa"):
         for key in ("steps", "items", "epochs", "train_loss", "val_loss"):
             assert third.stages[name][key] == full.stages[name][key], (name, key)
+    # TensorBoard: the re-run step replaced the stale event (purge on resume), nothing is duplicated
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(out / "tensorboard"))
+    acc.Reload()
+    ref = EventAccumulator(str(full_dir / "tensorboard"))
+    ref.Reload()
+    for tag in ("train/detector/loss", "train/dwa/loss", "epoch/normals/train_loss"):
+        got = [(e.step, e.value) for e in acc.Scalars(tag)]
+        assert got == [(e.step, e.value) for e in ref.Scalars(tag)], tag
 
 
 def test_seeds_and_stage_identity(tmp_path, tiny_config, uninterrupted):

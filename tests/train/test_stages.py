@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import random
 
 import numpy as np
@@ -144,12 +145,12 @@ def test_heatmap_stride_must_match_the_detector(tiny_config):
 # ----------------------------------------------------------------------------------- runtime
 def test_epoch_batches_hand_worked_and_sharded():
     b = rt.epoch_batches(5, 2, seed=0, position=(0, 0))
-    assert [len(x) for x in b] == [2, 2, 1] and sorted(sum(b, [])) == [0, 1, 2, 3, 4]
+    assert [len(x) for x in b] == [2, 2, 1] and sorted(itertools.chain(*b)) == [0, 1, 2, 3, 4]
     assert b == rt.epoch_batches(5, 2, seed=0, position=(0, 0))
     assert b != rt.epoch_batches(5, 2, seed=0, position=(0, 1))  # a new order every epoch
     shards = [rt.epoch_batches(5, 2, seed=0, position=(0, 0), rank=r, world_size=2) for r in range(2)]
     assert [len(s) for s in shards] == [2, 2]  # same number of batches on every rank
-    items = sum(shards[0], []) + sum(shards[1], [])
+    items = list(itertools.chain(*shards[0], *shards[1]))
     assert len(items) == 6 and set(items) == set(range(5))  # padded by wrapping around (one repeat)
 
 

@@ -12,7 +12,7 @@ import torch
 from graspkit.core.errors import ConfigError
 from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
 from graspkit.eval.metrics import CLASS_NAMES, METRIC_NAMES
-from graspkit.train.checkpoint import CheckpointError, Checkpointer, load_pipeline, load_weights
+from graspkit.train.checkpoint import Checkpointer, CheckpointError, load_pipeline, load_weights
 from graspkit.train.trainer import run_training
 
 
@@ -52,7 +52,7 @@ def test_outputs(run, tiny_root):
 
 
 def test_loaded_pipeline_predicts_base_frame_grasps(run, tiny_root):
-    out, conf, _ = run
+    out, _, _ = run
     pipeline = load_pipeline(out)
     assert not pipeline.training
     ds = GraspSceneDataset(tiny_root)
@@ -102,7 +102,12 @@ def test_tensorboard_scalars(run):
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
     for stage in ("detector", "normals", "dwa"):
-        assert {f"train/{stage}/loss", f"train/{stage}/lr", f"epoch/{stage}/train_loss", f"epoch/{stage}/val_loss"} <= tags
+        assert {
+            f"train/{stage}/loss",
+            f"train/{stage}/lr",
+            f"epoch/{stage}/train_loss",
+            f"epoch/{stage}/val_loss",
+        } <= tags
     assert {"train/dwa/loss_d", "train/dwa/loss_w", "train/dwa/loss_phi", "eval/overall/depth_rmse_m"} <= tags
     steps = [e.step for e in acc.Scalars("train/detector/loss")]
     assert steps == list(range(1, result.stages["detector"]["steps"] + 1))
@@ -145,5 +150,5 @@ def test_oracle_detector_without_normals(tmp_path, tiny_config):
 
 def test_crop_size_the_head_cannot_take(tmp_path, tiny_config):
     conf = tiny_config(tmp_path, "backbone=convnext_atto", "crop.size=8")
-    with pytest.raises(ConfigError, match="crop.size=8"):
+    with pytest.raises(ConfigError, match=r"crop\.size=8"):
         run_training(conf, tmp_path)

@@ -8,15 +8,11 @@
 #     (baegwangbin/surface_normal_uncertainty train.py: AdamW, lr 3.57e-4 with OneCycleLR (div 25,
 #     final div 1e4), weight decay 0.01, batch 4, gradient clipping 0.1) for 30 epochs like the
 #     other two networks (Bae et al. train 5 epochs on NYUv2, a much larger set).
-#   The detector options below are HeatmapDetector's; with another detector (e.g. detector=oracle)
-#   drop them: ~detector.options.backbone ~detector.options.head_channels
+#   Component options (conf/preset/components/paper_<slot>_<choice>.yaml) apply only to that choice:
+#   DLA-34 for detector=heatmap, EfficientNet-B5 (Bae et al.'s encoder) for normal_source=learned; with
+#   detector=oracle or normal_source=none nothing is added.
 defaults:
   - override /backbone: swin_base_paper
-
-detector:
-  options:
-    backbone: dla34
-    head_channels: 256
 
 crop:
   size: 112

@@ -1,0 +1,473 @@
+"""Grasp methods for the evaluation protocols: one interface over learned pipelines, depth baselines
+and an oracle.
+
+A :class:`GraspMethod` turns one observation batch of ``B`` images into ``B`` scored
+:class:`~graspkit.core.grasps.GraspSet` s in the **base frame**, sorted **best first** (descending
+score, ties in the method's own order). The protocols (:mod:`graspkit.eval.protocols`) execute the
+first grasps of that list, or the one nearest the camera.
+
+Inputs: every method declares what it ``consumes`` (names of :data:`INPUTS`), and the protocols hand
+it only that (:func:`observation_batch`), so a depth baseline never sees the RGB image and a learned
+RGB pipeline never sees depth unless a component of it reads depth:
+
+=============== ===================================================================================
+input           batch keys (``B`` images; the layout of :func:`graspkit.infer.app.make_batch`)
+=============== ===================================================================================
+``rgb``         ``image (B, 3, H, W)`` float32 sRGB in ``[0, 1]``
+``sensor_depth`` ``sensor_depth (B, 1, H, W)`` float32 m, camera ``z``, 0 = no return (simulated sensor)
+``gt_depth``    ``depth (B, 1, H, W)`` float32 m, exact (ground truth)
+``gt_normals``  ``normals (B, 3, H, W)`` float32 outward unit normals, OpenCV camera frame, and
+                ``normal_valid (B, 1, H, W)`` bool
+``gt_objects``  ``objects``: ``B`` lists of :class:`~graspkit.data.format.PlacedObject` (true meshes
+                and poses, base frame); ``object_parts``: per image and object the convex parts
+                (object frame) the physics simulates; ``obstacles``: ``B`` lists of
+                ``(mesh, T_base_from_mesh)`` (the table)
+=============== ===================================================================================
+
+Every batch also has ``K (B, 3, 3)``, ``T_base_from_cam (B, 4, 4)`` (OpenCV camera: x right, y
+down, z forward) and ``platform_normal (B, 3)`` (base frame, ``+z`` for generated scenes).
+
+Methods (registered by :mod:`graspkit.builtin.methods` in the ``method`` slot):
+
+* ``monograsp`` — a trained :class:`~graspkit.pipeline.GraspPipeline` (``checkpoint=<dir>``,
+  :func:`graspkit.train.load_pipeline`); ``normal_source=<name>`` swaps the checkpoint's normal
+  source for a registered one without weights (``oracle``, ``from_depth``, ``none``) — the head must
+  accept the new crops (``none`` only fits a head trained without normals, which predicts ``n_x``).
+* ``monograsp_no_normals`` — the paper's "w/o normals" ablation: a checkpoint trained with
+  ``normal_source=none`` (checked); the ablation is two checkpoints, with and without normals.
+* ``depth_sensor`` / ``depth_gt`` / ``depth_mono`` — :class:`~graspkit.baselines.DepthGraspPipeline`
+  on simulated sensor depth (the Contact-GraspNet row), on exact depth (an upper bound of the
+  geometry) and on depth predicted by a trained :class:`~graspkit.baselines.MonoDepthNet`
+  (``model_dir=<dir>``; the NeWCRFs + Contact-GraspNet row).
+* ``oracle`` — :class:`OracleMethod`: the generator's own antipodal labels on the true meshes,
+  filtered by the trial's reachability (a sanity upper bound of the protocols).
+
+A method whose model path is missing raises :class:`~graspkit.core.errors.ConfigError` naming the
+command that makes one (:data:`MODEL_COMMANDS`).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from graspkit.core import se3
+from graspkit.core.errors import ConfigError, FieldError, FrameError
+from graspkit.core.grasps import GraspSet
+from graspkit.core.gripper import ParallelJawGripper
+
+__all__ = [
+    "BATCH_KEY_INPUTS",
+    "INPUTS",
+    "MODEL_COMMANDS",
+    "MODEL_PATH_OPTIONS",
+    "DepthBaselineMethod",
+    "GraspMethod",
+    "OracleMethod",
+    "PipelineMethod",
+    "build_method",
+    "load_monograsp_method",
+    "missing_model_error",
+    "model_path_option",
+    "sort_best_first",
+]
+
+INPUTS: dict[str, tuple[str, ...]] = {
+    "rgb": ("image",),
+    "sensor_depth": ("sensor_depth",),
+    "gt_depth": ("depth",),
+    "gt_normals": ("normals", "normal_valid"),
+    "gt_objects": ("objects", "object_parts", "obstacles"),
+}
+"""Input name -> the batch keys it puts into a method's batch (module docstring)."""
+
+BATCH_KEY_INPUTS: dict[str, str] = {"image": "rgb", "sensor_depth": "sensor_depth", "depth": "gt_depth",
+                                    "normals": "gt_normals", "normal_valid": "gt_normals"}  # fmt: skip
+"""Batch key a pipeline component reads -> the protocol input that provides it."""
+
+MODEL_PATH_OPTIONS = ("checkpoint", "model_dir")
+"""Factory options that name a trained model's directory (filled from ``models.<method>``)."""
+
+MODEL_COMMANDS: dict[str, str] = {
+    "monograsp": (
+        "graspkit generate n_scenes=8 && graspkit generate style_split=unseen n_scenes=4 && "
+        "graspkit train output_dir=models/monograsp   (then models.monograsp=models/monograsp)"
+    ),
+    "monograsp_no_normals": (
+        "graspkit train normal_source=none output_dir=models/monograsp_no_normals   "
+        "(same data as monograsp; then models.monograsp_no_normals=models/monograsp_no_normals)"
+    ),
+    "depth_mono": (
+        "python -c \"from graspkit.baselines.mono_depth import train_mono_depth; "
+        "train_mono_depth('data/familiar_seen', out_dir='models/mono_depth')\"   "
+        "(after graspkit generate; then models.depth_mono=models/mono_depth)"
+    ),
+}
+"""How to make the model each learned method loads (quoted in missing-model errors)."""
+
+
+def missing_model_error(method: str, option: str) -> ConfigError:
+    """The :class:`ConfigError` of a learned method without a model directory."""
+    how = MODEL_COMMANDS.get(method, "train one and pass its directory")
+    return ConfigError(
+        f"method {method!r} needs a trained model: {option} is null. Set models.{method}=<dir> "
+        f"(or method.options.{option}=<dir>). Make one with: {how}"
+    )
+
+
+# ============================================================================================ protocol
+@runtime_checkable
+class GraspMethod(Protocol):
+    """What the evaluation protocols run.
+
+    Attributes:
+        name: the method's name (the registry name for registered methods).
+        consumes: names of :data:`INPUTS` the method reads.
+    """
+
+    name: str
+    consumes: tuple[str, ...]
+
+    def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
+        """``B`` GraspSets, base frame, scored, sorted best first (see :func:`sort_best_first`)."""
+        ...
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able description (name, consumes, options, model paths) for result files."""
+        ...
+
+
+def sort_best_first(grasps: GraspSet, who: str) -> GraspSet:
+    """``grasps`` (base frame, numpy float64) ordered by descending score, ties kept in order.
+
+    Raises:
+        FrameError: the grasps are not in frame ``"base"``.
+        FieldError: the grasps have no scores or non-finite scores.
+    """
+    if not isinstance(grasps, GraspSet):
+        raise FieldError(f"{who}: expected a GraspSet per image, got {type(grasps).__name__}")
+    if grasps.frame != "base":
+        raise FrameError(f"{who}: grasps must be in the base frame, got frame {grasps.frame!r}")
+    g = grasps.numpy()
+    if g.scores is None:
+        raise FieldError(f"{who}: grasps carry no scores; a method must rank its grasps")
+    scores = np.asarray(g.scores, dtype=np.float64)
+    if not np.all(np.isfinite(scores)):
+        raise FieldError(f"{who}: non-finite grasp scores at {np.flatnonzero(~np.isfinite(scores))[:10].tolist()}")
+    order = np.argsort(-scores, kind="stable")
+    return g.subset(order)
+
+
+def _check_inputs(consumes: Sequence[str], who: str) -> tuple[str, ...]:
+    bad = [c for c in consumes if c not in INPUTS]
+    if bad:
+        raise ConfigError(f"{who}: unknown inputs {bad}; known: {sorted(INPUTS)}")
+    return tuple(dict.fromkeys(consumes))
+
+
+# ============================================================================================ learned
+class PipelineMethod:
+    """A :class:`~graspkit.pipeline.GraspPipeline` as a :class:`GraspMethod`.
+
+    ``consumes`` is ``rgb`` plus whatever the detector and normal source read
+    (:func:`graspkit.infer.app.consumed_keys` mapped by :data:`BATCH_KEY_INPUTS`).
+
+    Raises:
+        ConfigError: a component reads a batch key the protocols cannot provide (ground-truth
+            keypoints of ``detector=oracle``).
+    """
+
+    def __init__(self, pipeline: Any, *, name: str = "monograsp", info: Mapping[str, Any] | None = None) -> None:
+        from graspkit.infer.app import consumed_keys
+
+        self.pipeline = pipeline
+        self.name = name
+        used = ["rgb"]
+        for key, slot in consumed_keys(pipeline).items():
+            if key == "platform_normal" or key == "T_base_from_cam":
+                continue
+            if key not in BATCH_KEY_INPUTS:
+                raise ConfigError(
+                    f"method {name!r}: the pipeline's {slot} reads batch[{key!r}], which the evaluation protocols "
+                    f"do not provide (they provide {sorted(BATCH_KEY_INPUTS)}); evaluate a trained {slot}"
+                )
+            used.append(BATCH_KEY_INPUTS[key])
+        self.consumes = _check_inputs(used, f"method {name!r}")
+        self.info = dict(info or {})
+
+    def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
+        out = self.pipeline.predict(batch).grasps
+        return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
+
+    def describe(self) -> dict[str, Any]:
+        ns = type(self.pipeline.normal_source).__name__
+        return {"name": self.name, "consumes": list(self.consumes), "normal_source": ns, **self.info}
+
+
+def load_monograsp_method(
+    checkpoint: str | None,
+    *,
+    name: str = "monograsp",
+    normal_source: str | None = None,
+    normal_source_options: Mapping[str, Any] | None = None,
+    require_no_normals: bool = False,
+    device: str = "cpu",
+    top_k: int | None = None,
+    score_threshold: float | None = None,
+) -> PipelineMethod:
+    """A trained MonoGraspNet pipeline as a method.
+
+    Args:
+        checkpoint: directory accepted by :func:`graspkit.train.load_pipeline`; ``None`` raises.
+        name: the method's name (errors and results).
+        normal_source: ``None`` keeps the checkpoint's normal source; a registered name replaces
+            it by a freshly built one, which must have no trainable weights (``oracle``,
+            ``from_depth``, ``none``): the pipeline is recomposed, so a head that does not fit the
+            new crops (channels, or ``n_x`` not regressed for ``none``) is a ConfigError.
+        normal_source_options: factory options of that normal source.
+        require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
+        device: torch device of the weights.
+        top_k, score_threshold: override the pipeline's detection settings when given.
+
+    Raises:
+        ConfigError: no checkpoint, a checkpoint that does not fit the request.
+        CheckpointError: nothing loadable at ``checkpoint``.
+    """
+    if checkpoint is None:
+        raise missing_model_error(name, "checkpoint")
+    if not Path(checkpoint).exists():
+        raise ConfigError(
+            f"method {name!r}: checkpoint {checkpoint!r} does not exist. Make one with: "
+            f"{MODEL_COMMANDS.get(name, MODEL_COMMANDS['monograsp'])}"
+        )
+    from graspkit.pipeline import GraspPipeline
+    from graspkit.registry import get_registry
+    from graspkit.train import load_pipeline
+
+    pipeline = load_pipeline(checkpoint, device=device)
+    trained_with = type(pipeline.normal_source).__name__
+    if require_no_normals and getattr(pipeline.normal_source, "produces", ()):
+        raise ConfigError(
+            f"method {name!r}: checkpoint {checkpoint!r} was trained with normals ({trained_with}); the ablation "
+            f"needs one trained without: {MODEL_COMMANDS['monograsp_no_normals']}"
+        )
+    if normal_source is not None:
+        new = get_registry().create("normal_source", normal_source, **dict(normal_source_options or {}))
+        if hasattr(new, "parameters") and any(p.requires_grad for p in new.parameters()):
+            raise ConfigError(
+                f"method {name!r}: normal_source={normal_source!r} has trainable weights that the checkpoint does not "
+                "hold; use a checkpoint trained with it (normal_source=null) or one without weights"
+            )
+        try:
+            pipeline = GraspPipeline(
+                pipeline.representation,
+                pipeline.detector,
+                new.to(device),
+                pipeline.head,
+                crop=pipeline.crop,
+                top_k=pipeline.top_k,
+                score_threshold=pipeline.score_threshold,
+                gripper=pipeline.gripper,
+            ).eval()
+        except ConfigError as exc:
+            raise ConfigError(
+                f"method {name!r}: the checkpoint (trained with {trained_with}) does not fit "
+                f"normal_source={normal_source!r}: {exc}. For the no-normals ablation evaluate a checkpoint trained "
+                f"without normals: {MODEL_COMMANDS['monograsp_no_normals']}"
+            ) from exc
+    if top_k is not None:
+        pipeline.top_k = int(top_k)
+    if score_threshold is not None:
+        pipeline.score_threshold = float(score_threshold)
+    info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
+            "normal_source_override": normal_source, "top_k": pipeline.top_k,
+            "score_threshold": pipeline.score_threshold}  # fmt: skip
+    return PipelineMethod(pipeline, name=name, info=info)
+
+
+# ============================================================================================ depth
+class DepthBaselineMethod:
+    """A :class:`~graspkit.baselines.DepthGraspPipeline` as a :class:`GraspMethod`.
+
+    ``consumes``: ``sensor_depth`` (``depth_source="sensor"``), ``gt_depth`` (``"gt"``) or ``rgb``
+    (``"mono"``: the depth comes from the image).
+    """
+
+    _INPUT: ClassVar[dict[str, str]] = {"sensor": "sensor_depth", "gt": "gt_depth", "mono": "rgb"}
+
+    def __init__(self, pipeline: Any, *, name: str, info: Mapping[str, Any] | None = None) -> None:
+        self.pipeline = pipeline
+        self.name = name
+        self.consumes = (self._INPUT[pipeline.depth_source],)
+        self.info = dict(info or {})
+
+    def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
+        out = self.pipeline.predict(batch).grasps
+        return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "consumes": list(self.consumes), "depth_source": self.pipeline.depth_source,
+                **self.info}  # fmt: skip
+
+
+# ============================================================================================ oracle
+@dataclass(frozen=True)
+class OracleSettings:
+    """Options of :class:`OracleMethod` (lengths in metres).
+
+    Attributes:
+        n_samples, mu, n_rotations, opening_margin: the generator's antipodal sampling per object
+            (:class:`graspkit.data.generate.GraspLabelConfig`).
+        pregrasp_offset: the trial's pre-grasp distance; the open hand is checked for collisions
+            at the grasp pose and at ``approach_checks`` evenly spaced points back to it.
+        open_width: opening of the hand along the approach (``None`` = ``max_width``, as
+            :class:`graspkit.sim.TrialConfig` with ``open_margin=None`` opens).
+        approach_checks: number of poses checked along the approach (>= 1; the grasp pose is one).
+        max_grasps: at most this many grasps are returned (best first).
+        seed: seed of the sampling (the same scene and seed give the same grasps).
+    """
+
+    n_samples: int = 300
+    mu: float = 0.5
+    n_rotations: int = 8
+    opening_margin: float = 0.01
+    pregrasp_offset: float = 0.05
+    open_width: float | None = None
+    approach_checks: int = 3
+    max_grasps: int = 100
+    seed: int = 0
+
+
+class OracleMethod:
+    """Ground-truth grasps: the generator's antipodal labels on the true meshes (an upper bound).
+
+    Per image: :func:`graspkit.data.generate.scene_grasps` samples antipodal grasps on every object's
+    mesh (friction cone ``mu``) and keeps those clear of the table and the other objects at
+    ``width + opening_margin``; then the *trial's* motion is checked — the hand opened to
+    ``open_width`` must be collision-free (against the table and **every** object, the target
+    included, as :class:`graspkit.sim.GraspTrialSim` fails any approach contact) at the grasp pose
+    and along the approach back to ``pregrasp_offset``. That check uses the objects' convex parts
+    (``batch["object_parts"]``, the shapes MuJoCo simulates, which bulge beyond the mesh where it is
+    concave) when the batch has them, else the meshes.
+
+    Score in ``[0, 1]`` = ``0.5 * (1 - z . n) / 2 + 0.5 * max(0, 1 - d / r)`` with ``z`` the
+    approach, ``n`` the platform normal (top-down grasps score high), ``d`` the distance of the
+    grasp centre from the object's centre of mass (its mesh's) and ``r`` the object's bounding
+    radius (grasps near the centre of mass hold against gravity torque). Sorted best first, at most
+    ``max_grasps``.
+
+    Consumes ``gt_objects`` only.
+    """
+
+    consumes = ("gt_objects",)
+
+    def __init__(self, settings: OracleSettings | None = None, *, name: str = "oracle") -> None:
+        self.settings = settings or OracleSettings()
+        s = self.settings
+        if s.approach_checks < 1 or s.max_grasps < 1 or s.n_samples < 1 or s.n_rotations < 1:
+            raise ConfigError(f"oracle: approach_checks, max_grasps, n_samples, n_rotations must be >= 1, got {s}")
+        if s.pregrasp_offset < 0:
+            raise ConfigError(f"oracle: pregrasp_offset must be >= 0, got {s.pregrasp_offset}")
+        self.name = name
+        self.gripper = ParallelJawGripper.panda()
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "consumes": list(self.consumes), **self.settings.__dict__}
+
+    def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
+        for key in ("objects", "obstacles", "platform_normal"):
+            if key not in batch:
+                raise FieldError(f"method {self.name!r}: batch has no {key!r} (it consumes gt_objects)")
+        out = []
+        parts = batch.get("object_parts") or [None] * len(batch["objects"])
+        for b, (objects, obstacles) in enumerate(zip(batch["objects"], batch["obstacles"], strict=True)):
+            normal = np.asarray(batch["platform_normal"][b], dtype=np.float64)
+            out.append(self.grasps_for_scene(objects, obstacles, normal, seed=self.settings.seed + b, parts=parts[b]))
+        return out
+
+    def grasps_for_scene(
+        self,
+        objects: Sequence[Any],
+        obstacles: Sequence[tuple[Any, np.ndarray]],
+        platform_normal: np.ndarray,
+        seed: int,
+        parts: Sequence[Sequence[Any]] | None = None,
+    ) -> GraspSet:
+        """Scored reachable antipodal grasps of ``objects`` (PlacedObject-like: ``.mesh``,
+        ``.T_world_from_obj``) among ``obstacles``, base frame, best first; ``parts`` (convex parts
+        per object, object frame) replace the meshes in the approach check."""
+        from graspkit.data.generate import GraspLabelConfig, scene_grasps
+        from graspkit.data.labels import collision_free_mask
+
+        s, g = self.settings, self.gripper
+        if len(obstacles) != 1:
+            raise FieldError(f"method {self.name!r}: expected one obstacle (the table), got {len(obstacles)}")
+        table = obstacles[0][0]
+        cfg = GraspLabelConfig(n_samples=s.n_samples, mu=s.mu, n_rotations=s.n_rotations,
+                               opening_margin=s.opening_margin)  # fmt: skip
+        grasps, index, free = scene_grasps(objects, g, cfg, table, np.random.default_rng(seed))
+        keep = np.flatnonzero(free)
+        grasps, index = grasps.subset(keep), index[keep]
+        if len(grasps):
+            scene = [(obstacles[0][0], np.asarray(obstacles[0][1], dtype=np.float64))]
+            if parts is None:
+                scene += [(o.mesh, o.T_world_from_obj) for o in objects]
+            else:
+                scene += [(p, o.T_world_from_obj) for o, ps in zip(objects, parts, strict=True) for p in ps]
+            opening = g.max_width if s.open_width is None else min(float(s.open_width), g.max_width)
+            ok = np.ones(len(grasps), dtype=bool)
+            for t in np.linspace(0.0, s.pregrasp_offset, s.approach_checks):
+                T_back = np.eye(4)
+                T_back[2, 3] = -t  # along -approach, in the gripper frame
+                moved = GraspSet(se3.pose_compose(grasps.poses, T_back), grasps.widths, "base")
+                ok[ok] &= collision_free_mask(moved.subset(np.flatnonzero(ok)), scene, g, opening=opening)
+            grasps, index = grasps.subset(np.flatnonzero(ok)), index[ok]
+        if not len(grasps):
+            return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0), contacts=np.zeros((0, 2, 3)),
+                            gripper=g)  # fmt: skip
+        com = np.stack([se3.transform_points(o.T_world_from_obj, np.asarray(o.mesh.center_mass)) for o in objects])
+        radius = np.array([float(np.linalg.norm(o.mesh.extents)) / 2.0 for o in objects])
+        d = np.linalg.norm(grasps.centers(g) - com[index], axis=-1)
+        top_down = (1.0 - grasps.approach @ platform_normal) / 2.0
+        scores = 0.5 * top_down + 0.5 * np.clip(1.0 - d / radius[index], 0.0, 1.0)
+        ranked = sort_best_first(grasps.with_scores(scores), f"method {self.name!r}")
+        return ranked.subset(slice(0, s.max_grasps))
+
+
+# ============================================================================================ building
+def model_path_option(name: str) -> str | None:
+    """The option of registered method ``name`` that names its model directory
+    (:data:`MODEL_PATH_OPTIONS`), or None for a method without a trained model."""
+    from graspkit.registry import get_registry
+
+    params = inspect.signature(get_registry().get("method", name).factory).parameters
+    return next((k for k in MODEL_PATH_OPTIONS if k in params), None)
+
+
+def build_method(name: str, options: Mapping[str, Any] | None = None, models: Mapping[str, Any] | None = None) -> Any:
+    """Build registered method ``name`` with ``options``; a null model-path option
+    (:data:`MODEL_PATH_OPTIONS`) is filled from ``models[name]`` when that is set.
+
+    Raises:
+        ConfigError: unknown method or option, or a learned method without a model (naming the
+            command that makes one).
+    """
+    from graspkit.registry import get_registry
+
+    reg = get_registry()
+    if name not in reg.names("method"):
+        raise ConfigError(f"unknown method {name!r}; registered methods: {reg.names('method') or 'none'}")
+    opts = dict(options or {})
+    key, path = model_path_option(name), (models or {}).get(name)
+    if key is not None and opts.get(key) is None and path is not None:
+        opts[key] = str(path)
+    method = reg.get("method", name).factory(**opts)
+    if not isinstance(method, GraspMethod):
+        raise ConfigError(f"method {name!r}: its factory returned {type(method).__name__}, not a GraspMethod")
+    _check_inputs(method.consumes, f"method {name!r}")
+    return method

@@ -1,0 +1,408 @@
+"""Results tables of ``graspkit evaluate`` in the paper's layout, and the sweep comparison.
+
+Per job (:func:`write_report`, next to ``results.json``):
+
+* ``results.md`` — success rate (%) per object and averaged, in columns **S** / **Un-S** (seen /
+  unseen scene styles) and their mean; averages of familiar / unfamiliar objects; per material
+  class (normal / reflective / transparent, and transparent + reflective); clutter completion rates
+  per scene size; the analytic check against the physics outcome.
+* ``results.csv`` — the same numbers in long form: ``section, row, column, rate, successes,
+  trials`` (:func:`result_cells`), rates as fractions in ``[0, 1]``.
+* ``results.png`` — a bar plot of the summary cells (drawn with PIL; no matplotlib).
+
+Per sweep (:class:`ComparisonCallback`, a Hydra callback at ``on_multirun_end``): every job's
+``results.json`` under the sweep directory, gathered by
+:func:`graspkit.train.callbacks.collect_job_metrics` (one record per job directory, failed jobs
+included), becomes ``comparison.md`` / ``.csv`` / ``.png`` / ``.json`` with one column per job's
+method and each job's overrides and complete config recorded.
+
+Rates are successes / trials with every missing grasp counted as a failed trial; ``-`` marks an
+empty cell (nothing of that group was evaluated).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
+__all__ = [
+    "PAPER_REFERENCE",
+    "SUMMARY_ROWS",
+    "Cell",
+    "ComparisonCallback",
+    "draw_bar_plot",
+    "format_comparison_markdown",
+    "format_results_markdown",
+    "result_cells",
+    "write_comparison",
+    "write_report",
+]
+
+STYLE_COLUMNS = (("seen", "S"), ("unseen", "Un-S"))
+MATERIAL_ROWS = (("normal", "normal"), ("reflective", "reflective"), ("transparent", "transparent"),
+                 ("challenging", "transparent + reflective"))  # fmt: skip
+SUMMARY_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("group", "familiar", "S"),
+    ("group", "familiar", "Un-S"),
+    ("group", "unfamiliar", "S"),
+    ("group", "unfamiliar", "Un-S"),
+    ("group", "average", "avg"),
+    ("material", "normal", "avg"),
+    ("material", "reflective", "avg"),
+    ("material", "transparent", "avg"),
+    ("material", "transparent + reflective", "avg"),
+    ("clutter", "4", "completion"),
+    ("clutter", "5", "completion"),
+    ("clutter", "all", "completion"),
+)
+"""Cells of the comparison table and the bar plot: ``(section, row, column)`` of :func:`result_cells`."""
+
+PAPER_REFERENCE = (
+    "MonoGraspNet paper (real robot, not this simulation): transparent / reflective objects 78.9 % "
+    "(MonoGraspNet) vs 28.9 % (depth-based Contact-GraspNet); NeWCRFs monocular depth + Contact-GraspNet "
+    "23.3 %; normals ablation on glass 80.0 % with vs 66.7 % without normals."
+)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One number of the results: ``rate`` in ``[0, 1]`` (or None) of ``successes`` / ``trials``."""
+
+    section: str
+    row: str
+    column: str
+    rate: float | None
+    successes: int | None = None
+    trials: int | None = None
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:.1f}"
+
+
+def _cell(section: str, row: str, column: str, acc: Mapping[str, Any] | None) -> Cell:
+    if not acc:
+        return Cell(section, row, column, None, 0, 0)
+    return Cell(section, row, column, acc.get("rate"), acc.get("successes"), acc.get("trials"))
+
+
+def result_cells(metrics: Mapping[str, Any]) -> list[Cell]:
+    """Every number of a job's ``metrics`` (:func:`graspkit.eval.protocols.summarize`) as cells.
+
+    Sections: ``object`` (row = object name, columns S / Un-S / avg), ``group`` (rows familiar /
+    unfamiliar / average), ``material`` (normal / reflective / transparent / transparent +
+    reflective), ``clutter`` (row = scene size or ``all``; columns ``completion`` and
+    ``grasp_success``; ``successes`` / ``trials`` = objects removed / initial and successful /
+    executed grasps).
+    """
+    single = metrics.get("single", {})
+    groups = single.get("groups", {})
+    cells: list[Cell] = []
+    for o in single.get("objects", []):
+        for key, col in STYLE_COLUMNS:
+            cells.append(_cell("object", o["object"], col, o.get(key)))
+        cells.append(_cell("object", o["object"], "avg", o.get("all")))
+    for split in ("familiar", "unfamiliar"):
+        for key, col in STYLE_COLUMNS:
+            cells.append(_cell("group", split, col, groups.get(f"{split}/{key}")))
+        cells.append(_cell("group", split, "avg", groups.get(split)))
+    for key, col in STYLE_COLUMNS:
+        cells.append(_cell("group", "average", col, groups.get(key)))
+    cells.append(_cell("group", "average", "avg", groups.get("overall")))
+    for key, row in MATERIAL_ROWS:
+        base = "challenging" if key == "challenging" else f"material/{key}"
+        for style, col in STYLE_COLUMNS:
+            cells.append(_cell("material", row, col, groups.get(f"{base}/{style}")))
+        cells.append(_cell("material", row, "avg", groups.get(base)))
+    for size, g in metrics.get("clutter", {}).get("groups", {}).items():
+        row = "all" if size == "overall" else str(size)
+        cells.append(Cell("clutter", row, "completion", g.get("completion_rate"), g.get("removed"), g.get("initial")))
+        succ = None if g.get("grasp_success_rate") is None else round(g["grasp_success_rate"] * g["attempts"])
+        cells.append(Cell("clutter", row, "grasp_success", g.get("grasp_success_rate"), succ, g.get("attempts")))
+    return cells
+
+
+def _lookup(cells: Sequence[Cell]) -> dict[tuple[str, str, str], Cell]:
+    return {(c.section, c.row, c.column): c for c in cells}
+
+
+# ============================================================================================ one job
+def format_results_markdown(results: Mapping[str, Any]) -> str:
+    """The Markdown report of one job (``results.json``'s content)."""
+    metrics = results["metrics"]
+    method = results.get("method", {})
+    conf = results.get("config", {})
+    cells = _lookup(result_cells(metrics))
+    sc, cam, rnd = conf.get("single", {}), conf.get("camera", {}), conf.get("render", {})
+    lines = [f"# Grasp evaluation: {method.get('name', '?')}", ""]
+    lines.append(
+        f"Method `{method.get('name', '?')}` consumes {', '.join(method.get('consumes', [])) or '?'}; seed "
+        f"{conf.get('seed', '?')}; renders {cam.get('width', '?')}x{cam.get('height', '?')} px at {rnd.get('spp', '?')} "
+        "spp. Success rates in %; every missing grasp counts as a failed trial."
+    )
+    objects = metrics.get("single", {}).get("objects", [])
+    if objects:
+        n = sc.get("positions", "?"), sc.get("grasps_per_position", "?")
+        lines += ["", f"## Single objects ({n[0]} positions x {n[1]} grasps per object and scene split)", "",
+                  "| object | family | material | split | S | Un-S | avg |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+        for o in objects:
+            vals = [_pct(cells[("object", o["object"], c)].rate) for c in ("S", "Un-S", "avg")]
+            lines.append(f"| {o['object']} | {o['family']} | {o['material']} | {o['object_split']} | " + " | ".join(vals)
+                         + " |")  # fmt: skip
+        for row in ("familiar", "unfamiliar", "average"):
+            vals = [_pct(cells[("group", row, c)].rate) for c in ("S", "Un-S", "avg")]
+            lines.append(f"| **{row}** | | | | " + " | ".join(vals) + " |")
+        lines += ["", "## By material class", "", "| material | S | Un-S | avg | trials |", "|---|---|---|---|---|"]
+        for _, row in MATERIAL_ROWS:
+            cs = [cells[("material", row, c)] for c in ("S", "Un-S", "avg")]
+            lines.append(f"| {row} | " + " | ".join(_pct(c.rate) for c in cs) + f" | {cs[2].trials or 0} |")
+    clutter = [c for c in cells.values() if c.section == "clutter" and c.column == "completion"]
+    if clutter:
+        lines += ["", "## Clutter removal", "", "| objects | completion rate | removed / initial | grasp success | "
+                  "successes / attempts |", "|---|---|---|---|---|"]  # fmt: skip
+        for c in clutter:
+            g = cells[("clutter", c.row, "grasp_success")]
+            lines.append(f"| {c.row} | {_pct(c.rate)} | {c.successes} / {c.trials} | {_pct(g.rate)} | "
+                         f"{g.successes if g.successes is not None else '-'} / {g.trials} |")  # fmt: skip
+    agree = metrics.get("analytic_vs_physics", {})
+    if agree.get("checked"):
+        lines += [
+            "",
+            "## Analytic check vs physics (executed grasps)",
+            "",
+            "| analytic \\ physics | success | failure |",
+            "|---|---|---|",
+            f"| force closure | {agree['both']} | {agree['analytic_only']} |",
+            f"| no force closure or rejected | {agree['physics_only']} | {agree['neither']} |",
+            "",
+            f"Agreement {_pct(agree['agreement'])} % of {agree['checked']} grasps.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _csv_text(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    for r in rows:
+        w.writerow(["" if v is None else v for v in r])
+    return buf.getvalue()
+
+
+def write_report(results: Mapping[str, Any], out_dir: str | Path, name: str = "results") -> dict[str, Path]:
+    """Write ``<name>.md``, ``<name>.csv`` and ``<name>.png`` of one job into ``out_dir``."""
+    from graspkit.io import atomic_write_text
+
+    out = Path(out_dir)
+    cells = result_cells(results["metrics"])
+    paths = {"md": atomic_write_text(out / f"{name}.md", format_results_markdown(results))}
+    rows = [(c.section, c.row, c.column, c.rate, c.successes, c.trials) for c in cells]
+    paths["csv"] = atomic_write_text(
+        out / f"{name}.csv", _csv_text(("section", "row", "column", "rate", "successes", "trials"), rows)
+    )
+    label = str(results.get("method", {}).get("name", "method"))
+    paths["png"] = draw_bar_plot({label: cells}, out / f"{name}.png", title=f"graspkit evaluate: {label}")
+    return paths
+
+
+# ============================================================================================ plot
+_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))  # fmt: skip
+
+
+def _label(key: tuple[str, str, str]) -> str:
+    section, row, column = key
+    if section == "clutter":
+        return f"clutter {row}"
+    return row if column == "avg" else f"{row} {column}"
+
+
+def draw_bar_plot(
+    series: Mapping[str, Sequence[Cell]],
+    path: str | Path,
+    *,
+    keys: Sequence[tuple[str, str, str]] = SUMMARY_ROWS,
+    title: str = "",
+) -> Path:
+    """A grouped bar plot (PNG) of ``keys`` (x groups) for each series (bars), rates in %.
+
+    Groups no series has a value for are left out; a missing value has no bar.
+    """
+    from PIL import Image, ImageDraw, ImageFont
+
+    from graspkit.io import atomic_write_bytes
+
+    looked = {name: _lookup(cells) for name, cells in series.items()}
+    keys = [k for k in keys if any(k in lk and lk[k].rate is not None for lk in looked.values())]
+    names = list(series)
+    bar, gap, left, top, plot_h = 22, 16, 44, 40, 260
+    group_w = max(64, max(1, len(names)) * bar + gap)
+    width = max(360, left + 20 + len(keys) * group_w)
+    height = top + plot_h + 60 + 16 * len(names)
+    img = Image.new("RGB", (width, height), (255, 255, 255))
+    d = ImageDraw.Draw(img)
+    font = ImageFont.load_default()
+    d.text((left, 10), (title + ": " if title else "") + "success / completion rate (%)", fill=(0, 0, 0), font=font)
+    y0 = top + plot_h
+    for pct in range(0, 101, 20):
+        y = y0 - plot_h * pct / 100
+        d.line([(left, y), (width - 10, y)], fill=(225, 225, 225) if pct else (0, 0, 0))
+        d.text((8, y - 6), f"{pct:3d}", fill=(0, 0, 0), font=font)
+    for g, key in enumerate(keys):
+        x = left + 8 + g * group_w
+        for s, name in enumerate(names):
+            c = looked[name].get(key)
+            if c is None or c.rate is None:
+                continue
+            h = plot_h * max(0.0, min(1.0, float(c.rate)))
+            x0 = x + s * bar
+            d.rectangle([x0, y0 - h, x0 + bar - 3, y0], fill=_COLOURS[s % len(_COLOURS)])
+            d.text((x0, y0 - h - 12), f"{100.0 * c.rate:.0f}", fill=(0, 0, 0), font=font)
+        lines: list[str] = []
+        for w in _label(key).split():  # wrap the group label to the group's width (~6 px a character)
+            if lines and len(lines[-1]) + 1 + len(w) <= group_w // 6:
+                lines[-1] += " " + w
+            else:
+                lines.append(w)
+        for i, line in enumerate(lines[:3]):
+            d.text((x, y0 + 5 + 11 * i), line, fill=(0, 0, 0), font=font)
+    ly = y0 + 44
+    for s, name in enumerate(names):
+        d.rectangle([left, ly + 16 * s, left + 10, ly + 16 * s + 10], fill=_COLOURS[s % len(_COLOURS)])
+        d.text((left + 16, ly + 16 * s), name, fill=(0, 0, 0), font=font)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+# ============================================================================================ sweep
+def _job_columns(records: Sequence[Mapping[str, Any]]) -> list[tuple[str, Mapping[str, Any]]]:
+    """``(column label, record)`` per job: the method name, made unique with the job number."""
+    labels = []
+    for r in records:
+        doc = r["metrics"]
+        method = (doc or {}).get("method", {}).get("name") or r["overrides"].get("method") or "?"
+        labels.append(str(method))
+    out = []
+    for label, r in zip(labels, records, strict=True):
+        out.append((label if labels.count(label) == 1 else f"{label} (job {r['job']})", r))
+    return out
+
+
+def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[str, Any]]) -> str:
+    """The comparison table of a sweep's job records (:func:`graspkit.train.callbacks.collect_job_metrics`)."""
+    cols = _job_columns(records)
+    looked = {label: _lookup(result_cells(r["metrics"]["metrics"])) for label, r in cols if r["metrics"]}
+    labels = [label for label, _ in cols]
+    head = "| | " + " | ".join(labels) + " |"
+    rule = "|---" * (1 + len(labels)) + "|"
+
+    def row(key: tuple[str, str, str], title: str) -> str:
+        vals = [_pct(looked[lb][key].rate) if lb in looked and key in looked[lb] else "-" for lb in labels]
+        return f"| {title} | " + " | ".join(vals) + " |"
+
+    lines = [f"# Method comparison of the sweep {sweep_dir}", "", f"{len(records)} job(s), one column per job; "
+             "success rates in % (every missing grasp is a failed trial).", "",
+             "## Single objects: success rate", "", head, rule]  # fmt: skip
+    for split in ("familiar", "unfamiliar"):
+        for _, col in STYLE_COLUMNS:
+            lines.append(row(("group", split, col), f"{split}, {col}"))
+        lines.append(row(("group", split, "avg"), f"{split}, avg"))
+    lines.append(row(("group", "average", "avg"), "**average**"))
+    lines += ["", "## By material class", "", head, rule]
+    for _, mat in MATERIAL_ROWS:
+        lines.append(row(("material", mat, "avg"), mat))
+    objects = list(dict.fromkeys(k[1] for lk in looked.values() for k in lk if k[0] == "object"))
+    if objects:
+        ohead = "| object | " + " | ".join(f"{lb} S | {lb} Un-S" for lb in labels) + " |"
+        lines += ["", "## Per object", "", ohead, "|---" * (1 + 2 * len(labels)) + "|"]
+        for name in objects:
+            vals = []
+            for lb in labels:
+                for col in ("S", "Un-S"):
+                    c = looked.get(lb, {}).get(("object", name, col))
+                    vals.append(_pct(c.rate) if c else "-")
+            lines.append(f"| {name} | " + " | ".join(vals) + " |")
+    sizes = list(dict.fromkeys(k[1] for lk in looked.values() for k in lk if k[0] == "clutter"))
+    if sizes:
+        lines += ["", "## Clutter removal: completion rate", "", head, rule]
+        lines += [row(("clutter", s, "completion"), f"{s} objects" if s != "all" else "all") for s in sizes]
+    lines += ["", "## Jobs", "", "| column | job | status | overrides | seed | positions x grasps | clutter scenes x "
+              "trials | render |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for label, r in cols:
+        conf = (r["metrics"] or {}).get("config", {})
+        sc, cc = conf.get("single", {}), conf.get("clutter", {})
+        cam, rnd = conf.get("camera", {}), conf.get("render", {})
+        ov = " ".join(f"{k}={v}" for k, v in r["overrides"].items()) or "-"
+        lines.append(
+            f"| {label} | {r['job']} | {r['status']} | {ov} | {conf.get('seed', '-')} | "
+            f"{sc.get('positions', '-')} x {sc.get('grasps_per_position', '-')} | "
+            f"{cc.get('scenes_per_size', '-')} x {cc.get('trials', '-')} | "
+            f"{cam.get('width', '-')}x{cam.get('height', '-')} spp {rnd.get('spp', '-')} |"
+        )
+    lines += ["", "Each job's complete config and method description: comparison.json.", "", f"_{PAPER_REFERENCE}_"]
+    return "\n".join(lines) + "\n"
+
+
+def write_comparison(sweep_dir: str | Path, results_file: str = "results.json", name: str = "comparison") -> dict:
+    """Merge every job's ``results_file`` under ``sweep_dir`` into ``<name>.md`` / ``.csv`` / ``.png``
+    / ``.json`` there. Returns the paths."""
+    from graspkit.io import atomic_write_json, atomic_write_text
+    from graspkit.train.callbacks import collect_job_metrics
+
+    root = Path(sweep_dir)
+    records = collect_job_metrics(root, results_file)
+    cols = _job_columns(records)
+    paths = {"md": atomic_write_text(root / f"{name}.md", format_comparison_markdown(root, records))}
+    keys: list[str] = []
+    for r in records:
+        keys += [k for k in r["overrides"] if k not in keys]
+    rows, series = [], {}
+    for label, r in cols:
+        cells = result_cells(r["metrics"]["metrics"]) if r["metrics"] else []
+        series[label] = cells
+        base = [r["job"], label, r["status"], *(r["overrides"].get(k, "") for k in keys)]
+        rows += [(*base, c.section, c.row, c.column, c.rate, c.successes, c.trials) for c in cells] or [
+            (*base, "", "", "", None, None, None)
+        ]
+    header = ("job", "label", "status", *keys, "section", "row", "column", "rate", "successes", "trials")
+    paths["csv"] = atomic_write_text(root / f"{name}.csv", _csv_text(header, rows))
+    paths["png"] = draw_bar_plot(series, root / f"{name}.png", title=f"graspkit evaluate: {root.name}")
+    jobs = [{"column": label, "job": r["job"], "dir": r["dir"], "status": r["status"], "overrides": r["overrides"],
+             "method": (r["metrics"] or {}).get("method"), "config": (r["metrics"] or {}).get("config")}
+            for label, r in cols]  # fmt: skip
+    paths["json"] = atomic_write_json(root / f"{name}.json", {"sweep_dir": str(root), "jobs": jobs})
+    return paths
+
+
+class ComparisonCallback(Callback):
+    """Hydra callback of ``graspkit evaluate -m``: one comparison table for the sweep (module docstring).
+
+    Args:
+        results_file: each job's results file name (relative to its output directory).
+        name: base name of the comparison files in the sweep directory.
+    """
+
+    def __init__(self, results_file: str = "results.json", name: str = "comparison") -> None:
+        self.results_file = results_file
+        self.name = name
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        if not sweep_dir.is_dir():
+            return
+        paths = write_comparison(sweep_dir, self.results_file, self.name)
+        print(f"\n{paths['md'].read_text()}\nwrote {', '.join(str(p) for p in paths.values())}")
+
+
+def load_results(path: str | Path) -> dict[str, Any]:
+    """A job's ``results.json``."""
+    return json.loads(Path(path).read_text())
