@@ -25,7 +25,7 @@ from __future__ import annotations
 from typing import Literal
 
 import torch
-import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
+import torch.nn.functional as F
 from torch import Tensor
 from torchvision.ops import roi_align
 
@@ -145,7 +145,7 @@ def sample_at_pixels(maps: Tensor, keypoints: Tensor, batch_index: Tensor) -> Te
     Border pixels are clamped (no zeros from outside the image)."""
     check_shape(maps, (None, None, None), "maps", batch_ndim=1)
     check_shape(keypoints, (2,), "keypoints", batch_ndim=1)
-    B, C, H, W = maps.shape
+    _, C, H, W = maps.shape
     if keypoints.shape[0] == 0:
         return maps.new_zeros((0, C))
     kp = keypoints.to(device=maps.device, dtype=maps.dtype)

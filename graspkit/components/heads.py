@@ -31,7 +31,7 @@ from collections.abc import Collection, Mapping, Sequence
 from typing import Any, Literal
 
 import torch
-import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from graspkit.core.checks import check_shape

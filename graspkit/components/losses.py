@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import torch
-import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
+import torch.nn.functional as F
 
 from graspkit.core.checks import check_finite
 from graspkit.core.errors import ConfigError, FieldError, ShapeError

@@ -33,7 +33,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, Literal
 
 import torch
-import torch.nn.functional as F  # noqa: N812 (the universal torch idiom)
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from graspkit.core._array import Array, as_float_array, namespace

@@ -489,7 +489,10 @@ def run_single_protocol(
     conf: EvaluateConfig, method: Any, setup: SceneSetup | None = None, progress: bool = False
 ) -> list[dict[str, Any]]:
     """Run the single-object protocol (module docstring); one record per (object, style split,
-    position) with its exact cell config, the method's grasp count and the trial records."""
+    position) with its exact cell config, the method's grasp count and the trial records.
+
+    ``setup`` defaults to :meth:`SceneSetup.from_config` of ``conf`` (pass that to share it between
+    calls)."""
     from graspkit.data.generate import settle_scene_objects
     from graspkit.data.objects import object_library
     from graspkit.render import style_names

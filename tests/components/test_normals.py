@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F  # noqa: N812
+import torch.nn.functional as F
 
 from graspkit.builtin import normals as normals_plugin
 from graspkit.components.normals import (

@@ -77,7 +77,14 @@ class TestDataset:
         }
         for key, (shape, dtype) in expect.items():
             assert tuple(item[key].shape) == shape and item[key].dtype == dtype, key
-        assert set(item) == set(expect) | {"fields", "scene_id", "view", "n_invalid", "n_unrepresentable", "n_duplicates"}
+        assert set(item) == set(expect) | {
+            "fields",
+            "scene_id",
+            "view",
+            "n_invalid",
+            "n_unrepresentable",
+            "n_duplicates",
+        }
         assert {k: tuple(v.shape) for k, v in item["fields"].items()} == {
             "n_x": (K, 3),
             "p": (K, 2),

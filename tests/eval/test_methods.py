@@ -1,0 +1,242 @@
+"""Grasp methods of the evaluation protocols (graspkit.eval.methods, graspkit.builtin.methods):
+registration, declared inputs, best-first ordering, missing models, the MonoGraspNet checkpoint
+adapter (an untrained pipeline saved and loaded back) and the oracle's reachability filter."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+import graspkit.builtin.methods as builtin_methods
+from graspkit.core.errors import ConfigError, FieldError, FrameError
+from graspkit.core.grasps import GraspSet
+from graspkit.core.gripper import ParallelJawGripper
+from graspkit.eval.methods import (
+    INPUTS,
+    DepthBaselineMethod,
+    GraspMethod,
+    OracleMethod,
+    OracleSettings,
+    PipelineMethod,
+    build_method,
+    load_monograsp_method,
+    sort_best_first,
+)
+from graspkit.registry import Registry, get_registry
+
+METHODS = ("depth_gt", "depth_mono", "depth_sensor", "monograsp", "monograsp_no_normals", "oracle")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def methods_registered():
+    """The built-in methods in the process-wide registry (in-process, unless already built in)."""
+    reg = get_registry()
+    if "oracle" in reg.names("method"):
+        yield
+        return
+    with reg.plugin(builtin_methods, "graspkit.builtin.methods"):
+        yield
+
+
+def test_plugin_registers_every_method_in_the_method_slot():
+    reg = Registry(autoload=False)
+    if "oracle" not in reg.names("method"):
+        reg.register_plugin(builtin_methods, "graspkit.builtin.methods")
+    assert tuple(reg.names("method")) == METHODS
+    assert reg.get("method", "depth_sensor").plugin == "graspkit.builtin.methods"
+
+
+@pytest.mark.parametrize(
+    ("name", "consumes", "cls"),
+    [("depth_sensor", ("sensor_depth",), DepthBaselineMethod), ("depth_gt", ("gt_depth",), DepthBaselineMethod),
+     ("oracle", ("gt_objects",), OracleMethod)],
+)  # fmt: skip
+def test_methods_declare_what_they_consume(name, consumes, cls):
+    m = build_method(name)
+    assert isinstance(m, cls) and isinstance(m, GraspMethod)
+    assert m.name == name and m.consumes == consumes
+    assert set(m.consumes) <= set(INPUTS)
+    assert m.describe()["consumes"] == list(consumes)
+
+
+@pytest.mark.parametrize(
+    ("name", "option", "command"),
+    [("monograsp", "checkpoint", "graspkit train output_dir=models/monograsp"),
+     ("monograsp_no_normals", "checkpoint", "graspkit train normal_source=none"),
+     ("depth_mono", "model_dir", "train_mono_depth(")],
+)  # fmt: skip
+def test_missing_models_name_the_command_that_makes_them(name, option, command):
+    with pytest.raises(ConfigError) as err:
+        build_method(name)
+    msg = str(err.value)
+    assert f"{option} is null" in msg and command in msg and f"models.{name}=<dir>" in msg
+
+
+def test_a_checkpoint_that_does_not_exist_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist.*graspkit train"):
+        build_method("monograsp", models={"monograsp": str(tmp_path / "nothing")})
+
+
+def test_unknown_method_lists_the_registered_ones():
+    with pytest.raises(ConfigError, match="registered methods: .*oracle"):
+        build_method("cgn")
+
+
+def _scored(scores, frame="base", n=None) -> GraspSet:
+    n = len(scores) if n is None else n
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = np.arange(n)  # tells the grasps apart
+    return GraspSet(poses, np.full(n, 0.04), frame, scores=None if scores is None else np.asarray(scores))
+
+
+def test_sort_best_first_is_descending_and_stable():
+    g = sort_best_first(_scored([0.2, 0.9, 0.5, 0.9]), "t")
+    assert g.poses[:, 0, 3].tolist() == [1.0, 3.0, 2.0, 0.0]  # ties (0.9, 0.9) keep their order
+    assert g.scores.tolist() == [0.9, 0.9, 0.5, 0.2]
+
+
+def test_sort_best_first_refuses_other_frames_and_unscored_grasps():
+    with pytest.raises(FrameError, match="base frame"):
+        sort_best_first(_scored([0.1], frame="camera"), "t")
+    with pytest.raises(FieldError, match="no scores"):
+        sort_best_first(_scored(None, n=2), "t")
+
+
+# ------------------------------------------------------------------------------------ monograsp
+def _saved_pipeline(root, normal_source: str) -> str:
+    """An untrained MonoGraspNet pipeline written as a model directory (the format of graspkit train)."""
+    from graspkit.pipeline.pipeline import GraspPipeline, PipelineConfig
+    from graspkit.train.checkpoint import config_document, save_model
+
+    cfg = PipelineConfig(
+        representation={"name": "monograsp"},
+        detector={"name": "heatmap", "options": {"backbone": "test_resnet", "neck_channels": 8, "head_channels": 8}},
+        normal_source={"name": normal_source},
+        head={"name": "dwa", "options": {"hidden_dim": 8}},
+        backbone={"name": "mobilenetv3_small"},
+        crop={"radius": 8, "size": 32},
+        top_k=6,
+        score_threshold=0.0,
+    )
+    torch.manual_seed(0)
+    pipe = GraspPipeline.from_config(cfg)
+    save_model(root, pipe, config_document(cfg.model_dump(mode="json"), None))
+    return str(root)
+
+
+@pytest.fixture(scope="module")
+def oracle_normals_checkpoint(tmp_path_factory) -> str:
+    return _saved_pipeline(tmp_path_factory.mktemp("mono_oracle_normals"), "oracle")
+
+
+def _batch(H=48, W=64):
+    from graspkit.core.camera import CameraIntrinsics
+    from graspkit.core.se3 import look_at
+
+    K = CameraIntrinsics.from_fov(W, H, 50.0)
+    T = look_at(np.array([0.0, -0.4, 0.4]), np.zeros(3))
+    normals = np.zeros((1, 3, H, W), np.float32)
+    normals[:, 2] = -1.0  # facing the camera
+    return {"image": torch.rand(1, 3, H, W, generator=torch.Generator().manual_seed(0)),
+            "K": torch.as_tensor(K.K[None]), "T_base_from_cam": torch.as_tensor(T[None]),
+            "platform_normal": torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64),
+            "normals": torch.as_tensor(normals), "normal_valid": torch.ones(1, 1, H, W, dtype=torch.bool)}  # fmt: skip
+
+
+def test_monograsp_adapter_loads_the_checkpoint_and_ranks_base_frame_grasps(oracle_normals_checkpoint):
+    m = build_method("monograsp", models={"monograsp": oracle_normals_checkpoint})
+    assert isinstance(m, PipelineMethod)
+    assert m.consumes == ("rgb", "gt_normals")  # the oracle normal source reads the GT normals
+    assert m.describe()["trained_normal_source"] == "OracleNormalSource"
+    [g] = m.predict_grasps(_batch())
+    assert g.frame == "base" and len(g) <= 6
+    assert np.all(np.diff(np.asarray(g.scores)) <= 0)
+
+
+def test_the_no_normals_ablation_refuses_a_checkpoint_trained_with_normals(oracle_normals_checkpoint):
+    with pytest.raises(ConfigError, match="trained with normals.*normal_source=none"):
+        build_method("monograsp_no_normals", {"checkpoint": oracle_normals_checkpoint})
+
+
+def test_overriding_the_normal_source_recomposes_and_checks_the_head(oracle_normals_checkpoint, tmp_path):
+    # `none` gives 3-channel crops and needs a head that regresses n_x: this head does neither
+    with pytest.raises(ConfigError, match=r"does not fit normal_source='none'.*graspkit train normal_source=none"):
+        load_monograsp_method(oracle_normals_checkpoint, normal_source="none")
+    # a weightless source with the same output (3 channels) fits and changes what is consumed
+    m = load_monograsp_method(oracle_normals_checkpoint, normal_source="from_depth")
+    assert m.consumes == ("rgb", "gt_depth")
+    with pytest.raises(ConfigError, match="trainable weights"):
+        load_monograsp_method(oracle_normals_checkpoint, normal_source="learned",
+                              normal_source_options={"backbone": "test_resnet"})  # fmt: skip
+
+
+def test_a_no_normals_checkpoint_is_accepted_by_the_ablation(tmp_path):
+    m = build_method("monograsp_no_normals", {"checkpoint": _saved_pipeline(tmp_path, "none")})
+    assert m.consumes == ("rgb",)  # RGB only: no depth, no normals
+    [g] = m.predict_grasps({k: v for k, v in _batch().items() if k not in ("normals", "normal_valid")})
+    assert g.frame == "base"
+
+
+def test_a_pipeline_that_reads_ground_truth_keypoints_is_refused():
+    from graspkit.pipeline.pipeline import GraspPipeline, PipelineConfig
+
+    cfg = PipelineConfig(representation={"name": "monograsp"}, detector={"name": "oracle"},
+                         normal_source={"name": "oracle"}, head={"name": "dwa", "options": {"hidden_dim": 8}},
+                         backbone={"name": "mobilenetv3_small"}, crop={"radius": 8, "size": 32})  # fmt: skip
+    with pytest.raises(ConfigError, match=r"reads batch\['keypoints'\]"):
+        PipelineMethod(GraspPipeline.from_config(cfg))
+
+
+# ------------------------------------------------------------------------------------ oracle
+@dataclass
+class _Placed:
+    mesh: trimesh.Trimesh
+    T_world_from_obj: np.ndarray
+
+
+def _box_scene(extents=(0.05, 0.05, 0.08)):
+    from graspkit.data.generate import table_mesh
+
+    box = trimesh.creation.box(extents)
+    box.apply_translation((0.0, 0.0, extents[2] / 2))
+    T = np.eye(4)
+    T[:2, 3] = (0.05, -0.02)
+    return [_Placed(box, T)], [(table_mesh((0.6, 0.6)), np.eye(4))]
+
+
+def test_oracle_grasps_are_reachable_scored_and_sorted():
+    from graspkit.data.labels import collision_free_mask
+
+    objects, obstacles = _box_scene()
+    m = OracleMethod(OracleSettings(n_samples=120, n_rotations=4, max_grasps=40, seed=3))
+    [g] = m.predict_grasps({"objects": [objects], "obstacles": [obstacles],
+                            "platform_normal": np.array([[0.0, 0.0, 1.0]])})  # fmt: skip
+    assert 0 < len(g) <= 40 and g.frame == "base"
+    s = np.asarray(g.scores)
+    assert np.all(np.diff(s) <= 0) and np.all((s >= 0) & (s <= 1))
+    scene = obstacles + [(objects[0].mesh, objects[0].T_world_from_obj)]
+    gripper = ParallelJawGripper.panda()
+    assert collision_free_mask(g, scene, gripper).all()  # fully open at the grasp pose
+    back = np.eye(4)
+    back[2, 3] = -0.05  # the pre-grasp pose
+    pre = GraspSet(g.poses @ back, g.widths, "base")
+    assert collision_free_mask(pre, scene, gripper).all()
+    # the score formula, by hand, for the best grasp: top-down term + centre-of-mass term
+    com = objects[0].T_world_from_obj[:3, 3] + (0.0, 0.0, 0.04)
+    d = np.linalg.norm(g.centers()[0] - com)
+    want = 0.5 * (1.0 - g.approach[0, 2]) / 2.0 + 0.5 * max(0.0, 1.0 - d / (np.linalg.norm((0.05, 0.05, 0.08)) / 2))
+    assert s[0] == pytest.approx(want, abs=1e-9)
+
+
+def test_oracle_is_deterministic_per_seed_and_needs_the_objects():
+    objects, obstacles = _box_scene()
+    batch = {"objects": [objects], "obstacles": [obstacles], "platform_normal": np.array([[0.0, 0.0, 1.0]])}
+    a = OracleMethod(OracleSettings(n_samples=60, n_rotations=2, seed=1)).predict_grasps(batch)[0]
+    b = OracleMethod(OracleSettings(n_samples=60, n_rotations=2, seed=1)).predict_grasps(batch)[0]
+    np.testing.assert_array_equal(a.poses, b.poses)
+    with pytest.raises(FieldError, match="gt_objects"):
+        OracleMethod().predict_grasps({"platform_normal": batch["platform_normal"]})

@@ -1,0 +1,292 @@
+"""The evaluation protocols end to end on miniature settings: real renders (tiny, few samples per
+pixel), real MuJoCo trials, the oracle and hand-made methods; the execution path (good, missing and
+table-colliding grasps), clutter-round rules, what a method is handed, and the app."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+import graspkit.builtin.methods as builtin_methods
+from graspkit.config import compose_config, validate_config
+from graspkit.core.errors import ConfigError
+from graspkit.core.grasps import GraspSet
+from graspkit.data.format import PlacedObject
+from graspkit.data.objects import ObjectModel
+from graspkit.eval.methods import build_method
+from graspkit.eval.protocols import (
+    MISSING,
+    EvaluateConfig,
+    SceneSetup,
+    cell_rng,
+    evaluate_task,
+    execute_grasps,
+    grasp_order,
+    observation_batch,
+    observe,
+    run_clutter_protocol,
+    run_clutter_round,
+    summarize,
+)
+from graspkit.registry import get_registry
+from graspkit.sim import TrialOutcome
+
+TINY = ["camera.width=64", "camera.height=48", "render.spp=2", "progress=false"]
+OUTCOMES = {o.value for o in TrialOutcome} | {MISSING}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def methods_registered():
+    reg = get_registry()
+    if "oracle" in reg.names("method"):
+        yield
+        return
+    with reg.plugin(builtin_methods, "graspkit.builtin.methods"):
+        yield
+
+
+def _conf(*overrides: str, method: str = "oracle") -> EvaluateConfig:
+    return validate_config(EvaluateConfig, compose_config("evaluate", [f"method={method}", *TINY, *overrides]))
+
+
+def _box(height=0.06, name="box_test") -> PlacedObject:
+    """A 4 x 5 cm box of ``height`` standing at the origin (object frame: bottom at z = 0)."""
+    mesh = trimesh.creation.box((0.04, 0.05, height))
+    mesh.apply_translation((0.0, 0.0, height / 2))
+    model = ObjectModel(name=name, family="box", material="normal", split="familiar", mesh=mesh, params={},
+                        color=(0.6, 0.3, 0.2))  # fmt: skip
+    return PlacedObject(model, np.eye(4))
+
+
+def _top_down(z_centre: float, width: float = 0.04) -> GraspSet:
+    """A top-down grasp closing along x whose contact centre is at height ``z_centre``."""
+    pose = np.diag([1.0, -1.0, -1.0, 1.0])
+    pose[2, 3] = z_centre + 0.1034
+    return GraspSet(pose[None], np.array([width]), "base", scores=np.array([1.0]))
+
+
+# ------------------------------------------------------------------------------------ config
+def test_defaults_follow_the_paper_protocol():
+    conf = _conf()
+    assert conf.single.positions * conf.single.grasps_per_position == 15
+    assert conf.clutter.sizes == [4, 5] and conf.clutter.trials == 2 and conf.clutter.select == "nearest"
+    assert conf.clutter.min_challenging == 1 and conf.clutter.max_consecutive_failures == 2
+    assert conf.protocol == "both" and conf.single.style_splits == ["seen", "unseen"]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [("clutter.min_challenging=5", "min_challenging 5 exceeds"), ("single.families=[teapot]", "teapot"),
+     ("single.positions=0", "single.positions"), ("protocol=all", "protocol"), ("+bogus=1", "bogus")],
+)  # fmt: skip
+def test_bad_configs_name_the_key(override, message):
+    with pytest.raises(ConfigError, match=message):
+        validate_config(EvaluateConfig, compose_config("evaluate", ["method=oracle", override]))
+
+
+def test_a_learned_method_without_a_model_stops_at_validation_with_the_command():
+    with pytest.raises(ConfigError, match=r"models\.monograsp=<dir>.*graspkit train"):
+        _conf(method="monograsp")
+    conf = _conf("models.depth_mono=/some/dir", method="depth_mono")  # a path given: valid
+    assert conf.models["depth_mono"] == "/some/dir"
+
+
+def test_cell_rng_is_a_function_of_seed_and_keys():
+    a, b = cell_rng(0, "single", "mug_0000", 1).random(3), cell_rng(0, "single", "mug_0000", 1).random(3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, cell_rng(0, "single", "mug_0000", 2).random(3))
+    assert not np.array_equal(a, cell_rng(1, "single", "mug_0000", 1).random(3))
+
+
+# ------------------------------------------------------------------------------------ execution path
+@pytest.fixture(scope="module")
+def setup() -> SceneSetup:
+    return SceneSetup.from_config(_conf())
+
+
+def test_a_hand_placed_good_grasp_succeeds_and_a_missing_one_fails(setup):
+    box = _box()
+    records, batch = execute_grasps(setup, [box], _top_down(0.03), 2, seeds=7)
+    assert len(records) == 2  # never fewer trials than asked for
+    good, missing = records
+    assert good["success"] and good["outcome"] == "success" and good["target_name"] == "box_test"
+    assert good["rank"] == 0 and good["seed"] == 7 and good["width"] == pytest.approx(0.04)
+    assert good["analytic"]["force_closure"] and good["analytic"]["mu_min"] == pytest.approx(0.2)
+    assert not good["analytic"]["collision"]
+    assert missing["outcome"] == MISSING and not missing["success"] and missing["rank"] is None
+    assert missing["seed"] == 8 and "returned 1 grasp" in missing["detail"]
+    assert len(batch.results) == 1
+
+
+def test_a_grasp_into_the_table_is_rejected_analytically_and_fails_in_physics(setup):
+    # contact centre 5 mm above the table: the 1.76 cm pads reach ~4 mm below the table top
+    [rec], _ = execute_grasps(setup, [_box()], _top_down(0.005), 1)
+    assert rec["analytic"]["collision"] and rec["analytic"]["rejected"] and not rec["analytic"]["force_closure"]
+    assert rec["analytic"]["mu_min"] is None and rec["analytic"]["quality"] == 0.0
+    assert not rec["success"] and rec["outcome"] in ("collision at pre-grasp", "collision on approach")
+
+
+def test_no_grasps_at_all_gives_only_failures(setup):
+    empty = GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0))
+    records, batch = execute_grasps(setup, [_box()], empty, 3)
+    assert batch is None and [r["outcome"] for r in records] == [MISSING] * 3
+    assert summarize([{"object": "b", "family": "box", "material": "normal", "object_split": "familiar",
+                       "style_split": "seen", "successes": 0, "trials": records}], [])["single"]["groups"][
+        "overall"] == {"successes": 0, "trials": 3, "rate": 0.0}  # fmt: skip
+
+
+def test_nearest_selection_orders_by_distance_to_the_camera(setup):
+    poses = np.tile(np.diag([1.0, -1.0, -1.0, 1.0]), (3, 1, 1))
+    poses[:, 0, 3] = [0.3, 0.0, -0.2]
+    g = GraspSet(poses, np.full(3, 0.04), "base", scores=np.array([0.9, 0.5, 0.1]))
+    cam = np.eye(4)
+    cam[:3, 3] = (-0.5, 0.0, 0.5)
+    assert grasp_order(g, "nearest", cam, setup.gripper).tolist() == [2, 1, 0]
+    assert grasp_order(g, "top", cam, setup.gripper).tolist() == [0, 1, 2]
+
+
+def test_a_method_is_handed_only_what_it_consumes(setup):
+    obs = observe(setup, [_box()], _camera_pose(), _a_style(), seed=3)
+    assert obs.rgb.shape == (48, 64, 3) and obs.sensor_depth.shape == (48, 64)
+    keys = {name: set(observation_batch([obs], build_method(name).consumes, setup))
+            for name in ("depth_sensor", "depth_gt", "oracle")}  # fmt: skip
+    common = {"K", "T_base_from_cam", "platform_normal"}
+    assert keys["depth_sensor"] == common | {"sensor_depth"}
+    assert keys["depth_gt"] == common | {"depth"}
+    assert keys["oracle"] == common | {"objects", "object_parts", "obstacles"}
+    rgb = observation_batch([obs], ("rgb",), setup)
+    assert set(rgb) == common | {"image"} and rgb["image"].shape == (1, 3, 48, 64)
+
+
+def _a_style() -> str:
+    from graspkit.render import style_names
+
+    return style_names("seen")[0]
+
+
+def _camera_pose() -> np.ndarray:
+    from graspkit.core.se3 import look_at
+
+    return look_at(np.array([0.0, -0.35, 0.35]), np.array([0.0, 0.0, 0.03]))
+
+
+# ------------------------------------------------------------------------------------ protocols
+def test_single_object_protocol_with_the_oracle_end_to_end(tmp_path):
+    """2 style splits x 1 position x 2 grasps of one can: real renders and trials, through the app."""
+    cfg = compose_config("evaluate", ["method=oracle", *TINY, "protocol=single", "single.object_splits=[familiar]",
+                                      "single.families=[can]", "single.positions=1", "single.grasps_per_position=2",
+                                      f"output_dir={tmp_path}"])  # fmt: skip
+    rate = evaluate_task(cfg)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    for f in ("results.md", "results.csv", "results.png"):
+        assert (tmp_path / f).stat().st_size > 0
+    recs = doc["single"]
+    assert [(r["object"], r["style_split"], r["position"]) for r in recs] == [
+        ("can_0000", "seen", 0), ("can_0000", "unseen", 0)]  # fmt: skip
+    trials = [t for r in recs for t in r["trials"]]
+    assert len(trials) == 4 and all(t["outcome"] in OUTCOMES for t in trials)
+    assert all(t["target_name"] == "can_0000" and t["analytic"] is not None for t in trials)
+    # the oracle's reachable antipodal grasps on a can hold in physics and pass the analytic check
+    assert all(t["success"] for t in trials) and rate == 1.0
+    assert all(t["analytic"]["force_closure"] for t in trials)
+    assert doc["metrics"]["single"]["groups"]["familiar/unseen"] == {"successes": 2, "trials": 2, "rate": 1.0}
+    seen, unseen = recs  # paired design: same pose and camera, a style of each split
+    assert seen["cell"]["T_world_from_obj"] == unseen["cell"]["T_world_from_obj"]
+    assert seen["cell"]["T_base_from_cam"] == unseen["cell"]["T_base_from_cam"]
+    from graspkit.render import style_names
+
+    assert seen["cell"]["style"] in style_names("seen") and unseen["cell"]["style"] in style_names("unseen")
+    assert doc["method"]["name"] == "oracle" and doc["config"]["single"]["families"] == ["can"]
+    assert "| can_0000 | can |" in (tmp_path / "results.md").read_text()
+
+
+def test_clutter_round_with_the_oracle_removes_objects_by_the_rules():
+    # seed 3: a cocktail glass and a spoon lying flat (whose 6-12 mm the Panda's fingertips, 8.8 mm
+    # beyond the contact line, cannot reach around without touching the table: no reachable label)
+    conf = _conf("seed=3", "clutter.sizes=[2]", "clutter.scenes_per_size=1", "clutter.trials=1")
+    [rnd] = run_clutter_protocol(conf, build_method("oracle"))
+    assert rnd["size"] == 2 and rnd["initial"] == 2 and len(rnd["objects"]) == 2
+    assert any(o["material"] in ("transparent", "reflective") for o in rnd["objects"])  # min_challenging
+    assert rnd["completion"] == rnd["removed"] / 2
+    assert rnd["end"] in ("cleared", "no grasp found", "2 consecutive failures")
+    present = [o["name"] for o in rnd["objects"]]
+    for a in rnd["attempts"]:
+        assert a["objects"] == present  # what the camera saw is what was left
+        if a["trial"] is not None and a["trial"]["success"]:
+            present = [n for n in present if n != a["trial"]["target_name"] and n not in a["fell_off"]]
+        elif a["trial"] is not None:
+            present = [n for n in present if n not in a["fell_off"]]
+    assert rnd["removed"] == sum(bool(a["trial"] and a["trial"]["success"]) for a in rnd["attempts"])
+    assert rnd["removed"] >= 1  # the oracle lifts the glass
+    if rnd["end"] == "cleared":
+        assert present == [] and rnd["removed"] + len(rnd["fell_off"]) == 2
+
+
+class _FixedMethod:
+    """Always the same grasps (base frame), whatever the scene."""
+
+    consumes = ("rgb",)
+
+    def __init__(self, grasps: GraspSet) -> None:
+        self.name, self.grasps = "fixed", grasps
+
+    def predict_grasps(self, batch):
+        assert "depth" not in batch and "objects" not in batch
+        return [self.grasps]
+
+    def describe(self):
+        return {"name": self.name}
+
+
+def test_clutter_round_ends_when_no_grasp_is_found(setup):
+    conf = _conf()
+    empty = GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0))
+    objs = [_box(name="a"), PlacedObject(_box(name="b").model, _shifted(0.12))]
+    out = run_clutter_round(conf, _FixedMethod(empty), objs, _camera_pose(), _a_style(), seed=1, setup=setup)
+    assert out["end"] == "no grasp found" and out["removed"] == 0 and out["completion"] == 0.0
+    assert out["n_attempts"] == 0 and out["attempts"][0]["result"] == "no grasp found"
+
+
+def test_clutter_round_ends_after_two_consecutive_failures(setup):
+    conf = _conf()
+    air = _top_down(0.5)  # half a metre above everything: closes on nothing
+    objs = [_box(name="a"), PlacedObject(_box(name="b").model, _shifted(0.12))]
+    out = run_clutter_round(conf, _FixedMethod(air), objs, _camera_pose(), _a_style(), seed=1, setup=setup)
+    assert out["end"] == "2 consecutive failures" and out["n_attempts"] == 2 and out["removed"] == 0
+    assert [a["trial"]["outcome"] for a in out["attempts"]] == ["no contact", "no contact"]
+
+
+def test_clutter_round_removes_the_lifted_object_then_continues(setup):
+    conf = _conf()
+    objs = [_box(name="a"), PlacedObject(_box(name="b").model, _shifted(0.15))]
+    out = run_clutter_round(conf, _FixedMethod(_top_down(0.03)), objs, _camera_pose(), _a_style(), seed=1,
+                            setup=setup)  # fmt: skip
+    first = out["attempts"][0]
+    assert first["trial"]["success"] and first["trial"]["target_name"] == "a" and first["result"] == "removed a"
+    # then the same grasp closes on the empty spot where `a` stood, twice: the round stops
+    assert out["attempts"][1]["objects"] == ["b"] and out["removed"] == 1 and out["completion"] == 0.5
+    assert out["end"] == "2 consecutive failures" and out["n_attempts"] == 3
+
+
+def _shifted(x: float) -> np.ndarray:
+    T = np.eye(4)
+    T[0, 3] = x
+    return T
+
+
+def test_a_protocol_cell_is_deterministic_per_seed():
+    from graspkit.eval.protocols import run_single_protocol
+
+    conf = _conf("single.object_splits=[unfamiliar]", "single.families=[jar]", "single.positions=1",
+                 "single.grasps_per_position=1", "single.style_splits=[unseen]", "analytic.enabled=false")  # fmt: skip
+    method = build_method("oracle")
+    a, b = (run_single_protocol(conf, method) for _ in range(2))
+    for r in (*a, *b):
+        r.pop("predict_seconds")
+        assert r["trials"][0]["analytic"] is None  # the analytic check is off
+    assert a == b
+    other = run_single_protocol(conf.model_copy(update={"seed": 1}), method)
+    assert other[0]["cell"]["T_world_from_obj"] != a[0]["cell"]["T_world_from_obj"]

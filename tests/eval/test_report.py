@@ -1,0 +1,145 @@
+"""Results tables of graspkit.eval.report from synthetic protocol records with hand-checkable
+numbers, and the multirun callback merging job directories into one comparison."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+from PIL import Image
+
+from graspkit.eval.protocols import summarize
+from graspkit.eval.report import ComparisonCallback, format_results_markdown, result_cells, write_report
+
+
+def _trials(successes: int, n: int = 15, force_closure: bool | None = None) -> list[dict]:
+    check = None if force_closure is None else {"force_closure": force_closure}
+    return [{"success": k < successes, "analytic": check} for k in range(n)]
+
+
+def _single(obj: str, family: str, material: str, split: str, seen: int, unseen: int, fc: bool | None = None):
+    return [{"object": obj, "family": family, "material": material, "object_split": split, "style_split": style,
+             "successes": s, "trials": _trials(s, force_closure=fc if style == "seen" else None)}
+            for style, s in (("seen", seen), ("unseen", unseen))]  # fmt: skip
+
+
+def _round(size: int, removed: int, attempts: int) -> dict:
+    return {"size": size, "initial": size, "removed": removed, "completion": removed / size,
+            "successes": removed, "n_attempts": attempts, "attempts": []}  # fmt: skip
+
+
+def _results(method: str = "monograsp", scale: int = 1) -> dict:
+    """Objects (successes of 15, seen / unseen): mug 12 / 9, can 15 / 6, jar 3 / 0 (mug's seen trials
+    analytically force closure); clutter: size 4 removed 4 and 2 of 4 in 4 attempts each, size 5
+    removed 3 of 5 in 5 attempts. ``scale=0`` zeroes every success."""
+    single = (_single("mug_0000", "mug", "normal", "familiar", 12 * scale, 9 * scale, fc=True)
+              + _single("can_0000", "can", "reflective", "familiar", 15 * scale, 6 * scale)
+              + _single("jar_0000", "jar", "transparent", "unfamiliar", 3 * scale, 0))  # fmt: skip
+    clutter = [_round(4, 4 * scale, 4), _round(4, 2 * scale, 4), _round(5, 3 * scale, 5)]
+    return {"method": {"name": method, "consumes": ["rgb"]}, "metrics": summarize(single, clutter),
+            "config": {"seed": 0, "single": {"positions": 3, "grasps_per_position": 5},
+                       "clutter": {"scenes_per_size": 2, "trials": 2}, "camera": {"width": 320, "height": 240},
+                       "render": {"spp": 16}}}  # fmt: skip
+
+
+def test_summary_groups_by_hand():
+    g = _results()["metrics"]["single"]["groups"]
+    assert g["familiar/seen"] == {"successes": 27, "trials": 30, "rate": 0.9}
+    assert g["unfamiliar/unseen"] == {"successes": 0, "trials": 15, "rate": 0.0}
+    assert g["overall"] == {"successes": 45, "trials": 90, "rate": 0.5}
+    assert g["challenging"] == {"successes": 24, "trials": 60, "rate": 0.4}  # can + jar
+    assert "material/reflective/unseen" in g and "material/normal/seen" in g
+    c = _results()["metrics"]["clutter"]["groups"]
+    assert c["4"]["completion_rate"] == 0.75 and c["5"]["completion_rate"] == 0.6
+    assert c["overall"]["completion_rate"] == pytest.approx(0.7)  # mean over rounds (1, 0.5, 0.6)
+    assert c["overall"]["grasp_success_rate"] == pytest.approx(9 / 13)
+    a = _results()["metrics"]["analytic_vs_physics"]
+    assert (a["both"], a["analytic_only"], a["physics_only"], a["neither"], a["checked"]) == (12, 3, 0, 0, 15)
+
+
+def test_markdown_table_in_the_papers_layout():
+    md = format_results_markdown(_results())
+    lines = set(md.splitlines())
+    assert "| object | family | material | split | S | Un-S | avg |" in lines
+    for row in ("| mug_0000 | mug | normal | familiar | 80.0 | 60.0 | 70.0 |",
+                "| can_0000 | can | reflective | familiar | 100.0 | 40.0 | 70.0 |",
+                "| jar_0000 | jar | transparent | unfamiliar | 20.0 | 0.0 | 10.0 |",
+                "| **familiar** | | | | 90.0 | 50.0 | 70.0 |",
+                "| **unfamiliar** | | | | 20.0 | 0.0 | 10.0 |",
+                "| **average** | | | | 66.7 | 33.3 | 50.0 |",
+                "| normal | 80.0 | 60.0 | 70.0 | 30 |",
+                "| transparent | 20.0 | 0.0 | 10.0 | 30 |",
+                "| transparent + reflective | 60.0 | 20.0 | 40.0 | 60 |",
+                "| 4 | 75.0 | 6 / 8 | 75.0 | 6 / 8 |",
+                "| 5 | 60.0 | 3 / 5 | 60.0 | 3 / 5 |",
+                "| all | 70.0 | 9 / 13 | 69.2 | 9 / 13 |",
+                "| force closure | 12 | 3 |",
+                "Agreement 80.0 % of 15 grasps."):  # fmt: skip
+        assert row in lines, row
+    assert "(3 positions x 5 grasps per object and scene split)" in md
+
+
+def test_an_empty_group_is_a_dash_not_zero():
+    res = _results()
+    res["metrics"] = summarize(_single("mug_0000", "mug", "normal", "familiar", 3, 3)[:1], [])
+    md = format_results_markdown(res)
+    assert "| mug_0000 | mug | normal | familiar | 20.0 | - | 20.0 |" in md
+    assert "| reflective | - | - | - | 0 |" in md and "Clutter removal" not in md
+
+
+def test_report_files_csv_and_png(tmp_path):
+    paths = write_report(_results(), tmp_path)
+    assert set(paths) == {"md", "csv", "png"}
+    rows = list(csv.DictReader(paths["csv"].open()))
+    by_key = {(r["section"], r["row"], r["column"]): r for r in rows}
+    assert by_key[("group", "familiar", "S")] == {"section": "group", "row": "familiar", "column": "S",
+                                                  "rate": "0.9", "successes": "27", "trials": "30"}  # fmt: skip
+    assert by_key[("clutter", "5", "completion")]["rate"] == "0.6"
+    assert by_key[("object", "jar_0000", "avg")]["successes"] == "3"
+    assert len(rows) == len(result_cells(_results()["metrics"]))
+    with Image.open(paths["png"]) as im:
+        assert im.format == "PNG" and im.size[0] >= 360 and im.size[1] > 300
+
+
+def _job(root: Path, num: int, overrides: list[str], results: dict | None) -> Path:
+    d = root / str(num)
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    if results is not None:
+        (d / "results.json").write_text(json.dumps(results))
+    return d
+
+
+def test_multirun_callback_merges_the_jobs_into_one_comparison(tmp_path, capsys):
+    _job(tmp_path, 0, ["method=monograsp"], _results("monograsp"))
+    _job(tmp_path, 1, ["method=depth_sensor"], _results("depth_sensor", scale=0))
+    _job(tmp_path, 2, ["method=depth_mono"], None)  # a failed job keeps its column
+    ComparisonCallback().on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}}))
+    md = (tmp_path / "comparison.md").read_text()
+    lines = set(md.splitlines())
+    assert "| | monograsp | depth_sensor | depth_mono |" in lines
+    assert "| familiar, S | 90.0 | 0.0 | - |" in lines
+    assert "| **average** | 50.0 | 0.0 | - |" in lines
+    assert "| transparent + reflective | 40.0 | 0.0 | - |" in lines
+    assert "| 4 objects | 75.0 | 0.0 | - |" in lines
+    assert "| mug_0000 | 80.0 | 60.0 | 0.0 | 0.0 | - | - |" in lines
+    assert "| depth_mono | 2 | no results.json | method=depth_mono |" in md
+    assert "78.9" in md  # the paper's headline, labelled as the paper's
+    doc = json.loads((tmp_path / "comparison.json").read_text())
+    assert [j["column"] for j in doc["jobs"]] == ["monograsp", "depth_sensor", "depth_mono"]
+    assert doc["jobs"][0]["config"]["single"]["positions"] == 3 and doc["jobs"][2]["config"] is None
+    rows = list(csv.DictReader((tmp_path / "comparison.csv").open()))
+    assert {r["label"] for r in rows} == {"monograsp", "depth_sensor", "depth_mono"}
+    assert {r["method"] for r in rows} == {"monograsp", "depth_sensor", "depth_mono"}  # the override column
+    assert (tmp_path / "comparison.png").stat().st_size > 0
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_two_jobs_of_one_method_get_distinct_columns(tmp_path):
+    _job(tmp_path, 0, ["method=oracle", "seed=0"], _results("oracle"))
+    _job(tmp_path, 1, ["method=oracle", "seed=1"], _results("oracle"))
+    ComparisonCallback(name="cmp").on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}}))
+    assert "| | oracle (job 0) | oracle (job 1) |" in (tmp_path / "cmp.md").read_text()
