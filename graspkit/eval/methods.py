@@ -103,7 +103,7 @@ MODEL_COMMANDS: dict[str, str] = {
         "(same data as monograsp; then models.monograsp_no_normals=models/monograsp_no_normals)"
     ),
     "depth_mono": (
-        "python -c \"from graspkit.baselines.mono_depth import train_mono_depth; "
+        'python -c "from graspkit.baselines.mono_depth import train_mono_depth; '
         "train_mono_depth('data/familiar_seen', out_dir='models/mono_depth')\"   "
         "(after graspkit generate; then models.depth_mono=models/mono_depth)"
     ),

@@ -458,9 +458,7 @@ def execute_grasps(
     return records, batch
 
 
-def _resettle(
-    setup: SceneSetup, objects: Sequence[Any], poses: np.ndarray, max_time: float
-) -> tuple[np.ndarray, str]:
+def _resettle(setup: SceneSetup, objects: Sequence[Any], poses: np.ndarray, max_time: float) -> tuple[np.ndarray, str]:
     """Let ``objects`` at ``poses`` come to rest on the table (no hand); returns the poses and ``""``
     or why they are not at rest."""
     import mujoco

@@ -143,20 +143,25 @@ def format_results_markdown(results: Mapping[str, Any]) -> str:
     cells = _lookup(result_cells(metrics))
     sc, cam, rnd = conf.get("single", {}), conf.get("camera", {}), conf.get("render", {})
     lines = [f"# Grasp evaluation: {method.get('name', '?')}", ""]
+    consumes = ", ".join(method.get("consumes", [])) or "?"
+    size = f"{cam.get('width', '?')}x{cam.get('height', '?')}"
     lines.append(
-        f"Method `{method.get('name', '?')}` consumes {', '.join(method.get('consumes', [])) or '?'}; seed "
-        f"{conf.get('seed', '?')}; renders {cam.get('width', '?')}x{cam.get('height', '?')} px at {rnd.get('spp', '?')} "
-        "spp. Success rates in %; every missing grasp counts as a failed trial."
+        f"Method `{method.get('name', '?')}` consumes {consumes}; seed {conf.get('seed', '?')}; renders {size} px "
+        f"at {rnd.get('spp', '?')} spp. Success rates in %; every missing grasp counts as a failed trial."
     )
     objects = metrics.get("single", {}).get("objects", [])
     if objects:
         n = sc.get("positions", "?"), sc.get("grasps_per_position", "?")
-        lines += ["", f"## Single objects ({n[0]} positions x {n[1]} grasps per object and scene split)", "",
-                  "| object | family | material | split | S | Un-S | avg |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"## Single objects ({n[0]} positions x {n[1]} grasps per object and scene split)",
+            "",
+            "| object | family | material | split | S | Un-S | avg |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for o in objects:
-            vals = [_pct(cells[("object", o["object"], c)].rate) for c in ("S", "Un-S", "avg")]
-            lines.append(f"| {o['object']} | {o['family']} | {o['material']} | {o['object_split']} | " + " | ".join(vals)
-                         + " |")  # fmt: skip
+            vals = " | ".join(_pct(cells[("object", o["object"], c)].rate) for c in ("S", "Un-S", "avg"))
+            lines.append(f"| {o['object']} | {o['family']} | {o['material']} | {o['object_split']} | {vals} |")
         for row in ("familiar", "unfamiliar", "average"):
             vals = [_pct(cells[("group", row, c)].rate) for c in ("S", "Un-S", "avg")]
             lines.append(f"| **{row}** | | | | " + " | ".join(vals) + " |")

@@ -77,12 +77,12 @@ def test_missing_models_name_the_command_that_makes_them(name, option, command):
 
 
 def test_a_checkpoint_that_does_not_exist_is_a_config_error(tmp_path):
-    with pytest.raises(ConfigError, match="does not exist.*graspkit train"):
+    with pytest.raises(ConfigError, match=r"does not exist.*graspkit train"):
         build_method("monograsp", models={"monograsp": str(tmp_path / "nothing")})
 
 
 def test_unknown_method_lists_the_registered_ones():
-    with pytest.raises(ConfigError, match="registered methods: .*oracle"):
+    with pytest.raises(ConfigError, match=r"registered methods: .*oracle"):
         build_method("cgn")
 
 
@@ -158,7 +158,7 @@ def test_monograsp_adapter_loads_the_checkpoint_and_ranks_base_frame_grasps(orac
 
 
 def test_the_no_normals_ablation_refuses_a_checkpoint_trained_with_normals(oracle_normals_checkpoint):
-    with pytest.raises(ConfigError, match="trained with normals.*normal_source=none"):
+    with pytest.raises(ConfigError, match=r"trained with normals.*normal_source=none"):
         build_method("monograsp_no_normals", {"checkpoint": oracle_normals_checkpoint})
 
 
@@ -218,7 +218,7 @@ def test_oracle_grasps_are_reachable_scored_and_sorted():
     assert 0 < len(g) <= 40 and g.frame == "base"
     s = np.asarray(g.scores)
     assert np.all(np.diff(s) <= 0) and np.all((s >= 0) & (s <= 1))
-    scene = obstacles + [(objects[0].mesh, objects[0].T_world_from_obj)]
+    scene = [*obstacles, (objects[0].mesh, objects[0].T_world_from_obj)]
     gripper = ParallelJawGripper.panda()
     assert collision_free_mask(g, scene, gripper).all()  # fully open at the grasp pose
     back = np.eye(4)

@@ -1,0 +1,125 @@
+"""GraspPipeline: composition checks, field provision, and predict() on a generated scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import graspkit
+from graspkit.components.crops import sample_at_pixels
+from graspkit.core.errors import ConfigError
+from graspkit.pipeline import GraspPipeline, PipelineConfig, provided_fields
+
+BASE = {
+    "representation": {"name": "monograsp"},
+    "detector": {"name": "oracle"},
+    "normal_source": {"name": "oracle"},
+    "head": {"name": "dwa"},
+    "backbone": {"name": "mobilenetv3_small"},
+    "crop": {"radius": 8, "size": 32},
+}
+
+
+def cfg(**over):
+    return PipelineConfig(**{**BASE, **over})
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
+    from graspkit.data.generate import GenerateConfig, generate_dataset
+
+    root = tmp_path_factory.mktemp("pipe")
+    generate_dataset(
+        GenerateConfig(
+            out_dir=str(root),
+            n_scenes=1,
+            views=2,
+            layout="clutter",
+            clutter_objects=(4, 4),
+            camera={"width": 96, "height": 64},
+            render={"spp": 2},
+            grasps={"n_samples": 100},
+            progress=False,
+        )
+    )
+    ds = GraspSceneDataset(root)
+    return collate_grasp_scenes([ds[0], ds[1]])
+
+
+def test_provided_fields_follow_the_normal_source():
+    rep = graspkit.get_representation("monograsp")
+    reg = graspkit.get_registry()
+    assert provided_fields(rep, reg.create("normal_source", "oracle")) == {"p", "n_x"}
+    assert provided_fields(rep, reg.create("normal_source", "none")) == {"p"}
+    cgn = graspkit.get_representation("contact_graspnet")
+    assert provided_fields(cgn, reg.create("normal_source", "oracle")) == {"n_x"}
+
+
+def test_without_normals_the_head_regresses_n_x_on_rgb_crops():
+    pipe = GraspPipeline.from_config(cfg(normal_source={"name": "none"}))
+    assert set(pipe.head.field_names) == {"n_x", "d", "w", "phi"}
+    assert pipe.head.in_chans == 3
+    with_normals = GraspPipeline.from_config(cfg())
+    assert set(with_normals.head.field_names) == {"d", "w", "phi"} and with_normals.head.in_chans == 6
+
+
+def test_uncovered_field_fails_at_compose_time():
+    reg = graspkit.get_registry()
+    rep = graspkit.get_representation("monograsp")
+    fields = [f for f in rep.fields if f.name in ("d", "w")]  # phi is nobody's
+    head = reg.create("head", "dwa", fields=fields, max_width=0.08, backbone="mobilenetv3_small", in_chans=6)
+    with pytest.raises(ConfigError, match=r"\['phi'\] are covered by no component"):
+        GraspPipeline(rep, reg.create("detector", "oracle"), reg.create("normal_source", "oracle"), head)
+
+
+def test_crop_channels_must_match_the_head():
+    reg = graspkit.get_registry()
+    rep = graspkit.get_representation("monograsp")
+    fields = [f for f in rep.fields if f.name not in ("p", "n_x")]
+    head = reg.create("head", "dwa", fields=fields, max_width=0.08, backbone="mobilenetv3_small", in_chans=3)
+    with pytest.raises(ConfigError, match="3-channel crops"):
+        GraspPipeline(rep, reg.create("detector", "oracle"), reg.create("normal_source", "oracle"), head)
+
+
+def test_unknown_component_in_config_lists_choices():
+    with pytest.raises(ValueError, match=r"unknown detector 'nope'; valid choices"):
+        cfg(detector={"name": "nope"})
+
+
+def test_predict_on_a_generated_scene(batch):
+    torch.manual_seed(0)
+    pipe = GraspPipeline.from_config(cfg())
+    pred = pipe.predict(batch)
+    assert len(pred.grasps) == 2
+    gripper = graspkit.ParallelJawGripper.panda()
+    for b, g in enumerate(pred.grasps):
+        n = int(batch["keypoint_mask"][b].sum())
+        assert len(g) + sum(pred.dropped[b].values()) == n  # nothing dropped silently
+        assert g.frame == "base" and g.scores is not None
+        assert (g.widths >= 0).all() and (g.widths <= gripper.max_width).all()
+        # P1 is where the detector put the keypoint: its projection is the keypoint pixel
+        ctx = graspkit.CodecContext(
+            intrinsics=graspkit.CameraIntrinsics.from_K(batch["K"][b].numpy(), 96, 64),
+            T_base_from_cam=batch["T_base_from_cam"][b].numpy(),
+        )
+        p1_cam = ctx.grasps_in(g, "camera", "test").contact_points()[:, 0]
+        np.testing.assert_allclose(ctx.intrinsics.project(p1_cam), pred.keypoints[b].numpy(), atol=1e-4)
+        # n_x is minus the oracle normal at the keypoint (camera frame)
+        nx = pred.fields[b]["n_x"].numpy()
+        normals = sample_at_pixels(
+            batch["normals"][b : b + 1], pred.keypoints[b], torch.zeros(len(g), dtype=torch.long)
+        )
+        np.testing.assert_allclose(nx, -torch.nn.functional.normalize(normals, dim=-1).numpy(), atol=1e-5)
+
+
+def test_sample_at_pixels_is_bilinear_with_pixel_centres_at_integers():
+    maps = torch.arange(2 * 1 * 4 * 5, dtype=torch.float64).reshape(2, 1, 4, 5)
+    kp = torch.tensor([[0.0, 0.0], [4.0, 3.0], [1.5, 2.0], [2.0, 1.0], [0.25, 0.5]], dtype=torch.float64)
+    b = torch.tensor([0, 0, 1, 1, 0])
+    out = sample_at_pixels(maps, kp, b)[:, 0]
+    # value(u, v) = 20 b + 5 v + u, linear, so bilinear interpolation is exact
+    np.testing.assert_allclose(out.numpy(), [0.0, 19.0, 31.5, 27.0, 2.75])
+    maps.requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda m: sample_at_pixels(m, kp, b), (maps,))
