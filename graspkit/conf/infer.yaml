@@ -2,6 +2,7 @@
 #   graspkit infer scene=data/familiar_seen/scene_000000 view=0 detector=oracle normal_source=oracle
 #   graspkit infer image=rgb.png intrinsics=[600,600,319.5,239.5] T_base_from_cam=cam_pose.npy
 #   graspkit infer scene=... checkpoint=outputs/train/<run>       # a trained pipeline
+#   graspkit infer scene=bundled checkpoint=bundled               # the bundled model on the sample scene
 # Without checkpoint= the pipeline is composed from the groups below with untrained weights
 # (useful with the oracle detector / normal source, or to check geometry and IO).
 defaults:
@@ -13,7 +14,7 @@ defaults:
   - _self_
 
 # input: a dataset scene view ...
-scene: null               # scene folder (scene_XXXXXX)
+scene: null               # scene folder (scene_XXXXXX), or 'bundled' (the sample scene)
 view: 0
 verify: true              # check the scene's file checksums
 # ... or an image and its camera
@@ -25,7 +26,7 @@ depth_scale: 0.001
 platform_normal: null     # base frame; default [0, 0, 1] (scenes: the scene's)
 
 # pipeline (the groups above are ignored with checkpoint=)
-checkpoint: null
+checkpoint: null          # run/model directory, or 'bundled' (graspkit/assets/model)
 crop:
   radius: 24
   size: 112

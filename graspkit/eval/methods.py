@@ -189,7 +189,7 @@ class PipelineMethod:
         self.name = name
         used = ["rgb"]
         for key, slot in consumed_keys(pipeline).items():
-            if key == "platform_normal" or key == "T_base_from_cam":
+            if key in ("platform_normal", "T_base_from_cam"):  # every batch has them
                 continue
             if key not in BATCH_KEY_INPUTS:
                 raise ConfigError(
@@ -201,6 +201,11 @@ class PipelineMethod:
         self.info = dict(info or {})
 
     def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
+        import torch
+
+        param = next(self.pipeline.parameters(), None)
+        if param is not None:  # the protocols build CPU batches; the weights may live elsewhere
+            batch = {k: v.to(param.device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
         out = self.pipeline.predict(batch).grasps
         return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
 

@@ -56,7 +56,7 @@ from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt, 
 from graspkit.config.schema import ComponentConfig
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.errors import ConfigError
+from graspkit.core.errors import ConfigError, FrameError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.data.generate import CameraConfig, ConvexConfig, GenerateConfig, RenderConfig
@@ -74,6 +74,8 @@ __all__ = [
     "cell_rng",
     "evaluate_task",
     "execute_grasps",
+    "grasp_order",
+    "objective",
     "observation_batch",
     "observe",
     "run_clutter_protocol",
@@ -417,9 +419,15 @@ def execute_grasps(
         method's list or None, ``score``, ``width``, ``pose`` (4x4 list), ``outcome``, ``success``,
         ``detail``, ``target``, ``target_name``, ``seed``, ``analytic`` (None when disabled or
         missing)); and the :class:`graspkit.sim.TrialBatch` (None when nothing ran).
+
+    Raises:
+        FrameError: ``grasps`` are not in the base frame. ConfigError: ``n_trials < 1`` or a seed
+        count that is not ``n_trials``.
     """
     from graspkit.sim import GraspTrialSim, SceneObject
 
+    if grasps.frame != "base":
+        raise FrameError(f"execute_grasps: grasps must be in the base frame, got frame {grasps.frame!r}")
     if n_trials < 1:
         raise ConfigError(f"n_trials: expected >= 1, got {n_trials}")
     order = np.arange(len(grasps)) if order is None else np.asarray(order, dtype=np.int64)
@@ -700,6 +708,7 @@ def summarize(single: Sequence[Mapping[str, Any]], clutter: Sequence[Mapping[str
             "completion_rate": float(np.mean([r["completion"] for r in rs])),
             "attempts": n_att,
             "grasp_success_rate": succ / n_att if n_att else None,
+            "ends": {e: sum(r["end"] == e for r in rs) for e in sorted({r["end"] for r in rs})},
         }
     return {
         "single": {"objects": obj_rows, "groups": {k: _rate(*v) for k, v in groups.items()}},
@@ -797,6 +806,7 @@ def evaluate_task(cfg: DictConfig | Mapping[str, Any]) -> float:
     Raises:
         ConfigError: an invalid config (every problem with its key path), a learned method
             without a model (naming the command that makes one), or no output directory.
+        FrameError: a grasp not in the base frame (see ``Raises`` of :func:`execute_grasps`).
     """
     from graspkit.config import validate_config
     from graspkit.eval.methods import build_method

@@ -144,6 +144,11 @@ class InferConfig(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> InferConfig:
+        from graspkit.bundled import resolve
+
+        # "bundled": the model / sample scene shipped in the package (graspkit.bundled)
+        self.checkpoint = resolve(self.checkpoint, "model")
+        self.scene = resolve(self.scene, "scene")
         if (self.scene is None) == (self.image is None):
             raise ValueError("give exactly one input: scene=<scene folder> (with view=<k>) or image=<rgb file>")
         if self.scene is not None:

@@ -290,3 +290,11 @@ def test_a_protocol_cell_is_deterministic_per_seed():
     assert a == b
     other = run_single_protocol(conf.model_copy(update={"seed": 1}), method)
     assert other[0]["cell"]["T_world_from_obj"] != a[0]["cell"]["T_world_from_obj"]
+
+
+def test_grasps_outside_the_base_frame_are_refused(setup):
+    from graspkit.core.errors import FrameError
+
+    cam = GraspSet(_top_down(0.03).poses, np.array([0.04]), "camera", scores=np.array([1.0]))
+    with pytest.raises(FrameError, match="base frame"):
+        execute_grasps(setup, [_box()], cam, 1)

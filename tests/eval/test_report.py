@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from omegaconf import OmegaConf
 from PIL import Image
 
@@ -27,8 +29,9 @@ def _single(obj: str, family: str, material: str, split: str, seen: int, unseen:
 
 
 def _round(size: int, removed: int, attempts: int) -> dict:
+    end = "cleared" if removed == size else "2 consecutive failures"
     return {"size": size, "initial": size, "removed": removed, "completion": removed / size,
-            "successes": removed, "n_attempts": attempts, "attempts": []}  # fmt: skip
+            "successes": removed, "n_attempts": attempts, "attempts": [], "end": end}  # fmt: skip
 
 
 def _results(method: str = "monograsp", scale: int = 1) -> dict:
@@ -56,6 +59,7 @@ def test_summary_groups_by_hand():
     assert c["4"]["completion_rate"] == 0.75 and c["5"]["completion_rate"] == 0.6
     assert c["overall"]["completion_rate"] == pytest.approx(0.7)  # mean over rounds (1, 0.5, 0.6)
     assert c["overall"]["grasp_success_rate"] == pytest.approx(9 / 13)
+    assert c["overall"]["ends"] == {"2 consecutive failures": 2, "cleared": 1}
     a = _results()["metrics"]["analytic_vs_physics"]
     assert (a["both"], a["analytic_only"], a["physics_only"], a["neither"], a["checked"]) == (12, 3, 0, 0, 15)
 
@@ -143,3 +147,40 @@ def test_two_jobs_of_one_method_get_distinct_columns(tmp_path):
     _job(tmp_path, 1, ["method=oracle", "seed=1"], _results("oracle"))
     ComparisonCallback(name="cmp").on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}}))
     assert "| | oracle (job 0) | oracle (job 1) |" in (tmp_path / "cmp.md").read_text()
+
+
+_RECORD = st.tuples(
+    st.sampled_from(["a", "b", "c", "d"]),
+    st.sampled_from(["familiar", "unfamiliar"]),
+    st.sampled_from(["normal", "reflective", "transparent"]),
+    st.sampled_from(["seen", "unseen"]),
+    st.integers(0, 5),
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(_RECORD, min_size=1, max_size=12))
+def test_group_rates_equal_a_direct_count(rows):
+    """Every group rate of ``summarize`` is successes / trials over the records in it (5 trials per
+    record, missing ones included), and every object row sums its records."""
+    names = {}
+    records = []
+    for obj, split, material, style, s in rows:
+        split, material = names.setdefault(obj, (split, material))  # one split and material per object
+        records.append({"object": obj, "family": obj, "material": material, "object_split": split,
+                        "style_split": style, "successes": s, "trials": _trials(s, n=5)})  # fmt: skip
+    groups = summarize(records, [])["single"]["groups"]
+
+    def count(pred):
+        sel = [r for r in records if pred(r)]
+        return sum(r["successes"] for r in sel), 5 * len(sel)
+
+    for split in ("familiar", "unfamiliar"):
+        for style in ("seen", "unseen"):
+            s, n = count(lambda r, a=split, b=style: r["object_split"] == a and r["style_split"] == b)
+            got = groups.get(f"{split}/{style}")
+            assert (got is None and n == 0) or (got["successes"], got["trials"]) == (s, n)
+    s, n = count(lambda r: r["material"] in ("reflective", "transparent"))
+    got = groups.get("challenging")
+    assert (got is None and n == 0) or got["rate"] == pytest.approx(s / n)
+    assert groups["overall"]["rate"] == pytest.approx(sum(r["successes"] for r in records) / (5 * len(records)))

@@ -1,0 +1,90 @@
+"""The bundled model on the bundled sample scene and on a freshly generated scene."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import graspkit
+from graspkit.bundled import bundled_model_dir, bundled_scene_dir
+from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
+from graspkit.train import load_pipeline
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    return load_pipeline(bundled_model_dir())
+
+
+def _check_grasps(pred, batch):
+    gripper = graspkit.ParallelJawGripper.panda()
+    n = 0
+    for b, g in enumerate(pred.grasps):
+        assert g.frame == "base"
+        assert g.scores is not None and (np.diff(g.scores) <= 1e-9).all() or len(g) <= 1
+        assert (g.widths >= 0).all() and (g.widths <= gripper.max_width).all()
+        # proper rigid poses (GraspSet validates), approaching the table from above
+        assert (g.approach @ np.array([0.0, 0.0, 1.0]) < 0).all()
+        # P1 projects onto the detected keypoint
+        ctx = graspkit.CodecContext(
+            intrinsics=graspkit.CameraIntrinsics.from_K(batch["K"][b].numpy(), *batch["image"].shape[-1:-3:-1]),
+            T_base_from_cam=batch["T_base_from_cam"][b].numpy(),
+        )
+        p1 = ctx.grasps_in(g, "camera", "test").contact_points()[:, 0]
+        np.testing.assert_allclose(ctx.intrinsics.project(p1), pred.keypoints[b].numpy(), atol=1e-3)
+        n += len(g)
+    return n
+
+
+def test_bundled_model_on_the_bundled_scene(pipeline):
+    ds = GraspSceneDataset(bundled_scene_dir().parent)
+    batch = collate_grasp_scenes([ds[0]])
+    pred = pipeline.predict(batch)
+    assert _check_grasps(pred, batch) > 0
+
+
+def test_bundled_model_on_a_generated_scene(pipeline, tmp_path):
+    from graspkit.data.generate import GenerateConfig, generate_dataset
+
+    generate_dataset(
+        GenerateConfig(
+            out_dir=str(tmp_path),
+            n_scenes=1,
+            views=1,
+            seed=99,
+            layout="clutter",
+            render={"spp": 4},
+            grasps={"n_samples": 60},
+            progress=False,
+        )
+    )
+    batch = collate_grasp_scenes([GraspSceneDataset(tmp_path)[0]])
+    _check_grasps(pipeline.predict(batch), batch)
+
+
+def test_main_command_writes_overlay_and_grasps(tmp_path):
+    out = tmp_path / "demo"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "graspkit.cli",
+            "infer",
+            "checkpoint=bundled",
+            "scene=bundled",
+            f"out_dir={out}",
+            f"hydra.run.dir={tmp_path / 'run'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    for name in ("grasps.npz", "grasps.json", "overlay.png", "scene.glb", "summary.json"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["num_grasps"] > 0
