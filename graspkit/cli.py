@@ -66,11 +66,18 @@ def _train_task(cfg: Any) -> float:
     return train_task(cfg)
 
 
+def _evaluate_task(cfg: Any) -> float:
+    from graspkit.eval.protocols import evaluate_task
+
+    return evaluate_task(cfg)
+
+
 HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "roundtrip": ("roundtrip", _roundtrip_task),
     "generate": ("generate", _generate_task),
     "train": ("train", _train_task),
     "infer": ("infer", _infer_task),
+    "evaluate": ("evaluate", _evaluate_task),
 }
 
 

@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -382,7 +382,7 @@ class OracleMethod:
         self.gripper = ParallelJawGripper.panda()
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "consumes": list(self.consumes), **self.settings.__dict__}
+        return {"name": self.name, "consumes": list(self.consumes), **asdict(self.settings)}
 
     def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
         for key in ("objects", "obstacles", "platform_normal"):

@@ -97,13 +97,17 @@ _FELL_OFF_DEPTH = 0.02  # m below the table top: an object lower than this fell 
 # ============================================================================================ config
 class SingleConfig(BaseModel):
     """Single-object protocol (module docstring). ``families`` restricts the library (``None``:
-    every family of each split)."""
+    every family of each split). ``materials``: ``None`` evaluates each library object in the
+    material the library drew for it (as the paper's objects each have one); a list evaluates every
+    object in each listed material its family can take (the same shape at the same poses: rows
+    ``"<name> (<material>)"``), so material classes compare shape for shape."""
 
     model_config = ConfigDict(extra="forbid")
     object_splits: list[Literal["familiar", "unfamiliar"]] = Field(default_factory=lambda: ["familiar", "unfamiliar"])
     style_splits: list[Literal["seen", "unseen"]] = Field(default_factory=lambda: ["seen", "unseen"])
     objects_per_family: PositiveInt = 1
     families: list[str] | None = None
+    materials: list[Literal["normal", "reflective", "transparent"]] | None = None
     positions: PositiveInt = 3
     grasps_per_position: PositiveInt = 5
     placement: Literal["upright", "drop"] = "upright"
@@ -191,8 +195,12 @@ class EvaluateConfig(BaseModel):
 
     def model_post_init(self, _: Any) -> None:
         from graspkit.eval.methods import missing_model_error, model_path_option
+        from graspkit.registry import get_registry
 
         self.method.check("method")
+        unknown = sorted(set(self.models) - set(get_registry().names("method")))
+        if unknown:
+            raise ValueError(f"models: {unknown} are not registered methods ({get_registry().names('method')})")
         name = self.method.name
         key = model_path_option(name)
         if key is not None and self.method.options.get(key) is None and self.models.get(name) is None:
@@ -499,8 +507,9 @@ def run_single_protocol(
 
     ``setup`` defaults to :meth:`SceneSetup.from_config` of ``conf`` (pass that to share it between
     calls)."""
+    from graspkit.data.format import PlacedObject
     from graspkit.data.generate import settle_scene_objects
-    from graspkit.data.objects import object_library
+    from graspkit.data.objects import FAMILIES, object_library
     from graspkit.render import style_names
 
     setup = setup or SceneSetup.from_config(conf)
@@ -508,17 +517,27 @@ def run_single_protocol(
     gen = conf.generate_config(sc.placement)
     cells = []
     for split in sc.object_splits:
-        for obj in object_library(split, seed=conf.seed, per_family=sc.objects_per_family):
-            if sc.families is None or obj.family in sc.families:
-                cells += [(split, obj, p, style_split) for p in range(sc.positions) for style_split in sc.style_splits]
+        base = object_library(split, seed=conf.seed, per_family=sc.objects_per_family)
+        if sc.materials is None:
+            variants = [[(o.name, o)] for o in base]
+        else:  # the same shapes (and poses) in each material their family can take
+            libs = {m: object_library(split, seed=conf.seed, per_family=sc.objects_per_family, material=m)
+                    for m in sc.materials}  # fmt: skip
+            variants = [[(f"{o.name} ({m})", libs[m][k]) for m in sc.materials
+                         if FAMILIES[o.family].materials.get(m, 0) > 0] for k, o in enumerate(base)]  # fmt: skip
+        for o, objs in zip(base, variants, strict=True):
+            if sc.families is None or o.family in sc.families:
+                cells += [(split, label, obj, p, style) for p in range(sc.positions) for label, obj in objs
+                          for style in sc.style_splits]  # fmt: skip
     records = []
     last: tuple[Any, ...] = (None,)
-    for split, obj, p, style_split in _progress(cells, progress, f"single ({method.name})"):
-        if last[0] != (obj.name, p):  # the same pose and camera for every style split: paired
+    for split, label, obj, p, style_split in _progress(cells, progress, f"single ({method.name})"):
+        if last[0] != (obj.name, p):  # the same pose and camera for every style split (and material): paired
             [placed] = settle_scene_objects(gen, [obj], cell_rng(conf.seed, "single", obj.name, p, "settle"))
             cam = _camera(setup, [placed], cell_rng(conf.seed, "single", obj.name, p, "camera"))
-            last = ((obj.name, p), placed, cam)
-        _, placed, cam = last
+            last = ((obj.name, p), placed.T_world_from_obj, cam)
+        _, T_obj, cam = last
+        placed = PlacedObject(obj, T_obj)
         rng = cell_rng(conf.seed, "single", obj.name, p, style_split)
         style = str(rng.choice(style_names(style_split)))
         render_seed, trial_seed = _seed_int(rng), _seed_int(rng)
@@ -529,11 +548,12 @@ def run_single_protocol(
         order = grasp_order(grasps, sc.select, cam, setup.gripper)
         trials, _ = execute_grasps(setup, [placed], grasps, sc.grasps_per_position, order=order, seeds=trial_seed)
         records.append({
-            "object": obj.name, "family": obj.family, "material": obj.material, "object_split": split,
+            "object": label, "family": obj.family, "material": obj.material, "object_split": split,
             "style_split": style_split, "position": p, "n_predicted": len(grasps), "predict_seconds": predict_s,
             "successes": sum(t["success"] for t in trials), "trials": trials,
             "cell": {
-                "library": {"split": split, "seed": conf.seed, "per_family": sc.objects_per_family},
+                "library": {"split": split, "seed": conf.seed, "per_family": sc.objects_per_family,
+                            "name": obj.name, "material": obj.material},
                 "placement": sc.placement, "style": style, "render_seed": render_seed, "trial_seed": trial_seed,
                 "T_world_from_obj": placed.T_world_from_obj.tolist(), "T_base_from_cam": cam.tolist(),
                 "select": sc.select, "grasps_per_position": sc.grasps_per_position,

@@ -33,6 +33,7 @@ BUILTIN_MODULES = (
     "graspkit.builtin.detectors",
     "graspkit.builtin.normals",
     "graspkit.builtin.heads",
+    "graspkit.builtin.methods",
 )
 BUILTIN_DISTRIBUTION = "graspkit"
 

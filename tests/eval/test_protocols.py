@@ -80,7 +80,8 @@ def test_defaults_follow_the_paper_protocol():
 @pytest.mark.parametrize(
     ("override", "message"),
     [("clutter.min_challenging=5", "min_challenging 5 exceeds"), ("single.families=[teapot]", "teapot"),
-     ("single.positions=0", "single.positions"), ("protocol=all", "protocol"), ("+bogus=1", "bogus")],
+     ("single.positions=0", "single.positions"), ("protocol=all", "protocol"), ("+bogus=1", "bogus"),
+     ("+models.cgn=/x", "models: \\['cgn'\\] are not registered")],
 )  # fmt: skip
 def test_bad_configs_name_the_key(override, message):
     with pytest.raises(ConfigError, match=message):
@@ -282,7 +283,7 @@ def test_a_protocol_cell_is_deterministic_per_seed():
 
     conf = _conf("single.object_splits=[unfamiliar]", "single.families=[jar]", "single.positions=1",
                  "single.grasps_per_position=1", "single.style_splits=[unseen]", "analytic.enabled=false")  # fmt: skip
-    method = build_method("oracle")
+    method = build_method("oracle", {"n_samples": 80, "n_rotations": 4})
     a, b = (run_single_protocol(conf, method) for _ in range(2))
     for r in (*a, *b):
         r.pop("predict_seconds")
@@ -298,3 +299,20 @@ def test_grasps_outside_the_base_frame_are_refused(setup):
     cam = GraspSet(_top_down(0.03).poses, np.array([0.04]), "camera", scores=np.array([1.0]))
     with pytest.raises(FrameError, match="base frame"):
         execute_grasps(setup, [_box()], cam, 1)
+
+
+def test_materials_option_evaluates_each_shape_in_each_material_its_family_takes():
+    from graspkit.eval.protocols import run_single_protocol
+
+    conf = _conf("single.object_splits=[familiar]", "single.families=[can]", "single.positions=1",
+                 "single.grasps_per_position=1", "single.style_splits=[seen]",
+                 "single.materials=[normal,reflective,transparent]")  # fmt: skip
+    empty = GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0))
+    recs = run_single_protocol(conf, _FixedMethod(empty))
+    # cans are reflective (0.7) or normal (0.3), never glass
+    assert [(r["object"], r["material"]) for r in recs] == [
+        ("can_0000 (normal)", "normal"), ("can_0000 (reflective)", "reflective")]  # fmt: skip
+    assert recs[0]["cell"]["T_world_from_obj"] == recs[1]["cell"]["T_world_from_obj"]  # same shape, same pose
+    assert recs[0]["cell"]["style"] == recs[1]["cell"]["style"]
+    groups = summarize(recs, [])["single"]["groups"]
+    assert "material/transparent" not in groups and groups["material/reflective"]["trials"] == 1

@@ -25,7 +25,7 @@ def _check_grasps(pred, batch):
     n = 0
     for b, g in enumerate(pred.grasps):
         assert g.frame == "base"
-        assert g.scores is not None and (np.diff(g.scores) <= 1e-9).all() or len(g) <= 1
+        assert (g.scores is not None and (np.diff(g.scores) <= 1e-9).all()) or len(g) <= 1
         assert (g.widths >= 0).all() and (g.widths <= gripper.max_width).all()
         # proper rigid poses (GraspSet validates), approaching the table from above
         assert (g.approach @ np.array([0.0, 0.0, 1.0]) < 0).all()
