@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # graspkit developer entry point. Needs only Python >= 3.10 on the machine.
 #
-#   bash dev.sh demo        # set up .venv, then run the main job on the bundled default
+#   bash dev.sh demo        # set up .venv, then the bundled model on the bundled sample scene
 #   bash dev.sh test        # set up .venv, then run the whole test suite (what CI runs)
 #   bash dev.sh test-fast   # the suite without end-to-end runs marked slow
 #   bash dev.sh lint        # ruff check + ruff format --check
@@ -37,7 +37,7 @@ cmd=${1:-help}
 shift || true
 case "$cmd" in
   setup) setup ;;
-  demo) setup; exec "$VENV/bin/graspkit" roundtrip "$@" ;;
+  demo) setup; exec "$VENV/bin/graspkit" infer checkpoint=bundled scene=bundled "$@" ;;
   test) setup; exec "$VENV/bin/python" -m pytest -q "$@" ;;
   test-fast) setup; exec "$VENV/bin/python" -m pytest -q -m "not slow" "$@" ;;
   lint) setup; "$VENV/bin/ruff" check . && "$VENV/bin/ruff" format --check . ;;
