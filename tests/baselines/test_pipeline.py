@@ -8,7 +8,6 @@ import torch
 
 from graspkit.baselines.depth_grasps import DepthAntipodalDetector, DepthGraspPipeline, DepthPrediction
 from graspkit.baselines.mono_depth import MonoDepthConfig, MonoDepthNet, save_mono_depth
-from graspkit.builtin import baselines as baseline_plugin
 from graspkit.core.errors import ConfigError, FieldError
 from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
 from graspkit.data.format import list_scenes, load_scene
@@ -122,18 +121,19 @@ def test_pipeline_bad_arguments_and_batches(gt_batch, mono_net):
         pipe.predict([gt_batch])
 
 
-def test_plugin_module_factories(tmp_path, mono_net):
-    table = baseline_plugin.graspkit_baselines()
-    assert set(table) == {"depth_antipodal", "depth_antipodal_gt", "mono_depth_antipodal"}
-    assert all(f.__doc__ for f in table.values())
-    assert table["depth_antipodal"](n_samples=10).depth_source == "sensor"
-    assert table["depth_antipodal_gt"](seed=4).seed == 4
+def test_registered_methods_build_the_baselines(tmp_path, mono_net):
+    from graspkit.registry import get_registry
+
+    reg = get_registry()
+    sensor = reg.create("method", "depth_sensor", seed=3)
+    assert sensor.pipeline.depth_source == "sensor" and "sensor_depth" in sensor.consumes
+    assert reg.create("method", "depth_gt").pipeline.depth_source == "gt"
     save_mono_depth(mono_net, tmp_path / "mono")
-    pipe = table["mono_depth_antipodal"](model_dir=str(tmp_path / "mono"), max_grasps=5)
-    assert pipe.depth_source == "mono" and pipe.detector.config.max_grasps == 5
+    mono = reg.create("method", "depth_mono", model_dir=str(tmp_path / "mono"))
+    assert mono.pipeline.depth_source == "mono"
     x = torch.rand(1, 3, 32, 48)
     with torch.no_grad():
-        torch.testing.assert_close(pipe.mono_model(x), mono_net(x), rtol=0, atol=0)
+        torch.testing.assert_close(mono.pipeline.mono_model(x), mono_net(x), rtol=0, atol=0)
 
 
 def test_package_exports_resolve_lazily():
