@@ -245,6 +245,9 @@ def load_monograsp_method(
     """
     if checkpoint is None:
         raise missing_model_error(name, "checkpoint")
+    from graspkit.bundled import resolve
+
+    checkpoint = resolve(checkpoint, "model")  # "bundled": graspkit/assets/model
     if not Path(checkpoint).exists():
         raise ConfigError(
             f"method {name!r}: checkpoint {checkpoint!r} does not exist. Make one with: "
