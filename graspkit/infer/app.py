@@ -58,7 +58,7 @@ from graspkit.infer.overlay import draw_grasp_overlay, save_overlay
 from graspkit.infer.scene3d import depth_to_base_points, grasp_scene, save_glb
 from graspkit.infer.timing import timed_predict
 from graspkit.io import atomic_write_json
-from graspkit.pipeline.pipeline import CropConfig, GraspPipeline, PipelineConfig
+from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, GraspPipeline, PipelineConfig
 
 __all__ = [
     "MAP_KEYS",
@@ -98,7 +98,7 @@ OUTPUT_FILES: dict[str, str] = {
 
 # head options that GraspPipeline.from_config supplies itself (from the backbone group, the normal
 # source and the gripper); the Hydra `head` group node lists the factory's defaults for them
-_PIPELINE_SUPPLIED_HEAD_OPTIONS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
+_PIPELINE_SUPPLIED_HEAD_OPTIONS = PIPELINE_HEAD_ARGS
 
 
 class InferInputError(ParameterError):

@@ -23,12 +23,12 @@ from pydantic import (
 )
 
 from graspkit.config.schema import ComponentConfig
-from graspkit.pipeline.pipeline import CropConfig, PipelineConfig
+from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, PipelineConfig
 
 StageName = Literal["detector", "normals", "dwa"]
 STAGE_ORDER: tuple[str, ...] = ("detector", "normals", "dwa")
 
-PIPELINE_SUPPLIED_HEAD_OPTIONS: tuple[str, ...] = ("backbone", "in_chans", "backbone_kwargs", "fields", "max_width")
+PIPELINE_SUPPLIED_HEAD_OPTIONS: tuple[str, ...] = PIPELINE_HEAD_ARGS
 """Head options that :meth:`GraspPipeline.from_config` passes itself (from the ``backbone`` slot, the
 normal source and the representation). The ``head`` config group lists ``backbone`` and
 ``in_chans`` with their factory defaults, so they are removed before the pipeline is built (passing
