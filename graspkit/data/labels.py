@@ -363,7 +363,7 @@ def collision_free_mask(
     if bad.any():
         raise WidthError(f"opening: outside [0, {gripper.max_width}] at indices {format_indices(bad)}")
     openings = np.minimum(openings, gripper.max_width)
-    prepared = _check_obstacles(obstacles)
+    prepared = check_mesh_poses(obstacles)
     if n == 0 or not prepared:
         return np.ones(n, dtype=bool)
     poses = np.asarray(to_numpy(grasps.poses), dtype=np.float64)
@@ -512,17 +512,20 @@ def _fcl_obstacle(mesh, T_world_from_mesh: np.ndarray):
     return obj, geom, mesh, T_world_from_mesh
 
 
-def _check_obstacles(obstacles) -> list[tuple[object, np.ndarray]]:
-    if isinstance(obstacles, tuple) and len(obstacles) == 2 and not isinstance(obstacles[0], tuple):
-        raise LabelError("obstacles: expected a list of (mesh, T_world_from_mesh) pairs, got a single pair")
+def check_mesh_poses(pairs, name: str = "obstacles") -> list[tuple[object, np.ndarray]]:
+    """Validate ``[(trimesh.Trimesh, T_world_from_mesh (4, 4)), ...]`` and return the pairs with
+    float64 numpy poses. Raises a :class:`ParameterError` subclass (or ``NonFiniteError`` /
+    ``ShapeError`` / ``NotARotationError``) naming ``name[k]``."""
+    if isinstance(pairs, tuple) and len(pairs) == 2 and not isinstance(pairs[0], tuple | list):
+        raise LabelError(f"{name}: expected a list of (mesh, T_world_from_mesh) pairs, got a single pair")
     out = []
-    for k, item in enumerate(obstacles):
+    for k, item in enumerate(pairs):
         if not (isinstance(item, tuple | list) and len(item) == 2):
-            raise LabelError(f"obstacles[{k}]: expected a (mesh, T_world_from_mesh) pair, got {type(item).__name__}")
+            raise LabelError(f"{name}[{k}]: expected a (mesh, T_world_from_mesh) pair, got {type(item).__name__}")
         mesh, T = item
-        _check_mesh(mesh, f"obstacles[{k}] mesh")
+        _check_mesh(mesh, f"{name}[{k}] mesh")
         T = np.asarray(to_numpy(as_float_array(T)), dtype=np.float64)
-        check_pose(T, f"obstacles[{k}] T_world_from_mesh", batch_ndim=0)
+        check_pose(T, f"{name}[{k}] T_world_from_mesh", batch_ndim=0)
         out.append((mesh, T))
     return out
 

@@ -52,14 +52,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from graspkit.core._array import Array, as_float_array, is_torch, to_numpy
-from graspkit.core.checks import check_finite, check_pose, check_shape
+from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import NonFiniteError, ParameterError, ShapeError, WidthError, format_indices
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
-from graspkit.data.labels import collision_free_mask, in_friction_cone
+from graspkit.data.labels import check_mesh_poses, collision_free_mask, in_friction_cone
 
 if TYPE_CHECKING:  # pragma: no cover
-    import trimesh
+    pass
 
 __all__ = [
     "CONTACT_TOL",
@@ -264,7 +264,7 @@ def finger_contacts(
     """
     _check_grasps(grasps)
     openings = _openings(grasps, gripper, opening, opening_margin)
-    prepared = _check_meshes(meshes, "meshes")
+    prepared = check_mesh_poses(meshes, "meshes")
     contact_tol = _check_real(contact_tol, "contact_tol", minimum=0.0)
     grid = pad_ray_grid(gripper, pad_rays)
     n, n_rays = len(grasps), grid.shape[0]
@@ -710,28 +710,6 @@ def _openings(grasps: GraspSet, gripper: ParallelJawGripper, opening, opening_ma
     if opening is None:
         openings = openings + margin
     return np.minimum(openings, gripper.max_width)
-
-
-def _check_meshes(meshes, name: str) -> list[tuple[trimesh.Trimesh, np.ndarray]]:
-    import trimesh
-
-    if isinstance(meshes, tuple) and len(meshes) == 2 and not isinstance(meshes[0], tuple | list):
-        raise ParameterError(f"{name}: expected a list of (mesh, T_world_from_mesh) pairs, got a single pair")
-    out = []
-    for k, item in enumerate(meshes):
-        if not (isinstance(item, tuple | list) and len(item) == 2):
-            raise ParameterError(f"{name}[{k}]: expected a (mesh, T_world_from_mesh) pair, got {type(item).__name__}")
-        mesh, T = item
-        if not isinstance(mesh, trimesh.Trimesh):
-            raise ParameterError(f"{name}[{k}]: expected a trimesh.Trimesh, got {type(mesh).__name__}")
-        if len(mesh.faces) == 0:
-            raise ParameterError(f"{name}[{k}]: mesh has no faces")
-        if not np.isfinite(mesh.vertices).all():
-            raise NonFiniteError(f"{name}[{k}]: vertices contain NaN or inf")
-        T = np.asarray(to_numpy(as_float_array(T)), dtype=np.float64)
-        check_pose(T, f"{name}[{k}] T_world_from_mesh", batch_ndim=0)
-        out.append((mesh, T))
-    return out
 
 
 def _check_real(value, name: str, *, minimum: float) -> float:
