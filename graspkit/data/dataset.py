@@ -31,6 +31,7 @@ __all__ = [
     "EmptyDatasetError",
     "GraspSceneDataset",
     "collate_grasp_scenes",
+    "move_to_device",
 ]
 
 DepthSource = Literal["gt", "sensor"]
@@ -336,4 +337,19 @@ def collate_grasp_scenes(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out["n_invalid"] = torch.tensor([item["n_invalid"] for item in batch], dtype=torch.int64)
     out["n_unrepresentable"] = torch.tensor([item.get("n_unrepresentable", 0) for item in batch], dtype=torch.int64)
     out["n_duplicates"] = torch.tensor([item.get("n_duplicates", 0) for item in batch], dtype=torch.int64)
+    return out
+
+
+def move_to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
+    """Tensors of a collated batch (one level of nested dicts, e.g. ``fields``) moved to ``device``."""
+    out: dict[str, Any] = {}
+    for k, v in batch.items():
+        if isinstance(v, torch.Tensor):
+            out[k] = v.to(device, non_blocking=True)
+        elif isinstance(v, Mapping):
+            out[k] = {
+                kk: vv.to(device, non_blocking=True) if isinstance(vv, torch.Tensor) else vv for kk, vv in v.items()
+            }
+        else:
+            out[k] = v
     return out

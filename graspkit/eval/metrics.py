@@ -409,8 +409,7 @@ def evaluate_pipeline(
     import torch
     from torch.utils.data import DataLoader
 
-    from graspkit.data.dataset import collate_grasp_scenes
-    from graspkit.train.runtime import move_to_device
+    from graspkit.data.dataset import collate_grasp_scenes, move_to_device
 
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ConfigError(f"batch_size: expected a positive integer, got {batch_size!r}")

@@ -197,18 +197,3 @@ def epoch_batches(
         order = (order * (total // n_items + 1))[:total]
         order = order[rank::world_size]
     return [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
-
-
-def move_to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
-    """Tensors of a collated batch (one level of nested dicts, e.g. ``fields``) moved to ``device``."""
-    out: dict[str, Any] = {}
-    for k, v in batch.items():
-        if isinstance(v, torch.Tensor):
-            out[k] = v.to(device, non_blocking=True)
-        elif isinstance(v, Mapping):
-            out[k] = {
-                kk: vv.to(device, non_blocking=True) if isinstance(vv, torch.Tensor) else vv for kk, vv in v.items()
-            }
-        else:
-            out[k] = v
-    return out

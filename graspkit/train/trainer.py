@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from graspkit.core.errors import ConfigError
+from graspkit.data.dataset import move_to_device
 from graspkit.io import atomic_write_json, atomic_write_text
 from graspkit.train import runtime as rt
 from graspkit.train.checkpoint import (
@@ -310,7 +311,7 @@ class Trainer:
             items0, steps0 = rec["items"], rec["steps"]
             for bi, raw in enumerate(loader, start=start):
                 torch.manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi))
-                batch = rt.move_to_device(raw, self.device)
+                batch = move_to_device(raw, self.device)
                 gen = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 1))
                 # a stage whose step count depends on the batch (dwa) takes the maximum over ranks, so
                 # every rank joins every gradient all-reduce
@@ -402,7 +403,7 @@ class Trainer:
             batches = [list(range(i, min(i + stage.images_per_batch, len(self.test_set))))
                        for i in range(0, len(self.test_set), stage.images_per_batch)]  # fmt: skip
             for bi, raw in enumerate(_loader(self.test_set, batches, self.conf, 0)):
-                batch = rt.move_to_device(raw, self.device)
+                batch = move_to_device(raw, self.device)
                 gen = torch.Generator().manual_seed(rt.derive_seed(self.conf.seed, stage_index, epoch, bi, 3))
                 for loss, _, n in stage.losses(batch, module, gen):
                     total += float(loss) * n
