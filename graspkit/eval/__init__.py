@@ -3,6 +3,13 @@
 * :mod:`graspkit.eval.metrics` — keypoint precision/recall, depth/width/angle errors of the head at
   ground-truth keypoints and normal errors, split by material class; ``evaluate_pipeline`` and a
   Markdown formatter.
+* :mod:`graspkit.eval.quality` — analytic grasp quality: collision, finger contacts, force closure
+  over a mu sweep, precision@k and AP.
+* :mod:`graspkit.eval.methods` — the ``GraspMethod`` protocol and adapters (trained pipeline,
+  depth baselines, oracle).
+* :mod:`graspkit.eval.protocols` — the paper's single-object and clutter-removal protocols in
+  MuJoCo, and the ``graspkit evaluate`` app.
+* :mod:`graspkit.eval.report` — results tables, bar plots and the multirun comparison callback.
 
 Names are imported lazily (``graspkit.eval.evaluate_pipeline`` loads :mod:`graspkit.eval.metrics`
 on first use), so importing a sibling module of this package does not import torch.
