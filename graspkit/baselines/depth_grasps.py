@@ -104,7 +104,7 @@ from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ConfigError, FieldError, ParameterError, ShapeError, WidthError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
-from graspkit.data.labels import _gripper_boxes, in_friction_cone
+from graspkit.data.labels import gripper_boxes, in_friction_cone
 
 __all__ = [
     "BaselineError",
@@ -481,7 +481,7 @@ def gripper_collisions_with_points(
     if n == 0 or m == 0:
         return collides, support
     mask = np.ones(m, dtype=bool) if support_mask is None else np.asarray(support_mask, dtype=bool)
-    extents, centres = _gripper_boxes(gripper, np.minimum(openings, gripper.max_width))  # (B, 3), (N, B, 3)
+    extents, centres = gripper_boxes(gripper, np.minimum(openings, gripper.max_width))  # (B, 3), (N, B, 3)
     if not margin >= 0:
         raise BaselineError(f"margin: must be >= 0, got {margin!r}")
     half = extents / 2.0 + margin
@@ -517,7 +517,7 @@ def _box_corners_min_height(
     poses: np.ndarray, openings: np.ndarray, gripper: ParallelJawGripper, plane: SupportPlane
 ) -> np.ndarray:
     """``(N,)`` lowest height above ``plane`` of any corner of any collision box (exact for boxes)."""
-    extents, centres = _gripper_boxes(gripper, openings)
+    extents, centres = gripper_boxes(gripper, openings)
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
     corners = centres[:, :, None, :] + signs[None, None, :, :] * (extents / 2.0)[None, :, None, :]  # (N, B, 8, 3)
     world = np.einsum("nij,nbkj->nbki", poses[:, :3, :3], corners) + poses[:, None, None, :3, 3]

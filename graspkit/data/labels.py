@@ -370,7 +370,7 @@ def collision_free_mask(
     return ~_gripper_collisions(poses, openings, gripper, prepared)
 
 
-def _gripper_boxes(gripper: ParallelJawGripper, openings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def gripper_boxes(gripper: ParallelJawGripper, openings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Box extents ``(B, 3)`` and centres ``(N, B, 3)`` (gripper frame) at per-grasp openings.
 
     A :class:`ParallelJawGripper`'s box centres are affine in the opening; that is checked at
@@ -408,7 +408,7 @@ def _gripper_collisions(
     """
     import fcl
 
-    extents, centres = _gripper_boxes(gripper, openings)
+    extents, centres = gripper_boxes(gripper, openings)
     n, n_box = centres.shape[:2]
     R = poses[:, :3, :3]
     box_t = (poses[:, None, :3, 3] + np.einsum("nij,nbj->nbi", R, centres)).reshape(-1, 3)
