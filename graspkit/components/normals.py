@@ -106,6 +106,7 @@ def normal_nll_loss(
     *,
     cos_skip: float = COS_SKIP,
     reduction: Literal["mean", "sum", "none"] = "mean",
+    pixel_weight: Tensor | None = None,
 ) -> Tensor:
     """Bae et al.'s angular-vMF negative log-likelihood ("AngMF") of ground-truth normals.
 
@@ -131,6 +132,9 @@ def normal_nll_loss(
         reduction: ``"mean"`` over used pixels of the whole batch (Bae et al.; a batch without
             any used pixel gives 0, still attached to the graph, never NaN), ``"sum"``, or
             ``"none"`` — the ``(B, H, W)`` per-pixel map with zeros at unused pixels.
+        pixel_weight: optional ``(B, 1, H, W)`` or ``(B, H, W)`` finite weights ``>= 0`` (default:
+            1 everywhere, Bae et al.). ``"mean"`` becomes the weighted mean
+            ``sum(w nll) / sum(w)`` over used pixels, ``"sum"`` and ``"none"`` weight each pixel.
     Returns:
         scalar tensor (``"mean"``, ``"sum"``) or ``(B, H, W)``.
     Raises:
@@ -168,11 +172,32 @@ def normal_nll_loss(
     k = kappa[:, 0]
     nll = -torch.log1p(k * k) + k * theta + F.softplus(-math.pi * k)
     nll = torch.where(used, nll, torch.zeros_like(nll))
+    if pixel_weight is None:
+        weight = used.to(nll.dtype)
+    else:
+        weight = _pixel_weight(pixel_weight, pred_normals) * used.to(nll.dtype)
+        nll = nll * weight
     if reduction == "none":
         return nll
     if reduction == "sum":
         return nll.sum()
-    return nll.sum() / used.sum().clamp_min(1).to(nll.dtype)
+    total = weight.sum()
+    return nll.sum() / torch.where(total > 0, total, torch.ones_like(total))
+
+
+def _pixel_weight(weight: Tensor, like: Tensor) -> Tensor:
+    """``(B, H, W)`` float weights from a ``(B, 1, H, W)`` or ``(B, H, W)`` map; finite, ``>= 0``."""
+    if weight.ndim == 4 and weight.shape[1] == 1:
+        weight = weight[:, 0]
+    B, _, H, W = like.shape
+    if tuple(weight.shape) != (B, H, W):
+        raise ShapeError(
+            f"pixel_weight: expected shape ({B}, 1, {H}, {W}) or ({B}, {H}, {W}), got {tuple(weight.shape)}"
+        )
+    check_finite(weight, "pixel_weight")
+    if bool((weight < 0).any()):
+        raise FieldError("pixel_weight: must be >= 0 everywhere")
+    return weight.to(like.dtype)
 
 
 def expected_angular_error(kappa: Array) -> Array:
@@ -321,6 +346,11 @@ class LearnedNormalSource(NormalSource):
             level (``len(encoder levels) - 1``). Default: half the skip's channels, at least 32.
         backbone_kwargs: extra keyword arguments for ``timm.create_model``.
         cos_skip: skip threshold of the NLL loss.
+        object_weight: NLL weight of object pixels (``batch["instance"] > 0``) relative to the
+            background's 1 (a weighted mean, see :func:`normal_nll_loss`). 1 is Bae et al.'s plain
+            mean; > 1 keeps the table, which covers most pixels and is learned first, from
+            dominating the normals where grasps are (object contacts). Needs ``"instance"`` in
+            training batches when != 1; inference is unaffected.
     """
 
     consumes: ClassVar[tuple[str, ...]] = ("image",)
@@ -332,9 +362,14 @@ class LearnedNormalSource(NormalSource):
         decoder_channels: Sequence[int] | None = None,
         backbone_kwargs: Mapping[str, Any] | None = None,
         cos_skip: float = COS_SKIP,
+        object_weight: float = 1.0,
     ) -> None:
         super().__init__()
         from graspkit.builtin.backbones import create_timm_backbone
+
+        if not (math.isfinite(float(object_weight)) and float(object_weight) >= 0):
+            raise FieldError(f"object_weight: must be finite and >= 0, got {object_weight!r}")
+        self.object_weight = float(object_weight)
 
         self.encoder = create_timm_backbone(backbone, in_chans=3, features_only=True, **dict(backbone_kwargs or {}))
         channels = list(self.encoder.feature_info.channels())
@@ -374,11 +409,18 @@ class LearnedNormalSource(NormalSource):
 
     def loss(self, outputs: Mapping[str, Tensor], batch: Batch) -> Tensor:
         """:func:`normal_nll_loss` of ``batch["normals"]`` (masked by ``batch["normal_valid"]``
-        if present, else every pixel) under ``outputs``."""
+        if present, else every pixel) under ``outputs``; object pixels (``batch["instance"] > 0``)
+        weighted by ``object_weight`` when it is not 1."""
         who = f"{type(self).__name__}.loss"
         gt = _get(batch, "normals", who)
         valid = _get(batch, "normal_valid", who) if "normal_valid" in batch else None
-        return normal_nll_loss(outputs["normals"], outputs["kappa"], gt, valid, cos_skip=self.cos_skip)
+        weight = None
+        if self.object_weight != 1.0:
+            instance = _get(batch, "instance", who)
+            weight = torch.where(torch.as_tensor(instance) > 0, self.object_weight, 1.0).to(gt.dtype)
+        return normal_nll_loss(
+            outputs["normals"], outputs["kappa"], gt, valid, cos_skip=self.cos_skip, pixel_weight=weight
+        )
 
 
 class FromDepthNormalSource(NormalSource):

@@ -219,12 +219,20 @@ class GraspPipeline(nn.Module):
             all_kp = torch.cat(kps) if kps else image.new_zeros((0, 2))
             normal_out = self.normal_maps(batch)
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out)
+            has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
             out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"))
             for b, det in enumerate(dets):
                 sel = idx == b
                 f_b = {k: v[sel].double().cpu().numpy() for k, v in fields.items()}
                 ctx = context_from_batch(batch, b, self.gripper)
-                keep, dropped = self.decodable(f_b, ctx)
+                n_b = int(sel.sum())
+                with_normal = np.ones(n_b, dtype=bool) if has_normal is None else has_normal[sel].cpu().numpy()
+                # n_x is undefined where the normal map has no normal: those are dropped, counted
+                sub_keep, dropped = self.decodable({k: v[with_normal] for k, v in f_b.items()}, ctx)
+                keep = np.zeros(n_b, dtype=bool)
+                keep[np.flatnonzero(with_normal)[sub_keep]] = True
+                if has_normal is not None:
+                    dropped["no_normal"] = int((~with_normal).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
                 out.grasps.append(grasps)
@@ -234,6 +242,26 @@ class GraspPipeline(nn.Module):
             return out
         finally:
             self.train(was_training)
+
+    def normal_at_keypoints(
+        self, normal_out: Mapping[str, Tensor], keypoints: Tensor, batch_index: Tensor
+    ) -> Tensor | None:
+        """``(K,)`` bool: the normal map defines ``n_x`` at each keypoint (``None`` when the
+        normals do not provide ``n_x``).
+
+        False where the bilinearly sampled normal is shorter than 0.5 (the keypoint lies on or
+        next to pixels without a normal, e.g. ground-truth maps off the geometry) or where the
+        source's ``"valid"`` map, sampled the same way, is below 0.5.
+        """
+        if "n_x" not in self.provided:
+            return None
+        n = sample_at_pixels(normal_out["normals"], keypoints, batch_index)
+        ok = torch.linalg.vector_norm(n, dim=-1) >= 0.5
+        if "valid" in normal_out:
+            valid = normal_out["valid"]
+            valid = (valid if valid.ndim == 4 else valid[:, None]).to(n.dtype)
+            ok &= sample_at_pixels(valid, keypoints, batch_index)[:, 0] >= 0.5
+        return ok
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
         """Which predictions the representation can decode, and counts of the others by reason."""

@@ -410,3 +410,48 @@ def test_registered_through_the_hook():
     assert isinstance(src, FromDepthNormalSource) and src.consumes == ("sensor_depth", "K")
     assert isinstance(reg.create("normal_source", "none"), NoNormalSource)
     assert reg.get("normal_source", "oracle").description.startswith("Ground-truth normals")
+
+
+def test_pixel_weighted_nll_is_the_weighted_mean_of_the_per_pixel_terms():
+    from graspkit.components.normals import normal_nll_loss
+
+    torch.manual_seed(0)
+    pred = torch.nn.functional.normalize(torch.randn(2, 3, 4, 5, dtype=torch.float64), dim=1)
+    gt = torch.nn.functional.normalize(torch.randn(2, 3, 4, 5, dtype=torch.float64), dim=1)
+    kappa = torch.rand(2, 1, 4, 5, dtype=torch.float64) + 0.5
+    per_pixel = normal_nll_loss(pred, kappa, gt, reduction="none")
+    w = torch.rand(2, 4, 5, dtype=torch.float64) * 3
+    used = (pred * gt).sum(1).abs() < 0.999
+    expected = (w * per_pixel).sum() / (w * used).sum()
+    got = normal_nll_loss(pred, kappa, gt, pixel_weight=w)
+    torch.testing.assert_close(got, expected)
+    # all-ones weights reproduce Bae et al.'s plain mean; the (B, 1, H, W) layout is accepted
+    torch.testing.assert_close(
+        normal_nll_loss(pred, kappa, gt, pixel_weight=torch.ones(2, 1, 4, 5, dtype=torch.float64)),
+        normal_nll_loss(pred, kappa, gt),
+    )
+    with pytest.raises(FieldError, match="pixel_weight: must be >= 0"):
+        normal_nll_loss(pred, kappa, gt, pixel_weight=-w)
+    with pytest.raises(ShapeError, match="pixel_weight: expected shape"):
+        normal_nll_loss(pred, kappa, gt, pixel_weight=w[:, :3])
+
+
+def test_object_weight_weights_instance_pixels():
+    from graspkit.components.normals import LearnedNormalSource, normal_nll_loss
+
+    torch.manual_seed(1)
+    src = LearnedNormalSource("mobilenetv3_small_100", object_weight=4.0)
+    image = torch.rand(1, 3, 32, 48)
+    gt = torch.nn.functional.normalize(torch.randn(1, 3, 32, 48), dim=1)
+    instance = torch.zeros(1, 32, 48, dtype=torch.long)
+    instance[:, 8:20, 10:30] = 2
+    out = src({"image": image})
+    got = src.loss(out, {"image": image, "normals": gt, "instance": instance})
+    per_pixel = normal_nll_loss(out["normals"], out["kappa"], gt, reduction="none")
+    used = (out["normals"] * gt).sum(1).abs() < 0.999  # Bae et al.'s skipped pixels do not count
+    w = torch.where(instance > 0, 4.0, 1.0) * used
+    torch.testing.assert_close(got, (w * per_pixel).sum() / w.sum())
+    with pytest.raises(FieldError, match="no 'instance'"):
+        src.loss(out, {"image": image, "normals": gt})
+    with pytest.raises(FieldError, match="object_weight"):
+        LearnedNormalSource("mobilenetv3_small_100", object_weight=-1.0)

@@ -123,3 +123,29 @@ def test_sample_at_pixels_is_bilinear_with_pixel_centres_at_integers():
     np.testing.assert_allclose(out.numpy(), [0.0, 19.0, 31.5, 27.0, 2.75])
     maps.requires_grad_(True)
     assert torch.autograd.gradcheck(lambda m: sample_at_pixels(m, kp, b), (maps,))
+
+
+def test_keypoints_without_a_normal_are_dropped_and_counted(batch):
+    """Oracle normals are zero (and invalid) off the geometry: n_x is undefined there, so those
+    detections are dropped under "no_normal" (not a FieldError, not silently lost)."""
+    torch.manual_seed(0)
+    pipe = GraspPipeline.from_config(cfg())
+    holed = dict(batch)
+    normals = batch["normals"].clone()
+    valid = batch["normal_valid"].clone()
+    kp0 = batch["keypoints"][0][batch["keypoint_mask"][0]]
+    hit = kp0[:3].round().long()
+    for u, v in hit.tolist():  # blank a 3x3 window around three keypoints of image 0
+        normals[0, :, max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] = 0.0
+        valid[0, ..., max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] = False
+    holed["normals"] = normals
+    holed["normal_valid"] = valid
+    full = pipe.predict(batch)
+    pred = pipe.predict(holed)
+    n0 = int(batch["keypoint_mask"][0].sum())
+    assert pred.dropped[0]["no_normal"] == 3
+    assert len(pred.grasps[0]) + sum(pred.dropped[0].values()) == n0
+    assert pred.dropped[1]["no_normal"] == 0 and len(pred.grasps[1]) == len(full.grasps[1])
+    kept = pred.keypoints[0].numpy()
+    for u, v in kp0[:3].numpy():
+        assert not np.any(np.all(np.isclose(kept, [u, v]), axis=1))
