@@ -229,7 +229,8 @@ def load_monograsp_method(
 
     Args:
         checkpoint: directory accepted by :func:`graspkit.train.load_pipeline`; ``None`` raises.
-        name: the method's name (errors and results).
+        name: the method's name (errors and results); with ``normal_source`` given, the result
+            is named ``"<name>[normal_source=<source>]"`` (a comparison column of its own).
         normal_source: ``None`` keeps the checkpoint's normal source; a registered name replaces
             it by a freshly built one, which must have no trainable weights (``oracle``,
             ``from_depth``, ``none``): the pipeline is recomposed, so a head that does not fit the
@@ -295,6 +296,8 @@ def load_monograsp_method(
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
             "normal_source_override": normal_source, "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold}  # fmt: skip
+    if normal_source is not None:  # a different pipeline: its own column in a comparison
+        name = f"{name}[normal_source={normal_source}]"
     return PipelineMethod(pipeline, name=name, info=info)
 
 

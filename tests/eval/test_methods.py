@@ -169,6 +169,7 @@ def test_overriding_the_normal_source_recomposes_and_checks_the_head(oracle_norm
     # a weightless source with the same output (3 channels) fits and changes what is consumed
     m = load_monograsp_method(oracle_normals_checkpoint, normal_source="from_depth")
     assert m.consumes == ("rgb", "gt_depth")
+    assert m.name == "monograsp[normal_source=from_depth]"  # its own column in a comparison
     with pytest.raises(ConfigError, match="trainable weights"):
         load_monograsp_method(oracle_normals_checkpoint, normal_source="learned",
                               normal_source_options={"backbone": "test_resnet"})  # fmt: skip
