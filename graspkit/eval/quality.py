@@ -82,9 +82,17 @@ __all__ = [
 GRASPNET_MUS: tuple[float, ...] = (1.2, 1.0, 0.8, 0.6, 0.4, 0.2)
 """Friction coefficients of GraspNet-1Billion's evaluation sweep (largest first)."""
 
-CONTACT_TOL = 1e-5
+CONTACT_TOL = 3e-3
 """Rays of one pad whose hit lies within this distance (m) of the pad's first touch form its
-contact patch (a flat face parallel to the pad touches with all its rays at once)."""
+contact patch: the pad's compliance (a soft pad, or MuJoCo's soft contacts, yields a few mm).
+
+With rigid pads (``1e-5``) a flat pad inside a concave wall touches only at its lateral edges, so
+the contact line of a grasp across a cup's or glass's wall runs almost tangent to the wall and
+fails force closure for any ``mu`` — for 80-99 % of the labeller's own antipodal grasps on
+tumblers, mugs, bowls and wine glasses at ``mu = 0.5`` — while the physics trial holds them. A
+pad that yields 3 mm reaches the wall under its centre too (the sagitta of a 2 cm pad on a 3 cm
+radius is 1.7 mm), and 80-97 % of those labels pass. A flat face parallel to the pad still
+touches with all its rays at once; a face inclined to the pad adds the rays within 3 mm."""
 
 INSIDE_TOL = 1e-9
 """A ray starts inside a mesh if it meets a back face of it more than this (m) before its first

@@ -52,6 +52,7 @@ from graspkit.eval.quality import (
 
 GRIPPER = ParallelJawGripper.panda()
 PAD_HALF_Z = GRIPPER.fingertip_depth - GRIPPER.contact_depth  # 0.0088 m
+RIGID = 1e-5  # contact_tol of rigid pads: the ray geometry of the hand-worked cases below
 TOP_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # columns x, y = z x x, z = -z_world
 
 
@@ -312,7 +313,7 @@ class TestSlantedFace:
         prism = trapezoid_prism(alpha)
         zc = 0.015
         g = grasps_at([0.0, 0.0, zc], 0.07)
-        c = finger_contacts(g, [(prism, np.eye(4))], GRIPPER)
+        c = finger_contacts(g, [(prism, np.eye(4))], GRIPPER, contact_tol=RIGID)
         z_touch = zc - PAD_HALF_Z  # the fingertip row touches first
         half = 0.03 - z_touch * math.tan(alpha)
         np.testing.assert_allclose(c.points[0], [[-half, 0.0, z_touch], [half, 0.0, z_touch]], atol=1e-12)
@@ -325,7 +326,7 @@ class TestSlantedFace:
         assert not force_closure(c, threshold * (1 - 1e-4)).any()
         swept = force_closure(c, GRASPNET_MUS)
         assert swept[:, 0].tolist() == [m >= threshold - 1e-12 for m in GRASPNET_MUS]
-        q = quality_score(g, [(prism, np.eye(4))], GRIPPER, obstacles=[table()])
+        q = quality_score(g, [(prism, np.eye(4))], GRIPPER, obstacles=[table()], contact_tol=RIGID)
         expected_mu = min(m for m in GRASPNET_MUS if m >= threshold - 1e-12)
         assert q.mu_min.tolist() == [expected_mu]
         np.testing.assert_allclose(q.quality, (1.4 - expected_mu) / 1.2)
@@ -340,7 +341,7 @@ class TestSlantedFace:
     def test_property_threshold(self, alpha_deg, zc, y, rel):
         alpha = math.radians(alpha_deg)
         g = grasps_at([0.0, y, zc], 0.07)
-        c = finger_contacts(g, [(trapezoid_prism(alpha), np.eye(4))], GRIPPER)
+        c = finger_contacts(g, [(trapezoid_prism(alpha), np.eye(4))], GRIPPER, contact_tol=RIGID)
         assert c.valid.all()
         np.testing.assert_allclose(c.points[0, :, 2], zc - PAD_HALF_Z, atol=1e-12)
         np.testing.assert_allclose(c.points[0, :, 1], y, atol=1e-12)
@@ -634,3 +635,38 @@ class TestBadInput:
             rank_by_confidence([0.2, 0.4], [1.0, float("inf")])
         with pytest.raises(NonFiniteError, match="mu_min"):
             quality_from_mu([float("nan")])
+
+
+class TestThinWall:
+    """A grasp across the 2 mm wall of a cup (inner radius 33 mm), closing radially from above,
+    its centre line 1 mm to the side of the cup's axis (y0): the inner pad meets a concave wall."""
+
+    Y0 = 0.001
+
+    def setup_method(self):
+        self.cup = trimesh.creation.annulus(r_min=0.033, r_max=0.035, height=0.1, sections=512)
+        self.objects = [(self.cup, translation(0.0, 0.0, 0.05))]  # stands on the table, rim at z = 0.1
+        self.g = grasps_at([0.034, self.Y0, 0.1 - PAD_HALF_Z - 0.002], 0.002)  # pad top 2 mm below the rim
+
+    def test_rigid_pads_touch_the_inner_wall_at_one_edge(self):
+        b = GRIPPER.finger_breadth
+        c = finger_contacts(self.g, self.objects, GRIPPER, contact_tol=RIGID)
+        # finger 0 (inside) first meets the concave wall with its ray column farthest from the
+        # axis, y = y0 + b/2 (at x = sqrt(r^2 - y^2)); the outer pad with its column nearest to it
+        assert c.valid.all() and c.patch_size[0].tolist() == [3, 3]
+        np.testing.assert_allclose(c.points[0, :, 1], [self.Y0 + b / 2, self.Y0], atol=1e-9)
+        np.testing.assert_allclose(c.points[0, 0, 0], math.sqrt(0.033**2 - (self.Y0 + b / 2) ** 2), atol=2e-5)
+        assert not force_closure(c, 1.2).any()  # the contact line runs 69 deg off the wall's normal
+
+    def test_compliant_pads_reach_under_their_centre_and_close_force(self):
+        b, r_in = GRIPPER.finger_breadth, 0.033
+        late = math.sqrt(r_in**2 - self.Y0**2) - math.sqrt(r_in**2 - (self.Y0 + b / 2) ** 2)
+        assert late < CONTACT_TOL  # the default compliance covers how much later the other columns touch
+        c = finger_contacts(self.g, self.objects, GRIPPER)
+        assert c.valid.all() and c.patch_size[0].tolist() == [9, 9]
+        # whole pads in contact: both centroids on the pad's centre line, normals about radial
+        np.testing.assert_allclose(c.points[0, :, 1], self.Y0, atol=1e-9)
+        np.testing.assert_allclose(np.abs(c.normals[0, :, 0]), 1.0, atol=2e-3)
+        assert force_closure(c, 0.2).all()
+        q = quality_score(self.g, self.objects, GRIPPER, obstacles=[table()])
+        assert q.mu_min.tolist() == [0.2]
