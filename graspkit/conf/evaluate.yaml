@@ -54,6 +54,7 @@ analytic:                   # quality_score of every executed grasp, stored next
   mus: [1.2, 1.0, 0.8, 0.6, 0.4, 0.2]
   opening_margin: 0.01
   pad_rays: [3, 3]
+  contact_tol: 0.003        # m: pad compliance (patch = rays within it of the first touch); 1e-5 = rigid pads
 
 trial:                      # graspkit.sim.TrialConfig (any of its fields)
   shake: false

@@ -60,7 +60,7 @@ from graspkit.core.errors import ConfigError, FrameError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.data.generate import CameraConfig, ConvexConfig, GenerateConfig, RenderConfig
-from graspkit.eval.quality import GRASPNET_MUS, OPENING_MARGIN
+from graspkit.eval.quality import CONTACT_TOL, GRASPNET_MUS, OPENING_MARGIN
 from graspkit.sim.grasp_trial import TrialConfig
 
 __all__ = [
@@ -160,6 +160,7 @@ class AnalyticConfig(BaseModel):
     mus: tuple[float, ...] = GRASPNET_MUS
     opening_margin: float = Field(OPENING_MARGIN, ge=0.0)
     pad_rays: tuple[PositiveInt, PositiveInt] = (3, 3)
+    contact_tol: float = Field(CONTACT_TOL, ge=0.0)  # pad compliance, m (1e-5: rigid pads)
 
 
 class EvaluateConfig(BaseModel):
@@ -385,6 +386,7 @@ def _analytic(setup: SceneSetup, objects: Sequence[Any], grasps: GraspSet) -> li
         mus=a.mus,
         opening_margin=a.opening_margin,
         pad_rays=a.pad_rays,
+        contact_tol=a.contact_tol,
     )
     out = []
     for i in range(len(q)):
