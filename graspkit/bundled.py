@@ -1,8 +1,11 @@
-"""Paths of what ships inside the graspkit package: the sample grasp set, the bundled model
-(a small pipeline trained by graspkit on graspkit-generated scenes) and a sample scene.
+"""Paths of what ships inside the graspkit package: the sample grasp set, the bundled models
+(small pipelines trained by graspkit on graspkit-generated scenes: ``model`` with learned normals,
+``model_no_normals`` the same recipe with ``normal_source=none`` for the ablation) and a sample
+scene.
 
 ``"bundled"`` is accepted wherever ``graspkit infer`` / ``graspkit evaluate`` take a checkpoint or
-a scene path. How the model was made: ``graspkit/assets/model/README.md``.
+a scene path (``models.monograsp_no_normals=bundled`` is the no-normals model). How the models
+were made: ``graspkit/assets/model/README.md``.
 """
 
 from __future__ import annotations
@@ -19,11 +22,21 @@ def _asset(*parts: str) -> Path:
     return Path(str(resources.files("graspkit").joinpath("assets", *parts)))
 
 
-def bundled_model_dir() -> Path:
-    """The bundled pipeline checkpoint directory (``config.json`` + ``model.safetensors``)."""
-    path = _asset("model")
+MODELS = ("model", "model_no_normals")
+"""Names of the bundled pipeline checkpoints (folders of ``graspkit/assets``)."""
+
+
+def bundled_model_dir(name: str = "model") -> Path:
+    """A bundled pipeline checkpoint directory (``config.json`` + ``weights.safetensors``).
+
+    Args:
+        name: ``"model"`` (learned normals) or ``"model_no_normals"`` (``normal_source=none``).
+    """
+    if name not in MODELS:
+        raise GraspkitError(f"no bundled model {name!r}; bundled models are {list(MODELS)}")
+    path = _asset(name)
     if not (path / "config.json").is_file():
-        raise GraspkitError(f"the bundled model is missing from this installation ({path})")
+        raise GraspkitError(f"the bundled model {name!r} is missing from this installation ({path})")
     return path
 
 
@@ -36,7 +49,8 @@ def bundled_scene_dir() -> Path:
 
 
 def resolve(value: str | None, kind: str) -> str | None:
-    """``"bundled"`` -> the bundled ``kind`` (``"model"`` or ``"scene"``) path; other values unchanged."""
+    """``"bundled"`` -> the bundled ``kind`` (``"scene"`` or a name of :data:`MODELS`) path;
+    other values unchanged."""
     if value != BUNDLED:
         return value
-    return str(bundled_model_dir() if kind == "model" else bundled_scene_dir())
+    return str(bundled_scene_dir() if kind == "scene" else bundled_model_dir(kind))

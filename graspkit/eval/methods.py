@@ -248,7 +248,8 @@ def load_monograsp_method(
         raise missing_model_error(name, "checkpoint")
     from graspkit.bundled import resolve
 
-    checkpoint = resolve(checkpoint, "model")  # "bundled": graspkit/assets/model
+    # "bundled": graspkit/assets/model, or model_no_normals for the ablation
+    checkpoint = resolve(checkpoint, "model_no_normals" if require_no_normals else "model")
     if not Path(checkpoint).exists():
         raise ConfigError(
             f"method {name!r}: checkpoint {checkpoint!r} does not exist. Make one with: "

@@ -88,3 +88,22 @@ def test_main_command_writes_overlay_and_grasps(tmp_path):
         assert (out / name).is_file(), name
     summary = json.loads((out / "summary.json").read_text())
     assert summary["num_grasps"] > 0
+
+
+def test_bundled_no_normals_model_is_the_ablation():
+    from graspkit.bundled import resolve
+    from graspkit.core.errors import GraspkitError
+    from graspkit.eval.methods import build_method
+
+    path = bundled_model_dir("model_no_normals")
+    assert resolve("bundled", "model_no_normals") == str(path)
+    p = load_pipeline(path)
+    assert not getattr(p.normal_source, "produces", ())  # normal_source=none
+    assert "n_x" in p.head.field_names and p.head.in_chans == 3  # the head regresses n_x from RGB
+    m = build_method("monograsp_no_normals", {"checkpoint": "bundled"})
+    assert m.consumes == ("rgb",)
+    ds = GraspSceneDataset(bundled_scene_dir().parent)
+    batch = collate_grasp_scenes([ds[0]])
+    assert _check_grasps(p.predict(batch), batch) > 0
+    with pytest.raises(GraspkitError, match="no bundled model 'nope'"):
+        bundled_model_dir("nope")
