@@ -65,7 +65,8 @@ def test_loaded_pipeline_predicts_base_frame_grasps(run, tiny_root):
         assert grasps.frame == "base" and len(grasps) == len(kps) > 0
         w = torch.as_tensor(grasps.widths)
         assert bool(((w >= 0) & (w <= width)).all())
-        assert set(dropped) <= {"degenerate"}
+        assert set(dropped) <= {"degenerate", "no_normal"}
+        assert dropped.get("no_normal", 0) == 0  # learned normals are unit everywhere
     # the model directory, the run directory and the last checkpoint hold the same weights
     final = load_weights(out / "model" / "weights.safetensors")
     last = load_weights(Checkpointer(out / "checkpoints").latest() / "weights.safetensors")
