@@ -97,8 +97,9 @@ def _sheet(args: Sequence[str]) -> int:
     return 0
 
 
-def run_hydra_app(app: str, overrides: Sequence[str]) -> None:
-    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed."""
+def run_hydra_app(app: str, overrides: Sequence[str]) -> Any:
+    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed (also the
+    ``python -m graspkit.train`` / ``python -m graspkit.eval.protocols`` entry points)."""
     import hydra
 
     from graspkit.config.store import CONFIG_PATH, register_component_configs
@@ -109,7 +110,7 @@ def run_hydra_app(app: str, overrides: Sequence[str]) -> None:
     saved = sys.argv
     sys.argv = [f"graspkit {app}", *overrides]
     try:
-        main()
+        return main()
     finally:
         sys.argv = saved
 

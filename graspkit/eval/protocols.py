@@ -855,20 +855,9 @@ def main(args: list[str] | None = None) -> Any:
     ``hydra.main`` with ``conf/evaluate.yaml``."""
     import sys
 
-    import hydra
+    from graspkit.cli import run_hydra_app
 
-    from graspkit.config.store import CONFIG_PATH, register_component_configs
-
-    register_component_configs()
-    app = hydra.main(config_path=CONFIG_PATH, config_name="evaluate", version_base="1.3")(evaluate_task)
-    if args is None:
-        return app()
-    saved = sys.argv
-    sys.argv = ["graspkit evaluate", *args]
-    try:
-        return app()
-    finally:
-        sys.argv = saved
+    return run_hydra_app("evaluate", sys.argv[1:] if args is None else args)
 
 
 if __name__ == "__main__":  # pragma: no cover

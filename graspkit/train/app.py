@@ -58,17 +58,6 @@ def main(args: list[str] | None = None) -> Any:
     """``python -m graspkit.train``: this app under ``hydra.main`` (``sys.argv`` overrides)."""
     import sys
 
-    import hydra
+    from graspkit.cli import run_hydra_app
 
-    from graspkit.config.store import CONFIG_PATH, register_component_configs
-
-    register_component_configs()
-    app = hydra.main(config_path=CONFIG_PATH, config_name="train", version_base="1.3")(train_task)
-    if args is None:
-        return app()
-    saved = sys.argv
-    sys.argv = ["graspkit train", *args]
-    try:
-        return app()
-    finally:
-        sys.argv = saved
+    return run_hydra_app("train", sys.argv[1:] if args is None else args)
