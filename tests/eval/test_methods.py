@@ -26,20 +26,12 @@ from graspkit.eval.methods import (
     load_monograsp_method,
     sort_best_first,
 )
-from graspkit.registry import Registry, get_registry
+from graspkit.registry import Registry
 
 METHODS = ("depth_gt", "depth_mono", "depth_sensor", "monograsp", "monograsp_no_normals", "oracle")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def methods_registered():
-    """The built-in methods in the process-wide registry (in-process, unless already built in)."""
-    reg = get_registry()
-    if "oracle" in reg.names("method"):
-        yield
-        return
-    with reg.plugin(builtin_methods, "graspkit.builtin.methods"):
-        yield
+pytestmark = pytest.mark.usefixtures("methods_registered")  # tests/eval/conftest.py
 
 
 def test_plugin_registers_every_method_in_the_method_slot():

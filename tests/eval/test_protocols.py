@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import trimesh
 
-import graspkit.builtin.methods as builtin_methods
 from graspkit.config import compose_config, validate_config
 from graspkit.core.errors import ConfigError
 from graspkit.core.grasps import GraspSet
@@ -31,21 +30,13 @@ from graspkit.eval.protocols import (
     run_clutter_round,
     summarize,
 )
-from graspkit.registry import get_registry
 from graspkit.sim import TrialOutcome
 
 TINY = ["camera.width=64", "camera.height=48", "render.spp=2", "progress=false"]
 OUTCOMES = {o.value for o in TrialOutcome} | {MISSING}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def methods_registered():
-    reg = get_registry()
-    if "oracle" in reg.names("method"):
-        yield
-        return
-    with reg.plugin(builtin_methods, "graspkit.builtin.methods"):
-        yield
+pytestmark = pytest.mark.usefixtures("methods_registered")  # tests/eval/conftest.py
 
 
 def _conf(*overrides: str, method: str = "oracle") -> EvaluateConfig:
