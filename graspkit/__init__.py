@@ -10,6 +10,7 @@ Public API (math core re-exported, plus the representation registry)::
 
 from __future__ import annotations
 
+import importlib.metadata as _metadata
 from typing import Any
 
 from graspkit.core import (
@@ -28,7 +29,10 @@ from graspkit.core import convert as _convert_with
 from graspkit.core.errors import *  # noqa: F403
 from graspkit.registry import get_registry, hookimpl
 
-__version__ = "0.1.0"
+try:
+    __version__ = _metadata.version("graspkit")
+except _metadata.PackageNotFoundError:  # a source tree on sys.path, not installed
+    __version__ = "0+unknown"
 
 
 def list_representations() -> list[str]:

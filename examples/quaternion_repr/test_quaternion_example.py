@@ -53,3 +53,22 @@ def test_quaternion_hand_example():
     # 180 deg about x (trace -1, the branch that defeats the naive formula)
     R = np.diag([1.0, -1.0, -1.0])[None]
     np.testing.assert_allclose(np.abs(rotmat_to_quat_xyzw(R)), [[1, 0, 0, 0]], atol=1e-12)
+
+
+def test_renamed_monograsp_round_trip_and_roles():
+    """``keypoint_depth``: MonoGraspNet's fields under other names; exact round trip, same numbers."""
+    from graspkit_quaternion_example.renamed import RENAMED
+
+    mod = _plugin_module()
+    with graspkit.get_registry().plugin(mod, name="quaternion_example"):
+        rep = graspkit.get_representation("keypoint_depth")
+        mono = graspkit.get_representation("monograsp")
+        ctx = tabletop_context()
+        g = random_tabletop_grasps(100, np.random.default_rng(5), ctx, frame="base")
+        ours, theirs = rep.encode(g, ctx), mono.encode(g, ctx)
+        for name, mono_name in RENAMED.items():
+            np.testing.assert_array_equal(ours[name], theirs[mono_name])
+        dt, dr, dw = graspkit.grasp_pose_errors(g, rep.decode(ours, ctx), symmetric=False)
+        assert dt.max() < 1e-12 and dr.max() < 1e-9 and dw.max() < 1e-15
+        assert {f.role for f in rep.fields} == {f.role for f in mono.fields}
+        assert not rep.degenerate_mask(ours, ctx).any()

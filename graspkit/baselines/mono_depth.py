@@ -135,12 +135,9 @@ class MonoDepthNet(nn.Module):
             except Exception as exc:  # pydantic.ValidationError
                 raise ConfigError(f"MonoDepthNet: {exc}") from exc
         self.config = base
-        from graspkit.builtin.backbones import create_timm_backbone
+        from graspkit.components.backbones import build_backbone
 
-        try:
-            self.encoder = create_timm_backbone(base.backbone, in_chans=3, features_only=True, **base.backbone_kwargs)
-        except Exception as exc:
-            raise ConfigError(f"backbone: timm cannot build {base.backbone!r} with features_only=True: {exc}") from exc
+        self.encoder = build_backbone(base.backbone, in_chans=3, features_only=True, **base.backbone_kwargs)
         channels = list(self.encoder.feature_info.channels())
         skips = channels[:-1][::-1]
         dec = base.decoder_channels or tuple(max(32, c // 2) for c in skips)

@@ -1,7 +1,10 @@
 """Built-in backbones: timm models, randomly initialised (no weights are downloaded).
 
-Each registered name is a preset of :func:`create_timm_backbone`; any other timm model
-can be used through the ``timm`` entry with ``model_name=...``.
+Each registered name is a preset of :func:`graspkit.components.backbones.create_timm_backbone`;
+any other timm model can be used through the ``timm`` entry with ``model_name=...``. A backbone
+factory takes ``in_chans`` and timm-style options (``features_only=True`` for a multi-scale
+extractor) and returns a ``torch.nn.Module``; components resolve names through this slot with
+:func:`graspkit.components.backbones.build_backbone`.
 """
 
 from __future__ import annotations
@@ -10,23 +13,14 @@ from functools import partial
 from typing import Any
 
 from graspkit.registry.hookspecs import hookimpl
+from graspkit.registry.lazy import LazyFactory
 
-
-def create_timm_backbone(model_name: str, in_chans: int = 3, **kwargs: Any) -> Any:
-    """A timm model without classifier (``num_classes=0``), ``pretrained=False``.
-
-    Args:
-        model_name: any ``timm.list_models()`` name.
-        in_chans: input channels (6 for the DWA head: RGB crop || normal crop).
-        **kwargs: passed to ``timm.create_model`` (e.g. ``img_size``, ``patch_size``).
-    Returns:
-        ``torch.nn.Module`` mapping ``(B, in_chans, H, W)`` to pooled features ``(B, C)``;
-        ``module.num_features`` is ``C``.
-    """
-    import timm
-
-    return timm.create_model(model_name, pretrained=False, num_classes=0, in_chans=in_chans, **kwargs)
-
+_TIMM = LazyFactory(
+    "graspkit.components.backbones:create_timm_backbone",
+    slot="backbone",
+    name="timm",
+    summary="any timm model (model_name=...), randomly initialised",
+)
 
 PRESETS: dict[str, dict[str, Any]] = {
     "resnet18": {"model_name": "resnet18"},
@@ -42,7 +36,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 @hookimpl
 def graspkit_backbones() -> dict[str, Any]:
-    table: dict[str, Any] = {"timm": create_timm_backbone}
+    table: dict[str, Any] = {"timm": _TIMM}
     for name, preset in PRESETS.items():
         factory = partial(_preset, preset)
         extra = ", ".join(f"{k}={v}" for k, v in preset.items() if k != "model_name") or "defaults"
@@ -52,4 +46,7 @@ def graspkit_backbones() -> dict[str, Any]:
 
 
 def _preset(preset: dict[str, Any], **overrides: Any) -> Any:
-    return create_timm_backbone(**{**preset, **overrides})
+    return _TIMM(**{**preset, **overrides})
+
+
+__all__ = ["PRESETS", "graspkit_backbones"]

@@ -10,11 +10,17 @@ from __future__ import annotations
 from typing import Any
 
 from graspkit.registry.hookspecs import hookimpl
+from graspkit.registry.lazy import lazy_table
 
 
 @hookimpl
 def graspkit_detectors() -> dict[str, Any]:
-    # Imported when the tables are built, not when the plugin module is imported (torch is heavy).
-    from graspkit.components.detectors import HeatmapDetector, OracleDetector
-
-    return {"heatmap": HeatmapDetector, "oracle": OracleDetector}
+    # lazy: building the tables never imports torch (the module loads when a detector is built)
+    return lazy_table(
+        "detector",
+        {
+            "heatmap": "graspkit.components.detectors:HeatmapDetector",
+            "oracle": "graspkit.components.detectors:OracleDetector",
+        },
+        {"heatmap": "CenterNet/GKNet-style keypoint heatmap network", "oracle": "ground-truth keypoints (score 1)"},
+    )

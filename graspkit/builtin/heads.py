@@ -10,10 +10,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from graspkit.components.heads import DWAHead
 from graspkit.registry.hookspecs import hookimpl
+from graspkit.registry.lazy import lazy_table
 
 
 @hookimpl
 def graspkit_heads() -> dict[str, Any]:
-    return {"dwa": DWAHead}
+    return lazy_table(
+        "head",
+        {"dwa": "graspkit.components.heads:DWAHead"},
+        {"dwa": "MonoGraspNet's per-keypoint depth / width / angle regression from crops"},
+    )

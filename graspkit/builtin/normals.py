@@ -10,20 +10,26 @@ from __future__ import annotations
 
 from typing import Any
 
-from graspkit.components.normals import (
-    FromDepthNormalSource,
-    LearnedNormalSource,
-    NoNormalSource,
-    OracleNormalSource,
-)
 from graspkit.registry.hookspecs import hookimpl
+from graspkit.registry.lazy import lazy_table
+
+_MODULE = "graspkit.components.normals"
 
 
 @hookimpl
 def graspkit_normal_sources() -> dict[str, Any]:
-    return {
-        "learned": LearnedNormalSource,
-        "from_depth": FromDepthNormalSource,
-        "oracle": OracleNormalSource,
-        "none": NoNormalSource,
-    }
+    return lazy_table(
+        "normal_source",
+        {
+            "learned": f"{_MODULE}:LearnedNormalSource",
+            "from_depth": f"{_MODULE}:FromDepthNormalSource",
+            "oracle": f"{_MODULE}:OracleNormalSource",
+            "none": f"{_MODULE}:NoNormalSource",
+        },
+        {
+            "learned": "Bae-style normal network with concentration kappa",
+            "from_depth": "normals from a depth map and the intrinsics",
+            "oracle": "ground-truth normals from the batch",
+            "none": "no normals (the 'w/o normal' ablation)",
+        },
+    )

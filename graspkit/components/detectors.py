@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from graspkit.components.backbones import build_backbone
 from graspkit.components.losses import focal_loss
 from graspkit.core.checks import check_finite
 from graspkit.core.errors import ConfigError, FieldError, ShapeError
@@ -159,7 +160,8 @@ class HeatmapDetector(nn.Module):
     """
 
     consumes: ClassVar[tuple[str, ...]] = ("image",)
-    produces: ClassVar[tuple[str, ...]] = ("p",)
+    produces: ClassVar[tuple[str, ...]] = ("keypoints", "scores")
+    provides: ClassVar[tuple[str, ...]] = ("keypoint",)
     PAPER_OPTIONS: ClassVar[dict[str, Any]] = {
         "backbone": "dla34",
         "stride": 4,
@@ -179,13 +181,8 @@ class HeatmapDetector(nn.Module):
         normalize: bool = True,
     ) -> None:
         super().__init__()
-        from graspkit.builtin.backbones import create_timm_backbone
-
         check_stride(stride)
-        try:
-            self.backbone = create_timm_backbone(backbone, features_only=True)
-        except Exception as exc:  # timm raises RuntimeError for unknown names
-            raise ConfigError(f"backbone: timm cannot build {backbone!r} with features_only=True: {exc}") from exc
+        self.backbone = build_backbone(backbone, features_only=True)
         all_reductions = list(self.backbone.feature_info.reduction())
         if stride not in all_reductions or max(all_reductions) > self.PAD_MULTIPLE:
             raise ConfigError(
@@ -294,8 +291,9 @@ class OracleDetector(nn.Module):
     no parameters and no forward pass.
     """
 
-    consumes: ClassVar[tuple[str, ...]] = ("keypoints",)
-    produces: ClassVar[tuple[str, ...]] = ("p",)
+    consumes: ClassVar[tuple[str, ...]] = ("keypoints",)  # with its keypoint_mask
+    produces: ClassVar[tuple[str, ...]] = ("keypoints", "scores")
+    provides: ClassVar[tuple[str, ...]] = ("keypoint",)
 
     def __init__(self) -> None:
         super().__init__()

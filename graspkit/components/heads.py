@@ -6,16 +6,19 @@ size 2, stage-4 features ``7 x 7 x 1024``), then one fully connected branch per 
 
 Here the branches are built from the representation's :class:`~graspkit.core.FieldSpec` objects:
 the head regresses the representation's fields minus those other components provide (the
-detector gives ``"p"``, the normal source ``"n_x"``); the pipeline supplies them at build time::
+detector covers the ``"keypoint"`` role, MonoGraspNet's ``p``; the normal source the
+``"closing_direction"`` role, ``n_x``); the pipeline supplies them at build time::
 
     head = DWAHead.from_representation(rep, provided={"p", "n_x"}, max_width=gripper.max_width,
                                        backbone="swin_base_paper", in_chans=3 + source.out_channels)
 
 Output parameterisation by field (``activation`` names; override per field with
 ``activations={"name": kind}``):
-    * ``"width"`` — scalar ``"m"`` field named ``"w"``: ``sigmoid(x) * max_width`` in ``(0, max_width)`` m;
-    * ``"depth"`` — scalar ``"m"`` field named ``"d"``: ``softplus(x) + min_depth`` metres (> 0);
-    * ``"angle"`` — ``"rad"`` fields (angles in ``[0, pi]``, e.g. MonoGraspNet's dihedral ``phi``):
+    * ``"width"`` — scalar ``"m"`` field with role ``"width"``: ``sigmoid(x) * max_width`` in
+      ``(0, max_width)`` m;
+    * ``"depth"`` — scalar ``"m"`` field with role ``"depth"``: ``softplus(x) + min_depth`` metres (> 0);
+    * ``"angle"`` — role ``"angle"`` or ``"rad"`` fields (angles in ``[0, pi]``, e.g. MonoGraspNet's
+      dihedral ``phi``):
       ``sigmoid(x) * pi``;
     * ``"unit"`` — ``"1"`` fields of shape ``(3,)`` (unit vectors): ``x / |x|``;
     * ``"identity"`` — everything else (pixels, points in metres, dimensionless scalars).
@@ -34,6 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from graspkit.components.backbones import build_backbone
 from graspkit.core.checks import check_shape
 from graspkit.core.errors import FieldError, ShapeError, WidthError
 from graspkit.core.representation import FieldSpec, Representation
@@ -44,26 +48,15 @@ ACTIVATIONS: tuple[str, ...] = ("width", "depth", "angle", "unit", "identity")
 
 def default_activation(spec: FieldSpec) -> Activation:
     """The output parameterisation of a field (see the module docstring)."""
-    if spec.units == "m" and spec.shape == () and spec.name == "w":
+    if spec.role == "width" and spec.units == "m" and spec.shape == ():
         return "width"
-    if spec.units == "m" and spec.shape == () and spec.name == "d":
+    if spec.role == "depth" and spec.units == "m" and spec.shape == ():
         return "depth"
-    if spec.units == "rad":
+    if spec.role == "angle" or spec.units == "rad":
         return "angle"
     if spec.units == "1" and spec.shape == (3,):
         return "unit"
     return "identity"
-
-
-def _backbone(name: str, in_chans: int, kwargs: Mapping[str, Any]) -> nn.Module:
-    """A registered backbone (slot ``backbone``, so third-party ones work too), else a timm name."""
-    from graspkit.builtin.backbones import create_timm_backbone
-    from graspkit.registry import get_registry
-
-    reg = get_registry()
-    if name in reg.names("backbone"):
-        return reg.create("backbone", name, **{**kwargs, "in_chans": in_chans})
-    return create_timm_backbone(name, **{**kwargs, "in_chans": in_chans})
 
 
 class DWAHead(nn.Module):
@@ -130,7 +123,7 @@ class DWAHead(nn.Module):
         self.max_width = float(max_width)
         self.min_depth = float(min_depth)
         self.in_chans = in_chans
-        self.backbone = _backbone(backbone, in_chans, dict(backbone_kwargs or {}))
+        self.backbone = build_backbone(backbone, in_chans=in_chans, **dict(backbone_kwargs or {}))
         # pooled feature width: timm models with a pre-logits head (e.g. MobileNetV3) report it as
         # head_hidden_size, which differs from num_features (the last feature map)
         features = int(getattr(self.backbone, "head_hidden_size", None) or self.backbone.num_features)

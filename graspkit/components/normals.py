@@ -36,6 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from graspkit.components.backbones import build_backbone
 from graspkit.core._array import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import FieldError, ShapeError, format_indices
@@ -302,6 +303,7 @@ class NormalSource(nn.Module):
 
     consumes: ClassVar[tuple[str, ...]] = ()
     produces: ClassVar[tuple[str, ...]] = ("normals",)
+    provides: ClassVar[tuple[str, ...]] = ("closing_direction",)
     out_channels: ClassVar[int] = 3
     trainable: ClassVar[bool] = False
 
@@ -365,13 +367,11 @@ class LearnedNormalSource(NormalSource):
         object_weight: float = 1.0,
     ) -> None:
         super().__init__()
-        from graspkit.builtin.backbones import create_timm_backbone
-
         if not (math.isfinite(float(object_weight)) and float(object_weight) >= 0):
             raise FieldError(f"object_weight: must be finite and >= 0, got {object_weight!r}")
         self.object_weight = float(object_weight)
 
-        self.encoder = create_timm_backbone(backbone, in_chans=3, features_only=True, **dict(backbone_kwargs or {}))
+        self.encoder = build_backbone(backbone, in_chans=3, features_only=True, **dict(backbone_kwargs or {}))
         channels = list(self.encoder.feature_info.channels())
         skips = channels[:-1][::-1]
         if decoder_channels is None:
@@ -477,6 +477,7 @@ class NoNormalSource(NormalSource):
     crops have only the 3 RGB channels and ``n_x`` must come from elsewhere (e.g. the head)."""
 
     produces: ClassVar[tuple[str, ...]] = ()
+    provides: ClassVar[tuple[str, ...]] = ()
     out_channels: ClassVar[int] = 0
 
     def forward(self, batch: Batch) -> dict[str, Tensor]:

@@ -5,6 +5,8 @@ torch.nn, datasets, Hydra or the plugin registry, and does no IO.
 """
 
 from graspkit.core import se3
+from graspkit.core._array import Array
+from graspkit.core._array import namespace as array_namespace
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.grasps import GraspSet, grasp_pose_errors
 from graspkit.core.gripper import ParallelJawGripper
@@ -18,6 +20,7 @@ from graspkit.core.representation import (
 )
 
 __all__ = [
+    "Array",
     "BaseRepresentation",
     "CameraIntrinsics",
     "CodecContext",
@@ -26,6 +29,7 @@ __all__ = [
     "GraspSet",
     "ParallelJawGripper",
     "Representation",
+    "array_namespace",
     "convert",
     "grasp_pose_errors",
     "se3",

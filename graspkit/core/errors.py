@@ -93,3 +93,8 @@ def format_indices(mask_or_indices, limit: int = 10) -> str:
     shown = ", ".join(str(int(i)) for i in idx[:limit])
     more = f", ... ({idx.size} in all)" if idx.size > limit else ""
     return f"[{shown}{more}]"
+
+
+class MissingDependencyError(GraspkitError, ImportError):
+    """A component needs an optional dependency that is not importable (e.g. torch for the
+    networks); the message names the component and the missing module."""

@@ -30,6 +30,7 @@ from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ContextError, FieldError, FrameError, ShapeError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
+from graspkit.core.roles import FIELD_ROLES
 
 FieldFrame = Literal["camera", "base", "pixel", "none"]
 Fields = dict[str, Array]
@@ -45,6 +46,10 @@ class FieldSpec:
         units: ``"m"``, ``"rad"``, ``"px"``, ``"1"`` (unit vector / dimensionless).
         frame: the frame the field is expressed in (see module docstring).
         description: one line for humans.
+        role: what the field *is* for the components of a pipeline, one of
+            :data:`graspkit.core.roles.FIELD_ROLES` (``"keypoint"``, ``"closing_direction"``,
+            ``"depth"``, ``"width"``, ``"angle"``) or ``None``. Components cover fields by role, so
+            a pipeline never needs a representation's field names.
     """
 
     name: str
@@ -52,6 +57,11 @@ class FieldSpec:
     units: str
     frame: FieldFrame
     description: str = ""
+    role: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.role is not None and self.role not in FIELD_ROLES:
+            raise FieldError(f"FieldSpec {self.name!r}: unknown role {self.role!r}; valid roles: {sorted(FIELD_ROLES)}")
 
 
 @dataclass(frozen=True)
@@ -122,9 +132,21 @@ class Representation(Protocol):
     fields: tuple[FieldSpec, ...]
     output_frame: str
 
-    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields: ...
+    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields:
+        """``N`` grasps -> ``{name: (N, *spec.shape)}`` (raises on grasps it cannot write)."""
+        ...
 
-    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet: ...
+    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet:
+        """``{name: (N, *spec.shape)}`` -> ``N`` grasps in ``output_frame`` (raises on degenerate fields)."""
+        ...
+
+    def representable_mask(self, grasps: GraspSet, context: CodecContext) -> Array:
+        """``(N,)`` bool: the grasps :meth:`encode` accepts (filter instead of catching errors)."""
+        ...
+
+    def degenerate_mask(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
+        """``(N,)`` bool: the field rows :meth:`decode` would refuse as degenerate."""
+        ...
 
 
 class BaseRepresentation:
@@ -186,6 +208,16 @@ class BaseRepresentation:
         return xp.ones(
             grasps.widths.shape, dtype=xp.bool, **({"device": grasps.widths.device} if is_torch(grasps.widths) else {})
         )
+
+    def degenerate_mask(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
+        """``(N,)`` bool: which field rows :meth:`decode` refuses as degenerate. The default (none)
+        is right for codecs whose every valid field row decodes; codecs with degenerate cases
+        (e.g. MonoGraspNet's closing axis parallel to the platform normal) override it, so a
+        pipeline can drop and count those rows before decoding. Validates the fields."""
+        checked, n = self.check_fields(fields)
+        first = checked[self.fields[0].name]
+        xp = namespace(first)
+        return xp.zeros((n,), dtype=xp.bool, **({"device": first.device} if is_torch(first) else {}))
 
     def check_unit(self, v: Array, label: str, tol: float = 1e-3) -> None:
         """Require ``(N, 3)`` vectors of unit length within ``tol`` (a relative tolerance that

@@ -415,7 +415,8 @@ def evaluate_pipeline(
         raise ConfigError(f"batch_size: expected a positive integer, got {batch_size!r}")
     match_keypoints(np.zeros((0, 2)), np.zeros((0, 2)), radius_px)  # validates the radius early
     base = _root_dataset(dataset)
-    rep_names = {f.name for f in pipeline.representation.fields}
+    # metrics by field role (graspkit.core.roles), never by a representation's field names
+    by_role = {f.role: f.name for f in pipeline.representation.fields if f.role is not None}
     if device is None:
         param = next(iter(pipeline.parameters()), None)
         device = param.device if param is not None else torch.device("cpu")
@@ -439,7 +440,7 @@ def evaluate_pipeline(
                 B, _, H, W = image.shape
                 n_images += B
                 detect_kw: dict[str, Any] = {"top_k": pipeline.top_k, "threshold": pipeline.score_threshold}
-                if "keypoints" in getattr(pipeline.detector, "consumes", ()):
+                if set(pipeline.detector.consumes) - {"image"}:
                     detect_kw["batch"] = batch
                 dets = pipeline.detector.detect(image, **detect_kw)
                 mask = batch["keypoint_mask"]
@@ -466,15 +467,19 @@ def evaluate_pipeline(
                 fields, _ = pipeline.keypoint_fields(batch, kps, bidx, normal_out)
                 gt = {k: v[mask].double().cpu().numpy() for k, v in batch["fields"].items()}
                 pred = {k: v.double().cpu().numpy() for k, v in fields.items()}
-                if "d" in rep_names:
-                    acc.add("depth_abs_rel", depth_abs_rel(pred["d"], gt["d"]), material)
-                    acc.add("depth_sq_m2", (pred["d"] - gt["d"]) ** 2, material)
-                if "w" in rep_names:
-                    acc.add("width_err_mm", width_error_mm(pred["w"], gt["w"]), material)
-                if "phi" in rep_names:
-                    acc.add("angle_err_deg", angle_error_deg(pred["phi"], gt["phi"]), material)
-                if "n_x" in rep_names:
-                    acc.add("n_x_err_deg", vector_angle_deg(pred["n_x"], gt["n_x"]), material)
+                if "depth" in by_role:
+                    d = by_role["depth"]
+                    acc.add("depth_abs_rel", depth_abs_rel(pred[d], gt[d]), material)
+                    acc.add("depth_sq_m2", (pred[d] - gt[d]) ** 2, material)
+                if "width" in by_role:
+                    w = by_role["width"]
+                    acc.add("width_err_mm", width_error_mm(pred[w], gt[w]), material)
+                if "angle" in by_role:
+                    a = by_role["angle"]
+                    acc.add("angle_err_deg", angle_error_deg(pred[a], gt[a]), material)
+                if "closing_direction" in by_role:
+                    c = by_role["closing_direction"]
+                    acc.add("n_x_err_deg", vector_angle_deg(pred[c], gt[c]), material)
                 if "normals" in normal_out:
                     ui = kps[:, 0].round().clamp(0, W - 1).long()
                     vi = kps[:, 1].round().clamp(0, H - 1).long()

@@ -10,11 +10,13 @@ Data flow (MonoGraspNet, ``shared/ARCHITECTURE.md``)::
                     --representation.decode(K, T_base_from_cam, platform normal, gripper)-->
     GraspSet per image, base frame, scored by the detector.
 
-Field provision (checked when the pipeline is composed): the detector provides ``p`` (if the
-representation has it), a normal source that produces normals provides ``n_x`` (the closing
-direction, minus the outward normal at ``p``: MonoGraspNet's ``n_x = -v*``), the head regresses
-every other field. With ``normal_source=none`` the head must regress ``n_x`` itself and the crops
-have 3 channels. A representation field nothing covers is a :class:`ConfigError` at compose time.
+Field provision (checked when the pipeline is composed) goes by *role*
+(:mod:`graspkit.core.interfaces`), never by field name: the detector provides the field whose
+role is ``"keypoint"`` (MonoGraspNet's ``p``), a normal source that produces normals the field
+whose role is ``"closing_direction"`` (minus the outward normal at the keypoint: MonoGraspNet's
+``n_x = -v*``), and the head regresses every other field. With ``normal_source=none`` the head
+regresses the closing direction itself and the crops have 3 channels. A representation field
+nothing covers is a :class:`ConfigError` at compose time.
 
 Batches are dicts as produced by :class:`graspkit.data.dataset.GraspSceneDataset` /
 :func:`~graspkit.data.dataset.collate_grasp_scenes`: ``image (B,3,H,W)`` in [0, 1], ``K (B,3,3)``,
@@ -35,7 +37,8 @@ from torch import Tensor, nn
 from graspkit.components.crops import keypoint_crops, sample_at_pixels
 from graspkit.config.schema import ComponentConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
-from graspkit.core.errors import ConfigError, FieldError
+from graspkit.core.errors import ConfigError, FieldError, format_indices
+from graspkit.core.interfaces import Detector, GeometryHead, NormalSource, fields_for_roles, provided_roles
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
@@ -97,9 +100,9 @@ class GraspPipeline(nn.Module):
     def __init__(
         self,
         representation: Representation,
-        detector: nn.Module,
-        normal_source: nn.Module,
-        head: nn.Module,
+        detector: Detector,
+        normal_source: NormalSource,
+        head: GeometryHead,
         *,
         crop: CropConfig | None = None,
         top_k: int = 50,
@@ -115,10 +118,21 @@ class GraspPipeline(nn.Module):
         self.top_k = int(top_k)
         self.score_threshold = float(score_threshold)
         self.gripper = gripper or ParallelJawGripper.panda()
-        self.provided = provided_fields(representation, normal_source)
-        check_coverage(representation, self.provided, tuple(getattr(head, "field_names", ())))
-        want = 3 + int(getattr(normal_source, "out_channels", 0))
-        if getattr(head, "in_chans", want) != want:
+        for slot, component, protocol in (
+            ("detector", detector, Detector),
+            ("normal_source", normal_source, NormalSource),
+            ("head", head, GeometryHead),
+        ):
+            if not isinstance(component, protocol):
+                raise ConfigError(
+                    f"{slot}: {type(component).__name__} does not satisfy graspkit.core.interfaces.{protocol.__name__}"
+                )
+        self.provided_by_role = provided_by_role(representation, detector, normal_source)
+        self.provided = set(self.provided_by_role.values())
+        self.width_fields = tuple(fields_for_roles(representation, ["width"]).values())
+        check_coverage(representation, self.provided, tuple(head.field_names))
+        want = 3 + int(normal_source.out_channels)
+        if head.in_chans != want:
             raise ConfigError(f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels")
 
     # ------------------------------------------------------------------ composition
@@ -130,7 +144,7 @@ class GraspPipeline(nn.Module):
         rep = cfg.representation.build("representation")
         detector = reg.create("detector", cfg.detector.name, **cfg.detector.options)
         normals = reg.create("normal_source", cfg.normal_source.name, **cfg.normal_source.options)
-        provided = provided_fields(rep, normals)
+        provided = set(provided_by_role(rep, detector, normals).values())
         head_fields = [f for f in rep.fields if f.name not in provided]
         if not head_fields:
             raise ConfigError(f"representation {rep.name!r}: every field is provided; the head has no work")
@@ -149,7 +163,7 @@ class GraspPipeline(nn.Module):
             fields=head_fields,
             max_width=gripper.max_width,
             backbone=cfg.backbone.name,
-            in_chans=3 + int(getattr(normals, "out_channels", 0)),
+            in_chans=3 + int(normals.out_channels),
             backbone_kwargs=backbone_kwargs or None,
             **head_options,
         )
@@ -167,7 +181,7 @@ class GraspPipeline(nn.Module):
     # ------------------------------------------------------------------ per-keypoint fields
     def normal_maps(self, batch: Batch) -> dict[str, Tensor]:
         """The normal source's outputs for the batch (``{}`` for ``none``)."""
-        if not getattr(self.normal_source, "produces", ()):
+        if not self.normal_source.produces:
             return {}
         return self.normal_source(batch)
 
@@ -193,11 +207,12 @@ class GraspPipeline(nn.Module):
         head_out = self.head(crops)
         fields: dict[str, Tensor] = dict(head_out)
         names = {f.name for f in self.representation.fields}
-        if "p" in self.provided:
-            fields["p"] = keypoints.to(image.dtype)
-        if "n_x" in self.provided:
+        by_role = self.provided_by_role
+        if "keypoint" in by_role:
+            fields[by_role["keypoint"]] = keypoints.to(image.dtype)
+        if "closing_direction" in by_role:
             n = sample_at_pixels(normal_out["normals"], keypoints, batch_index)
-            fields["n_x"] = -torch.nn.functional.normalize(n, dim=-1, eps=1e-12)
+            fields[by_role["closing_direction"]] = -torch.nn.functional.normalize(n, dim=-1, eps=1e-12)
         return {k: v for k, v in fields.items() if k in names}, head_out
 
     # ------------------------------------------------------------------ inference
@@ -209,7 +224,7 @@ class GraspPipeline(nn.Module):
         try:
             image = batch["image"]
             detect_kw: dict[str, Any] = {"top_k": self.top_k, "threshold": self.score_threshold}
-            if "keypoints" in getattr(self.detector, "consumes", ()):
+            if set(self.detector.consumes) - {"image"}:
                 detect_kw["batch"] = batch
             dets = self.detector.detect(image, **detect_kw)
             kps = [d.keypoints.to(image.device, image.dtype) for d in dets]
@@ -246,14 +261,14 @@ class GraspPipeline(nn.Module):
     def normal_at_keypoints(
         self, normal_out: Mapping[str, Tensor], keypoints: Tensor, batch_index: Tensor
     ) -> Tensor | None:
-        """``(K,)`` bool: the normal map defines ``n_x`` at each keypoint (``None`` when the
-        normals do not provide ``n_x``).
+        """``(K,)`` bool: the normal map defines the closing direction at each keypoint (``None``
+        when the normals do not provide it).
 
         False where the bilinearly sampled normal is shorter than 0.5 (the keypoint lies on or
         next to pixels without a normal, e.g. ground-truth maps off the geometry) or where the
         source's ``"valid"`` map, sampled the same way, is below 0.5.
         """
-        if "n_x" not in self.provided:
+        if "closing_direction" not in self.provided_by_role:
             return None
         n = sample_at_pixels(normal_out["normals"], keypoints, batch_index)
         ok = torch.linalg.vector_norm(n, dim=-1) >= 0.5
@@ -268,25 +283,42 @@ class GraspPipeline(nn.Module):
         n = next(iter(fields.values())).shape[0] if fields else 0
         keep = np.ones(n, dtype=bool)
         dropped: dict[str, int] = {}
-        mask_fn = getattr(self.representation, "degenerate_mask", None)
-        if mask_fn is not None and n:
-            bad = np.asarray(mask_fn(fields, ctx), dtype=bool)
+        if n:
+            bad = np.asarray(self.representation.degenerate_mask(fields, ctx), dtype=bool)
             dropped["degenerate"] = int(bad.sum())
             keep &= ~bad
-        if "w" in fields:
-            over = fields["w"] > self.gripper.max_width
+        for name in self.width_fields:
+            over = fields[name] > self.gripper.max_width if name in fields else np.zeros(0, dtype=bool)
             if over.any():  # cannot happen with the width activation; refuse rather than clip silently
-                raise FieldError(f"head predicted widths above the gripper maximum at {np.flatnonzero(over)[:10]}")
+                raise FieldError(f"head predicted {name!r} widths above the gripper maximum at {format_indices(over)}")
         return keep, dropped
 
 
-def provided_fields(rep: Representation, normal_source: nn.Module) -> set[str]:
-    """Fields the detector and normal source provide for ``rep`` (``p``; ``n_x`` with normals)."""
-    names = {f.name for f in rep.fields}
-    provided = {"p"} & names
-    if "normals" in getattr(normal_source, "produces", ()) and "n_x" in names:
-        provided.add("n_x")
-    return provided
+def provided_by_role(rep: Representation, detector: Any, normal_source: Any) -> dict[str, str]:
+    """``role -> field name`` of the fields of ``rep`` the detector and the normal source cover.
+
+    A component covers the fields whose :attr:`FieldSpec.role` is among the roles it declares in
+    ``provides`` (:mod:`graspkit.core.interfaces`); a normal source covers nothing unless it
+    ``produces`` normals.
+    """
+    roles = list(provided_roles(detector))
+    if "normals" in tuple(getattr(normal_source, "produces", ())):
+        roles += provided_roles(normal_source)
+    return fields_for_roles(rep, roles)
+
+
+def provided_fields(rep: Representation, normal_source: Any, detector: Any = None) -> set[str]:
+    """Names of the fields of ``rep`` the detector and normal source provide (by role: see
+    :func:`provided_by_role`; ``detector=None`` means a keypoint detector)."""
+    det = detector if detector is not None else _KEYPOINT_DETECTOR
+    return set(provided_by_role(rep, det, normal_source).values())
+
+
+class _KeypointDetectorRoles:
+    provides: tuple[str, ...] = ("keypoint",)
+
+
+_KEYPOINT_DETECTOR = _KeypointDetectorRoles()
 
 
 def check_coverage(rep: Representation, provided: set[str], head_fields: tuple[str, ...]) -> None:

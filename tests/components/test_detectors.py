@@ -137,8 +137,8 @@ def test_padding_is_with_the_mean_colour_and_cropped_back(detector):
 def test_head_bias_prior_metadata_and_paper_preset(detector):
     assert detector.head[-1].bias.item() == pytest.approx(HEATMAP_PRIOR_BIAS)
     assert 1 / (1 + math.exp(2.19)) == pytest.approx(0.1, abs=1e-3)
-    assert HeatmapDetector.consumes == ("image",) and HeatmapDetector.produces == ("p",)
-    assert OracleDetector.consumes == ("keypoints",) and OracleDetector.produces == ("p",)
+    assert HeatmapDetector.consumes == ("image",) and HeatmapDetector.provides == ("keypoint",)
+    assert OracleDetector.consumes == ("keypoints",) and OracleDetector.provides == ("keypoint",)
     assert HeatmapDetector.PAPER_OPTIONS["backbone"] == "dla34"
     paper = HeatmapDetector(**{**HeatmapDetector.PAPER_OPTIONS, "head_channels": 8})
     assert paper(torch.rand(1, 3, 40, 50))["heatmap"].shape == (1, 1, 10, 13)

@@ -32,7 +32,7 @@ class _TinyBackbonePlugin:
     def graspkit_backbones(self):
         from functools import partial
 
-        from graspkit.builtin.backbones import create_timm_backbone
+        from graspkit.components.backbones import create_timm_backbone
 
         return {TINY_BACKBONE: partial(create_timm_backbone, "test_resnet")}
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from graspkit import BaseRepresentation, CodecContext, FieldSpec, GraspSet, se3
-from graspkit.core._array import Array, namespace
+from graspkit.core import Array
+from graspkit.core import array_namespace as namespace
 
 
 def rotmat_to_quat_xyzw(R: Array) -> Array:
@@ -33,7 +34,7 @@ class QuaternionRepresentation(BaseRepresentation):
     fields = (
         FieldSpec("c", (3,), "m", "camera", "midpoint of the two contacts"),
         FieldSpec("q", (4,), "1", "camera", "XYZW unit quaternion of the gripper rotation"),
-        FieldSpec("w", (), "m", "none", "contact-to-contact width"),
+        FieldSpec("w", (), "m", "none", "contact-to-contact width", role="width"),
     )
 
     def encode(self, grasps: GraspSet, context: CodecContext) -> dict[str, Array]:

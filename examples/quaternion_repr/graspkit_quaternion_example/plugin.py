@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from graspkit import hookimpl
+from graspkit.core import BaseRepresentation
 from graspkit_quaternion_example.codec import QuaternionRepresentation
+from graspkit_quaternion_example.renamed import KeypointDepthRepresentation
 
 
 @hookimpl
-def graspkit_representations() -> dict[str, type[QuaternionRepresentation]]:
-    return {"quaternion": QuaternionRepresentation}
+def graspkit_representations() -> dict[str, type[BaseRepresentation]]:
+    return {"quaternion": QuaternionRepresentation, "keypoint_depth": KeypointDepthRepresentation}

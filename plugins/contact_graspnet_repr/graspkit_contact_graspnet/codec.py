@@ -105,9 +105,16 @@ class ContactGraspNetRepresentation(BaseRepresentation):
     output_frame: ClassVar[str] = "camera"
     fields: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec("P1", (3,), "m", "camera", "observed contact point P1"),
-        FieldSpec("n_x", (3,), "1", "camera", "unit baseline / closing direction b, from P1 towards P2"),
+        FieldSpec(
+            "n_x",
+            (3,),
+            "1",
+            "camera",
+            "unit baseline / closing direction b, from P1 towards P2",
+            role="closing_direction",
+        ),
         FieldSpec("n_z", (3,), "1", "camera", "unit approach direction a"),
-        FieldSpec("w", (), "m", "none", "opening width |P2 - P1|"),
+        FieldSpec("w", (), "m", "none", "opening width |P2 - P1|", role="width"),
     )
 
     def __init__(self, *, min_sin_angle: float = 1e-3, unit_tol: float = 1e-3) -> None:

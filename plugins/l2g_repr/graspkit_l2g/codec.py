@@ -201,7 +201,9 @@ class L2GRepresentation(BaseRepresentation):
     fields: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec("P1", (3,), "m", "base", "contact c1 (the canonical P1, finger 1)"),
         FieldSpec("P2", (3,), "m", "base", "contact c2 (the canonical P2, finger 2)"),
-        FieldSpec("phi", (), "rad", "none", "L2G angle in [0, pi]: -approach = cos(phi) tY + sin(phi) tZ"),
+        FieldSpec(
+            "phi", (), "rad", "none", "L2G angle in [0, pi]: -approach = cos(phi) tY + sin(phi) tZ", role="angle"
+        ),
     )
 
     # ------------------------------------------------------------------ decode

@@ -134,11 +134,20 @@ class MonoGraspRepresentation(BaseRepresentation):
     name = "monograsp"
     output_frame = "base"
     fields = (
-        FieldSpec("n_x", (3,), "1", "camera", "unit closing direction P1 -> P2 (= minus the outward normal at P1)"),
-        FieldSpec("p", (2,), "px", "pixel", "pixel (u, v) of the visible contact P1"),
-        FieldSpec("d", (), "m", "camera", "camera z-depth of P1"),
-        FieldSpec("w", (), "m", "none", "opening width |P1 - P2|"),
-        FieldSpec("phi", (), "rad", "base", "dihedral angle in [0, pi] between gripper plane and platform"),
+        FieldSpec(
+            "n_x",
+            (3,),
+            "1",
+            "camera",
+            "unit closing direction P1 -> P2 (= minus the outward normal at P1)",
+            role="closing_direction",
+        ),
+        FieldSpec("p", (2,), "px", "pixel", "pixel (u, v) of the visible contact P1", role="keypoint"),
+        FieldSpec("d", (), "m", "camera", "camera z-depth of P1", role="depth"),
+        FieldSpec("w", (), "m", "none", "opening width |P1 - P2|", role="width"),
+        FieldSpec(
+            "phi", (), "rad", "base", "dihedral angle in [0, pi] between gripper plane and platform", role="angle"
+        ),
     )
 
     def __init__(self, *, min_sin: float = 1e-6, approach_tol: float = 1e-6) -> None:
