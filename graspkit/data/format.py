@@ -111,6 +111,7 @@ from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.representation import CodecContext
 from graspkit.data.objects import MATERIAL_CLASSES, MaterialClass, ObjectModel, Split
 from graspkit.io import atomic_save_npz, atomic_write_bytes, atomic_write_json
+from graspkit.render.scene import NO_INSTANCE, TABLE_INSTANCE
 
 __all__ = [
     "FORMAT_NAME",
@@ -160,10 +161,6 @@ OBJECT_SPLITS: tuple[str, ...] = get_args(Split)
 STYLE_SPLITS: tuple[str, ...] = get_args(StyleSplit)
 LAYOUTS: tuple[str, ...] = get_args(Layout)
 
-NO_INSTANCE = -1
-"""Instance id of pixels that see nothing."""
-TABLE_INSTANCE = 0
-"""Instance id of the table; object ``k`` (0-based) has id ``k + 1``."""
 
 NORMAL_UNIT_TOL = 1e-3
 """Allowed ``| |n| - 1 |`` of a valid (non-zero) stored normal (float32 after normalisation)."""

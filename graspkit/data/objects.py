@@ -72,6 +72,7 @@ import numpy as np
 import trimesh
 
 from graspkit.core.errors import GraspkitError
+from graspkit.render.scene import MATERIAL_CLASSES, MaterialClass  # the renderer's photometric classes
 
 __all__ = [
     "FAMILIES",
@@ -92,11 +93,6 @@ __all__ = [
     "make_object",
     "object_library",
 ]
-
-MaterialClass = Literal["normal", "reflective", "transparent"]
-"""Photometric class of an object: diffuse/plastic/paper, metal, or glass."""
-
-MATERIAL_CLASSES: tuple[MaterialClass, ...] = ("normal", "reflective", "transparent")
 
 Split = Literal["familiar", "unfamiliar"]
 """MonoGraspNet object split: ``familiar`` (training) or ``unfamiliar`` (held out)."""

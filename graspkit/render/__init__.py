@@ -15,10 +15,11 @@ k = object k - 1 (``NO_INSTANCE`` and ``TABLE_INSTANCE``, re-exported from
 re-exported from :mod:`graspkit.data.objects`.
 """
 
-from graspkit.data.format import NO_INSTANCE, TABLE_INSTANCE
-from graspkit.data.objects import MATERIAL_CLASSES
 from graspkit.render.mitsuba_renderer import render, render_geometry, srgb_encode
 from graspkit.render.scene import (
+    MATERIAL_CLASSES,
+    NO_INSTANCE,
+    TABLE_INSTANCE,
     GeometryLayer,
     RenderObject,
     RenderResult,

@@ -56,8 +56,9 @@ from graspkit.core._array import as_float_array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_pose
 from graspkit.core.errors import ConfigError, ContextError, ShapeError
-from graspkit.data.format import NO_INSTANCE, TABLE_INSTANCE
 from graspkit.render.scene import (
+    NO_INSTANCE,
+    TABLE_INSTANCE,
     GeometryLayer,
     RenderObject,
     RenderResult,

@@ -6,9 +6,9 @@ Conventions:
     * An object is a :class:`trimesh.Trimesh` in its own frame, placed by ``T_world_from_obj``
       (``(4, 4)`` rigid transform, ``p_world = R p_obj + t``).
     * Instance ids used by every render output: ``-1`` = nothing, ``0`` = table,
-      ``k = object index + 1`` for ``objects[k - 1]`` (:data:`graspkit.data.format.NO_INSTANCE`,
-      :data:`~graspkit.data.format.TABLE_INSTANCE`: the renderer writes what the scene format stores).
-    * Material classes are :data:`graspkit.data.objects.MATERIAL_CLASSES`.
+      ``k = object index + 1`` for ``objects[k - 1]`` (:data:`NO_INSTANCE`, :data:`TABLE_INSTANCE`;
+      the scene format stores what the renderer writes).
+    * Material classes are :data:`MATERIAL_CLASSES`.
     * Faces wind counter-clockwise seen from outside (trimesh's convention); closed meshes are
       needed for physically meaningful glass (a ray must leave what it entered).
 """
@@ -16,6 +16,7 @@ Conventions:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import trimesh
@@ -25,7 +26,16 @@ from graspkit.core._array import as_float_array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ConfigError, NonFiniteError, ShapeError
-from graspkit.data.objects import MATERIAL_CLASSES
+
+MaterialClass = Literal["normal", "reflective", "transparent"]
+"""Photometric class of an object: diffuse/plastic/paper, metal, or glass."""
+
+MATERIAL_CLASSES: tuple[MaterialClass, ...] = ("normal", "reflective", "transparent")
+
+NO_INSTANCE = -1
+"""Instance id of pixels that see nothing."""
+TABLE_INSTANCE = 0
+"""Instance id of the table; object ``k`` (0-based) has id ``k + 1``."""
 
 
 def check_rgb(rgb, name: str) -> np.ndarray:
