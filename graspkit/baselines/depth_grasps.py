@@ -547,6 +547,19 @@ class _HeightMap:
         return np.where(ok, ia, 0), np.where(ok, ib, 0), ok
 
 
+@dataclass(frozen=True)
+class _Observation:
+    """What :meth:`DepthAntipodalDetector._observe` extracts from one depth image (base frame)."""
+
+    object_points: np.ndarray  # (M, 3) every observed point above the support plane
+    obj_pts: np.ndarray  # (M', 3) object points inside the workspace and height limits
+    obj_nrm: np.ndarray  # (M', 3) their normals (zero where none)
+    obj_has_n: np.ndarray  # (M',) bool
+    plane: SupportPlane
+    e1: np.ndarray  # (3,) in-plane basis
+    e2: np.ndarray  # (3,)
+
+
 class DepthAntipodalDetector:
     """Geometric 6-DoF grasp detector on one depth image (module docstring).
 
@@ -615,7 +628,41 @@ class DepthAntipodalDetector:
             depth, a non-unit normal, a bad seed.
         """
         t0 = time.perf_counter()
-        cfg, g = self.config, self.gripper
+        intrinsics, T, n_plat, rng = self._check_inputs(depth, intrinsics, T_base_from_cam, platform_normal, seed)
+        stats: dict[str, Any] = {}
+        empty = self._empty()
+        obs = self._observe(depth, intrinsics, T, n_plat, rng, stats)
+        hm = self._height_map(obs.obj_pts, obs.plane, obs.e1, obs.e2) if len(obs.obj_pts) else None
+        if hm is None:
+            return self._finish(empty, stats, t0, return_stats)
+        # 4. completion: synthetic wall points
+        wall_pts, wall_nrm = self._walls(hm)
+        stats["n_wall"] = len(wall_pts)
+        surf_pts = np.concatenate([obs.obj_pts[obs.obj_has_n], wall_pts])
+        surf_nrm = np.concatenate([obs.obj_nrm[obs.obj_has_n], wall_nrm])
+        contacts = self._contact_pairs(surf_pts, surf_nrm, hm, n_plat, rng, stats)
+        if contacts is None:
+            return self._finish(empty, stats, t0, return_stats)
+        p1, n1, p2, n2, w = contacts
+        # 6. grasp poses
+        poses, pair = self._poses(p1, p2, w, n_plat)
+        stats["n_candidates"] = len(poses)
+        if len(poses) == 0:
+            return self._finish(empty, stats, t0, return_stats)
+        poses, pair, widths, support = self._collision_free(poses, pair, w[pair], obs, wall_pts, stats)
+        grasps = self._ranked(poses, pair, widths, support, (p1, n1, p2, n2), n_plat)
+        return self._finish(grasps, stats, t0, return_stats)
+
+    # ------------------------------------------------------------------ detection steps
+    def _check_inputs(
+        self,
+        depth: Array,
+        intrinsics: CameraIntrinsics | Array,
+        T_base_from_cam: Array,
+        platform_normal: Array,
+        seed: int | np.random.Generator,
+    ) -> tuple[CameraIntrinsics, np.ndarray, np.ndarray, np.random.Generator]:
+        """Validated ``(intrinsics, T_base_from_cam (4, 4), platform normal (3,), generator)``."""
         if not isinstance(intrinsics, CameraIntrinsics):
             d_shape = tuple(getattr(depth, "shape", ()))
             if len(d_shape) != 2:
@@ -628,10 +675,21 @@ class DepthAntipodalDetector:
         check_finite(n_plat, "platform_normal")
         if abs(float(np.linalg.norm(n_plat)) - 1.0) > 1e-6:
             raise BaselineError(f"platform_normal: must be a unit vector, got norm {float(np.linalg.norm(n_plat)):.6g}")
-        rng = _as_generator(seed)
-        stats: dict[str, Any] = {}
+        return intrinsics, T, n_plat, _as_generator(seed)
 
-        # 1. cloud (camera frame)
+    def _observe(
+        self,
+        depth: Array,
+        intrinsics: CameraIntrinsics,
+        T: np.ndarray,
+        n_plat: np.ndarray,
+        rng: np.random.Generator,
+        stats: dict[str, Any],
+    ) -> _Observation:
+        """Steps 1-3: the cloud in the base frame, the support plane, the object points and their
+        normals (neighbours among object points only, so that the table does not bend the normals
+        of the objects' lower edges), oriented towards the camera centre."""
+        cfg = self.config
         pts = depth_to_cloud(depth, intrinsics, max_depth=cfg.max_depth)
         stats["n_pixels"] = len(pts)
         if cfg.voxel_size is not None and len(pts):
@@ -639,7 +697,6 @@ class DepthAntipodalDetector:
         if len(pts) > cfg.max_points:
             pts = pts[np.sort(rng.choice(len(pts), size=cfg.max_points, replace=False))]
         stats["n_points"] = len(pts)
-        # 2. base frame, support plane
         R, t = T[:3, :3], T[:3, 3]
         pts_b = pts @ R.T + t
         plane = fit_support_plane(
@@ -657,27 +714,28 @@ class DepthAntipodalDetector:
         radial = np.hypot(pts_b @ e1, pts_b @ e2)
         used = is_object & (h <= cfg.max_object_height) & (radial <= cfg.workspace_radius)
         stats["n_object_used"] = int(used.sum())
-        # 3. normals of the object points (neighbours among object points only, so that the table
-        # does not bend the normals of the objects' lower edges), oriented towards the camera centre
         obj_pts = pts_b[used]
         obj_nrm, obj_has_n = estimate_normals(obj_pts, k=cfg.normal_k, radius=cfg.normal_radius, viewpoint=t)
         stats["n_normals"] = int(obj_has_n.sum())
+        return _Observation(pts_b[is_object], obj_pts, obj_nrm, obj_has_n, plane, e1, e2)
 
-        empty = self._empty()
-        hm = self._height_map(obj_pts, plane, e1, e2) if len(obj_pts) else None
-        if hm is None:
-            return self._finish(empty, stats, t0, return_stats)
-        # 4. completion: synthetic wall points
-        wall_pts, wall_nrm = self._walls(hm)
-        stats["n_wall"] = len(wall_pts)
-        surf_pts = np.concatenate([obj_pts[obj_has_n], wall_pts])
-        surf_nrm = np.concatenate([obj_nrm[obj_has_n], wall_nrm])
-        # 5. contacts
+    def _contact_pairs(
+        self,
+        surf_pts: np.ndarray,
+        surf_nrm: np.ndarray,
+        hm: _HeightMap,
+        n_plat: np.ndarray,
+        rng: np.random.Generator,
+        stats: dict[str, Any],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """Step 5: sampled contacts P1 on near-vertical surfaces, the ray through the object to its
+        exit, the snapped antipodal P2 and the width filter; ``(p1, n1, p2, n2, w)`` or ``None``."""
+        cfg = self.config
         sin_max = math.sin(math.radians(cfg.max_approach_angle_deg))
         cand = np.flatnonzero(np.abs(surf_nrm @ n_plat) <= sin_max)
         stats["n_p1_candidates"] = len(cand)
         if len(cand) == 0:
-            return self._finish(empty, stats, t0, return_stats)
+            return None
         pick = np.sort(rng.choice(cand, size=min(cfg.n_samples, len(cand)), replace=False))
         stats["n_samples"] = len(pick)
         p1, n1 = surf_pts[pick], surf_nrm[pick]
@@ -688,22 +746,28 @@ class DepthAntipodalDetector:
         stats["n_antipodal"] = int(ok.sum())
         p1, n1, p2, n2 = p1[ok], n1[ok], p2[ok], n2[ok]
         w = np.linalg.norm(p2 - p1, axis=1)
-        ok = (w >= cfg.min_width) & (w <= g.max_width)
+        ok = (w >= cfg.min_width) & (w <= self.gripper.max_width)
         stats["n_width_ok"] = int(ok.sum())
-        p1, n1, p2, n2, w = p1[ok], n1[ok], p2[ok], n2[ok], w[ok]
-        # 6. grasp poses
-        poses, pair = self._poses(p1, p2, w, n_plat)
-        stats["n_candidates"] = len(poses)
-        if len(poses) == 0:
-            return self._finish(empty, stats, t0, return_stats)
-        widths = w[pair]
+        return p1[ok], n1[ok], p2[ok], n2[ok], w[ok]
+
+    def _collision_free(
+        self,
+        poses: np.ndarray,
+        pair: np.ndarray,
+        widths: np.ndarray,
+        obs: _Observation,
+        wall_pts: np.ndarray,
+        stats: dict[str, Any],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Step 7: the support plane (exact), then the collision cloud (every observed object point,
+        with or without a normal, in the workspace or not, plus the synthetic walls).
+        Returns the surviving ``(poses, pair, widths, support counts)``."""
+        cfg, g = self.config, self.gripper
         openings = np.minimum(widths + cfg.opening_margin, g.max_width)
-        # 7. collisions: support plane (exact), then the collision cloud
-        free = _box_corners_min_height(poses, openings, g, plane) >= cfg.table_clearance
+        free = _box_corners_min_height(poses, openings, g, obs.plane) >= cfg.table_clearance
         stats["n_table_free"] = int(free.sum())
         poses, pair, widths, openings = poses[free], pair[free], widths[free], openings[free]
-        # every observed object point (with or without a normal, in the workspace or not) is an obstacle
-        coll_pts, coll_obs = self._collision_cloud(pts_b[is_object], wall_pts)
+        coll_pts, coll_obs = self._collision_cloud(obs.object_points, wall_pts)
         hits, support = gripper_collisions_with_points(
             poses,
             openings,
@@ -714,8 +778,21 @@ class DepthAntipodalDetector:
             chunk_elements=cfg.chunk_elements,
         )
         stats["n_collision_free"] = int((~hits).sum())
-        poses, pair, widths, support = poses[~hits], pair[~hits], widths[~hits], support[~hits]
-        # 8. scores
+        return poses[~hits], pair[~hits], widths[~hits], support[~hits]
+
+    def _ranked(
+        self,
+        poses: np.ndarray,
+        pair: np.ndarray,
+        widths: np.ndarray,
+        support: np.ndarray,
+        contacts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        n_plat: np.ndarray,
+    ) -> GraspSet:
+        """Step 8: scores (antipodality in the friction cone, approach against the platform
+        normal, observed support), best first, at most ``max_grasps``."""
+        cfg = self.config
+        p1, n1, p2, n2 = contacts
         x = poses[:, :3, 0]
         a1 = _angle(x, -n1[pair])
         a2 = _angle(-x, -n2[pair])
@@ -728,11 +805,15 @@ class DepthAntipodalDetector:
         order = np.argsort(-scores, kind="stable")
         if cfg.max_grasps is not None:
             order = order[: cfg.max_grasps]
-        contacts = np.stack([p1[pair], p2[pair]], axis=1)[order]
-        grasps = GraspSet(
-            poses=poses[order], widths=widths[order], frame="base", scores=scores[order], contacts=contacts, gripper=g
+        both = np.stack([p1[pair], p2[pair]], axis=1)[order]
+        return GraspSet(
+            poses=poses[order],
+            widths=widths[order],
+            frame="base",
+            scores=scores[order],
+            contacts=both,
+            gripper=self.gripper,
         )
-        return self._finish(grasps, stats, t0, return_stats)
 
     # ------------------------------------------------------------------ stages
     def _empty(self) -> GraspSet:
