@@ -247,8 +247,9 @@ def test_plugin_registers_factories_with_json_able_keyword_defaults():
     if "graspkit.builtin.detectors" not in BUILTIN_MODULES:
         registry.register_plugin(builtin_detectors, "builtin-detectors")
     assert {"heatmap", "oracle"} <= set(registry.names("detector"))
-    assert registry.get("detector", "heatmap").factory is HeatmapDetector
-    assert registry.get("detector", "oracle").factory is OracleDetector
+    # registered lazily (building the tables imports no torch); loading gives the classes
+    assert registry.get("detector", "heatmap").factory.load() is HeatmapDetector
+    assert registry.get("detector", "oracle").factory.load() is OracleDetector
     for cls in (HeatmapDetector, OracleDetector):
         params = list(inspect.signature(cls).parameters.values())
         assert all(p.default is not inspect.Parameter.empty for p in params)
