@@ -54,6 +54,7 @@ import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
+from graspkit.components.layers import conv_bn_act
 from graspkit.core.errors import ConfigError, FieldError, NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -109,12 +110,6 @@ class MonoDepthConfig(BaseModel):
         return self
 
 
-def _conv_bn_act(c_in: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.1, inplace=True)
-    )
-
-
 class MonoDepthNet(nn.Module):
     """Image ``(B, 3, H, W)`` in ``[0, 1]`` -> metric depth ``(B, 1, H, W)`` (module docstring).
 
@@ -145,7 +140,7 @@ class MonoDepthNet(nn.Module):
             raise ConfigError(f"decoder_channels: {base.backbone} has {len(skips)} skip levels, got {len(dec)}")
         stages, prev = [], channels[-1]
         for skip_c, out_c in zip(skips, dec):
-            stages.append(nn.Sequential(_conv_bn_act(prev + skip_c, int(out_c)), _conv_bn_act(int(out_c), int(out_c))))
+            stages.append(nn.Sequential(conv_bn_act(prev + skip_c, int(out_c)), conv_bn_act(int(out_c), int(out_c))))
             prev = int(out_c)
         self.decoder = nn.ModuleList(stages)
         self.head = nn.Sequential(

@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from graspkit.components.backbones import build_backbone
+from graspkit.components.layers import conv_bn_act
 from graspkit.core._array import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import FieldError, ShapeError, format_indices
@@ -321,12 +322,6 @@ class NormalSource(nn.Module):
             self.train(was_training)
 
 
-def _conv_bn_act(c_in: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.1, inplace=True)
-    )
-
-
 class LearnedNormalSource(NormalSource):
     """Bae-style normal network: image -> normals + concentration ``kappa`` at full resolution.
 
@@ -384,7 +379,7 @@ class LearnedNormalSource(NormalSource):
         stages = []
         prev = channels[-1]
         for skip_c, out_c in zip(skips, decoder_channels):
-            stages.append(nn.Sequential(_conv_bn_act(prev + skip_c, out_c), _conv_bn_act(out_c, out_c)))
+            stages.append(nn.Sequential(conv_bn_act(prev + skip_c, out_c), conv_bn_act(out_c, out_c)))
             prev = out_c
         self.decoder = nn.ModuleList(stages)
         self.head = nn.Sequential(
