@@ -391,7 +391,8 @@ def evaluate_pipeline(
     The pipeline runs in eval mode without autograd (its previous mode is restored): the detector
     with the pipeline's ``top_k`` / ``score_threshold`` for the detection metrics, and the fields
     at the *ground-truth* keypoints (:meth:`GraspPipeline.keypoint_fields`) for the geometry
-    metrics. Only fields the representation has are evaluated (``d``, ``w``, ``phi``, ``n_x``).
+    metrics. Only fields the representation has are evaluated, found by role (``depth``, ``width``,
+    ``angle``, ``closing_direction``: MonoGraspNet's ``d``, ``w``, ``phi``, ``n_x``).
 
     Args:
         pipeline: a :class:`graspkit.pipeline.GraspPipeline`.
@@ -437,60 +438,99 @@ def evaluate_pipeline(
             for raw in iterator:
                 batch = move_to_device(raw, device)
                 image = batch["image"]
-                B, _, H, W = image.shape
-                n_images += B
-                detect_kw: dict[str, Any] = {"top_k": pipeline.top_k, "threshold": pipeline.score_threshold}
-                if set(pipeline.detector.consumes) - {"image"}:
-                    detect_kw["batch"] = batch
-                dets = pipeline.detector.detect(image, **detect_kw)
+                n_images += image.shape[0]
                 mask = batch["keypoint_mask"]
                 kps = batch["keypoints"][mask]
                 bidx = torch.nonzero(mask, as_tuple=True)[0]
                 material = batch["material"][mask].cpu().numpy()
-                instance = raw["instance"].numpy()
-                # ---- detection
-                kps_np, bidx_np = kps.double().cpu().numpy(), bidx.cpu().numpy()
-                for b in range(B):
-                    det_kp = dets[b].keypoints.double().cpu().numpy()
-                    lut = _object_material_lut(base, batch["scene_id"][b], luts)
-                    ui = np.clip(np.rint(det_kp[:, 0]), 0, W - 1).astype(np.int64)
-                    vi = np.clip(np.rint(det_kp[:, 1]), 0, H - 1).astype(np.int64)
-                    surface = lut[instance[b, vi, ui] + 1]
-                    sel = bidx_np == b
-                    acc.counts = acc.counts + keypoint_detection_counts(
-                        det_kp, kps_np[sel], radius_px, gt_class=material[sel], pred_class=surface
-                    )
-                if kps.shape[0] == 0:
-                    continue
-                # ---- geometry at the GT keypoints
-                normal_out = pipeline.normal_maps(batch)
-                fields, _ = pipeline.keypoint_fields(batch, kps, bidx, normal_out)
-                gt = {k: v[mask].double().cpu().numpy() for k, v in batch["fields"].items()}
-                pred = {k: v.double().cpu().numpy() for k, v in fields.items()}
-                if "depth" in by_role:
-                    d = by_role["depth"]
-                    acc.add("depth_abs_rel", depth_abs_rel(pred[d], gt[d]), material)
-                    acc.add("depth_sq_m2", (pred[d] - gt[d]) ** 2, material)
-                if "width" in by_role:
-                    w = by_role["width"]
-                    acc.add("width_err_mm", width_error_mm(pred[w], gt[w]), material)
-                if "angle" in by_role:
-                    a = by_role["angle"]
-                    acc.add("angle_err_deg", angle_error_deg(pred[a], gt[a]), material)
-                if "closing_direction" in by_role:
-                    c = by_role["closing_direction"]
-                    acc.add("n_x_err_deg", vector_angle_deg(pred[c], gt[c]), material)
-                if "normals" in normal_out:
-                    ui = kps[:, 0].round().clamp(0, W - 1).long()
-                    vi = kps[:, 1].round().clamp(0, H - 1).long()
-                    valid = batch["normal_valid"][bidx, 0, vi, ui].cpu().numpy()
-                    pred_n = normal_out["normals"][bidx, :, vi, ui]  # the map's value at the nearest pixel
-                    gt_n = batch["normals"][bidx, :, vi, ui]
-                    pn, gn = pred_n.double().cpu().numpy()[valid], gt_n.double().cpu().numpy()[valid]
-                    acc.add("normal_err_deg", vector_angle_deg(pn, gn) if len(pn) else np.zeros(0), material[valid])
+                _add_detection_counts(acc, pipeline, batch, raw["instance"].numpy(), base, luts, radius_px)
+                if kps.shape[0]:
+                    _add_geometry_errors(acc, pipeline, batch, kps, bidx, material, by_role)
     finally:
         pipeline.train(was_training)
 
+    return {"radius_px": float(radius_px), "n_images": n_images, "classes": list(CLASS_NAMES),
+            "metrics": _summarize(acc)}  # fmt: skip
+
+
+def _add_detection_counts(
+    acc: _Accumulator,
+    pipeline: Any,
+    batch: Mapping[str, Any],
+    instance: np.ndarray,
+    base: Any,
+    luts: dict[str, np.ndarray],
+    radius_px: float,
+) -> None:
+    """Run the detector on the batch and add its per-class match counts against the GT keypoints
+    (a detection's class is the material of the surface it lies on, ``instance (B, H, W)``)."""
+    import torch
+
+    image = batch["image"]
+    B, _, H, W = image.shape
+    detect_kw: dict[str, Any] = {"top_k": pipeline.top_k, "threshold": pipeline.score_threshold}
+    if set(pipeline.detector.consumes) - {"image"}:
+        detect_kw["batch"] = batch
+    dets = pipeline.detector.detect(image, **detect_kw)
+    mask = batch["keypoint_mask"]
+    kps_np = batch["keypoints"][mask].double().cpu().numpy()
+    bidx_np = torch.nonzero(mask, as_tuple=True)[0].cpu().numpy()
+    material = batch["material"][mask].cpu().numpy()
+    for b in range(B):
+        det_kp = dets[b].keypoints.double().cpu().numpy()
+        lut = _object_material_lut(base, batch["scene_id"][b], luts)
+        ui = np.clip(np.rint(det_kp[:, 0]), 0, W - 1).astype(np.int64)
+        vi = np.clip(np.rint(det_kp[:, 1]), 0, H - 1).astype(np.int64)
+        surface = lut[instance[b, vi, ui] + 1]
+        sel = bidx_np == b
+        acc.counts = acc.counts + keypoint_detection_counts(
+            det_kp, kps_np[sel], radius_px, gt_class=material[sel], pred_class=surface
+        )
+
+
+def _add_geometry_errors(
+    acc: _Accumulator,
+    pipeline: Any,
+    batch: Mapping[str, Any],
+    kps: Any,
+    bidx: Any,
+    material: np.ndarray,
+    by_role: Mapping[str, str],
+) -> None:
+    """Add the field errors at the ground-truth keypoints ``kps (K, 2)`` of images ``bidx (K,)``:
+    depth, width, angle and closing direction found by field role, and the normal map's error at
+    the nearest pixel."""
+    mask = batch["keypoint_mask"]
+    normal_out = pipeline.normal_maps(batch)
+    fields, _ = pipeline.keypoint_fields(batch, kps, bidx, normal_out)
+    gt = {k: v[mask].double().cpu().numpy() for k, v in batch["fields"].items()}
+    pred = {k: v.double().cpu().numpy() for k, v in fields.items()}
+    if "depth" in by_role:
+        d = by_role["depth"]
+        acc.add("depth_abs_rel", depth_abs_rel(pred[d], gt[d]), material)
+        acc.add("depth_sq_m2", (pred[d] - gt[d]) ** 2, material)
+    if "width" in by_role:
+        w = by_role["width"]
+        acc.add("width_err_mm", width_error_mm(pred[w], gt[w]), material)
+    if "angle" in by_role:
+        a = by_role["angle"]
+        acc.add("angle_err_deg", angle_error_deg(pred[a], gt[a]), material)
+    if "closing_direction" in by_role:
+        c = by_role["closing_direction"]
+        acc.add("n_x_err_deg", vector_angle_deg(pred[c], gt[c]), material)
+    if "normals" in normal_out:
+        H, W = batch["image"].shape[-2:]
+        ui = kps[:, 0].round().clamp(0, W - 1).long()
+        vi = kps[:, 1].round().clamp(0, H - 1).long()
+        valid = batch["normal_valid"][bidx, 0, vi, ui].cpu().numpy()
+        pred_n = normal_out["normals"][bidx, :, vi, ui]  # the map's value at the nearest pixel
+        gt_n = batch["normals"][bidx, :, vi, ui]
+        pn, gn = pred_n.double().cpu().numpy()[valid], gt_n.double().cpu().numpy()[valid]
+        acc.add("normal_err_deg", vector_angle_deg(pn, gn) if len(pn) else np.zeros(0), material[valid])
+
+
+def _summarize(acc: _Accumulator) -> dict[str, dict[str, Any]]:
+    """Per-class counts and metric means, in :data:`COUNT_NAMES` + :data:`METRIC_NAMES` order."""
     metrics = summarize_keypoint_counts(acc.counts)
     for name in ("depth_abs_rel", "width_err_mm", "angle_err_deg", "n_x_err_deg", "normal_err_deg"):
         res = acc.means(name)
@@ -501,8 +541,7 @@ def evaluate_pipeline(
     sq = acc.means("depth_sq_m2")
     for i, cls in enumerate(CLASS_NAMES):
         metrics[cls]["depth_rmse_m"] = None if sq is None or sq[0][i] is None else math.sqrt(sq[0][i])
-    ordered = {cls: {k: metrics[cls].get(k) for k in (*COUNT_NAMES, *METRIC_NAMES)} for cls in CLASS_NAMES}
-    return {"radius_px": float(radius_px), "n_images": n_images, "classes": list(CLASS_NAMES), "metrics": ordered}
+    return {cls: {k: metrics[cls].get(k) for k in (*COUNT_NAMES, *METRIC_NAMES)} for cls in CLASS_NAMES}
 
 
 # ----------------------------------------------------------------------------------- reporting
