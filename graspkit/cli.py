@@ -2,6 +2,8 @@
 
 graspkit plugins                      # every plugin, its distribution and components
 graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
+graspkit import-bop <root> --split <name> [overrides]   # BOP captures -> graspkit scenes
+graspkit export-bop <scenes_root> [overrides]           # graspkit scenes -> a BOP dataset
 graspkit <app> --help                 # Hydra's help for an app (config groups and options)
 """
 
@@ -72,12 +74,26 @@ def _evaluate_task(cfg: Any) -> float:
     return evaluate_task(cfg)
 
 
+def _import_bop_task(cfg: Any) -> int:
+    from graspkit.bop.app import import_bop_task
+
+    return import_bop_task(cfg)
+
+
+def _export_bop_task(cfg: Any) -> int:
+    from graspkit.bop.app import export_bop_task
+
+    return export_bop_task(cfg)
+
+
 HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "roundtrip": ("roundtrip", _roundtrip_task),
     "generate": ("generate", _generate_task),
     "train": ("train", _train_task),
     "infer": ("infer", _infer_task),
     "evaluate": ("evaluate", _evaluate_task),
+    "import-bop": ("import_bop", _import_bop_task),
+    "export-bop": ("export_bop", _export_bop_task),
 }
 
 
@@ -148,6 +164,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         if cmd == "sheet":
             return _sheet(rest)
+        if cmd in ("import-bop", "export-bop"):
+            from graspkit.bop.app import positional_overrides
+
+            rest = positional_overrides(cmd, rest)
         if cmd in HYDRA_APPS:
             run_hydra_app(cmd, rest)
             return 0

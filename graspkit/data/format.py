@@ -52,6 +52,10 @@ manifest.json (pydantic :class:`SceneManifest`, ``extra="forbid"``, strict types
     render              free dict (spp, variant, max_depth, ...)
     generator           {graspkit_version: str, config: {}}
     files               {relative POSIX path: sha256 hex} of every file of the scene but manifest.json
+    source              optional (absent for generated scenes) SourceInfo: where an imported scene came
+                        from, {format: "bop", dataset, split, scene_id, im_id, details: {}}
+    base_frame          optional BaseFrameInfo: how the world (base) frame was obtained,
+                        {method: "generator" | "ransac" | "objects" | "dataset_world", stats: {}}
 
     4x4 matrices are rigid (rotation orthonormal with det +1 within 1e-8, bottom row [0, 0, 0, 1]).
     The world frame is the robot base frame: z up, the table top is z = 0.
@@ -123,6 +127,7 @@ __all__ = [
     "OBJECT_SPLITS",
     "STYLE_SPLITS",
     "TABLE_INSTANCE",
+    "BaseFrameInfo",
     "GeneratorInfo",
     "Layout",
     "ObjectRecord",
@@ -133,6 +138,7 @@ __all__ = [
     "SceneFormatError",
     "SceneGrasps",
     "SceneManifest",
+    "SourceInfo",
     "StyleInfo",
     "StyleSplit",
     "View",
@@ -265,6 +271,28 @@ class GeneratorInfo(BaseModel):
     config: dict[str, Any]
 
 
+class SourceInfo(BaseModel):
+    """Where an imported scene came from (``graspkit import-bop``): the dataset, split and image."""
+
+    model_config = _CONFIG
+    format: Literal["bop"]
+    dataset: str = Field(min_length=1)
+    split: str = Field(min_length=1)
+    scene_id: int = Field(ge=0)
+    im_id: int = Field(ge=0)
+    details: dict[str, Any] = Field(default_factory=dict)
+
+
+class BaseFrameInfo(BaseModel):
+    """How the world (= base) frame was obtained: ``generator`` (synthetic table, z = 0),
+    ``ransac`` (plane fitted to the capture's depth), ``objects`` (plane under the posed meshes)
+    or ``dataset_world`` (the dataset's own world frame); ``stats`` of the estimate."""
+
+    model_config = _CONFIG
+    method: Literal["generator", "ransac", "objects", "dataset_world"]
+    stats: dict[str, Any] = Field(default_factory=dict)
+
+
 class SceneManifest(BaseModel):
     """``manifest.json`` of format version 1 (see the module docstring for every field)."""
 
@@ -284,6 +312,8 @@ class SceneManifest(BaseModel):
     render: dict[str, Any]
     generator: GeneratorInfo
     files: dict[RelPath, Sha256]
+    source: SourceInfo | None = None
+    base_frame: BaseFrameInfo | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> SceneManifest:
@@ -533,6 +563,8 @@ class SceneData:
         platform_normal: ``(3,)`` unit normal of the table, world frame.
         render: renderer settings (free, JSON-serialisable).
         generator_config: the generator's resolved config (free, JSON-serialisable).
+        source: where an imported scene came from (None for generated scenes; not written then).
+        base_frame: how the base frame was obtained (None: not written).
 
     The writer converts the grasp and keypoint arrays to the stored dtypes like
     :meth:`SceneGrasps.from_arrays` / :meth:`ViewKeypoints.from_arrays` (floats to the stored float
@@ -551,6 +583,8 @@ class SceneData:
     platform_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
     render: Mapping[str, Any] = field(default_factory=dict)
     generator_config: Mapping[str, Any] = field(default_factory=dict)
+    source: SourceInfo | None = None
+    base_frame: BaseFrameInfo | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -1035,6 +1069,9 @@ def _manifest_dict(scene_id: int, scene: SceneData, files: Mapping[str, str]) ->
         "render": dict(scene.render),
         "generator": {"graspkit_version": __version__, "config": dict(scene.generator_config)},
         "files": dict(files),
+        # optional keys only when set, so generated scenes' manifests stay as they were
+        **({"source": scene.source.model_dump(mode="json")} if scene.source is not None else {}),
+        **({"base_frame": scene.base_frame.model_dump(mode="json")} if scene.base_frame is not None else {}),
     }
 
 
@@ -1128,7 +1165,8 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
             else:
                 files[path.relative_to(tmp).as_posix()] = _sha256(path.read_bytes())
         manifest = _build_manifest(_manifest_dict(scene_id, scene, files), where)
-        atomic_write_json(tmp / MANIFEST_FILE, manifest.model_dump(mode="json"))
+        unset = {k for k in ("source", "base_frame") if getattr(manifest, k) is None}  # optional keys: omitted
+        atomic_write_json(tmp / MANIFEST_FILE, manifest.model_dump(mode="json", exclude=unset))
         for d in dirs:
             _fsync_dir(d)
         try:
