@@ -4,6 +4,7 @@ graspkit plugins                      # every plugin, its distribution and compo
 graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
 graspkit import-bop <root> --split <name> [overrides]   # BOP captures -> graspkit scenes
 graspkit export-bop <scenes_root> [overrides]           # graspkit scenes -> a BOP dataset
+graspkit evaluate-scenes data=<root> method=<name>      # analytic precision@k on stored scenes
 graspkit <app> --help                 # Hydra's help for an app (config groups and options)
 """
 
@@ -86,6 +87,12 @@ def _export_bop_task(cfg: Any) -> int:
     return export_bop_task(cfg)
 
 
+def _evaluate_scenes_task(cfg: Any) -> float:
+    from graspkit.eval.stored import evaluate_scenes_task
+
+    return evaluate_scenes_task(cfg)
+
+
 HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "roundtrip": ("roundtrip", _roundtrip_task),
     "generate": ("generate", _generate_task),
@@ -94,6 +101,7 @@ HYDRA_APPS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "evaluate": ("evaluate", _evaluate_task),
     "import-bop": ("import_bop", _import_bop_task),
     "export-bop": ("export_bop", _export_bop_task),
+    "evaluate-scenes": ("evaluate_scenes", _evaluate_scenes_task),
 }
 
 
