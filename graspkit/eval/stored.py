@@ -59,7 +59,8 @@ def scene_table_mesh(scene: Any) -> Any:
     if "table" in m.render:
         t = TableGeometry.model_validate(m.render["table"])
     else:
-        gen = {k: v for k, v in m.generator.config.items() if k in GenerateConfig.model_fields}
+        raw = m.generator.config.get("config", m.generator.config)  # generate stores {graspkit_version, config}
+        gen = {k: v for k, v in raw.items() if k in GenerateConfig.model_fields}
         t = scene_table(GenerateConfig.model_validate(gen))
     return table_box(t.size_xy, t.center_xy, t.thickness)
 
