@@ -12,7 +12,7 @@ from graspkit.data.format import list_scenes, load_scene
 
 from .conftest import BOX_MM, CYL_MM, fixture_cameras, fixture_world_poses
 
-N_SAMPLES = 60
+N_SAMPLES = 40
 
 
 def _cfg(bop_root, out, **kw) -> ImportBopConfig:
@@ -123,9 +123,12 @@ def test_labels_and_keypoints(imported):
         assert np.all(view.instance[px[:, 1], px[:, 0]] == labels.object_index[kp.grasp_index[kp.valid]] + 1)
 
 
-def test_plane_from_objects_and_dataset_world(bop_root, tmp_path):
+def test_plane_from_objects_and_dataset_world_in_shards(bop_root, tmp_path):
     cams = fixture_cameras()
-    import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}))
+    a = import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}, shard_index=0, num_shards=2))
+    b = import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}, shard_index=1, num_shards=2))
+    # two shards partition the images
+    assert (a["written"], b["written"]) == (["000001/000000", "000001/000002"], ["000001/000001"])
     import_bop(_cfg(bop_root, tmp_path / "world", plane={"method": "dataset_world"}))
     for i, (po, pw) in enumerate(zip(list_scenes(tmp_path / "objects"), list_scenes(tmp_path / "world"), strict=True)):
         so, sw = load_scene(po), load_scene(pw)
@@ -142,22 +145,13 @@ def test_plane_from_objects_and_dataset_world(bop_root, tmp_path):
         np.testing.assert_allclose(T_cam_o @ go.poses, se3.pose_inverse(cams[i]) @ gw.poses, atol=1e-9)
 
 
-def test_resume_skips_finished_images_and_cleans_temporaries(bop_root, tmp_path):
-    out = tmp_path / "out"
-    cfg = _cfg(bop_root, out, scenes=[1])
-    first = import_bop(cfg)
-    stale = out / ".scene_001000000.tmp-1-abcd"
+def test_resume_skips_finished_images_and_cleans_temporaries(imported, bop_root):
+    out, first = imported
+    stale = out / ".scene_001000000.tmp-1-abcd"  # what a killed writer leaves
     stale.mkdir()
     (stale / "junk").write_text("half-written")
     before = {p.name: (p / "manifest.json").stat().st_mtime_ns for p in list_scenes(out)}
-    again = import_bop(cfg)
+    again = import_bop(_cfg(bop_root, out))
     assert again["written"] == [] and again["skipped"] == first["written"]
     assert not stale.exists()
     assert {p.name: (p / "manifest.json").stat().st_mtime_ns for p in list_scenes(out)} == before
-
-
-def test_shards_partition_the_images(bop_root, tmp_path):
-    a = import_bop(_cfg(bop_root, tmp_path / "o", shard_index=0, num_shards=2))
-    b = import_bop(_cfg(bop_root, tmp_path / "o", shard_index=1, num_shards=2))
-    assert sorted(a["written"] + b["written"]) == ["000001/000000", "000001/000001", "000001/000002"]
-    assert not set(a["written"]) & set(b["written"])

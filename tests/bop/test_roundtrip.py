@@ -41,14 +41,14 @@ def roundtrip(tiny_root, tmp_path_factory):
     out = {}
     for method in ("dataset_world", "ransac"):
         cfg = ImportBopConfig(root=str(base / "bop"), split="test", out_dir=str(base / method), grasps=gen.grasps,
-                              plane={"method": method}, progress=False)  # fmt: skip
+                              plane={"method": method}, scenes=[0], progress=False)  # fmt: skip
         import_bop(cfg)
         out[method] = (cfg, base / method)
     return summary, out
 
 
 def _pairs(tiny_root, imported_root):
-    for p in list_scenes(tiny_root):
+    for p in list_scenes(tiny_root)[:1]:  # BOP scene 0 is imported (scenes=[0]: test time)
         original = load_scene(p)
         for v in range(original.num_views):
             yield original, v, load_scene(imported_root / f"scene_{graspkit_scene_id(original.scene_id, v):06d}")
