@@ -54,7 +54,7 @@ ROTATION_TOL = 1e-3
 """Largest accepted :func:`~graspkit.core.checks.rotation_error` of a stored BOP rotation (the
 JSON files keep ~8 digits); accepted ones are projected onto SO(3) by :func:`project_to_rotation`."""
 
-_SCENE_RE = re.compile(r"^\d{6}$")
+_SCENE_RE = re.compile(r"^\d{6,}$")  # bop_toolkit writes {:06d}: more digits past 999999
 
 
 class BopFormatError(GraspkitError, ValueError):
@@ -244,7 +244,7 @@ def read_bop_split(
             raise BopFormatError(f"{split_dir}: scenes {absent} requested but absent (present: {found})")
         found = sorted(set(scenes))
     if not found:
-        raise BopFormatError(f"{split_dir}: no scene folders (six-digit names)")
+        raise BopFormatError(f"{split_dir}: no scene folders (names of six or more digits)")
     images: list[BopImage] = []
     missing: dict[str, list[int]] = {}
     model_ok: dict[int, bool] = {}

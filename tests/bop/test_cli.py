@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from graspkit.bop import read_bop_split
 from graspkit.cli import main
 from graspkit.data.format import list_scenes, load_scene
 
@@ -72,5 +73,8 @@ def test_export_from_the_cli(tmp_path, bop_root):
                  f"hydra.run.dir={tmp_path / 'r2'}"]) == 0  # fmt: skip
     exported = sorted(p.name for p in (tmp_path / "bop" / "val").iterdir())
     assert exported == [f"{1_000_000 + i:06d}" for i in range(3)]
+    images, missing = read_bop_split(tmp_path / "bop", "val")  # and the export reads back as BOP
+    assert [(im.scene_id, im.im_id, len(im.gt)) for im in images] == [(1_000_000 + i, 0, 2) for i in range(3)]
+    assert missing == {}
     assert json.loads((tmp_path / "r2" / "export_bop.json").read_text())["written"] == [
         p.name for p in list_scenes(scenes)]  # fmt: skip
