@@ -2,11 +2,16 @@
 
 graspkit plugins                      # every plugin, its distribution and components
 graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
+graspkit checkpoint verify|stamp DIR  # check / add the sha256 digests of a saved pipeline
 graspkit <app> --help                 # Hydra's help for an app (config groups and options)
+
+Errors: one line on stderr and a non-zero exit (2: a graspkit error naming the bad input; 1: any
+other exception). ``graspkit --debug <app> ...`` or ``GRASPKIT_DEBUG=1`` shows the traceback instead.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -48,10 +53,10 @@ def _generate_task(cfg: Any) -> int:
     out = Path(HydraConfig.get().runtime.output_dir) / "generate.json"
     atomic_write_json(out, {"config": conf.model_dump(mode="json"), **summary})
     print(
-        f"{conf.out_dir}: wrote {len(summary['written'])} scene(s), skipped {len(summary['skipped'])} finished; "
-        f"summary in {out}"
+        f"{conf.out_dir}: wrote {len(summary['written'])} scene(s), repaired {len(summary['repaired'])} damaged, "
+        f"skipped {len(summary['skipped'])} finished; summary in {out}"
     )
-    return len(summary["written"])
+    return len(summary["written"]) + len(summary["repaired"])
 
 
 def _infer_task(cfg: Any) -> int:
@@ -92,8 +97,30 @@ def _sheet(args: Sequence[str]) -> int:
     ap.add_argument("--out", default=None, help="PNG path (default: <scene>/sheet_view_<k>.png)")
     ns = ap.parse_args(list(args))
     out = ns.out or f"{ns.scene.rstrip('/')}/sheet_view_{ns.view:03d}.png"
+    from graspkit.io import check_writable_dir
+
+    check_writable_dir(os.path.dirname(os.path.abspath(out)), "--out", create=False)
     save_contact_sheet(ns.scene, out, view=ns.view)
     print(out)
+    return 0
+
+
+def _checkpoint(args: Sequence[str]) -> int:
+    import argparse
+
+    from graspkit.pipeline.checkpoint import stamp_checkpoint, verify_checkpoint
+
+    ap = argparse.ArgumentParser(
+        prog="graspkit checkpoint",
+        description="verify the sha256 digests of saved pipelines, or stamp them into a directory you trust",
+    )
+    ap.add_argument("action", choices=["verify", "stamp"])
+    ap.add_argument("dirs", nargs="+", help="model or checkpoint directories (config.json + weights.safetensors)")
+    ns = ap.parse_args(list(args))
+    for d in ns.dirs:
+        digests = (verify_checkpoint if ns.action == "verify" else stamp_checkpoint)(d)
+        done = "verified" if ns.action == "verify" else "stamped"
+        print(f"{d}: {done} " + ", ".join(f"{name} {h[:16]}" for name, h in digests.items()))
     return 0
 
 
@@ -107,12 +134,19 @@ def run_hydra_app(app: str, overrides: Sequence[str]) -> Any:
     config_name, task = HYDRA_APPS[app]
     register_component_configs()
     main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)
-    saved = sys.argv
+    saved, saved_env = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
     sys.argv = [f"graspkit {app}", *overrides]
+    # let the task's exception reach the caller (Hydra would print its traceback and exit 1):
+    # :func:`main` reports it as one line
+    os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         return main()
     finally:
         sys.argv = saved
+        if saved_env is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = saved_env
 
 
 def format_plugins() -> str:
@@ -133,11 +167,30 @@ def format_plugins() -> str:
     return "\n".join(lines)
 
 
+def debug_enabled() -> bool:
+    """``GRASPKIT_DEBUG`` set to anything but ``""``/``0``: errors show their traceback."""
+    return os.environ.get("GRASPKIT_DEBUG", "") not in ("", "0")
+
+
+def error_line(cmd: str, exc: BaseException) -> str:
+    """The one stderr line of a failed command: ``graspkit <cmd>: error: <message>`` (a multi-line
+    message joined with ``; ``); exceptions that are not graspkit's carry their type name."""
+    from graspkit.core.errors import GraspkitError
+
+    text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or repr(exc)
+    if not isinstance(exc, GraspkitError):
+        text = f"{type(exc).__name__}: {text} (GRASPKIT_DEBUG=1 shows the traceback)"
+    return f"graspkit {cmd}: error: {text}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    debug = debug_enabled()
+    if args and args[0] == "--debug":
+        debug, args = True, args[1:]
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE.strip())
-        print("\napps: " + ", ".join(["plugins", "sheet", *HYDRA_APPS]))
+        print("\napps: " + ", ".join(["plugins", "sheet", "checkpoint", *HYDRA_APPS]))
         return 0
     cmd, rest = args[0], args[1:]
     from graspkit.core.errors import GraspkitError
@@ -148,13 +201,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         if cmd == "sheet":
             return _sheet(rest)
+        if cmd == "checkpoint":
+            return _checkpoint(rest)
         if cmd in HYDRA_APPS:
             run_hydra_app(cmd, rest)
             return 0
-    except GraspkitError as exc:
-        print(f"graspkit {cmd}: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"graspkit: unknown command {cmd!r}; commands: {', '.join(['plugins', *HYDRA_APPS])}", file=sys.stderr)
+    except Exception as exc:
+        if debug:
+            raise
+        print(error_line(cmd, exc), file=sys.stderr)
+        return 2 if isinstance(exc, GraspkitError) else 1
+    print(
+        f"graspkit: unknown command {cmd!r}; commands: {', '.join(['plugins', 'sheet', 'checkpoint', *HYDRA_APPS])}",
+        file=sys.stderr,
+    )
     return 2
 
 

@@ -56,3 +56,39 @@ def atomic_save_npz(path: str | os.PathLike, **arrays: Any) -> Path:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())
+
+
+def check_writable_dir(path: str | os.PathLike, name: str, *, create: bool = True) -> Path:
+    """Fail early when ``path`` cannot take output files: before any work starts.
+
+    Args:
+        path: the directory outputs will go into.
+        name: the argument it came from (named in the error).
+        create: make the directory (and its parents) when missing.
+
+    Returns:
+        ``Path(path)``.
+
+    Raises:
+        graspkit.core.errors.OutputPathError: it is a file, cannot be created, or is not writable
+            (checked by creating and removing a temporary file in it).
+    """
+    from graspkit.core.errors import OutputPathError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{name}: {p} exists and is not a directory")
+    if not p.exists():
+        if not create:
+            raise OutputPathError(f"{name}: directory {p} does not exist")
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputPathError(f"{name}: cannot create {p} ({type(e).__name__}: {e.strerror or e})") from e
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".graspkit-write-check.", dir=p)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputPathError(f"{name}: {p} is not writable ({type(e).__name__}: {e.strerror or e})") from e
+    return p

@@ -43,6 +43,7 @@ shard_index: 0
 num_shards: 1
 workers: 1
 progress: true
+verify: false          # resume: also check every file's sha256 of each finished scene (else sizes + manifest digest)
 
 hydra:
   job:

@@ -1,6 +1,7 @@
 # graspkit infer: grasps for one image -> grasp files, overlay.png, scene.glb, summary.json.
 #   graspkit infer scene=data/familiar_seen/scene_000000 view=0 detector=oracle normal_source=oracle
-#   graspkit infer image=rgb.png intrinsics=[600,600,319.5,239.5] T_base_from_cam=cam_pose.npy
+#   graspkit infer image=rgb.png intrinsics=[600,600,319.5,239.5,640,480] T_base_from_cam=cam_pose.npy
+#   graspkit infer image=<folder> intrinsics=[...] T_base_from_cam=... checkpoint=bundled   # every image in it
 #   graspkit infer scene=... checkpoint=outputs/train/<run>       # a trained pipeline
 #   graspkit infer scene=bundled checkpoint=bundled               # the bundled model on the sample scene
 # Without checkpoint= the pipeline is composed from the groups below with untrained weights
@@ -18,8 +19,9 @@ scene: null               # scene folder (scene_XXXXXX), or 'bundled' (the sampl
 view: 0
 verify: true              # check the scene's file checksums
 # ... or an image and its camera
-image: null               # RGB file
-intrinsics: null          # [fx, fy, cx, cy] px (OpenCV)
+image: null               # 8-bit RGB file, or a folder of them
+intrinsics: null          # [fx, fy, cx, cy, width, height] px (OpenCV; width, height: the calibrated image size)
+rescale_intrinsics: false # true: an image of another size (same aspect) is a resize: scale the intrinsics
 T_base_from_cam: null     # 4x4 nested list, or a .npy path
 depth: null               # optional: .npy (m) or 16-bit png (times depth_scale)
 depth_scale: 0.001
@@ -42,6 +44,9 @@ graspnet_frame: camera    # camera (GraspNet evaluation) | base
 graspnet_height: 0.02
 overlay_scale: 4
 point_stride: 2
+# image=<folder>
+batch_size: 4
+progress: true
 
 hydra:
   job:

@@ -7,16 +7,41 @@ Conventions:
     * ``K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``; no skew, no distortion.
     * "Depth" ``d`` of a point is its camera-frame ``z`` (not the ray length), so
       ``P = d K^-1 [u, v, 1]^T``.
+    * A usable camera has finite parameters, fields of view ``2 atan(W / 2 fx)`` and
+      ``2 atan(H / 2 fy)`` inside ``(MIN_FOV_DEG, MAX_FOV_DEG)`` and its principal point inside the
+      image (``-0.5 <= cx <= W - 0.5``, same for ``cy``); anything else is a
+      :class:`~graspkit.core.errors.CameraModelError` (a 180-degree "camera" would decode
+      translations of 1e15 m).
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from graspkit.core._array import Array, as_float_array, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_shape
-from graspkit.core.errors import ShapeError
+from graspkit.core.errors import CameraModelError, InputTypeError, ShapeError, format_indices
+
+MIN_FOV_DEG = 0.1
+"""Smallest field of view (degrees, either axis) of a usable camera."""
+MAX_FOV_DEG = 175.0
+"""Largest field of view (degrees, either axis) of a usable pinhole camera."""
+
+
+def _real_number(v: Any, name: str) -> Any:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InputTypeError(f"{name}: expected a real number, got {type(v).__name__} {v!r}")
+    return float(v)
+
+
+def _whole_number(v: Any, name: str) -> Any:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise InputTypeError(f"{name}: expected an int (pixels), got {type(v).__name__} {v!r}")
+    return int(v)
 
 
 class CameraIntrinsics(BaseModel):
@@ -30,6 +55,23 @@ class CameraIntrinsics(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as e:
+            errors = e.errors()
+            causes = [err.get("ctx", {}).get("error") for err in errors]
+            problems = "; ".join(
+                str(c)
+                if isinstance(c, InputTypeError)
+                else "".join(f"{p}." for p in err["loc"]).rstrip(".")
+                + ": " * bool(err["loc"])
+                + err["msg"].removeprefix("Value error, ")
+                for err, c in zip(errors, causes, strict=True)
+            )
+            kind = InputTypeError if any(isinstance(c, InputTypeError) for c in causes) else CameraModelError
+            raise kind(f"CameraIntrinsics: {problems}") from None
+
     fx: float = Field(gt=0, description="focal length along u, pixels")
     fy: float = Field(gt=0, description="focal length along v, pixels")
     cx: float = Field(description="principal point u, pixels")
@@ -37,12 +79,36 @@ class CameraIntrinsics(BaseModel):
     width: int = Field(gt=0, description="image width, pixels")
     height: int = Field(gt=0, description="image height, pixels")
 
+    @field_validator("fx", "fy", "cx", "cy", mode="before")
+    @classmethod
+    def _real(cls, v: Any, info: Any) -> Any:
+        return _real_number(v, info.field_name)
+
+    @field_validator("width", "height", mode="before")
+    @classmethod
+    def _whole(cls, v: Any, info: Any) -> Any:
+        return _whole_number(v, info.field_name)
+
     @field_validator("fx", "fy", "cx", "cy")
     @classmethod
     def _finite(cls, v: float) -> float:
         if not np.isfinite(v):
             raise ValueError("must be finite")
         return v
+
+    @model_validator(mode="after")
+    def _usable(self) -> CameraIntrinsics:
+        for f, size, axis in ((self.fx, self.width, "x"), (self.fy, self.height, "y")):
+            fov = math.degrees(2.0 * math.atan(size / (2.0 * f)))
+            if not MIN_FOV_DEG < fov < MAX_FOV_DEG:
+                raise ValueError(
+                    f"f{axis}={f:g} px gives a {fov:.4g} degree field of view over {size} px; a usable pinhole "
+                    f"camera has ({MIN_FOV_DEG:g}, {MAX_FOV_DEG:g}) degrees"
+                )
+        for c, size, name in ((self.cx, self.width, "cx"), (self.cy, self.height, "cy")):
+            if not -0.5 <= c <= size - 0.5:
+                raise ValueError(f"{name}={c:g} px: the principal point must lie in the image [-0.5, {size - 0.5:g}]")
+        return self
 
     @classmethod
     def from_K(cls, K: Array, width: int, height: int) -> CameraIntrinsics:
@@ -56,8 +122,15 @@ class CameraIntrinsics(BaseModel):
 
     @classmethod
     def from_fov(cls, width: int, height: int, fov_y_deg: float) -> CameraIntrinsics:
-        """Square pixels, principal point at the image centre, vertical field of view in degrees."""
-        f = 0.5 * height / np.tan(np.deg2rad(fov_y_deg) / 2.0)
+        """Square pixels, principal point at the image centre, vertical field of view in degrees
+        (finite, in ``(MIN_FOV_DEG, MAX_FOV_DEG)``)."""
+        fov = _real_number(fov_y_deg, "fov_y_deg")
+        if not (math.isfinite(fov) and MIN_FOV_DEG < fov < MAX_FOV_DEG):
+            raise CameraModelError(
+                f"fov_y_deg: expected a finite angle in ({MIN_FOV_DEG:g}, {MAX_FOV_DEG:g}), got {fov!r}"
+            )
+        height = _whole_number(height, "height")
+        f = 0.5 * height / np.tan(np.deg2rad(fov) / 2.0)
         return cls(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, width=width, height=height)
 
     @property
@@ -70,6 +143,20 @@ class CameraIntrinsics(BaseModel):
         """``(3, 3)`` float64 inverse, in closed form."""
         return np.array(
             [[1.0 / self.fx, 0.0, -self.cx / self.fx], [0.0, 1.0 / self.fy, -self.cy / self.fy], [0.0, 0.0, 1.0]]
+        )
+
+    def resized(self, width: int, height: int) -> CameraIntrinsics:
+        """Intrinsics of the image resized to ``width x height`` (each axis scaled by its own factor,
+        pixel-centre convention kept: ``fx' = fx sx``, ``cx' = (cx + 0.5) sx - 0.5``, ``sx = width / W``)."""
+        width, height = _whole_number(width, "width"), _whole_number(height, "height")
+        sx, sy = width / self.width, height / self.height
+        return CameraIntrinsics(
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+            width=width,
+            height=height,
         )
 
     def scaled(self, factor: float) -> CameraIntrinsics:
@@ -86,10 +173,18 @@ class CameraIntrinsics(BaseModel):
     def project(self, points: Array) -> Array:
         """Camera-frame points ``(..., 3)`` (metres, ``z > 0``) -> pixels ``(..., 2)``.
 
-        Points with ``z <= 0`` are behind the camera; use :meth:`project_with_depth`
-        and check the depth where that can happen.
+        Raises:
+            CameraModelError: a point with ``z <= 0`` (behind the camera, or in its plane: its
+                projection would land on a mirrored pixel). Use :meth:`project_with_depth` and
+                check the depth where such points can occur.
         """
-        uv, _ = self.project_with_depth(points)
+        uv, z = self.project_with_depth(points)
+        behind = ~(to_numpy(z) > 0)  # NaN counts as behind
+        if behind.any():
+            raise CameraModelError(
+                f"points: {int(behind.sum())} point(s) at z <= 0 (behind the camera) at indices "
+                f"{format_indices(behind.reshape(-1))}; project_with_depth returns their depth"
+            )
         return uv
 
     def project_with_depth(self, points: Array) -> tuple[Array, Array]:

@@ -84,6 +84,23 @@ class ConfigError(ParameterError):
     """A composed configuration, or a configuration argument of a component, failed validation."""
 
 
+class InputTypeError(ParameterError, TypeError):
+    """An argument of the wrong Python type (a string, complex or bool array where real numbers
+    belong, a dict where a GraspSet or CameraIntrinsics belongs, ``None`` where a gripper belongs).
+    Also a :class:`TypeError`."""
+
+
+class CameraModelError(ParameterError):
+    """Camera intrinsics that describe no usable pinhole camera: non-finite values, a field of view
+    outside ``(MIN_FOV_DEG, MAX_FOV_DEG)``, a principal point outside the image, or points
+    projected from behind the camera."""
+
+
+class OutputPathError(ParameterError):
+    """An output location that cannot take the outputs (not a directory, not creatable, not
+    writable), found before any work starts."""
+
+
 def format_indices(mask_or_indices, limit: int = 10) -> str:
     """Render the first ``limit`` offending indices of a boolean mask or index list."""
     import numpy as np

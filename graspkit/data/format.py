@@ -65,12 +65,36 @@ Cross-file invariants (checked on write and on read):
       (``@ diag(-1, -1, 1, 1)``) within 1e-6, and ``widths[k] == widths[grasp_index[k]]`` (1e-9);
     * widths lie in ``[0, gripper.max_width]`` (relative slack 1e-6, as GraspSet's).
 
+Manifest digest (``manifest.digest.json``, a sidecar outside ``files``, so it fits every format
+version)::
+
+    {"format": "graspkit-scene-digest", "version": 1,
+     "manifest_sha256": sha256 hex of the manifest.json bytes,
+     "sizes": {relative path: bytes} of manifest.json and every file it lists}
+
+It is written after ``manifest.json``. :func:`load_scene` (and everything that reads a manifest:
+:func:`list_scenes` filters, :func:`scene_is_complete`) checks the manifest's bytes against it, so
+an edited focal length, pose or seed is a :class:`SceneFormatError`. A scene without the sidecar
+(written before graspkit wrote one) still loads, with ``Scene.manifest_verified = False``;
+:func:`check_scene` — what ``graspkit generate`` runs on every finished scene it would skip —
+reports such a scene as unverifiable, so a resumed generator rewrites it (scenes are a
+deterministic function of the config and the id); :func:`stamp_scene_digest` adds the sidecar to a
+legacy scene you trust.
+
 Atomicity: :func:`write_scene` writes everything into a hidden sibling ``<root>/.scene_000042.tmp-<pid>-<hex>``,
-hashes every file, writes ``manifest.json`` last, fsyncs the files and directories and renames the
-directory into place (``os.rename`` of a directory is atomic on POSIX). A ``scene_*`` folder that
-exists is therefore complete; a crash leaves only a temporary, which :func:`list_scenes` ignores
-and :func:`clean_stale_temporaries` removes. A Python exception inside the writer removes its
-temporary itself.
+hashes every file, writes ``manifest.json`` and then its digest last, fsyncs the files and
+directories and renames the directory into place (``os.rename`` of a directory is atomic on
+POSIX). A ``scene_*`` folder that exists is therefore complete; a crash leaves only a temporary,
+which :func:`list_scenes` ignores and :func:`clean_stale_temporaries` removes. A Python exception
+inside the writer removes its temporary itself. ``write_scene(..., replace=True)`` repairs a
+damaged scene: the new one is written aside and exchanged with the old folder in one
+``renameat2(RENAME_EXCHANGE)`` (Linux; elsewhere two renames, with a moment where the id has no
+folder but never a partial one), then the old folder is deleted.
+
+Concurrency: a writer holds the scene's lock (:mod:`graspkit.data.scene_lock`, ``flock`` on
+``<root>/.locks/scene_XXXXXX.lock``, released by the kernel when the process dies) while its
+temporary exists; :func:`clean_stale_temporaries` removes only temporaries whose lock it can take,
+i.e. those of dead writers, so generators may share one ``out_dir``.
 
 Reading: :func:`load_scene` parses and validates the manifest and checks that every listed file
 exists; images, arrays and meshes are read lazily (``Scene.view(i)``, ``Scene.grasps()``,
@@ -105,7 +129,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_rotation
-from graspkit.core.errors import ConfigError, GraspkitError
+from graspkit.core.errors import ConfigError, GraspkitError, InputTypeError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.representation import CodecContext
@@ -137,14 +161,17 @@ __all__ = [
     "StyleSplit",
     "View",
     "ViewData",
+    "ViewIndexError",
     "ViewKeypoints",
     "ViewRecord",
+    "check_scene",
     "clean_stale_temporaries",
     "list_scenes",
     "load_scene",
     "scene_dirname",
     "scene_is_complete",
     "scene_path",
+    "stamp_scene_digest",
     "write_scene",
 ]
 
@@ -152,6 +179,8 @@ FORMAT_NAME = "graspkit-scene"
 FORMAT_VERSION = 1
 SUPPORTED_VERSIONS: tuple[int, ...] = (1,)
 MANIFEST_FILE = "manifest.json"
+MANIFEST_DIGEST_FILE = "manifest.digest.json"
+MANIFEST_DIGEST_FORMAT = "graspkit-scene-digest"
 GRASPS_FILE = "grasps.npz"
 
 StyleSplit = Literal["seen", "unseen"]
@@ -172,7 +201,7 @@ KEYPOINT_POSE_ATOL = 1e-6
 KEYPOINT_WIDTH_ATOL = 1e-9
 
 _SCENE_DIR_RE = re.compile(r"^scene_(\d{6,})$")
-_TEMP_DIR_RE = re.compile(r"^\.scene_\d{6,}\.tmp-\d+-[0-9a-f]+$")
+_TEMP_DIR_RE = re.compile(r"^\.(scene_\d{6,})\.(?:tmp|old)-\d+-[0-9a-f]+$")
 _SWAP = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
@@ -185,6 +214,10 @@ class SceneFormatError(GraspkitError, ValueError):
 
 class SceneExistsError(GraspkitError, FileExistsError):
     """:func:`write_scene` was asked to write a scene id whose folder already exists."""
+
+
+class ViewIndexError(GraspkitError, IndexError):
+    """A view index that the scene does not have (also an :class:`IndexError`)."""
 
 
 # =============================================================================================
@@ -861,13 +894,48 @@ def scene_path(root: str | os.PathLike, scene_id: int) -> Path:
     return Path(root) / scene_dirname(scene_id)
 
 
-def _read_manifest(scene_dir: Path) -> SceneManifest:
+def _read_manifest_digest(scene_dir: Path) -> dict[str, Any] | None:
+    """The parsed ``manifest.digest.json`` of a scene folder, or None when there is none."""
+    dpath = scene_dir / MANIFEST_DIGEST_FILE
+    try:
+        doc = json.loads(dpath.read_bytes())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as e:
+        raise SceneFormatError(f"{dpath}: unreadable ({type(e).__name__}: {e})") from e
+    ok = (
+        isinstance(doc, dict)
+        and doc.get("format") == MANIFEST_DIGEST_FORMAT
+        and doc.get("version") == 1
+        and isinstance(doc.get("manifest_sha256"), str)
+        and isinstance(doc.get("sizes"), dict)
+        and all(isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool) for k, v in doc["sizes"].items())
+    )
+    if not ok:
+        raise SceneFormatError(f"{dpath}: not a {MANIFEST_DIGEST_FORMAT} v1 document")
+    return doc
+
+
+def _read_manifest_verified(scene_dir: Path) -> tuple[SceneManifest, dict[str, Any] | None]:
+    """The manifest, checked against ``manifest.digest.json`` when the scene has one; and that digest."""
     mpath = scene_dir / MANIFEST_FILE
     try:
-        text = mpath.read_text(encoding="utf-8")
+        raw = mpath.read_bytes()
     except FileNotFoundError as e:
         raise SceneFormatError(f"{mpath}: missing (not a complete scene folder)") from e
-    except (OSError, UnicodeDecodeError) as e:
+    except OSError as e:
+        raise SceneFormatError(f"{mpath}: unreadable ({type(e).__name__}: {e})") from e
+    digest = _read_manifest_digest(scene_dir)
+    if digest is not None:
+        actual = _sha256(raw)
+        if actual != digest["manifest_sha256"]:
+            raise SceneFormatError(
+                f"{mpath}: checksum mismatch (sha256 {actual[:16]}..., {MANIFEST_DIGEST_FILE} lists "
+                f"{digest['manifest_sha256'][:16]}...); the manifest is corrupt or was modified"
+            )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
         raise SceneFormatError(f"{mpath}: unreadable ({type(e).__name__}: {e})") from e
     manifest = _parse_manifest(text, str(mpath))
     m = _SCENE_DIR_RE.match(scene_dir.name)
@@ -875,6 +943,15 @@ def _read_manifest(scene_dir: Path) -> SceneManifest:
         raise SceneFormatError(
             f"{mpath}: scene_id: {manifest.scene_id} does not match the folder name {scene_dir.name!r}"
         )
+    if digest is not None:
+        unsized = sorted(set(manifest.files) - set(digest["sizes"]))
+        if unsized:
+            raise SceneFormatError(f"{scene_dir / MANIFEST_DIGEST_FILE}: sizes: lacks {unsized[:3]}")
+    return manifest, digest
+
+
+def _read_manifest(scene_dir: Path) -> SceneManifest:
+    manifest, _ = _read_manifest_verified(scene_dir)
     return manifest
 
 
@@ -958,28 +1035,102 @@ def scene_is_complete(root: str | os.PathLike, scene_id: int) -> bool:
     return all((path / rel).is_file() for rel in manifest.files)
 
 
-def clean_stale_temporaries(root: str | os.PathLike, *, older_than_s: float = 0.0) -> list[Path]:
-    """Remove the temporary folders (``.scene_*.tmp-<pid>-<hex>``) crashed writers left in ``root``.
+def check_scene(path: str | os.PathLike, *, verify: bool = False) -> str | None:
+    """Why a finished scene folder cannot be trusted, or None when it can.
 
-    Another process may be writing into a temporary right now: call this when no writer runs, or
-    pass ``older_than_s`` (e.g. an hour) so only temporaries untouched that long are removed.
+    The cheap check (``verify=False``): the folder exists, has a ``manifest.digest.json`` that the
+    manifest's bytes match, a valid manifest, and every listed file exists with the size the digest
+    records. ``verify=True`` also compares every file's sha256 with the manifest's.
+
+    Returns:
+        None, or a one-line reason (``"missing"``, ``"no manifest.digest.json (...)"``, the
+        :class:`SceneFormatError` message, ``"<file>: size ..."``).
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return "missing"
+    try:
+        manifest, digest = _read_manifest_verified(path)
+    except SceneFormatError as e:
+        return str(e)
+    if digest is None:
+        return f"no {MANIFEST_DIGEST_FILE} (written by an older graspkit): the manifest cannot be verified"
+    for rel in [MANIFEST_FILE, *manifest.files]:
+        try:
+            size = (path / rel).stat().st_size
+        except OSError:
+            return f"{path / rel}: missing (listed in {MANIFEST_FILE})"
+        if size != digest["sizes"].get(rel):
+            return f"{path / rel}: size {size} bytes, {MANIFEST_DIGEST_FILE} lists {digest['sizes'].get(rel)}"
+    if verify:
+        try:
+            Scene(path, manifest, verify=True, manifest_verified=True).verify_files()
+        except SceneFormatError as e:
+            return str(e)
+    return None
+
+
+def _digest_document(scene_dir: Path, files: Sequence[str]) -> dict[str, Any]:
+    raw = (scene_dir / MANIFEST_FILE).read_bytes()
+    sizes = {rel: (scene_dir / rel).stat().st_size for rel in [MANIFEST_FILE, *files]}
+    return {"format": MANIFEST_DIGEST_FORMAT, "version": 1, "manifest_sha256": _sha256(raw), "sizes": sizes}
+
+
+def stamp_scene_digest(path: str | os.PathLike) -> Path:
+    """Add ``manifest.digest.json`` to a scene folder written without one, after checking every
+    file's sha256 against its manifest (only the manifest itself is taken on trust).
+
+    Returns:
+        The digest file's path.
+
+    Raises:
+        SceneFormatError: not a valid scene, a file that does not match its manifest, or a scene
+            that has a digest already whose manifest does not match it.
+    """
+    path = Path(path)
+    scene = load_scene(path, verify=True)
+    scene.verify_files()
+    return atomic_write_json(path / MANIFEST_DIGEST_FILE, _digest_document(path, list(scene.manifest.files)))
+
+
+def clean_stale_temporaries(root: str | os.PathLike, *, older_than_s: float = 0.0) -> list[Path]:
+    """Remove the temporary folders (``.scene_*.tmp-<pid>-<hex>``, ``.scene_*.old-<pid>-<hex>``)
+    that crashed writers left in ``root``.
+
+    Safe while other writers run: a temporary is removed only when its scene's lock
+    (:mod:`graspkit.data.scene_lock`) is free, i.e. no live process is writing that scene.
+    ``older_than_s`` additionally keeps temporaries modified less than that many seconds ago.
 
     Returns:
         The removed paths, sorted.
     """
+    from graspkit.data.scene_lock import scene_lock
+
     root = Path(root)
     if not root.is_dir():
         return []
     now = time.time()
     removed = []
     for entry in sorted(root.iterdir()):
-        if not (_TEMP_DIR_RE.match(entry.name) and entry.is_dir()):
+        m = _TEMP_DIR_RE.match(entry.name)
+        if m is None:
             continue
-        if older_than_s > 0 and now - entry.stat().st_mtime < older_than_s:
-            continue
-        shutil.rmtree(entry)
-        removed.append(entry)
+        with scene_lock(root, m.group(1), blocking=False) as free:
+            if not free or not entry.is_dir():
+                continue  # a live writer owns it (or it was renamed meanwhile)
+            if older_than_s > 0 and now - entry.stat().st_mtime < older_than_s:
+                continue
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
     return removed
+
+
+def _clean_own_temporaries(root: Path, name: str) -> None:
+    """Remove scene ``name``'s temporaries; the caller holds its lock, so no live writer owns them."""
+    prefix = f".{name}."
+    for entry in root.iterdir():
+        if entry.name.startswith(prefix) and _TEMP_DIR_RE.match(entry.name):
+            shutil.rmtree(entry, ignore_errors=True)
 
 
 # =============================================================================================
@@ -1048,7 +1199,45 @@ def _build_manifest(d: dict[str, Any], where: str) -> SceneManifest:
         raise SceneFormatError(f"{where}: manifest is not JSON-serialisable ({e})") from e
 
 
-def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exist_ok: bool = False) -> Path:
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directory entries atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where
+    the call does not exist."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    AT_FDCWD, RENAME_EXCHANGE = -100, 2
+    rc = renameat2(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), RENAME_EXCHANGE)
+    if rc != 0:
+        err = ctypes.get_errno()
+        if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):  # old kernel or a file system without it
+            return False
+        raise OSError(err, os.strerror(err), str(b))
+    return True
+
+
+def _swap_into_place(tmp: Path, target: Path) -> None:
+    """Replace the folder ``target`` by ``tmp``: exchange them, then delete the old one."""
+    if _exchange(tmp, target):
+        _fsync_dir(target.parent)
+        _discard_temporary(tmp)  # now holds the old scene
+        return
+    old = target.parent / f".{target.name}.old-{os.getpid()}-{secrets.token_hex(4)}"
+    os.rename(target, old)
+    os.rename(tmp, target)
+    _fsync_dir(target.parent)
+    _discard_temporary(old)
+
+
+def write_scene(
+    root: str | os.PathLike, scene_id: int, scene: SceneData, *, exist_ok: bool = False, replace: bool = False
+) -> Path:
     """Write one scene atomically (see the module docstring) and return its folder.
 
     Everything is validated before the first byte is written, with the same checks the reader
@@ -1062,9 +1251,10 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
         scene_id: int >= 0; the folder is ``scene_{scene_id:06d}``.
         scene: the scene's content.
         exist_ok: if the scene folder exists already: ``False`` raises :class:`SceneExistsError`;
-            ``True`` keeps the existing folder untouched (not compared) and returns its path, so a
-            restarted generator job skips what it finished before. A concurrent writer of the
-            same id that renames first wins in both cases.
+            ``True`` keeps the existing folder untouched (not compared) and returns its path. A
+            concurrent writer of the same id waits for the scene's lock and then sees the folder.
+        replace: write the scene aside and exchange it with an existing folder (the repair of a
+            damaged scene); readers see the old or the new folder, never a mix.
 
     Returns:
         The scene folder.
@@ -1073,11 +1263,15 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
         SceneFormatError: invalid content (shapes, dtypes, ranges, inconsistent arrays, manifest fields).
         SceneExistsError: the scene exists and ``exist_ok`` is False.
     """
+    from graspkit.data.scene_lock import scene_lock
+
     root = Path(root)
     name = scene_dirname(scene_id)
     target = root / name
     where = f"write_scene({name})"
-    if target.exists():
+    if not isinstance(scene, SceneData):
+        raise SceneFormatError(f"{where}: scene: expected a SceneData, got {type(scene).__name__}")
+    if target.exists() and not replace:
         if exist_ok:
             return target
         raise SceneExistsError(f"{target}: scene exists already (pass exist_ok=True to skip it)")
@@ -1106,8 +1300,31 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
         kp = _validate_keypoints(kp_arrays, scene.intrinsics, grasps, T, scene.gripper, f"{vw}.keypoints")
         views.append((np.ascontiguousarray(v.rgb), geometry, kp))
 
-    # ---- write into a temporary sibling
+    # ---- write into a temporary sibling, holding the scene's lock while the temporary exists
     root.mkdir(parents=True, exist_ok=True)
+    with scene_lock(root, name):
+        return _write_locked(root, name, scene_id, scene, manifest, grasps, views, exist_ok=exist_ok, replace=replace)
+
+
+def _write_locked(
+    root: Path,
+    name: str,
+    scene_id: int,
+    scene: SceneData,
+    manifest: SceneManifest,
+    grasps: SceneGrasps,
+    views: list,
+    *,
+    exist_ok: bool,
+    replace: bool,
+) -> Path:
+    target = root / name
+    where = f"write_scene({name})"
+    if target.exists() and not replace:  # written by another process while we waited for the lock
+        if exist_ok:
+            return target
+        raise SceneExistsError(f"{target}: scene was written by another process meanwhile")
+    _clean_own_temporaries(root, name)  # a dead writer's: we hold the lock
     tmp = root / f".{name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
     os.mkdir(tmp)
     try:
@@ -1129,8 +1346,12 @@ def write_scene(root: str | os.PathLike, scene_id: int, scene: SceneData, *, exi
                 files[path.relative_to(tmp).as_posix()] = _sha256(path.read_bytes())
         manifest = _build_manifest(_manifest_dict(scene_id, scene, files), where)
         atomic_write_json(tmp / MANIFEST_FILE, manifest.model_dump(mode="json"))
+        atomic_write_json(tmp / MANIFEST_DIGEST_FILE, _digest_document(tmp, list(files)))
         for d in dirs:
             _fsync_dir(d)
+        if replace and target.exists():
+            _swap_into_place(tmp, target)
+            return target
         try:
             os.rename(tmp, target)
         except OSError as e:
@@ -1176,12 +1397,15 @@ class Scene:
         path: the scene folder.
         manifest: the validated :class:`SceneManifest`.
         verify: whether file checksums are checked as files are read.
+        manifest_verified: whether the manifest was checked against ``manifest.digest.json``
+            (False for a legacy scene without one).
     """
 
-    def __init__(self, path: Path, manifest: SceneManifest, *, verify: bool) -> None:
+    def __init__(self, path: Path, manifest: SceneManifest, *, verify: bool, manifest_verified: bool = False) -> None:
         self.path = path
         self.manifest = manifest
         self.verify = verify
+        self.manifest_verified = manifest_verified
         self._grasps: SceneGrasps | None = None
 
     def __repr__(self) -> str:
@@ -1261,12 +1485,18 @@ class Scene:
         """Load view ``index`` (validated against the manifest and the scene grasps).
 
         Raises:
-            IndexError: no such view.
+            ViewIndexError: no such view (also an IndexError).
+            InputTypeError: ``index`` is not an int.
             SceneFormatError: a missing, corrupt or inconsistent file.
         """
         m = self.manifest
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise InputTypeError(f"view: expected an int view index, got {type(index).__name__} {index!r}")
         if not 0 <= index < len(m.views):
-            raise IndexError(f"{self.path.name}: view {index} out of range (the scene has {len(m.views)} views)")
+            raise ViewIndexError(
+                f"{self.path.name}: view {index} out of range "
+                f"(the scene has {len(m.views)} views: 0..{len(m.views) - 1})"
+            )
         rec = m.views[index]
         H, W = m.intrinsics.height, m.intrinsics.width
         where = str(self.path / rec.rgb)
@@ -1307,17 +1537,23 @@ def load_scene(path: str | os.PathLike, *, verify: bool = True) -> Scene:
     :attr:`Scene.objects`); with ``verify=True`` each file's sha256 is compared with the manifest
     as it is read.
 
+    The manifest's bytes are checked against ``manifest.digest.json`` when the scene has one
+    (always; it is cheap); :attr:`Scene.manifest_verified` says whether it had one.
+
     Raises:
         SceneFormatError: missing folder, manifest or listed file; invalid JSON; unknown format or
-            version; manifest validation errors (listing the key paths); folder name and scene id differ.
+            version; manifest validation errors (listing the key paths); folder name and scene id
+            differ; the manifest does not match its digest.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputTypeError(f"path: expected a scene folder path, got {type(path).__name__}")
     path = Path(path)
     if not path.is_dir():
         raise SceneFormatError(f"{path}: no such scene folder")
-    manifest = _read_manifest(path)
+    manifest, digest = _read_manifest_verified(path)
     missing = [rel for rel in manifest.files if not (path / rel).is_file()]
     if missing:
         raise SceneFormatError(
             f"{path / missing[0]}: missing (listed in {MANIFEST_FILE}; {len(missing)} missing in all)"
         )
-    return Scene(path, manifest, verify=verify)
+    return Scene(path, manifest, verify=verify, manifest_verified=digest is not None)

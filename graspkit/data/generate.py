@@ -46,8 +46,10 @@ from graspkit.data.format import (
     StyleInfo,
     ViewData,
     ViewKeypoints,
+    check_scene,
     clean_stale_temporaries,
-    scene_is_complete,
+    scene_dirname,
+    scene_path,
     write_scene,
 )
 from graspkit.data.labels import collision_free_mask, place_grasps, sample_antipodal_grasps, visible_keypoints
@@ -118,6 +120,10 @@ class GenerateConfig(BaseModel):
     num_shards: PositiveInt = 1
     workers: PositiveInt = 1
     progress: bool = True
+    verify: bool = Field(
+        False,
+        description="on resume, check every file's sha256 of each finished scene, not only sizes and the manifest",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> GenerateConfig:
@@ -373,36 +379,53 @@ class _Clock:
             self.stats[name] = self.stats.get(name, 0) + n
 
 
-def _make_one(cfg: GenerateConfig, scene_id: int) -> tuple[int, str, float]:
+def _make_one(cfg: GenerateConfig, scene_id: int) -> tuple[int, str, float, str | None]:
+    """Skip, write or repair scene ``scene_id``, holding its lock throughout (so a second
+    generator of the same id waits, then skips it). Returns ``(id, status, seconds, reason)``."""
+    from graspkit.data.scene_lock import scene_lock
+
     root = Path(cfg.out_dir)
-    if scene_is_complete(root, scene_id):
-        return scene_id, "skipped", 0.0
-    t0 = time.perf_counter()
-    scene = generate_scene(cfg, scene_id)
-    write_scene(root, scene_id, scene, exist_ok=True)
-    return scene_id, "written", time.perf_counter() - t0
+    with scene_lock(root, scene_dirname(scene_id)):
+        path = scene_path(root, scene_id)
+        reason = check_scene(path, verify=cfg.verify)
+        if reason is None:
+            return scene_id, "skipped", 0.0, None
+        t0 = time.perf_counter()
+        scene = generate_scene(cfg, scene_id)
+        damaged = path.exists()
+        write_scene(root, scene_id, scene, replace=damaged)
+        after = check_scene(path, verify=True)
+        if after is not None:  # pragma: no cover - the writer validates everything; a disk fault
+            raise RuntimeError(f"{path}: just written, yet {after}")
+        return scene_id, "repaired" if damaged else "written", time.perf_counter() - t0, reason if damaged else None
 
 
 def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
-    """Generate this shard's scenes into ``cfg.out_dir``, resuming: finished scenes are skipped,
-    stale temporaries of crashed runs removed. ``workers > 1`` uses a process pool.
+    """Generate this shard's scenes into ``cfg.out_dir``, resuming.
+
+    Every scene this shard would skip is checked first (:func:`~graspkit.data.format.check_scene`:
+    the manifest against its digest, every file's size; every file's sha256 too with
+    ``cfg.verify``); a damaged one is generated again and swapped in atomically ("repaired").
+    Several generators (shards, or repeated runs) may write into one ``out_dir`` at once: each
+    scene is worked on under its lock (:mod:`graspkit.data.scene_lock`), and only temporaries of
+    dead writers are removed. ``workers > 1`` uses a process pool.
 
     Returns:
-        ``{"written": [...ids], "skipped": [...ids], "seconds": {...id: s}}``.
+        ``{"written": [...ids], "repaired": [...ids], "skipped": [...ids], "seconds": {...id: s},
+        "damage": {...id: reason of a repaired scene}}``.
     """
     from tqdm import tqdm
 
-    root = Path(cfg.out_dir)
-    root.mkdir(parents=True, exist_ok=True)
-    clean_stale_temporaries(root)
+    from graspkit.io import check_writable_dir
+
+    root = check_writable_dir(cfg.out_dir, "out_dir")
+    clean_stale_temporaries(root)  # only dead writers' temporaries: live ones hold their scene's lock
     ids = cfg.scene_ids()
-    out: dict[str, Any] = {"written": [], "skipped": [], "seconds": {}}
+    out: dict[str, Any] = {"written": [], "repaired": [], "skipped": [], "seconds": {}, "damage": {}}
     bar = tqdm(total=len(ids), desc=f"scenes (shard {cfg.shard_index}/{cfg.num_shards})", disable=not cfg.progress)
     if cfg.workers == 1:
-        results = (_make_one(cfg, i) for i in ids)
-        for sid, status, sec in results:
-            out[status].append(sid)
-            out["seconds"][sid] = sec
+        for sid in ids:
+            _record(out, *_make_one(cfg, sid))
             bar.update()
     else:
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -411,14 +434,19 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
         with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_worker_init) as pool:
             futures = [pool.submit(_make_one, cfg, i) for i in ids]
             for fut in as_completed(futures):
-                sid, status, sec = fut.result()
-                out[status].append(sid)
-                out["seconds"][sid] = sec
+                _record(out, *fut.result())
                 bar.update()
     bar.close()
-    out["written"].sort()
-    out["skipped"].sort()
+    for key in ("written", "repaired", "skipped"):
+        out[key].sort()
     return out
+
+
+def _record(out: dict[str, Any], sid: int, status: str, sec: float, reason: str | None) -> None:
+    out[status].append(sid)
+    out["seconds"][sid] = sec
+    if reason is not None:
+        out["damage"][sid] = reason
 
 
 def _worker_init() -> None:

@@ -6,13 +6,23 @@ Input (exactly one of):
       ``normals``, ``normal_valid``) and the valid keypoints are handed to the pipeline **only**
       when one of its components consumes them (``normal_source=from_depth`` / ``oracle``,
       ``detector=oracle``); the scene's object meshes go into the 3D scene.
-    * ``image=<rgb png/jpg> intrinsics=[fx,fy,cx,cy] T_base_from_cam=<4x4 nested list | .npy>``, and
-      optionally ``depth=<.npy in metres | 16-bit png times depth_scale>`` (handed to a
+    * ``image=<rgb png/jpg> intrinsics=[fx,fy,cx,cy,width,height] T_base_from_cam=<4x4 nested list | .npy>``,
+      and optionally ``depth=<.npy in metres | 16-bit png times depth_scale>`` (handed to a
       depth-consuming normal source and back-projected into the 3D scene) and ``platform_normal``.
+      ``width, height`` are the image size the intrinsics were calibrated for: an image of another
+      size is refused, unless ``rescale_intrinsics=true`` (a resized image of the same aspect
+      ratio: the intrinsics are scaled with :meth:`CameraIntrinsics.resized`). The image must be
+      8-bit RGB (``RGB``, ``RGBA`` with alpha dropped, or palette); a 16-bit or grey image is refused.
+    * ``image=<folder>``: every image in it (``IMAGE_SUFFIXES``, sorted by name), one camera for all,
+      ``batch_size`` images per forward pass, with a progress bar. Outputs go to
+      ``out_dir/<image stem>/``; an image that cannot be read or run is skipped and reported by name
+      at the end (``out_dir/folder_summary.json``, and a non-zero exit), after every good image's
+      outputs are written.
 
-Pipeline: ``checkpoint=<dir>`` (:func:`graspkit.train.load_pipeline`), or the pipeline config
-groups (``representation``, ``detector``, ``normal_source``, ``head``, ``backbone``, ``crop``) for
-oracle or untrained runs. ``top_k`` / ``score_threshold`` override the pipeline's when set.
+Pipeline: ``checkpoint=<dir>`` (:func:`graspkit.pipeline.checkpoint.load_pipeline`, digests
+verified), or the pipeline config groups (``representation``, ``detector``, ``normal_source``,
+``head``, ``backbone``, ``crop``) for oracle or untrained runs. ``top_k`` / ``score_threshold``
+override the pipeline's when set.
 
 Outputs, in ``out_dir`` (default: the Hydra run directory):
 
@@ -35,7 +45,6 @@ Device-agnostic: ``device=auto`` picks CUDA when available.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -51,7 +60,7 @@ from graspkit.core import se3
 from graspkit.core._array import to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
-from graspkit.core.errors import ConfigError, FieldError, ParameterError, ShapeError
+from graspkit.core.errors import ConfigError, FieldError, InputTypeError, ParameterError, ShapeError
 from graspkit.core.grasps import GraspSet
 from graspkit.infer.exports import save_acronym, save_graspnet, save_grasps_json, save_grasps_npz
 from graspkit.infer.overlay import draw_grasp_overlay, save_overlay
@@ -61,14 +70,17 @@ from graspkit.io import atomic_write_json
 from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, GraspPipeline, PipelineConfig
 
 __all__ = [
+    "IMAGE_SUFFIXES",
     "MAP_KEYS",
     "OUTPUT_FILES",
     "InferConfig",
+    "InferFolderError",
     "InferInputError",
     "InferenceInput",
     "InferenceResult",
     "build_pipeline",
     "infer",
+    "infer_folder",
     "infer_task",
     "load_image_input",
     "load_scene_input",
@@ -102,9 +114,30 @@ _PIPELINE_SUPPLIED_HEAD_OPTIONS = PIPELINE_HEAD_ARGS
 
 
 class InferInputError(ParameterError):
-    """An inference input is missing or unusable: an unreadable image / depth / pose file, a view
-    that does not exist, a batch of differently sized images, or a key a component needs that the
-    input does not provide."""
+    """An inference input is missing or unusable: an unreadable image / depth / pose file, an
+    image whose size or bit depth does not fit the intrinsics, a view that does not exist, a batch
+    of differently sized images, or a key a component needs that the input does not provide."""
+
+
+class InferFolderError(InferInputError):
+    """``graspkit infer image=<folder>`` finished, but some images failed (named in the message and
+    in ``folder_summary.json``); every other image's outputs were written.
+
+    Attributes:
+        failed: ``{image file name: reason}``.
+    """
+
+    def __init__(self, message: str, failed: Mapping[str, str]) -> None:
+        super().__init__(message)
+        self.failed = dict(failed)
+
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+"""File suffixes ``image=<folder>`` takes (case-insensitive)."""
+RGB_MODES = ("RGB", "RGBA", "P")
+"""PIL modes of 8-bit colour images that :func:`load_image_input` accepts."""
+ASPECT_TOL = 0.01
+"""Largest relative difference of the x and y scale factors ``rescale_intrinsics`` accepts."""
 
 
 # ============================================================================================ config
@@ -118,7 +151,10 @@ class InferConfig(BaseModel):
     verify: bool = True
     # ... or an image with its camera
     image: str | None = None
-    intrinsics: tuple[float, float, float, float] | None = Field(None, description="[fx, fy, cx, cy] px")
+    intrinsics: list[float] | None = Field(
+        None, description="[fx, fy, cx, cy, width, height]: px, and the image size they were calibrated for"
+    )
+    rescale_intrinsics: bool = False
     T_base_from_cam: list[list[float]] | str | None = Field(None, description="4x4 nested list or a .npy path")
     depth: str | None = Field(None, description=".npy (metres) or 16-bit .png (times depth_scale)")
     depth_scale: PositiveFloat = 0.001
@@ -141,6 +177,9 @@ class InferConfig(BaseModel):
     graspnet_height: PositiveFloat = 0.02
     overlay_scale: PositiveInt = 4
     point_stride: PositiveInt = 2
+    # a folder of images
+    batch_size: PositiveInt = 4
+    progress: bool = True
 
     @model_validator(mode="after")
     def _check(self) -> InferConfig:
@@ -159,9 +198,9 @@ class InferConfig(BaseModel):
             missing = [k for k in ("intrinsics", "T_base_from_cam") if getattr(self, k) is None]
             if missing:
                 raise ValueError(f"image=... needs {missing} too")
-            fx, fy, cx, cy = self.intrinsics  # type: ignore[misc]
-            if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
-                raise ValueError(f"intrinsics: need finite [fx, fy, cx, cy], fx, fy > 0; got {list(self.intrinsics)}")
+            camera_from_list(self.intrinsics)
+            if self.depth is not None and Path(self.image).is_dir():  # type: ignore[arg-type]
+                raise ValueError("depth: one depth file cannot go with a folder of images (image=<folder>)")
             if isinstance(self.T_base_from_cam, list):
                 _as_pose(self.T_base_from_cam, "T_base_from_cam")
             if self.platform_normal is not None:
@@ -202,6 +241,51 @@ class InferConfig(BaseModel):
             crop=self.crop,
             **extra,
         )
+
+
+def camera_from_list(values: Any, name: str = "intrinsics") -> CameraIntrinsics:
+    """``[fx, fy, cx, cy, width, height]`` (px; the size the camera was calibrated for) -> intrinsics.
+
+    Raises:
+        ConfigError: not six numbers, a non-integer size, or intrinsics that describe no usable
+            camera (:class:`~graspkit.core.camera.CameraIntrinsics` validation).
+    """
+    if isinstance(values, CameraIntrinsics):
+        return values
+    vals = list(values) if isinstance(values, Sequence) and not isinstance(values, str) else None
+    if vals is None or len(vals) != 6:
+        hint = " (append the image width and height the intrinsics belong to)" if vals and len(vals) == 4 else ""
+        raise ConfigError(f"{name}: expected [fx, fy, cx, cy, width, height], got {values!r}{hint}")
+    w, h = vals[4], vals[5]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer() for v in (w, h)):
+        raise ConfigError(f"{name}: width, height must be whole pixel counts, got {w!r}, {h!r}")
+    try:
+        return CameraIntrinsics(fx=vals[0], fy=vals[1], cx=vals[2], cy=vals[3], width=int(w), height=int(h))
+    except ParameterError as e:
+        raise ConfigError(f"{name}: {vals} are not usable pinhole intrinsics ({e})") from e
+
+
+def camera_for_image(cam: CameraIntrinsics, width: int, height: int, *, rescale: bool, where: str) -> CameraIntrinsics:
+    """``cam`` if the image is ``width x height``; with ``rescale``, ``cam`` resized to it (same
+    aspect ratio within :data:`ASPECT_TOL`).
+
+    Raises:
+        InferInputError: a size mismatch without ``rescale``, or a different aspect ratio.
+    """
+    if (width, height) == (cam.width, cam.height):
+        return cam
+    sx, sy = width / cam.width, height / cam.height
+    if not rescale:
+        raise InferInputError(
+            f"{where}: the image is {width}x{height} px but the intrinsics are for {cam.width}x{cam.height}; "
+            "pass intrinsics for this image, or rescale_intrinsics=true if it is a resized image of that camera"
+        )
+    if abs(sx / sy - 1.0) > ASPECT_TOL:
+        raise InferInputError(
+            f"{where}: the image is {width}x{height} px, the intrinsics are for {cam.width}x{cam.height}: a different "
+            f"aspect ratio (scale {sx:.4g} x {sy:.4g}) is a crop, not a resize; rescale_intrinsics cannot fix it"
+        )
+    return cam.resized(width, height)
 
 
 def _as_pose(value: Any, name: str) -> np.ndarray:
@@ -249,27 +333,23 @@ def resolve_out_dir(out_dir: str | None) -> Path:
 
 
 def build_pipeline(conf: InferConfig) -> GraspPipeline:
-    """The pipeline: :func:`graspkit.train.load_pipeline` of ``conf.checkpoint``, else composed from
+    """The pipeline: :func:`graspkit.pipeline.checkpoint.load_pipeline` of ``conf.checkpoint``, else composed from
     the config groups (:meth:`InferConfig.pipeline_config`). Explicit ``top_k`` /
     ``score_threshold`` override a checkpoint's.
 
     Raises:
         InferInputError: the checkpoint directory does not exist.
-        ConfigError: a checkpoint is given but ``graspkit.train.load_pipeline`` cannot be imported;
-            a composition error of the pipeline.
+        CheckpointError: a corrupt, unstamped or unfitting checkpoint
+            (:mod:`graspkit.pipeline.checkpoint`).
+        ConfigError: a composition error of the pipeline.
     """
     if conf.checkpoint is None:
         return GraspPipeline.from_config(conf.pipeline_config())
+    from graspkit.pipeline.checkpoint import load_pipeline
+
     path = Path(conf.checkpoint)
     if not path.is_dir():
         raise InferInputError(f"checkpoint: {path} is not a directory")
-    try:
-        from graspkit.train import load_pipeline
-    except ImportError as e:
-        raise ConfigError(
-            f"checkpoint={conf.checkpoint!r}: loading a checkpoint needs graspkit.train.load_pipeline, which cannot be "
-            f"imported ({type(e).__name__}: {e}); without checkpoint= the pipeline is composed from its config groups"
-        ) from e
     pipeline = load_pipeline(path)
     if conf.top_k is not None:
         pipeline.top_k = int(conf.top_k)
@@ -306,6 +386,10 @@ class InferenceInput:
     name: str = "image"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.intrinsics, CameraIntrinsics):
+            raise InputTypeError(
+                f"{self.name}: intrinsics: expected a CameraIntrinsics, got {type(self.intrinsics).__name__}"
+            )
         H, W = self.intrinsics.height, self.intrinsics.width
         rgb = np.asarray(self.rgb)
         if rgb.shape != (H, W, 3) or rgb.dtype != np.uint8:
@@ -392,9 +476,27 @@ def _read_image(path: Path) -> np.ndarray:
         raise InferInputError(f"image: {path} does not exist")
     try:
         with Image.open(path) as im:
+            if im.mode not in RGB_MODES:
+                raise InferInputError(
+                    f"image: {path} is a {im.mode!r} image ({_MODE_NAMES.get(im.mode, 'not 8-bit RGB')}); "
+                    "the pipeline takes 8-bit RGB (convert it, e.g. to 8-bit sRGB PNG)"
+                )
             return np.asarray(im.convert("RGB"), dtype=np.uint8)
-    except OSError as e:
+    except (OSError, ValueError, Image.DecompressionBombError) as e:
         raise InferInputError(f"image: {path} is not a readable image ({e})") from e
+
+
+_MODE_NAMES = {
+    "I;16": "16-bit grey",
+    "I;16B": "16-bit grey",
+    "I;16L": "16-bit grey",
+    "I": "32-bit integer",
+    "F": "32-bit float",
+    "L": "8-bit grey",
+    "LA": "8-bit grey with alpha",
+    "1": "1-bit",
+    "CMYK": "CMYK",
+}
 
 
 def _read_depth(path: Path, depth_scale: float, H: int, W: int) -> np.ndarray:
@@ -425,37 +527,38 @@ def _read_depth(path: Path, depth_scale: float, H: int, W: int) -> np.ndarray:
 
 def load_image_input(
     image: str | os.PathLike,
-    intrinsics: Sequence[float],
+    intrinsics: CameraIntrinsics | Sequence[float],
     T_base_from_cam: Any,
     *,
     depth: str | os.PathLike | None = None,
     depth_scale: float = 0.001,
     platform_normal: Sequence[float] | None = None,
+    rescale_intrinsics: bool = False,
 ) -> InferenceInput:
-    """An :class:`InferenceInput` from an RGB file (any PIL format; alpha is dropped).
+    """An :class:`InferenceInput` from an 8-bit RGB file (any PIL format; alpha is dropped).
 
     Args:
-        image: RGB image file.
-        intrinsics: ``[fx, fy, cx, cy]`` px (OpenCV; the image size comes from the file).
+        image: RGB image file (PIL mode ``RGB``, ``RGBA`` or ``P``; 16-bit and grey images are refused).
+        intrinsics: a :class:`CameraIntrinsics`, or ``[fx, fy, cx, cy, width, height]`` (px, OpenCV;
+            ``width, height`` the image size they were calibrated for).
         T_base_from_cam: ``(4, 4)`` (nested list or array) or the path of a ``.npy`` holding it.
         depth: optional depth file: ``.npy`` float metres, or a 16-bit PNG times ``depth_scale``.
         depth_scale: metres per unit of an integer depth image.
         platform_normal: ``(3,)`` unit table normal in the base frame (default ``+z``).
+        rescale_intrinsics: accept an image of another size than the intrinsics' (same aspect
+            ratio) and scale the intrinsics to it; otherwise a size mismatch is an error.
 
     Raises:
-        InferInputError: missing or unreadable files. ConfigError: bad intrinsics.
+        InferInputError: missing or unreadable files, an image that is not 8-bit RGB, or a size
+            that does not match the intrinsics. ConfigError: bad intrinsics.
         ShapeError, NotARotationError, NonFiniteError: a bad pose.
     """
+    if not isinstance(image, (str, os.PathLike)):
+        raise InputTypeError(f"image: expected a file path, got {type(image).__name__}")
     path = Path(image)
     rgb = _read_image(path)
     H, W = rgb.shape[:2]
-    vals = [float(v) for v in intrinsics]
-    if len(vals) != 4:
-        raise ConfigError(f"intrinsics: expected [fx, fy, cx, cy], got {list(intrinsics)}")
-    try:
-        cam = CameraIntrinsics(fx=vals[0], fy=vals[1], cx=vals[2], cy=vals[3], width=W, height=H)
-    except ValueError as e:
-        raise ConfigError(f"intrinsics: {vals} are not valid pinhole intrinsics ({e})") from e
+    cam = camera_for_image(camera_from_list(intrinsics), W, H, rescale=rescale_intrinsics, where=f"image: {path}")
     if isinstance(T_base_from_cam, str | os.PathLike):
         tpath = Path(T_base_from_cam)
         if not tpath.is_file():
@@ -732,11 +835,28 @@ def load_input(conf: InferConfig) -> InferenceInput:
         depth=conf.depth,
         depth_scale=conf.depth_scale,
         platform_normal=conf.platform_normal,
+        rescale_intrinsics=conf.rescale_intrinsics,
     )
+
+
+def _output_options(conf: InferConfig) -> dict[str, Any]:
+    return {
+        "graspnet_frame": conf.graspnet_frame,
+        "graspnet_height": conf.graspnet_height,
+        "overlay_scale": conf.overlay_scale,
+        "point_stride": conf.point_stride,
+        "extra_summary": {
+            "config": conf.model_dump(mode="json"),
+            "pipeline": "checkpoint" if conf.checkpoint else "config groups (untrained unless oracle)",
+            "torch": torch.__version__,
+        },
+    }
 
 
 def infer_task(cfg: Any) -> int:
     """The ``graspkit infer`` Hydra task: validate, run, write the outputs, print one line.
+
+    The output directory is checked (created, writable) before the pipeline is built or run.
 
     Args:
         cfg: the composed ``infer`` config (``DictConfig``, or a plain mapping).
@@ -745,29 +865,138 @@ def infer_task(cfg: Any) -> int:
         The number of grasps written.
 
     Raises:
-        ConfigError: an invalid config (every problem listed). InferInputError, SceneFormatError:
-            unusable inputs. Errors of the pipeline's components as they are.
+        ConfigError: an invalid config (every problem listed). OutputPathError: an unusable
+            ``out_dir``. InferInputError, SceneFormatError: unusable inputs. CheckpointError: a bad
+            checkpoint. InferFolderError: some images of a folder failed (after the others' outputs
+            were written). Errors of the pipeline's components as they are.
     """
     from graspkit.config import validate_config
+    from graspkit.io import check_writable_dir
 
     conf = validate_config(InferConfig, cfg)
-    out_dir = resolve_out_dir(conf.out_dir)
+    out_dir = check_writable_dir(resolve_out_dir(conf.out_dir), "out_dir")
     device = resolve_device(conf.device)
+    if conf.image is not None and Path(conf.image).is_dir():
+        return infer_folder(conf, out_dir, device)
     inp = load_input(conf)
     pipeline = build_pipeline(conf)
     [result] = infer(pipeline, [inp], device=device, warmup=conf.warmup)
-    write_outputs(
-        result,
-        out_dir,
-        graspnet_frame=conf.graspnet_frame,
-        graspnet_height=conf.graspnet_height,
-        overlay_scale=conf.overlay_scale,
-        point_stride=conf.point_stride,
-        extra_summary={
-            "config": conf.model_dump(mode="json"),
-            "pipeline": "checkpoint" if conf.checkpoint else "config groups (untrained unless oracle)",
-            "torch": torch.__version__,
-        },
-    )
+    write_outputs(result, out_dir, **_output_options(conf))
     print(format_summary_line(result, out_dir))
     return len(result.grasps)
+
+
+FOLDER_SUMMARY = "folder_summary.json"
+
+
+def list_images(folder: str | os.PathLike) -> list[Path]:
+    """The image files of ``folder`` (suffix in :data:`IMAGE_SUFFIXES`), sorted by name.
+
+    Raises:
+        InferInputError: not a folder, or no images in it.
+    """
+    d = Path(folder)
+    if not d.is_dir():
+        raise InferInputError(f"image: {d} is not a folder")
+    files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise InferInputError(f"image: {d} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+    return files
+
+
+def infer_folder(conf: InferConfig, out_dir: Path, device: torch.device) -> int:
+    """``graspkit infer image=<folder>``: every image of the folder, ``conf.batch_size`` per pass.
+
+    Each image's outputs go to ``out_dir/<stem>/`` as soon as its batch is done. An image that
+    cannot be loaded, run or written is recorded and the run goes on (a failing batch is retried
+    image by image, so one bad image costs no good one its outputs). ``out_dir/folder_summary.json``
+    lists every image with its status, grasp count or the reason it failed.
+
+    Returns:
+        The number of grasps written over all images.
+
+    Raises:
+        InferInputError: no images in the folder; the pipeline failed on every image.
+        InferFolderError: after everything else was written, when some images failed.
+    """
+    from tqdm import tqdm
+
+    from graspkit.io import atomic_write_json
+
+    assert conf.image is not None and conf.intrinsics is not None and conf.T_base_from_cam is not None
+    files = list_images(conf.image)
+    stems = [p.stem for p in files]
+    dupes = sorted({s for s in stems if stems.count(s) > 1})
+    if dupes:
+        raise InferInputError(f"image: {conf.image}: images share output names {dupes} (same stem, other suffix)")
+    pipeline = build_pipeline(conf)
+    done: dict[str, int] = {}
+    failed: dict[str, str] = {}
+    pending: dict[tuple[int, int], list[InferenceInput]] = {}
+
+    def run(batch: list[InferenceInput]) -> None:
+        try:
+            results = infer(pipeline, batch, device=device, warmup=conf.warmup)
+        except Exception as exc:
+            if len(batch) == 1:
+                failed[batch[0].name] = _reason(exc)
+                return
+            for one in batch:  # find the culprit; the others still get their outputs
+                run([one])
+            return
+        for res in results:
+            try:
+                write_outputs(res, out_dir / Path(res.input.name).stem, **_output_options(conf))
+            except Exception as exc:
+                failed[res.input.name] = _reason(exc)
+                continue
+            done[res.input.name] = len(res.grasps)
+
+    bar = tqdm(total=len(files), desc=f"infer {Path(conf.image).name}", unit="image", disable=not conf.progress)
+    for path in files:
+        try:
+            inp = load_image_input(
+                path,
+                conf.intrinsics,
+                conf.T_base_from_cam,
+                depth_scale=conf.depth_scale,
+                platform_normal=conf.platform_normal,
+                rescale_intrinsics=conf.rescale_intrinsics,
+            )
+        except (ParameterError, OSError) as exc:
+            failed[path.name] = _reason(exc)
+            bar.update()
+            continue
+        group = pending.setdefault((inp.intrinsics.height, inp.intrinsics.width), [])
+        group.append(inp)
+        if len(group) == conf.batch_size:
+            run(group)
+            bar.update(len(group))
+            group.clear()
+    for group in pending.values():
+        if group:
+            run(group)
+            bar.update(len(group))
+    bar.close()
+    images = {
+        p.name: {"status": "ok", "num_grasps": done[p.name], "out_dir": p.stem}
+        if p.name in done
+        else {"status": "failed", "reason": failed.get(p.name, "not processed")}
+        for p in files
+    }
+    atomic_write_json(out_dir / FOLDER_SUMMARY, {"folder": str(conf.image), "images": images}, allow_nan=False)
+    total = sum(done.values())
+    print(f"infer {conf.image}: {len(done)} of {len(files)} images, {total} grasps -> {out_dir}")
+    if failed:
+        names = ", ".join(f"{name} ({why})" for name, why in sorted(failed.items()))
+        raise InferFolderError(
+            f"{len(failed)} of {len(files)} images failed (the other {len(done)} were written; "
+            f"{out_dir / FOLDER_SUMMARY}): {names}",
+            failed,
+        )
+    return total
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, ParameterError) else f"{type(exc).__name__}: {text}"

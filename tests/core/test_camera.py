@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.errors import NonFiniteError, ShapeError
+from graspkit.core.errors import CameraModelError, NonFiniteError, ParameterError, ShapeError
 
 PROPS = settings(max_examples=30, deadline=None)
 seeds = st.integers(0, 2**32 - 1)
@@ -61,13 +61,14 @@ class TestValidation:
         ],
     )
     def test_bad_value_names_the_field(self, field, value):
-        with pytest.raises(ValidationError, match=field) as info:
+        # a graspkit error (CameraModelError, or InputTypeError for a non-integer size), also a ValueError
+        with pytest.raises(ParameterError, match=rf"CameraIntrinsics: {field}: ") as info:
             CameraIntrinsics(**{**VALID, field: value})
         assert isinstance(info.value, ValueError)
-        assert [e["loc"] for e in info.value.errors()] == [(field,)]
+        assert ";" not in str(info.value)  # exactly one problem reported
 
     def test_unknown_field_forbidden(self):
-        with pytest.raises(ValidationError, match="skew"):
+        with pytest.raises(CameraModelError, match="skew"):
             CameraIntrinsics(**VALID, skew=0.0)
 
     def test_frozen(self, cam):

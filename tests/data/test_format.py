@@ -37,11 +37,33 @@ def written(tmp_path, scene_data) -> Path:
     return fmt.write_scene(tmp_path / "ds", 42, scene_data)
 
 
-def _edit_manifest(scene_dir: Path, edit) -> None:
+def _edit_manifest(scene_dir: Path, edit, *, restamp: bool = True) -> None:
+    """Edit manifest.json; ``restamp`` rewrites manifest.digest.json to match (as a buggy writer
+    would), so that the manifest's own checks, not its digest, must catch the problem."""
     path = scene_dir / "manifest.json"
     d = json.loads(path.read_text())
     edit(d)
     path.write_text(json.dumps(d))
+    if restamp:
+        _restamp(scene_dir)
+
+
+def _restamp(scene_dir: Path) -> None:
+    """Make manifest.digest.json match the manifest's bytes and the files' sizes as they are now."""
+    digest, path = scene_dir / fmt.MANIFEST_DIGEST_FILE, scene_dir / "manifest.json"
+    if not digest.exists():
+        return
+    doc = json.loads(digest.read_text())
+    doc["manifest_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    for rel in doc["sizes"]:
+        if (scene_dir / rel).is_file():
+            doc["sizes"][rel] = (scene_dir / rel).stat().st_size
+    digest.write_text(json.dumps(doc))
+
+
+def _entries(root: Path) -> list[Path]:
+    """What a dataset root holds besides its lock files."""
+    return sorted(p for p in root.iterdir() if p.name != ".locks")
 
 
 def _replace_npz(scene_dir: Path, rel: str, **changes) -> None:
@@ -72,6 +94,7 @@ class TestRoundTrip:
         files = sorted(p.relative_to(written).as_posix() for p in written.rglob("*") if p.is_file())
         assert files == [
             "grasps.npz",
+            "manifest.digest.json",
             "manifest.json",
             "objects/obj_00.ply",
             "objects/obj_01.ply",
@@ -85,7 +108,7 @@ class TestRoundTrip:
         assert _temporaries(written.parent) == []
         manifest = json.loads((written / "manifest.json").read_text())
         # files covers every file but the manifest, with the right sha256
-        assert sorted(manifest["files"]) == [f for f in files if f != "manifest.json"]
+        assert sorted(manifest["files"]) == [f for f in files if f not in ("manifest.json", "manifest.digest.json")]
         for rel, digest in manifest["files"].items():
             assert hashlib.sha256((written / rel).read_bytes()).hexdigest() == digest
         assert set(manifest) == {
@@ -264,7 +287,7 @@ class TestAtomicity:
         with pytest.raises(OSError, match="disk full"):
             fmt.write_scene(tmp_path, 7, scene_data)
         assert len(calls) == 3  # grasps.npz and view 0's geometry were written, then it failed
-        assert list(tmp_path.iterdir()) == []
+        assert _entries(tmp_path) == []
         assert not fmt.scene_is_complete(tmp_path, 7)
 
     def test_crash_leaves_only_a_temporary(self, tmp_path, scene_data, monkeypatch):
@@ -282,7 +305,7 @@ class TestAtomicity:
         monkeypatch.undo()
         assert fmt.clean_stale_temporaries(tmp_path, older_than_s=3600) == []  # too fresh: kept
         assert fmt.clean_stale_temporaries(tmp_path) == [tmp]
-        assert list(tmp_path.iterdir()) == []
+        assert _entries(tmp_path) == []
         path = fmt.write_scene(tmp_path, 7, scene_data)
         assert fmt.scene_is_complete(tmp_path, 7) and fmt.list_scenes(tmp_path) == [path]
         fmt.load_scene(path).verify_files()
@@ -340,7 +363,7 @@ class TestAtomicity:
             fmt.write_scene(tmp_path, 1, replace(scene_data, render={"x": object()}))
         with pytest.raises(fmt.SceneFormatError, match="scene_id"):
             fmt.write_scene(tmp_path, -1, scene_data)
-        assert list(tmp_path.iterdir()) == []
+        assert _entries(tmp_path) == []
 
 
 # ------------------------------------------------------------------------------------------ reader errors
@@ -432,9 +455,11 @@ class TestReaderErrors:
         path = written / "manifest.json"
         text = path.read_text()
         path.write_text(text.replace('"seed": 0', '"seed": NaN'))
+        _restamp(written)
         with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: .*seed"):
             fmt.load_scene(written)
         path.write_text(text[:-30])
+        _restamp(written)
         with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: invalid JSON"):
             fmt.load_scene(written)
 

@@ -174,7 +174,7 @@ def test_sensor_depth_differs_on_glass_and_agrees_on_diffuse(dataset):
 def test_resume_skips_finished_and_regenerates_identically(dataset, tmp_path):
     cfg = make_cfg(dataset)
     again = gen.generate_dataset(cfg)
-    assert again == {"written": [], "skipped": [0, 1], "seconds": {0: 0.0, 1: 0.0}}
+    assert again == {"written": [], "repaired": [], "skipped": [0, 1], "seconds": {0: 0.0, 1: 0.0}, "damage": {}}
     # a crash while writing scene 1 leaves scene 0 and a loadable dataset; the rerun completes it
     other = tmp_path / "crash"
     calls = {"n": 0}
@@ -245,6 +245,27 @@ def test_bad_config_is_rejected():
         gen.GenerateConfig(clutter_objects=(2, 3), min_challenging=3)
     with pytest.raises(ValueError):
         gen.GenerateConfig(bogus=1)
+
+
+def test_resume_repairs_a_damaged_scene(dataset, tmp_path):
+    """Regression (issue 12, finding 2): a finished scene with a file deleted was reported as
+    written yet left broken. Now it is regenerated and swapped in, byte-identical to the original."""
+    import shutil
+
+    from graspkit.data.format import check_scene
+
+    root = tmp_path / "copy"
+    shutil.copytree(dataset, root)
+    (scene_path(root, 1) / "view_001" / "rgb.png").unlink()
+    summary = gen.generate_dataset(make_cfg(root))
+    assert summary["repaired"] == [1] and summary["skipped"] == [0] and summary["written"] == []
+    assert "view_001/rgb.png: missing" in summary["damage"][1]
+    assert check_scene(scene_path(root, 1), verify=True) is None
+    for rel in ("view_001/rgb.png", "grasps.npz"):
+        assert (scene_path(root, 1) / rel).read_bytes() == (scene_path(dataset, 1) / rel).read_bytes()
+    manifests = [json.loads((scene_path(r, 1) / "manifest.json").read_text()) for r in (root, dataset)]
+    assert manifests[0]["files"] == manifests[1]["files"]  # the config differs only in out_dir
+    assert not [p for p in root.iterdir() if p.name.startswith(".scene_")]  # no temporary left
 
 
 @pytest.mark.slow

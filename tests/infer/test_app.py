@@ -138,7 +138,7 @@ def test_image_input_with_depth_and_heatmap_detector(scene_dir, tmp_path, capsys
     n = infer_task(
         _compose(
             f"image={tmp_path / 'rgb.png'}",
-            f"intrinsics=[{k.fx},{k.fy},{k.cx},{k.cy}]",
+            f"intrinsics=[{k.fx},{k.fy},{k.cx},{k.cy},{k.width},{k.height}]",
             f"T_base_from_cam={tmp_path / 'T.npy'}",
             f"depth={tmp_path / 'depth.npy'}",
             "normal_source=from_depth",
@@ -154,7 +154,9 @@ def test_image_input_with_depth_and_heatmap_detector(scene_dir, tmp_path, capsys
     glb = trimesh.load(io.BytesIO((out / "scene.glb").read_bytes()), file_type="glb", force="scene")
     assert "points" in glb.graph.nodes_geometry  # the back-projected depth
     # the same camera as a nested list gives the same input
-    listed = load_image_input(tmp_path / "rgb.png", [k.fx, k.fy, k.cx, k.cy], view.T_base_from_cam.tolist())
+    listed = load_image_input(
+        tmp_path / "rgb.png", [k.fx, k.fy, k.cx, k.cy, k.width, k.height], view.T_base_from_cam.tolist()
+    )
     np.testing.assert_array_equal(listed.rgb, view.rgb)
     assert listed.intrinsics == k
 
@@ -171,9 +173,11 @@ def test_missing_scene_and_view(scene_dir, tmp_path):
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        (["intrinsics=[0,500,48,32]"], "intrinsics"),
+        (["intrinsics=[0,500,48,32,96,64]"], "intrinsics"),
         (["intrinsics=[500,500,48]"], "intrinsics"),
-        (["intrinsics=[500,500,48,.nan]"], "intrinsics"),
+        (["intrinsics=[500,500,48,32]"], r"intrinsics.*append the image width and height"),
+        (["intrinsics=[500,500,48,.nan,96,64]"], "intrinsics"),
+        (["intrinsics=[500,500,48,32,96.5,64]"], "intrinsics"),
         (["T_base_from_cam=[[1,0,0,0],[0,1,0,0],[0,0,2,0],[0,0,0,1]]"], "T_base_from_cam"),
         (["T_base_from_cam=null"], "T_base_from_cam"),
         (["scene=somewhere"], "exactly one input"),
@@ -184,7 +188,11 @@ def test_missing_scene_and_view(scene_dir, tmp_path):
     ],
 )
 def test_bad_configs_raise_config_errors(overrides, message, tmp_path):
-    base = {"image=rgb.png", "intrinsics=[500,500,48,32]", "T_base_from_cam=[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"}
+    base = {
+        "image=rgb.png",
+        "intrinsics=[500,500,48,32,96,64]",
+        "T_base_from_cam=[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]",
+    }
     keys = {o.split("=")[0] for o in overrides}
     cfg = [o for o in base if o.split("=")[0] not in keys] + overrides
     with pytest.raises(ConfigError, match=message):
@@ -194,18 +202,18 @@ def test_bad_configs_raise_config_errors(overrides, message, tmp_path):
 def test_bad_image_inputs(scene_dir, tmp_path):
     good_T = np.eye(4).tolist()
     with pytest.raises(InferInputError, match="does not exist"):
-        load_image_input(tmp_path / "missing.png", [500, 500, 48, 32], good_T)
+        load_image_input(tmp_path / "missing.png", [500, 500, 48, 32, 96, 64], good_T)
     (tmp_path / "junk.png").write_bytes(b"not a png")
     with pytest.raises(InferInputError, match="not a readable image"):
-        load_image_input(tmp_path / "junk.png", [500, 500, 48, 32], good_T)
+        load_image_input(tmp_path / "junk.png", [500, 500, 48, 32, 96, 64], good_T)
     Image.fromarray(np.zeros((64, 96, 3), np.uint8)).save(tmp_path / "rgb.png")
     with pytest.raises(ConfigError, match="intrinsics"):
-        load_image_input(tmp_path / "rgb.png", [-1, 500, 48, 32], good_T)
+        load_image_input(tmp_path / "rgb.png", [-1, 500, 48, 32, 96, 64], good_T)
     np.save(tmp_path / "depth.npy", np.zeros((10, 10), np.float32))
     with pytest.raises(InferInputError, match="shape"):
-        load_image_input(tmp_path / "rgb.png", [500, 500, 48, 32], good_T, depth=tmp_path / "depth.npy")
+        load_image_input(tmp_path / "rgb.png", [500, 500, 48, 32, 96, 64], good_T, depth=tmp_path / "depth.npy")
     # an oracle detector has no keypoints to read on a plain image
-    image = [f"image={tmp_path / 'rgb.png'}", "intrinsics=[500,500,48,32]", f"T_base_from_cam={good_T}"]
+    image = [f"image={tmp_path / 'rgb.png'}", "intrinsics=[500,500,48,32,96,64]", f"T_base_from_cam={good_T}"]
     cfg = _compose(*image, f"out_dir={tmp_path}", *ORACLE)
     with pytest.raises(InferInputError, match="keypoints"):
         infer_task(cfg)
@@ -217,10 +225,11 @@ def test_out_dir_and_checkpoint_errors(scene_dir, tmp_path, monkeypatch):
     conf = validate_config(InferConfig, _compose(f"scene={scene_dir}", f"checkpoint={tmp_path / 'none'}", *ORACLE))
     with pytest.raises(InferInputError, match="not a directory"):
         build_pipeline(conf)
-    monkeypatch.setitem(sys.modules, "graspkit.train", None)  # as if graspkit.train did not exist
-    conf = validate_config(InferConfig, _compose(f"scene={scene_dir}", f"checkpoint={tmp_path}", *ORACLE))
-    with pytest.raises(ConfigError, match="load_pipeline"):
-        build_pipeline(conf)
+    # inference does not depend on training: the bundled model loads without graspkit.train
+    monkeypatch.setitem(sys.modules, "graspkit.train", None)
+    monkeypatch.setitem(sys.modules, "graspkit.train.checkpoint", None)
+    conf = validate_config(InferConfig, _compose(f"scene={scene_dir}", "checkpoint=bundled", *ORACLE))
+    assert build_pipeline(conf).detector is not None
 
 
 def test_input_validation():

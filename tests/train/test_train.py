@@ -12,7 +12,7 @@ import torch
 from graspkit.core.errors import ConfigError
 from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
 from graspkit.eval.metrics import CLASS_NAMES, METRIC_NAMES
-from graspkit.train.checkpoint import Checkpointer, CheckpointError, load_pipeline, load_weights
+from graspkit.train.checkpoint import Checkpointer, CheckpointError, load_pipeline, load_weights, stamp_checkpoint
 from graspkit.train.trainer import run_training
 
 
@@ -84,6 +84,9 @@ def test_loading_is_strict(run, tmp_path):
     w = load_weights(bad / "weights.safetensors")
     w.pop(next(k for k in w if k.endswith(".weight")))  # (BatchNorm fills in a missing num_batches_tracked)
     save_file(w, str(bad / "weights.safetensors"))
+    with pytest.raises(CheckpointError, match=r"weights\.safetensors: sha256 mismatch"):
+        load_pipeline(bad)  # the digest catches the edit first
+    stamp_checkpoint(bad)  # taken on trust: now the strict key check must catch it
     with pytest.raises(CheckpointError, match="Missing key"):
         load_pipeline(bad)
     (bad / "config.json").write_text(json.dumps({"format": "other"}))
