@@ -149,28 +149,11 @@ def _checkpoint(args: Sequence[str]) -> int:
 
 
 def run_hydra_app(app: str, overrides: Sequence[str]) -> Any:
-    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed (also the
-    ``python -m graspkit.train`` / ``python -m graspkit.eval.protocols`` entry points)."""
-    import hydra
-
-    from graspkit.config.store import CONFIG_PATH, register_component_configs
+    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed."""
+    from graspkit.config.hydra import run_hydra_app as run
 
     config_name, task = HYDRA_APPS[app]
-    register_component_configs()
-    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)
-    saved, saved_env = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
-    sys.argv = [f"graspkit {app}", *overrides]
-    # let the task's exception reach the caller (Hydra would print its traceback and exit 1):
-    # :func:`main` reports it as one line
-    os.environ["HYDRA_FULL_ERROR"] = "1"
-    try:
-        return main()
-    finally:
-        sys.argv = saved
-        if saved_env is None:
-            os.environ.pop("HYDRA_FULL_ERROR", None)
-        else:
-            os.environ["HYDRA_FULL_ERROR"] = saved_env
+    return run(config_name, task, overrides, prog=f"graspkit {app}")
 
 
 def format_plugins() -> str:

@@ -43,7 +43,7 @@ def positional_overrides(app: str, args: Sequence[str]) -> list[str]:
 
 
 def _summary_path(name: str) -> Path | None:
-    from graspkit.train.app import hydra_output_dir
+    from graspkit.config.hydra import hydra_output_dir
 
     out = hydra_output_dir()
     return None if out is None else out / name

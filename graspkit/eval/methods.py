@@ -256,8 +256,8 @@ def load_monograsp_method(
             f"{MODEL_COMMANDS.get(name, MODEL_COMMANDS['monograsp'])}"
         )
     from graspkit.pipeline import GraspPipeline
+    from graspkit.pipeline.checkpoint import load_pipeline
     from graspkit.registry import get_registry
-    from graspkit.train import load_pipeline
 
     pipeline = load_pipeline(checkpoint, device=device)
     trained_with = type(pipeline.normal_source).__name__

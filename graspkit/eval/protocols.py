@@ -831,14 +831,12 @@ def evaluate_task(cfg: DictConfig | Mapping[str, Any]) -> float:
         FrameError: a grasp not in the base frame (see ``Raises`` of :func:`execute_grasps`).
     """
     from graspkit.config import validate_config
+    from graspkit.config.hydra import hydra_overrides, job_output_dir
     from graspkit.eval.methods import build_method
     from graspkit.eval.report import format_results_markdown
-    from graspkit.train.app import hydra_output_dir, hydra_overrides
 
     conf = validate_config(EvaluateConfig, cfg)
-    out = Path(conf.output_dir) if conf.output_dir else hydra_output_dir()
-    if out is None:
-        raise ConfigError("output_dir: null and no Hydra job is running; set output_dir=<directory>")
+    out = job_output_dir(conf.output_dir, "output_dir")
     if conf.threads is not None:
         import torch
 
@@ -855,9 +853,9 @@ def main(args: list[str] | None = None) -> Any:
     ``hydra.main`` with ``conf/evaluate.yaml``."""
     import sys
 
-    from graspkit.cli import run_hydra_app
+    from graspkit.config.hydra import run_hydra_app
 
-    return run_hydra_app("evaluate", sys.argv[1:] if args is None else args)
+    return run_hydra_app("evaluate", evaluate_task, sys.argv[1:] if args is None else args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -360,8 +360,8 @@ def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[
 def write_comparison(sweep_dir: str | Path, results_file: str = "results.json", name: str = "comparison") -> dict:
     """Merge every job's ``results_file`` under ``sweep_dir`` into ``<name>.md`` / ``.csv`` / ``.png``
     / ``.json`` there. Returns the paths."""
+    from graspkit.config.hydra import collect_job_records as collect_job_metrics
     from graspkit.io import atomic_write_json, atomic_write_text
-    from graspkit.train.callbacks import collect_job_metrics
 
     root = Path(sweep_dir)
     records = collect_job_metrics(root, results_file)

@@ -166,9 +166,9 @@ def evaluate_scenes_task(cfg: Any) -> float:
         AP (for sweepers).
     """
     from graspkit.config import validate_config
+    from graspkit.config.hydra import hydra_output_dir
     from graspkit.eval.methods import build_method
     from graspkit.io import atomic_write_json
-    from graspkit.train.app import hydra_output_dir
 
     conf = validate_config(EvaluateScenesConfig, cfg)
     out = Path(conf.output_dir) if conf.output_dir else hydra_output_dir()

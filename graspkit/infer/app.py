@@ -319,17 +319,9 @@ def resolve_out_dir(out_dir: str | None) -> Path:
     Raises:
         ConfigError: no ``out_dir`` and no Hydra run (Hydra's compose API sets no HydraConfig).
     """
-    if out_dir:
-        return Path(out_dir)
-    try:
-        from hydra.core.hydra_config import HydraConfig
+    from graspkit.config.hydra import job_output_dir
 
-        return Path(HydraConfig.get().runtime.output_dir)
-    except (ImportError, ValueError) as e:
-        raise ConfigError(
-            "out_dir: not set and there is no Hydra run directory (e.g. a config made with Hydra's compose API); "
-            "pass out_dir=<dir>"
-        ) from e
+    return job_output_dir(out_dir, "out_dir")
 
 
 def build_pipeline(conf: InferConfig) -> GraspPipeline:

@@ -14,69 +14,21 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from graspkit.config.hydra import collect_job_records
+
 __all__ = ["MetricsTableCallback", "collect_job_metrics", "write_metrics_table"]
 
 
-def _override_pairs(overrides: list[str]) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for o in overrides:
-        key, sep, value = str(o).partition("=")
-        key = key.lstrip("+~")
-        out[key] = value if sep else ""
-    return out
-
-
-def _job_overrides(job_dir: Path, doc: dict[str, Any] | None) -> list[str]:
-    if doc is not None and isinstance(doc.get("overrides"), list) and doc["overrides"]:
-        return [str(o) for o in doc["overrides"]]
-    p = job_dir / ".hydra" / "overrides.yaml"
-    if p.is_file():
-        from omegaconf import OmegaConf
-
-        return [str(o) for o in OmegaConf.load(p)]
-    return []
-
-
-def _sort_key(rel: str) -> tuple:
-    return tuple((0, int(part), "") if part.isdigit() else (1, 0, part) for part in Path(rel).parts)
-
-
 def collect_job_metrics(sweep_dir: str | Path, metrics_file: str = "metrics.json") -> list[dict[str, Any]]:
-    """One record per job directory under ``sweep_dir``: ``{"job", "dir", "overrides": {key: value},
-    "metrics": evaluate_pipeline result or None, "status"}``, sorted by job number."""
-    root = Path(sweep_dir)
-    job_dirs = {p.parent.parent for p in root.rglob(".hydra/overrides.yaml")}
-    job_dirs |= {p.parent for p in root.rglob(metrics_file)}
-    records = []
-    for d in sorted(job_dirs, key=lambda p: _sort_key(str(p.relative_to(root)))):
-        doc = None
-        status = "ok"
-        mf = d / metrics_file
-        if mf.is_file():
-            try:
-                doc = json.loads(mf.read_text())
-            except (OSError, ValueError) as exc:
-                status = f"unreadable {metrics_file}: {exc}"
-        else:
-            status = f"no {metrics_file}"
-        rel = str(d.relative_to(root)) or "."
-        records.append(
-            {
-                "job": rel,
-                "dir": str(d),
-                "overrides": _override_pairs(_job_overrides(d, doc)),
-                "metrics": doc if doc is not None and "metrics" in doc else None,
-                "status": status if doc is None or "metrics" in doc else f"{metrics_file} has no metrics",
-            }
-        )
-    return records
+    """One record per job directory under ``sweep_dir`` (:func:`graspkit.config.hydra.collect_job_records`
+    with the training jobs' ``metrics.json``)."""
+    return collect_job_records(sweep_dir, metrics_file)
 
 
 def write_metrics_table(
