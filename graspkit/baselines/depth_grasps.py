@@ -1,7 +1,7 @@
 """A geometric 6-DoF grasp detector on one depth image, and pipelines that run it.
 
 :class:`DepthAntipodalDetector` stands in for depth-based Contact-GraspNet in MonoGraspNet's
-comparison (``shared/REFERENCES.md``): given a depth image -- typically the *simulated sensor*
+comparison (Zhai et al., MonoGraspNet, Sec. "Experiments"): given a depth image -- typically the *simulated sensor*
 depth (:mod:`graspkit.render.sensor`), with its dropouts and see-through glass -- it returns
 scored parallel-jaw grasps in the base frame. :class:`DepthGraspPipeline` runs it on sensor,
 ground-truth or monocularly predicted depth (:mod:`graspkit.baselines.mono_depth`) with the same

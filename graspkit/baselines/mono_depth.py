@@ -1,6 +1,6 @@
 """Monocular metric depth, trained by graspkit on its own generated scenes (the NeWCRFs stand-in).
 
-MonoGraspNet compares against "NeWCRFs monocular depth + Contact-GraspNet" (``shared/REFERENCES.md``).
+MonoGraspNet compares against "NeWCRFs monocular depth + Contact-GraspNet" (Zhai et al., MonoGraspNet, experiments).
 No weights are downloaded here: :class:`MonoDepthNet` is a light encoder-decoder trained from
 scratch on graspkit scenes by :func:`train_mono_depth`; :func:`predict_depth` gives metric depth
 that :class:`graspkit.baselines.depth_grasps.DepthGraspPipeline` (``depth_source="mono"``) feeds to

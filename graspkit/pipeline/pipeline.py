@@ -1,6 +1,6 @@
 """`GraspPipeline`: RGB -> detector -> normal source -> crops -> head -> representation decode.
 
-Data flow (MonoGraspNet, ``shared/ARCHITECTURE.md``)::
+Data flow (MonoGraspNet: Zhai et al., "MonoGraspNet: 6-DoF Grasping with a Single RGB Image")::
 
     image (B,3,H,W) --detector--> keypoints p (K,2) px + scores
                     --normal_source--> normal map (B,3,H,W) (camera frame, OpenCV, outward)

@@ -39,27 +39,39 @@ SLOT_HOOKS: dict[str, str] = {
 
 @hookspec
 def graspkit_representations() -> Mapping[str, Factory]:
-    """Grasp representation codecs: ``name -> factory() -> Representation``."""
+    """Grasp representation codecs: ``name -> factory(**options)`` returning a
+    :class:`graspkit.core.Representation` (fields with roles, ``encode``/``decode``,
+    ``representable_mask``/``degenerate_mask``; subclass :class:`graspkit.core.BaseRepresentation`)."""
 
 
 @hookspec
 def graspkit_detectors() -> Mapping[str, Factory]:
-    """Keypoint detectors (image -> 2D keypoints with scores)."""
+    """Keypoint detectors: ``name -> factory(**options)`` returning a
+    :class:`graspkit.core.interfaces.Detector` (image -> 2D keypoints with scores; declares the
+    field roles it ``provides``, usually ``("keypoint",)``)."""
 
 
 @hookspec
 def graspkit_normal_sources() -> Mapping[str, Factory]:
-    """Dense geometry heads producing camera-frame per-pixel normals."""
+    """Dense geometry heads: ``name -> factory(**options)`` returning a
+    :class:`graspkit.core.interfaces.NormalSource` (batch -> camera-frame outward per-pixel
+    normals; ``provides`` ``("closing_direction",)`` when it produces normals)."""
 
 
 @hookspec
 def graspkit_backbones() -> Mapping[str, Factory]:
-    """Feature extractors that detectors and geometry heads are built on."""
+    """Feature extractors: ``name -> factory(in_chans=..., **timm-style options)`` returning a
+    ``torch.nn.Module`` (pooled features, or with ``features_only=True`` a multi-scale extractor
+    with ``feature_info``). Every component resolves backbone names through this slot
+    (:func:`graspkit.components.backbones.build_backbone`)."""
 
 
 @hookspec
 def graspkit_heads() -> Mapping[str, Factory]:
-    """Per-keypoint geometry heads regressing a representation's fields."""
+    """Per-keypoint geometry heads: ``name -> factory(fields=..., max_width=..., backbone=...,
+    in_chans=..., backbone_kwargs=..., **options)`` returning a
+    :class:`graspkit.core.interfaces.GeometryHead` that regresses the given fields (the
+    representation's fields no other component covers) from keypoint crops."""
 
 
 @hookspec
