@@ -67,6 +67,7 @@ from graspkit.infer.overlay import draw_grasp_overlay, save_overlay
 from graspkit.infer.scene3d import depth_to_base_points, grasp_scene, save_glb
 from graspkit.infer.timing import timed_predict
 from graspkit.io import atomic_write_json
+from graspkit.pipeline.device import resolve_device
 from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, GraspPipeline, PipelineConfig
 
 __all__ = [
@@ -294,23 +295,6 @@ def _as_pose(value: Any, name: str) -> np.ndarray:
         raise ShapeError(f"{name}: expected a 4x4 matrix, got shape {T.shape}")
     check_pose(T, name, batch_ndim=0)
     return T
-
-
-def resolve_device(spec: str, *, check_available: bool = True) -> torch.device:
-    """``"auto"`` -> CUDA when available, else CPU; otherwise ``torch.device(spec)``.
-
-    Raises:
-        ConfigError: an invalid device string, or CUDA asked for but not available.
-    """
-    if spec == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        device = torch.device(spec)
-    except (RuntimeError, ValueError) as e:
-        raise ConfigError(f"device: {spec!r} is not a torch device ({e})") from e
-    if check_available and device.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"device: {spec!r} requested but CUDA is not available")
-    return device
 
 
 def resolve_out_dir(out_dir: str | None) -> Path:

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from graspkit.core.errors import ConfigError
+from graspkit.pipeline.device import resolve_device
 
 
 def derive_seed(seed: int, *position: int) -> int:
@@ -95,17 +96,6 @@ class DistInfo:
         return self.rank == 0
 
 
-def resolve_device(spec: str, local_rank: int = 0) -> torch.device:
-    """``"auto"`` -> ``cuda:<local_rank>`` when CUDA is available, else CPU; ``"cpu"``, ``"cuda[:N]"`` as given."""
-    if spec == "auto":
-        return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
-    if spec.startswith("cuda"):
-        if not torch.cuda.is_available():
-            raise ConfigError(f"device: {spec!r} requested but CUDA is not available (use device=auto or cpu)")
-        return torch.device(spec if ":" in spec else f"cuda:{local_rank}")
-    return torch.device(spec)
-
-
 def init_distributed(device_spec: str) -> DistInfo:
     """Initialise torch.distributed when launched by torchrun with ``WORLD_SIZE > 1``.
 
@@ -114,7 +104,7 @@ def init_distributed(device_spec: str) -> DistInfo:
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     local = int(os.environ.get("LOCAL_RANK", "0"))
-    device = resolve_device(device_spec, local)
+    device = resolve_device(device_spec, local_rank=local)
     if world <= 1:
         return DistInfo(0, 1, 0, device, False)
     import torch.distributed as dist
