@@ -65,8 +65,8 @@ class TestFieldsAndRanges:
     def test_exact_parameterisation(self, mono_head):
         head = DWAHead(
             [
-                FieldSpec("d", (), "m", "camera"),
-                FieldSpec("w", (), "m", "none"),
+                FieldSpec("d", (), "m", "camera", role="depth"),
+                FieldSpec("w", (), "m", "none", role="width"),
                 FieldSpec("phi", (), "rad", "base"),
                 FieldSpec("a", (3,), "1", "camera"),
                 FieldSpec("p", (2,), "px", "pixel"),
@@ -85,9 +85,15 @@ class TestFieldsAndRanges:
         torch.testing.assert_close(out["p"], torch.tensor([[7.0, -2.0]] * 2))
 
     def test_default_activation_table(self):
-        assert default_activation(FieldSpec("w", (), "m", "none")) == "width"
-        assert default_activation(FieldSpec("d", (), "m", "camera")) == "depth"
+        # by role, never by name: an unmarked "w" is a plain scalar, a marked "opening" a width
+        assert default_activation(FieldSpec("w", (), "m", "none", role="width")) == "width"
+        assert default_activation(FieldSpec("opening", (), "m", "none", role="width")) == "width"
+        assert default_activation(FieldSpec("w", (), "m", "none")) == "identity"
+        assert default_activation(FieldSpec("d", (), "m", "camera", role="depth")) == "depth"
+        assert default_activation(FieldSpec("z", (), "m", "camera", role="depth")) == "depth"
+        assert default_activation(FieldSpec("d", (), "m", "camera")) == "identity"
         assert default_activation(FieldSpec("phi", (), "rad", "none")) == "angle"
+        assert default_activation(FieldSpec("tilt", (), "1", "none", role="angle")) == "angle"
         assert default_activation(FieldSpec("n_x", (3,), "1", "camera")) == "unit"
         assert default_activation(FieldSpec("P1", (3,), "m", "camera")) == "identity"
         assert default_activation(FieldSpec("p", (2,), "px", "pixel")) == "identity"
