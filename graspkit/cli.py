@@ -97,8 +97,10 @@ def _sheet(args: Sequence[str]) -> int:
     ap.add_argument("--out", default=None, help="PNG path (default: <scene>/sheet_view_<k>.png)")
     ns = ap.parse_args(list(args))
     out = ns.out or f"{ns.scene.rstrip('/')}/sheet_view_{ns.view:03d}.png"
+    from graspkit.data.format import load_scene
     from graspkit.io import check_writable_dir
 
+    load_scene(ns.scene, verify=False)  # the scene first, then where its sheet goes, before any drawing
     check_writable_dir(os.path.dirname(os.path.abspath(out)), "--out", create=False)
     save_contact_sheet(ns.scene, out, view=ns.view)
     print(out)
@@ -127,20 +129,40 @@ def _checkpoint(args: Sequence[str]) -> int:
 def run_hydra_app(app: str, overrides: Sequence[str]) -> Any:
     """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed (also the
     ``python -m graspkit.train`` / ``python -m graspkit.eval.protocols`` entry points)."""
+    import functools
+
     import hydra
 
     from graspkit.config.store import CONFIG_PATH, register_component_configs
 
     config_name, task = HYDRA_APPS[app]
     register_component_configs()
-    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)
+    multirun = any(o in ("-m", "--multirun") for o in overrides)
+    failure: list[BaseException] = []
+
+    @functools.wraps(task)
+    def guarded(cfg: Any) -> Any:
+        # a single run hands its exception back to the caller unprinted (Hydra would add its own
+        # "Error executing job" line); a sweep keeps Hydra's handling (its first failure stops it)
+        try:
+            return task(cfg)
+        except Exception as exc:
+            if multirun:
+                raise
+            failure.append(exc)
+            return None
+
+    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(guarded)
     saved, saved_env = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
     sys.argv = [f"graspkit {app}", *overrides]
     # let the task's exception reach the caller (Hydra would print its traceback and exit 1):
     # :func:`main` reports it as one line
     os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
-        return main()
+        result = main()
+        if failure:
+            raise failure[0]
+        return result
     finally:
         sys.argv = saved
         if saved_env is None:

@@ -38,12 +38,47 @@ def to_numpy(x: Array) -> np.ndarray:
     return np.asarray(x)
 
 
-def as_float_array(x: Array, like: Array | None = None) -> Array:
+def check_real(x: Array, name: str = "array") -> Array:
+    """``x`` as an array (numpy unless it is a tensor), refusing what is not real numbers: strings,
+    bytes, objects (a dict, ``None``, a ragged list), complex and bool arrays.
+
+    Raises:
+        InputTypeError: naming ``name`` and what was found.
+    """
+    from graspkit.core.errors import InputTypeError
+
+    if is_torch(x):
+        if x.is_complex() or x.dtype == _torch_bool():
+            raise InputTypeError(f"{name}: expected real numbers, got a {x.dtype} tensor")
+        return x
+    if x is None or isinstance(x, (str, bytes, dict)):
+        raise InputTypeError(f"{name}: expected an array of real numbers, got {type(x).__name__}")
+    try:
+        arr = np.asarray(x)
+    except (TypeError, ValueError) as e:  # ragged nested lists
+        raise InputTypeError(f"{name}: not an array of real numbers ({e})") from None
+    if arr.dtype.kind not in "fiu":
+        what = {"b": "bool", "c": "complex"}.get(arr.dtype.kind, f"{arr.dtype} ({type(x).__name__})")
+        raise InputTypeError(f"{name}: expected real numbers, got {what} values")
+    return arr
+
+
+def _torch_bool():
+    import torch
+
+    return torch.bool
+
+
+def as_float_array(x: Array, like: Array | None = None, name: str = "array") -> Array:
     """``x`` as a floating array; if ``like`` is given, in its namespace, dtype and device.
 
     Python scalars, lists and numpy arrays become arrays of ``like``'s backend, so a
     constant such as a platform normal can be combined with torch inputs.
+
+    Raises:
+        InputTypeError: ``x`` is not real numbers (:func:`check_real`; ``name`` is named).
     """
+    x = check_real(x, name)
     if like is not None:
         xp = namespace(like)
         if is_torch(like):

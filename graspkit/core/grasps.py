@@ -19,7 +19,7 @@ import numpy as np
 from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_pose, check_same_length, check_shape
-from graspkit.core.errors import FrameError, ShapeError, WidthError, format_indices
+from graspkit.core.errors import FrameError, InputTypeError, ShapeError, WidthError, format_indices
 from graspkit.core.gripper import ParallelJawGripper
 
 
@@ -54,13 +54,15 @@ class GraspSet:
     gripper: ParallelJawGripper | None = field(default=None)
 
     def __post_init__(self) -> None:
-        poses = as_float_array(self.poses)
+        poses = as_float_array(self.poses, name="poses")
         object.__setattr__(self, "poses", poses)
-        object.__setattr__(self, "widths", as_float_array(self.widths, like=poses))
+        object.__setattr__(self, "widths", as_float_array(self.widths, like=poses, name="widths"))
         if self.scores is not None:
-            object.__setattr__(self, "scores", as_float_array(self.scores, like=poses))
+            object.__setattr__(self, "scores", as_float_array(self.scores, like=poses, name="scores"))
         if self.contacts is not None:
-            object.__setattr__(self, "contacts", as_float_array(self.contacts, like=poses))
+            object.__setattr__(self, "contacts", as_float_array(self.contacts, like=poses, name="contacts"))
+        if self.gripper is not None and not isinstance(self.gripper, ParallelJawGripper):
+            raise InputTypeError(f"gripper: expected a ParallelJawGripper or None, got {type(self.gripper).__name__}")
         if not isinstance(self.frame, str) or not self.frame:
             raise FrameError(f"frame: expected a non-empty frame name, got {self.frame!r}")
         check_pose(poses, "poses", batch_ndim=1)

@@ -27,7 +27,7 @@ from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
-from graspkit.core.errors import ContextError, FieldError, FrameError, ShapeError
+from graspkit.core.errors import ContextError, FieldError, FrameError, InputTypeError, ShapeError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 
@@ -74,11 +74,17 @@ class CodecContext:
     angle_policy: Literal["clamp", "raise"] = "clamp"
 
     def __post_init__(self) -> None:
+        if self.intrinsics is not None and not isinstance(self.intrinsics, CameraIntrinsics):
+            raise InputTypeError(
+                f"intrinsics: expected a CameraIntrinsics or None, got {type(self.intrinsics).__name__}"
+            )
+        if not isinstance(self.gripper, ParallelJawGripper):
+            raise InputTypeError(f"gripper: expected a ParallelJawGripper, got {type(self.gripper).__name__}")
         if self.T_base_from_cam is not None:
-            T = as_float_array(self.T_base_from_cam)
+            T = as_float_array(self.T_base_from_cam, name="T_base_from_cam")
             check_pose(T, "T_base_from_cam", batch_ndim=0)
             object.__setattr__(self, "T_base_from_cam", T)
-        n = as_float_array(self.platform_normal)
+        n = as_float_array(self.platform_normal, name="platform_normal")
         check_shape(n, (3,), "platform_normal", batch_ndim=0)
         check_finite(n, "platform_normal")
         if abs(float(se3.vector_norm(n)) - 1.0) > 1e-6:
@@ -136,6 +142,14 @@ class BaseRepresentation:
     name: ClassVar[str]
     fields: ClassVar[tuple[FieldSpec, ...]]
     output_frame: ClassVar[str]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        # every codec's encode/decode/representable_mask refuses a wrong argument type with a named
+        # error before its body runs (a dict for a GraspSet, None for a CodecContext)
+        super().__init_subclass__(**kwargs)
+        for method in ("encode", "decode", "representable_mask"):
+            if method in cls.__dict__:
+                setattr(cls, method, _typed_codec_method(cls.__dict__[method], method))
 
     @property
     def field_names(self) -> tuple[str, ...]:
@@ -222,3 +236,37 @@ def representation_summary(rep: Representation) -> list[dict[str, Any]]:
         {"name": f.name, "shape": f.shape, "units": f.units, "frame": f.frame, "description": f.description}
         for f in rep.fields
     ]
+
+
+class GraspsTypeError(InputTypeError, FieldError):
+    """A codec's ``grasps`` argument is not a :class:`GraspSet` (also a :class:`FieldError`, what
+    codecs raised for it before the shared check)."""
+
+
+def _typed_codec_method(fn: Any, method: str) -> Any:
+    """``fn`` (a codec's ``encode``/``decode``/``representable_mask``) with its grasps argument
+    and its context checked for type first."""
+    import functools
+
+    if getattr(fn, "_graspkit_typed", False):
+        return fn
+
+    import inspect
+
+    params = list(inspect.signature(fn).parameters)[1:3]  # (grasps | fields, context)
+
+    @functools.wraps(fn)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        who = f"{getattr(self, 'name', type(self).__name__)}.{method}"
+        given = dict(zip(params, args)) | {k: v for k, v in kwargs.items() if k in params}
+        if len(params) == 2 and len(given) == 2:
+            first, context = given[params[0]], given[params[1]]
+            # decode's fields are checked by check_fields (a FieldError naming the type)
+            if method != "decode" and not isinstance(first, GraspSet):
+                raise GraspsTypeError(f"{who}: {params[0]}: expected a GraspSet, got {type(first).__name__}")
+            if not isinstance(context, CodecContext):
+                raise InputTypeError(f"{who}: {params[1]}: expected a CodecContext, got {type(context).__name__}")
+        return fn(self, *args, **kwargs)
+
+    wrapper._graspkit_typed = True  # type: ignore[attr-defined]
+    return wrapper

@@ -403,8 +403,10 @@ def load_pipeline(checkpoint_dir: str | os.PathLike, *, device: Any = "cpu") -> 
         cfg = PipelineConfig.model_validate(doc["pipeline"])
         pipeline = GraspPipeline.from_config(cfg)
     except (GraspkitError, ValueError, TypeError) as exc:  # pydantic ValidationError, registry errors
+        errors = getattr(exc, "errors", None)
+        text = "; ".join(e["msg"] for e in errors()) if callable(errors) else " ".join(str(exc).split())
         raise CheckpointConfigError(
-            f"{directory / CONFIG_FILE}: the saved pipeline config is not valid now: {exc}"
+            f"{directory / CONFIG_FILE}: the saved pipeline config is not valid now: {text}"
         ) from exc
     load_state_dict_strict(pipeline, weights, str(directory / WEIGHTS_FILE))
     return pipeline.to(device).eval()

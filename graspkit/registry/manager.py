@@ -190,8 +190,16 @@ class Registry:
         return table[name]
 
     def create(self, slot: str, name: str, **kwargs: Any) -> Any:
-        """Build component ``name`` of ``slot`` with ``kwargs``."""
-        return self.get(slot, name).factory(**kwargs)
+        """Build component ``name`` of ``slot`` with ``kwargs``.
+
+        Raises:
+            UnknownComponentError: no such component.
+            ConfigError: an option the factory does not take (a typo), or a required one missing;
+                the message lists the factory's options.
+        """
+        factory = self.get(slot, name).factory
+        check_factory_options(factory, kwargs, f"{slot} {name!r}")
+        return factory(**kwargs)
 
     def plugins(self) -> list[PluginInfo]:
         tables = self._build_tables()
@@ -229,3 +237,28 @@ def reset_registry() -> None:
     global _REGISTRY
     with _REGISTRY_LOCK:
         _REGISTRY = None
+
+
+def check_factory_options(factory: Callable[..., Any], options: dict[str, Any], who: str) -> None:
+    """Refuse options ``factory`` cannot take, before calling it (a typo'd option would otherwise be
+    a bare ``TypeError`` from deep inside).
+
+    Raises:
+        ConfigError: naming the unknown or missing options and listing the accepted ones.
+    """
+    import inspect
+
+    from graspkit.core.errors import ConfigError
+
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):  # builtins without a signature: let the call decide
+        return
+    try:
+        sig.bind(**options)
+    except TypeError as exc:
+        accepted = [p.name for p in sig.parameters.values() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        takes_any = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+        unknown = [] if takes_any else sorted(set(options) - set(accepted))
+        detail = f"unknown option(s) {unknown}" if unknown else str(exc)
+        raise ConfigError(f"{who}: {detail}; it takes {accepted}") from None
