@@ -121,8 +121,10 @@ def _sheet(args: Sequence[str]) -> int:
     ap.add_argument("--out", default=None, help="PNG path (default: <scene>/sheet_view_<k>.png)")
     ns = ap.parse_args(list(args))
     out = ns.out or f"{ns.scene.rstrip('/')}/sheet_view_{ns.view:03d}.png"
+    from graspkit.data.format import load_scene
     from graspkit.io import check_writable_dir
 
+    load_scene(ns.scene, verify=False)  # the scene first, then where its sheet goes, before any drawing
     check_writable_dir(os.path.dirname(os.path.abspath(out)), "--out", create=False)
     save_contact_sheet(ns.scene, out, view=ns.view)
     print(out)

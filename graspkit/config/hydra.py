@@ -29,19 +29,48 @@ def run_hydra_app(
     """Run ``task`` under ``hydra.main`` with ``pkg://graspkit.conf/<config_name>.yaml`` and the
     component config groups filled from the registry; ``overrides`` as on a command line
     (``-m`` for multirun). ``prog`` names the command in Hydra's help (default
-    ``graspkit <config_name>``)."""
+    ``graspkit <config_name>``).
+
+    A single run hands the task's exception back to the caller unprinted (Hydra would print its
+    own traceback and exit 1; the CLI reports it as one line); a sweep keeps Hydra's handling
+    (its first failure stops it).
+    """
+    import functools
+    import os
+
     import hydra
 
     from graspkit.config.store import CONFIG_PATH, register_component_configs
 
     register_component_configs()
-    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)
-    saved = sys.argv
+    multirun = any(o in ("-m", "--multirun") for o in overrides)
+    failure: list[BaseException] = []
+
+    @functools.wraps(task)
+    def guarded(cfg: Any) -> Any:
+        try:
+            return task(cfg)
+        except Exception as exc:
+            if multirun:
+                raise
+            failure.append(exc)
+            return None
+
+    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(guarded)
+    saved, saved_env = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
     sys.argv = [prog or f"graspkit {config_name}", *overrides]
+    os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
-        return main()
+        result = main()
+        if failure:
+            raise failure[0]
+        return result
     finally:
         sys.argv = saved
+        if saved_env is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = saved_env
 
 
 def hydra_output_dir() -> Path | None:
