@@ -9,7 +9,8 @@ Without ``--root`` a BOP dataset is made first (not timed): ``--scenes`` generat
 ``export-bop``. Then every image is imported once per stage-timed pass (one process,
 :func:`graspkit.bop.importer.import_image` with its per-stage clock, writing included), and the whole
 split once more through :func:`graspkit.bop.import_bop` with ``--workers`` processes. The first
-image of the single-process pass also pays Mitsuba's start-up; it is reported separately.
+image of the single-process pass also pays Mitsuba's start-up; it is reported separately. Wall seconds
+depend on what else runs; the CPU seconds per image are printed too.
 """
 
 from __future__ import annotations
@@ -67,20 +68,23 @@ def main() -> None:
 
         c = cfg(str(base / "single"))
         stats: dict[str, float] = {}
-        seconds = []
+        seconds, cpu = [], []
         for im in images:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             scene = import_image(c, im, stats)
             t1 = time.perf_counter()
             write_scene(c.out_dir, graspkit_scene_id(im.scene_id, im.im_id), scene)
             stats["write"] = stats.get("write", 0.0) + time.perf_counter() - t1
             seconds.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         n = len(images)
         W, H = images[0].width, images[0].height
         print(f"{n} BOP images of {W}x{H} px, {sum(len(im.gt) for im in images) / n:.1f} objects each, "
               f"n_samples={args.n_samples}, plane={args.plane}, variant={args.variant}")  # fmt: skip
         print(f"single process: {n / sum(seconds):.2f} images/s ({sum(seconds) / n:.2f} s/image; first image "
               f"{seconds[0]:.2f} s, the rest {sum(seconds[1:]) / max(n - 1, 1):.2f} s/image)")  # fmt: skip
+        print(f"  CPU seconds per image (all threads of the process; what a quiet core needs): "
+              f"{sum(cpu[1:]) / max(n - 1, 1):.2f} after the first ({cpu[0]:.2f})")  # fmt: skip
         total = sum(stats.values())
         print("  stage seconds per image: " + ", ".join(f"{k} {v / n:.3f}" for k, v in stats.items())
               + f" (sum {total / n:.3f})")  # fmt: skip

@@ -155,3 +155,19 @@ def test_resume_skips_finished_images_and_cleans_temporaries(imported, bop_root)
     assert again["written"] == [] and again["skipped"] == first["written"]
     assert not stale.exists()
     assert {p.name: (p / "manifest.json").stat().st_mtime_ns for p in list_scenes(out)} == before
+
+
+@pytest.mark.slow
+def test_a_process_pool_writes_the_same_scenes(imported, bop_root, tmp_path):
+    out, _ = imported
+    summary = import_bop(_cfg(bop_root, tmp_path / "pool", workers=2))
+    assert summary["written"] == ["000001/000000", "000001/000001", "000001/000002"]
+    for p in list_scenes(out):
+        a, b = load_scene(p), load_scene(tmp_path / "pool" / p.name)
+        for key, value in a.grasp_labels().arrays().items():
+            np.testing.assert_array_equal(b.grasp_labels().arrays()[key], value)
+        va, vb = a.view(0), b.view(0)
+        for key in ("rgb", "depth", "normals", "sensor_depth", "instance"):
+            np.testing.assert_array_equal(getattr(vb, key), getattr(va, key))
+        np.testing.assert_array_equal(vb.keypoints.pixels, va.keypoints.pixels)
+        assert a.manifest.base_frame == b.manifest.base_frame
