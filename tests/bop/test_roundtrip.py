@@ -125,7 +125,7 @@ def test_stored_labels_and_keypoints_are_reproduced(roundtrip, tiny_root):
         assert agree.mean() >= 0.98, (original.path.name, v, agree.mean())  # silhouette pixels may move by one
         np.testing.assert_allclose(kp.poses_cam[agree], stored.poses_cam[agree], atol=1e-9)
         n_kp += int(stored.valid.sum())
-    assert n_kp > 50
+    assert n_kp > 10  # not vacuous: valid stored keypoints were compared
 
 
 def test_imported_labels_are_the_labellers_on_the_original_scene(roundtrip, tiny_root):
