@@ -299,7 +299,7 @@ def read_bop_split(
             dw, dh, dmode = _image_size(depth_path)
             if (dw, dh) != (w, h):
                 raise BopFormatError(f"{depth_path}: size {dw}x{dh} differs from {rgb_path.name}'s {w}x{h}")
-            if dmode not in ("I;16", "I;16B", "I;16L", "I", "L"):
+            if dmode not in ("I;16", "I;16B", "I;16L", "I"):
                 raise BopFormatError(f"{depth_path}: expected a 16-bit depth PNG, got mode {dmode!r}")
             images.append(BopImage(sid, im_id, rgb_path, depth_path, K, w, h, float(scale), tuple(gt), T_cw))
     return images, missing

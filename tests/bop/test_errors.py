@@ -163,3 +163,11 @@ def test_ransac_without_a_table_fails_with_the_image(bop_copy, tmp_path):
     _run(bop_copy, tmp_path / "auto", scenes=[1])
     m = load_scene(list_scenes(tmp_path / "auto")[0]).manifest
     assert m.base_frame.method == "objects" and "ransac" in m.base_frame.stats["ransac_failed"]
+
+
+def test_eight_bit_depth_is_refused(bop_copy, tmp_path):
+    from PIL import Image
+
+    path = bop_copy / SCENE / "depth" / "000001.png"
+    Image.fromarray(np.zeros((96, 128), np.uint8)).save(path)
+    _expect(bop_copy, tmp_path / "o", BopFormatError, r"depth/000001\.png: expected a 16-bit depth PNG, got mode 'L'")
