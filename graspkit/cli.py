@@ -5,11 +5,16 @@ graspkit roundtrip [overrides] [-m]   # the sample grasp set through every codec
 graspkit import-bop <root> --split <name> [overrides]   # BOP captures -> graspkit scenes
 graspkit export-bop <scenes_root> [overrides]           # graspkit scenes -> a BOP dataset
 graspkit evaluate-scenes data=<root> method=<name>      # analytic precision@k on stored scenes
+graspkit checkpoint verify|stamp DIR  # check / add the sha256 digests of a saved pipeline
 graspkit <app> --help                 # Hydra's help for an app (config groups and options)
+
+Errors: one line on stderr and a non-zero exit (2: a graspkit error naming the bad input; 1: any
+other exception). ``graspkit --debug <app> ...`` or ``GRASPKIT_DEBUG=1`` shows the traceback instead.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -51,10 +56,10 @@ def _generate_task(cfg: Any) -> int:
     out = Path(HydraConfig.get().runtime.output_dir) / "generate.json"
     atomic_write_json(out, {"config": conf.model_dump(mode="json"), **summary})
     print(
-        f"{conf.out_dir}: wrote {len(summary['written'])} scene(s), skipped {len(summary['skipped'])} finished; "
-        f"summary in {out}"
+        f"{conf.out_dir}: wrote {len(summary['written'])} scene(s), repaired {len(summary['repaired'])} damaged, "
+        f"skipped {len(summary['skipped'])} finished; summary in {out}"
     )
-    return len(summary["written"])
+    return len(summary["written"]) + len(summary["repaired"])
 
 
 def _infer_task(cfg: Any) -> int:
@@ -116,27 +121,39 @@ def _sheet(args: Sequence[str]) -> int:
     ap.add_argument("--out", default=None, help="PNG path (default: <scene>/sheet_view_<k>.png)")
     ns = ap.parse_args(list(args))
     out = ns.out or f"{ns.scene.rstrip('/')}/sheet_view_{ns.view:03d}.png"
+    from graspkit.io import check_writable_dir
+
+    check_writable_dir(os.path.dirname(os.path.abspath(out)), "--out", create=False)
     save_contact_sheet(ns.scene, out, view=ns.view)
     print(out)
     return 0
 
 
-def run_hydra_app(app: str, overrides: Sequence[str]) -> Any:
-    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed (also the
-    ``python -m graspkit.train`` / ``python -m graspkit.eval.protocols`` entry points)."""
-    import hydra
+def _checkpoint(args: Sequence[str]) -> int:
+    import argparse
 
-    from graspkit.config.store import CONFIG_PATH, register_component_configs
+    from graspkit.pipeline.checkpoint import stamp_checkpoint, verify_checkpoint
+
+    ap = argparse.ArgumentParser(
+        prog="graspkit checkpoint",
+        description="verify the sha256 digests of saved pipelines, or stamp them into a directory you trust",
+    )
+    ap.add_argument("action", choices=["verify", "stamp"])
+    ap.add_argument("dirs", nargs="+", help="model or checkpoint directories (config.json + weights.safetensors)")
+    ns = ap.parse_args(list(args))
+    for d in ns.dirs:
+        digests = (verify_checkpoint if ns.action == "verify" else stamp_checkpoint)(d)
+        done = "verified" if ns.action == "verify" else "stamped"
+        print(f"{d}: {done} " + ", ".join(f"{name} {h[:16]}" for name, h in digests.items()))
+    return 0
+
+
+def run_hydra_app(app: str, overrides: Sequence[str]) -> Any:
+    """Run Hydra app ``app`` as if ``graspkit app overrides...`` had been typed."""
+    from graspkit.config.hydra import run_hydra_app as run
 
     config_name, task = HYDRA_APPS[app]
-    register_component_configs()
-    main = hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)
-    saved = sys.argv
-    sys.argv = [f"graspkit {app}", *overrides]
-    try:
-        return main()
-    finally:
-        sys.argv = saved
+    return run(config_name, task, overrides, prog=f"graspkit {app}")
 
 
 def format_plugins() -> str:
@@ -157,11 +174,30 @@ def format_plugins() -> str:
     return "\n".join(lines)
 
 
+def debug_enabled() -> bool:
+    """``GRASPKIT_DEBUG`` set to anything but ``""``/``0``: errors show their traceback."""
+    return os.environ.get("GRASPKIT_DEBUG", "") not in ("", "0")
+
+
+def error_line(cmd: str, exc: BaseException) -> str:
+    """The one stderr line of a failed command: ``graspkit <cmd>: error: <message>`` (a multi-line
+    message joined with ``; ``); exceptions that are not graspkit's carry their type name."""
+    from graspkit.core.errors import GraspkitError
+
+    text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or repr(exc)
+    if not isinstance(exc, GraspkitError):
+        text = f"{type(exc).__name__}: {text} (GRASPKIT_DEBUG=1 shows the traceback)"
+    return f"graspkit {cmd}: error: {text}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    debug = debug_enabled()
+    if args and args[0] == "--debug":
+        debug, args = True, args[1:]
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE.strip())
-        print("\napps: " + ", ".join(["plugins", "sheet", *HYDRA_APPS]))
+        print("\napps: " + ", ".join(["plugins", "sheet", "checkpoint", *HYDRA_APPS]))
         return 0
     cmd, rest = args[0], args[1:]
     from graspkit.core.errors import GraspkitError
@@ -176,13 +212,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             from graspkit.bop.app import positional_overrides
 
             rest = positional_overrides(cmd, rest)
+        if cmd == "checkpoint":
+            return _checkpoint(rest)
         if cmd in HYDRA_APPS:
             run_hydra_app(cmd, rest)
             return 0
-    except GraspkitError as exc:
-        print(f"graspkit {cmd}: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"graspkit: unknown command {cmd!r}; commands: {', '.join(['plugins', *HYDRA_APPS])}", file=sys.stderr)
+    except Exception as exc:
+        if debug:
+            raise
+        print(error_line(cmd, exc), file=sys.stderr)
+        return 2 if isinstance(exc, GraspkitError) else 1
+    print(
+        f"graspkit: unknown command {cmd!r}; commands: {', '.join(['plugins', 'sheet', 'checkpoint', *HYDRA_APPS])}",
+        file=sys.stderr,
+    )
     return 2
 
 
