@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from graspkit.core._array import Array, default_atol, is_torch, namespace, to_numpy
-from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, format_indices
+from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, WidthError, format_indices
 
 
 def check_shape(x: Array, trailing: Sequence[int | None], name: str, *, batch_ndim: int | None = None) -> None:
@@ -94,3 +94,20 @@ def check_pose(T: Array, name: str, *, batch_ndim: int | None = None) -> None:
     bad = np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1) > 1e-6
     if bad.any():
         raise ShapeError(f"{name}: bottom row must be [0, 0, 0, 1] at indices {format_indices(bad)}")
+
+
+def check_widths(w: Array, name: str, *, max_width: float | None = None, gripper_name: str = "") -> None:
+    """Require opening widths ``0 <= w <= max_width * (1 + 1e-6)`` (metres; the upper bound only
+    when ``max_width`` is given, ``gripper_name`` names its gripper in the message). NaN is not
+    caught here (see :func:`check_finite`)."""
+    wn = to_numpy(w)
+    neg = wn < 0
+    if neg.any():
+        raise WidthError(f"{name}: negative width at indices {format_indices(neg.reshape(-1))}")
+    if max_width is not None:
+        over = wn > max_width * (1 + 1e-6)
+        if over.any():
+            raise WidthError(
+                f"{name}: above the {gripper_name!r} gripper's maximum {max_width} m at indices "
+                f"{format_indices(over.reshape(-1))} (largest {float(wn.max()):.4f} m)"
+            )

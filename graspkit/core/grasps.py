@@ -11,15 +11,15 @@ modulo it, explicitly.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import KW_ONLY, InitVar, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
-from graspkit.core.checks import check_finite, check_pose, check_same_length, check_shape
-from graspkit.core.errors import FrameError, ShapeError, WidthError, format_indices
+from graspkit.core.checks import check_finite, check_pose, check_same_length, check_shape, check_widths
+from graspkit.core.errors import FrameError, ShapeError
 from graspkit.core.gripper import ParallelJawGripper
 
 
@@ -35,9 +35,17 @@ class GraspSet:
         scores: ``(N,)`` confidence, or ``None`` for unscored grasps.
         contacts: ``(N, 2, 3)`` contact points ``[P1, P2]`` in ``frame``, or ``None``.
         gripper: gripper the grasps are for (used for the width bound), or ``None``.
+        validate: keyword-only, default ``True``: run every check below. ``False`` is the
+            *trusted* path for arrays the caller vouches for (e.g. a codec's output, built from
+            validated fields, or a rigid transform of a validated set): the arrays are only
+            converted to one float backend, nothing is checked, so invalid input is *not*
+            caught. The resulting object is indistinguishable from a validated one; methods
+            that build a new set (``subset``, ``with_scores``, ...) validate it again unless
+            noted.
 
     Raises:
-        ShapeError, NonFiniteError, NotARotationError, WidthError: on invalid input.
+        ShapeError, NonFiniteError, NotARotationError, WidthError: on invalid input (only with
+            ``validate=True``).
 
     Example:
         >>> import numpy as np
@@ -52,8 +60,10 @@ class GraspSet:
     scores: Array | None = None
     contacts: Array | None = None
     gripper: ParallelJawGripper | None = field(default=None)
+    _: KW_ONLY
+    validate: InitVar[bool] = True
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, validate: bool) -> None:
         poses = as_float_array(self.poses)
         object.__setattr__(self, "poses", poses)
         object.__setattr__(self, "widths", as_float_array(self.widths, like=poses))
@@ -61,22 +71,18 @@ class GraspSet:
             object.__setattr__(self, "scores", as_float_array(self.scores, like=poses))
         if self.contacts is not None:
             object.__setattr__(self, "contacts", as_float_array(self.contacts, like=poses))
+        if validate:
+            self._validate(poses)
+
+    def _validate(self, poses: Array) -> None:
         if not isinstance(self.frame, str) or not self.frame:
             raise FrameError(f"frame: expected a non-empty frame name, got {self.frame!r}")
         check_pose(poses, "poses", batch_ndim=1)
         check_shape(self.widths, (), "widths", batch_ndim=1)
         check_same_length("poses", poses, "widths", self.widths)
         check_finite(self.widths, "widths")
-        w = to_numpy(self.widths)
-        if (w < 0).any():
-            raise WidthError(f"widths: negative width at indices {format_indices(w < 0)}")
-        if self.gripper is not None:
-            over = w > self.gripper.max_width * (1 + 1e-6)
-            if over.any():
-                raise WidthError(
-                    f"widths: above the {self.gripper.name!r} gripper's maximum {self.gripper.max_width} m at "
-                    f"indices {format_indices(over)} (largest {float(w.max()):.4f} m)"
-                )
+        g = self.gripper
+        check_widths(self.widths, "widths", max_width=g and g.max_width, gripper_name=g.name if g else "")
         if self.scores is not None:
             check_shape(self.scores, (), "scores", batch_ndim=1)
             check_same_length("poses", poses, "scores", self.scores)
@@ -132,11 +138,16 @@ class GraspSet:
     # ------------------------------------------------------------------ transforms
     def transformed(self, T_target_from_source: Array, target_frame: str) -> GraspSet:
         """The same grasps expressed in ``target_frame``; ``T_target_from_source`` is ``(4, 4)``
-        and maps this set's frame into the target frame."""
+        and maps this set's frame into the target frame.
+
+        ``T`` is validated; the result is not validated again (a rigid transform of a valid set
+        is valid: rotations stay orthonormal to rounding, widths are unchanged)."""
         T = as_float_array(T_target_from_source, like=self.poses)
         check_pose(T, "T_target_from_source", batch_ndim=0)
         contacts = None if self.contacts is None else se3.transform_points(T, self.contacts)
-        return replace(self, poses=se3.pose_compose(T, self.poses), frame=target_frame, contacts=contacts)
+        return replace(
+            self, poses=se3.pose_compose(T, self.poses), frame=target_frame, contacts=contacts, validate=False
+        )
 
     def swap_fingers(self) -> GraspSet:
         """Rotate every grasp 180 degrees about its approach axis: ``x -> -x``, ``y -> -y``,

@@ -24,7 +24,7 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, is_torch, namespace
+from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ContextError, FieldError, FrameError, ShapeError
@@ -100,6 +100,29 @@ class CodecContext:
 
     def platform_normal_like(self, like: Array) -> Array:
         return as_float_array(self.platform_normal, like=like)
+
+    def T_between(self, target: str, source: str, who: str) -> np.ndarray:
+        """``(4, 4)`` float64 numpy ``T_target_from_source`` between the ``"camera"`` and ``"base"``
+        frames (identity when they are equal; a constant: no gradient flows into it).
+
+        Raises:
+            FrameError: a frame other than ``"camera"`` / ``"base"``.
+            ContextError: the frames differ and ``T_base_from_cam`` is absent.
+        """
+        for f in (target, source):
+            if f not in ("camera", "base"):
+                raise FrameError(f"{who}: cannot express grasps in frame {source!r} in the {target!r} frame")
+        if target == source:
+            return np.eye(4)
+        if self.T_base_from_cam is None:
+            raise ContextError(f"{who}: needs T_base_from_cam in the CodecContext")
+        T = np.asarray(to_numpy(self.T_base_from_cam), dtype=np.float64)
+        return T if (target, source) == ("base", "camera") else to_numpy(se3.pose_inverse(T))
+
+    def platform_normal_in(self, frame: str, who: str) -> np.ndarray:
+        """``(3,)`` float64 numpy platform normal expressed in ``"base"`` or ``"camera"``."""
+        n = np.asarray(to_numpy(self.platform_normal), dtype=np.float64)
+        return self.T_between(frame, "base", who)[:3, :3] @ n
 
     def grasps_in(self, grasps: GraspSet, frame: str, who: str) -> GraspSet:
         """Express ``grasps`` in ``"camera"`` or ``"base"`` using ``T_base_from_cam``."""

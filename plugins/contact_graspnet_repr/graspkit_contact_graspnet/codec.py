@@ -14,9 +14,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
-from graspkit.core.checks import check_finite
+from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.checks import check_finite, check_widths
 from graspkit.core.errors import (
     ContextError,
     DegenerateGraspError,
@@ -90,6 +90,12 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         min_sin_angle: smallest admissible ``sin`` of the angle between ``n_x`` and ``n_z``
             (default ``1e-3``, about 0.057 degrees) before decoding calls them parallel.
         unit_tol: allowed ``| |v| - 1 |`` for ``n_x`` and ``n_z`` (default ``1e-3``).
+        compile: evaluate torch inputs with a ``torch.compile`` (inductor) fused kernel (default
+            ``False``: eager); the first call per process and operation compiles.
+
+    Evaluation: one fused kernel per operation (:mod:`graspkit.core._fused`), cache-blocked on
+    numpy and on torch without autograd, whole and differentiable under autograd or on a GPU;
+    ``validate=False`` skips every check (the trusted path).
 
     Example:
         >>> import numpy as np
@@ -110,69 +116,75 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         FieldSpec("w", (), "m", "none", "opening width |P2 - P1|"),
     )
 
-    def __init__(self, *, min_sin_angle: float = 1e-3, unit_tol: float = 1e-3) -> None:
+    def __init__(self, *, min_sin_angle: float = 1e-3, unit_tol: float = 1e-3, compile: bool = False) -> None:
         if not 0.0 < min_sin_angle < 1.0:
             raise ContextError(f"{self.name}: min_sin_angle must lie in (0, 1), got {min_sin_angle}")
         if not unit_tol > 0.0:
             raise ContextError(f"{self.name}: unit_tol must be positive, got {unit_tol}")
         self.min_sin_angle = float(min_sin_angle)
         self.unit_tol = float(unit_tol)
+        self.compile = bool(compile)
+        self._compiled_kernels: dict = {}
 
     # ------------------------------------------------------------------ decode
-    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet:
+    def decode(self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True) -> GraspSet:
         """Fields -> grasps in the camera frame (see the class docstring for the formula).
 
         Args:
-            fields: ``P1 (N, 3)``, ``n_x (N, 3)``, ``n_z (N, 3)``, ``w (N,)``; numpy or torch.
+            fields: ``P1 (N, 3)``, ``n_x (N, 3)``, ``n_z (N, 3)``, ``w (N,)``; numpy or torch
+                (float32 fields are decoded in float32).
             context: supplies ``gripper`` (contact depth, maximum width).
+            validate: ``True`` (default) checks the fields and raises the errors below. ``False``
+                is the trusted path for fields the caller vouches for (exactly the declared
+                fields, ``(N, ...)`` arrays of one backend and float dtype, finite, unit
+                directions not parallel, widths in range): no check runs, and the result is
+                identical to the validated path's.
 
         Returns:
             GraspSet in frame ``"camera"`` with ``gripper=context.gripper`` and contacts
-            ``[P1, P1 + w n_x]``, in the fields' backend and dtype.
+            ``[P1, P1 + w n_x]``, in the fields' backend and dtype. The poses are proper
+            rotations by construction, so the set is not validated a second time.
 
         Raises:
             FieldError: missing/unknown field, or ``n_x`` / ``n_z`` not unit.
-            ShapeError, NonFiniteError: bad shapes, NaN or inf.
+            ShapeError, NonFiniteError: bad shapes, NaN or inf (also in the decoded contacts).
             DegenerateGraspError: ``n_z`` (near) parallel to ``n_x``.
             WidthError: ``w`` negative or above ``context.gripper.max_width``.
         """
-        f, _ = self.check_fields(fields)
+        if validate:
+            f, _ = self.check_fields(fields)
+            self.check_unit(f["n_x"], "n_x", tol=self.unit_tol)
+            self.check_unit(f["n_z"], "n_z", tol=self.unit_tol)
+            _check_widths(f["w"], context.gripper, f"{self.name}.w")
+        else:
+            f = fields
         P1, w = f["P1"], f["w"]
-        self.check_unit(f["n_x"], "n_x", tol=self.unit_tol)
-        self.check_unit(f["n_z"], "n_z", tol=self.unit_tol)
-        _check_widths(w, context.gripper, f"{self.name}.w")
-        xp = namespace(P1)
-        b = se3.normalize(f["n_x"])
-        a = se3.normalize(f["n_z"])
-        a_perp = a - se3.dot(a, b)[:, None] * b
-        sin_ab = se3.vector_norm(a_perp)
-        parallel = to_numpy(sin_ab < self.min_sin_angle)
-        if parallel.any():
-            raise DegenerateGraspError(
-                f"{self.name}: approach n_z is (near) parallel to the baseline n_x (sin of their angle below "
-                f"{self.min_sin_angle:g}) at indices {format_indices(parallel)}; the pose is undetermined"
-            )
-        a = a_perp / sin_ab[:, None]
-        R = se3.rotmat_from_columns(b, se3.cross(a, b), a)
-        d = context.gripper.contact_depth
-        t = P1 + (w / 2.0)[:, None] * b - d * a
-        contacts = xp.stack([P1, P1 + w[:, None] * b], axis=1)
+        inputs = (*columns(P1), *columns(f["n_x"]), *columns(f["n_z"]), w)
+        outs = (POSE, CONTACTS, SCALAR) if validate else (POSE, CONTACTS)
+        compiled = self._compiled("decode", _decode_kernel, outs)
+        res = evaluate(_decode_kernel, (context.gripper.contact_depth,), inputs, outs, compiled=compiled)
+        if validate:
+            parallel = to_numpy(res[2] < self.min_sin_angle)
+            if parallel.any():
+                raise DegenerateGraspError(
+                    f"{self.name}: approach n_z is (near) parallel to the baseline n_x (sin of their angle below "
+                    f"{self.min_sin_angle:g}) at indices {format_indices(parallel)}; the pose is undetermined"
+                )
+            check_finite(res[1], f"{self.name}: decoded contacts")
         return GraspSet(
-            poses=se3.pose_from_rotmat_translation(R, t),
-            widths=w,
-            frame="camera",
-            contacts=contacts,
-            gripper=context.gripper,
+            poses=res[0], widths=w, frame="camera", contacts=res[1], gripper=context.gripper, validate=False
         )
 
     # ------------------------------------------------------------------ encode
-    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields:
+    def encode(self, grasps: GraspSet, context: CodecContext, *, validate: bool = True) -> Fields:
         """Grasps (camera or base frame) -> fields in the camera frame.
 
         Args:
             grasps: canonical-frame grasps for ``context.gripper``; in frame ``"camera"``, or
                 ``"base"`` together with ``context.T_base_from_cam``.
             context: supplies ``gripper`` and, for base-frame grasps, ``T_base_from_cam``.
+            validate: ``False`` skips the gripper and width checks (trusted path); the fields
+                are identical to the validated path's.
 
         Returns:
             ``{"P1": (N, 3), "n_x": (N, 3), "n_z": (N, 3), "w": (N,)}`` in the grasps' backend and
@@ -185,38 +197,69 @@ class ContactGraspNetRepresentation(BaseRepresentation):
             WidthError: a width above ``context.gripper.max_width``.
         """
         gripper = context.gripper
-        if grasps.gripper is not None and grasps.gripper != gripper:
-            raise ContextError(
-                f"{self.name}: grasps are for gripper {grasps.gripper.name!r} but the context's gripper is "
-                f"{gripper.name!r} (different geometry); P1 depends on the contact depth"
-            )
-        cam = context.grasps_in(grasps, "camera", self.name)
-        _check_widths(cam.widths, gripper, f"{self.name}.w (grasps.widths)")
-        P1 = gripper.contact_points(cam.poses, cam.widths)[:, 0]
-        return {
-            "P1": P1,
-            "n_x": _copy(cam.poses[:, :3, 0]),
-            "n_z": _copy(cam.poses[:, :3, 2]),
-            "w": _copy(cam.widths),
-        }
+        if validate:
+            if grasps.gripper is not None and grasps.gripper != gripper:
+                raise ContextError(
+                    f"{self.name}: grasps are for gripper {grasps.gripper.name!r} but the context's gripper is "
+                    f"{gripper.name!r} (different geometry); P1 depends on the contact depth"
+                )
+            _check_widths(grasps.widths, gripper, f"{self.name}.w (grasps.widths)")
+        T = context.T_between("camera", grasps.frame, self.name)
+        consts = (*T[:3, :3].reshape(-1).tolist(), *T[:3, 3].tolist(), gripper.contact_depth)
+        P = grasps.poses
+        inputs = (*(P[:, r, c] for c in (0, 2, 3) for r in range(3)), grasps.widths)
+        outs = (vector(3), vector(3), vector(3), SCALAR)
+        compiled = self._compiled("encode", _encode_kernel, outs)
+        res = evaluate(_encode_kernel, consts, inputs, outs, compiled=compiled)
+        return {"P1": res[0], "n_x": res[1], "n_z": res[2], "w": res[3]}
+
+    def _compiled(self, op: str, kernel, outs: tuple[Out, ...]):
+        """The ``torch.compile``-d kernel for ``op`` (``None`` unless ``compile=True``)."""
+        if not self.compile:
+            return None
+        key = (op, len(outs))
+        if key not in self._compiled_kernels:
+            self._compiled_kernels[key] = compiled_whole(kernel, outs)
+        return self._compiled_kernels[key]
 
 
-def _copy(x: Array) -> Array:
-    """A fresh array (torch: ``clone``, which keeps the autograd graph)."""
-    return x.clone() if is_torch(x) else np.array(x, copy=True)
+def _decode_kernel(o, c, p0, p1, p2, b0, b1, b2, a0, a1, a2, w):
+    """``build_6d_grasp`` on component columns; ``c = (contact_depth,)``. Returns the pose
+    entries, the contacts ``P1, P2`` and ``sin(angle(n_x, n_z))``."""
+    ib = 1.0 / o.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    b0, b1, b2 = b0 * ib, b1 * ib, b2 * ib
+    ia = 1.0 / o.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a0, a1, a2 = a0 * ia, a1 * ia, a2 * ia
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    a0, a1, a2 = a0 - ab * b0, a1 - ab * b1, a2 - ab * b2
+    sin_ab = o.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    isin = 1.0 / sin_ab
+    a0, a1, a2 = a0 * isin, a1 * isin, a2 * isin
+    y0, y1, y2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    d, h = c[0], w * 0.5
+    t0, t1, t2 = p0 + h * b0 - d * a0, p1 + h * b1 - d * a1, p2 + h * b2 - d * a2
+    q0, q1, q2 = p0 + w * b0, p1 + w * b1, p2 + w * b2
+    return (b0, b1, b2, y0, y1, y2, a0, a1, a2, t0, t1, t2, p0, p1, p2, q0, q1, q2, sin_ab)
+
+
+def _encode_kernel(o, c, x0, x1, x2, z0, z1, z2, t0, t1, t2, w):
+    """Fields from the pose columns ``x, z, t`` (frame ``f``) and widths; ``c``: ``R_cam_from_f``
+    (9, row-major), ``t_cam_from_f`` (3), contact depth. Returns ``P1, n_x, n_z, w``."""
+    xc0 = c[0] * x0 + c[1] * x1 + c[2] * x2
+    xc1 = c[3] * x0 + c[4] * x1 + c[5] * x2
+    xc2 = c[6] * x0 + c[7] * x1 + c[8] * x2
+    zc0 = c[0] * z0 + c[1] * z1 + c[2] * z2
+    zc1 = c[3] * z0 + c[4] * z1 + c[5] * z2
+    zc2 = c[6] * z0 + c[7] * z1 + c[8] * z2
+    d, h = c[12], w * 0.5
+    P0 = c[0] * t0 + c[1] * t1 + c[2] * t2 + c[9] + d * zc0 - h * xc0
+    P1 = c[3] * t0 + c[4] * t1 + c[5] * t2 + c[10] + d * zc1 - h * xc1
+    P2 = c[6] * t0 + c[7] * t1 + c[8] * t2 + c[11] + d * zc2 - h * xc2
+    return (P0, P1, P2, xc0, xc1, xc2, zc0, zc1, zc2, w * 1.0)
 
 
 def _check_widths(w: Array, gripper: ParallelJawGripper, label: str) -> None:
-    wn = to_numpy(w)
-    neg = wn < 0
-    if neg.any():
-        raise WidthError(f"{label}: negative width at indices {format_indices(neg)}")
-    over = wn > gripper.max_width * (1 + WIDTH_RTOL)
-    if over.any():
-        raise WidthError(
-            f"{label}: above the {gripper.name!r} gripper's maximum {gripper.max_width} m at indices "
-            f"{format_indices(over)} (largest {float(wn.max()):.4f} m)"
-        )
+    check_widths(w, label, max_width=gripper.max_width, gripper_name=gripper.name)
 
 
 # ---------------------------------------------------------------------- width bins

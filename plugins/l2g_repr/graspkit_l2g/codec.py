@@ -15,6 +15,8 @@ import numpy as np
 
 from graspkit.core import se3
 from graspkit.core._array import Array, as_float_array, default_atol, namespace, to_numpy
+from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.checks import check_finite, check_widths
 from graspkit.core.errors import (
     DegenerateGraspError,
     InfeasibleAngleError,
@@ -66,35 +68,93 @@ def l2g_axes(P1: Array, P2: Array, up: Array) -> L2GAxes:
     """L2G's ``getOrientation2`` reference axes for contacts ``P1``, ``P2``.
 
     ``centre = (P1 + P2) / 2``; ``X = normalize(P1 - centre)``, negated where ``X . up <= 0``;
-    ``tY = normalize(up x X)``; ``tZ = X x tY``. Encoder and decoder both call this, on the
+    ``tY = normalize(up x X)``; ``tZ = X x tY``. Computed as ``b = normalize(P2 - P1)`` (the
+    canonical closing axis; ``normalize(P1 - centre) = -b``) and ``X = b`` where ``b . up >= 0``,
+    else ``-b``. Encoder and decoder both evaluate these expressions (:func:`_axes`), on the
     same contact floats, so they always take the same sign decision for ``X`` (which matters
     for horizontal contact axes, ``X . up = 0``, where L2G negates).
 
-    Degenerate rows (zero width, contact axis parallel to ``up``) get finite placeholder axes
-    (a guarded division) and are flagged in the result; the callers raise on them.
+    Degenerate rows (zero width, contact axis parallel to ``up``) get non-finite placeholder
+    axes and are flagged in the result; the callers raise on them.
 
     Args:
         P1: ``(N, 3)`` contact c1, m, base frame.
         P2: ``(N, 3)`` contact c2, m, base frame (same backend and dtype).
-        up: ``(3,)`` unit platform normal in the same backend and dtype.
+        up: ``(3,)`` unit platform normal (any backend; used as constants).
     Returns:
         :class:`L2GAxes`.
     """
-    xp = namespace(P1, P2)
     tol = default_atol(P1)
-    centre = (P1 + P2) / 2.0
-    half = P1 - centre
-    half_len = se3.vector_norm(half)
-    width = se3.vector_norm(P2 - P1)
+    consts = tuple(float(v) for v in to_numpy(up).reshape(-1))
+    X, tY, tZ, centre, width, tilt = evaluate(
+        _axes_kernel, consts, (*columns(P1), *columns(P2)), (vector(3), vector(3), vector(3), vector(3), SCALAR, SCALAR)
+    )
     zero_width = width <= tol
-    X = half / xp.where(zero_width, xp.ones_like(half_len), half_len)[:, None]
-    X = xp.where((se3.dot(X, up) <= 0.0)[:, None], -X, X)
-    up_x = se3.cross(up, X)
-    tilt = se3.vector_norm(up_x)
     parallel = (tilt <= tol) | zero_width
-    tY = up_x / xp.where(parallel, xp.ones_like(tilt), tilt)[:, None]
-    tZ = se3.cross(X, tY)
     return L2GAxes(X, tY, tZ, centre, width, tilt, zero_width, parallel, tol)
+
+
+def _axes(o, u0, u1, u2, p0, p1, p2, q0, q1, q2):
+    """Component form of :func:`l2g_axes` for contacts ``p = P1``, ``q = P2`` and up ``u``.
+
+    Returns ``(b, X, tY, tZ, width, tilt)`` with ``b = (P2 - P1) / width`` the closing axis
+    (vectors as 3-tuples of columns)."""
+    d0, d1, d2 = q0 - p0, q1 - p1, q2 - p2
+    width = o.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    iw = 1.0 / width
+    b0, b1, b2 = d0 * iw, d1 * iw, d2 * iw
+    sg = o.where(b0 * u0 + b1 * u1 + b2 * u2 >= 0.0, 1.0, -1.0)
+    X0, X1, X2 = sg * b0, sg * b1, sg * b2
+    k0, k1, k2 = u1 * X2 - u2 * X1, u2 * X0 - u0 * X2, u0 * X1 - u1 * X0
+    tilt = o.sqrt(k0 * k0 + k1 * k1 + k2 * k2)
+    it = 1.0 / tilt
+    y0, y1, y2 = k0 * it, k1 * it, k2 * it
+    z0, z1, z2 = X1 * y2 - X2 * y1, X2 * y0 - X0 * y2, X0 * y1 - X1 * y0
+    return (b0, b1, b2), (X0, X1, X2), (y0, y1, y2), (z0, z1, z2), width, tilt
+
+
+def _axes_kernel(o, c, p0, p1, p2, q0, q1, q2):
+    """:func:`l2g_axes` as a kernel (``c`` = up): ``X, tY, tZ, centre, width, tilt``."""
+    _, X, tY, tZ, width, tilt = _axes(o, c[0], c[1], c[2], p0, p1, p2, q0, q1, q2)
+    return (*X, *tY, *tZ, (p0 + q0) * 0.5, (p1 + q1) * 0.5, (p2 + q2) * 0.5, width, tilt)
+
+
+def _decode_kernel(o, c, p0, p1, p2, q0, q1, q2, phi):
+    """Decoding on component columns; ``c`` = up (3), contact depth. Returns the pose entries
+    (closing ``b``, ``y = a x b``, approach ``a = -Z``, origin), the contacts, width and tilt."""
+    b, _, tY, tZ, width, tilt = _axes(o, c[0], c[1], c[2], p0, p1, p2, q0, q1, q2)
+    phi = o.clip(phi, 0.0, math.pi)
+    cp, sp = o.cos(phi), o.sin(phi)
+    a0, a1, a2 = -(cp * tY[0] + sp * tZ[0]), -(cp * tY[1] + sp * tZ[1]), -(cp * tY[2] + sp * tZ[2])
+    b0, b1, b2 = b
+    y0, y1, y2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    cd = c[3]
+    t0, t1, t2 = (p0 + q0) * 0.5 - cd * a0, (p1 + q1) * 0.5 - cd * a1, (p2 + q2) * 0.5 - cd * a2
+    return (b0, b1, b2, y0, y1, y2, a0, a1, a2, t0, t1, t2, p0, p1, p2, q0, q1, q2, width, tilt)
+
+
+def _encode_kernel(o, c, x0, x1, x2, z0, z1, z2, t0, t1, t2, w):
+    """Encoding from the pose columns ``x, z, t`` (frame ``f``) and widths; ``c``:
+    ``R_base_from_f`` (9, row-major), ``t_base_from_f`` (3), up (3), contact depth. Returns
+    ``P1, P2, phi`` and, for the checks, width, tilt and ``sin(phi)``."""
+    xb0 = c[0] * x0 + c[1] * x1 + c[2] * x2
+    xb1 = c[3] * x0 + c[4] * x1 + c[5] * x2
+    xb2 = c[6] * x0 + c[7] * x1 + c[8] * x2
+    zb0 = c[0] * z0 + c[1] * z1 + c[2] * z2
+    zb1 = c[3] * z0 + c[4] * z1 + c[5] * z2
+    zb2 = c[6] * z0 + c[7] * z1 + c[8] * z2
+    cd, h = c[15], w * 0.5
+    m0 = c[0] * t0 + c[1] * t1 + c[2] * t2 + c[9] + cd * zb0
+    m1 = c[3] * t0 + c[4] * t1 + c[5] * t2 + c[10] + cd * zb1
+    m2 = c[6] * t0 + c[7] * t1 + c[8] * t2 + c[11] + cd * zb2
+    p0, p1, p2 = m0 - h * xb0, m1 - h * xb1, m2 - h * xb2
+    q0, q1, q2 = m0 + h * xb0, m1 + h * xb1, m2 + h * xb2
+    _, _, tY, tZ, width, tilt = _axes(o, c[12], c[13], c[14], p0, p1, p2, q0, q1, q2)
+    # Z = -approach; cos(phi) = Z . tY, sin(phi) = Z . tZ
+    cp = -(zb0 * tY[0] + zb1 * tY[1] + zb2 * tY[2])
+    sp = -(zb0 * tZ[0] + zb1 * tZ[1] + zb2 * tZ[2])
+    phi = o.atan2(o.clip(sp, 0.0, None), cp)
+    return (p0, p1, p2, q0, q1, q2, phi, width, tilt, sp)
 
 
 def l2g_phi_to_monograsp_cos(phi: Array, P1: Array, P2: Array, platform_normal: Array) -> Array:
@@ -185,6 +245,14 @@ class L2GRepresentation(BaseRepresentation):
         ``sin(phi)`` in ``[-tol, 0)`` is clamped to 0. :meth:`representable_mask` tells
         the representable grasps beforehand.
 
+    Args:
+        compile: evaluate torch inputs with a ``torch.compile`` (inductor) fused kernel (default
+            ``False``: eager); the first call per process and operation compiles.
+
+    Evaluation: one fused kernel per operation (:mod:`graspkit.core._fused`), cache-blocked on
+    numpy and on torch without autograd, whole and differentiable under autograd or on a GPU;
+    ``validate=False`` skips every check (the trusted path).
+
     Example:
         >>> import numpy as np
         >>> from graspkit import CodecContext
@@ -204,58 +272,75 @@ class L2GRepresentation(BaseRepresentation):
         FieldSpec("phi", (), "rad", "none", "L2G angle in [0, pi]: -approach = cos(phi) tY + sin(phi) tZ"),
     )
 
+    def __init__(self, *, compile: bool = False) -> None:
+        self.compile = bool(compile)
+        self._compiled_kernels: dict = {}
+
     # ------------------------------------------------------------------ decode
-    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet:
+    def decode(self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True) -> GraspSet:
         """L2G fields -> GraspSet in the ``"base"`` frame (see the class docstring).
 
         Args:
-            fields: ``{"P1": (N, 3) m, "P2": (N, 3) m, "phi": (N,) rad}``, base frame.
+            fields: ``{"P1": (N, 3) m, "P2": (N, 3) m, "phi": (N,) rad}``, base frame (float32
+                fields are decoded in float32).
             context: supplies ``platform_normal``, ``gripper`` and ``angle_policy``.
+            validate: ``True`` (default) checks the fields and raises the errors below. ``False``
+                is the trusted path for fields the caller vouches for (exactly the declared
+                fields, ``(N, ...)`` arrays of one backend and float dtype, finite, no
+                degenerate grasp, widths in range, ``phi`` in ``[0, pi]`` or the clamp policy):
+                no check runs, and the result is identical to the validated path's.
         Returns:
             GraspSet (``frame="base"``, ``gripper=context.gripper``, ``contacts=[P1, P2]``)
-            in the fields' backend and dtype.
+            in the fields' backend and dtype; its rotations are orthonormal by construction
+            (closing, ``tY`` and ``tZ`` are built from one unit axis), so it is not validated
+            a second time.
         Raises:
             FieldError, ShapeError, NonFiniteError: malformed fields.
             InfeasibleAngleError: ``phi`` outside ``[0, pi]`` with ``angle_policy="raise"``.
             DegenerateGraspError: zero width or contact axis parallel to the platform normal.
             WidthError: width above the gripper's maximum.
         """
-        f, _ = self.check_fields(fields)
-        P1, P2, phi = f["P1"], f["P2"], f["phi"]
-        xp = namespace(P1)
-        pi = as_float_array(math.pi, like=phi)
-        outside = (phi < 0.0) | (phi > pi)
-        if bool(xp.any(outside)):
+        if validate:
+            f, _ = self.check_fields(fields)
+            phi = f["phi"]
             if context.angle_policy == "raise":
-                raise InfeasibleAngleError(
-                    f"{self.name}.phi: outside [0, pi] at indices {format_indices(to_numpy(outside))} "
-                    f"(angle_policy='raise'; use 'clamp' to clip to [0, pi])"
-                )
-            phi = xp.clip(phi, 0.0, pi)
-        up = context.platform_normal_like(P1)
-        axes = l2g_axes(P1, P2, up)
-        self._raise_degenerate(axes, DegenerateGraspError, "decode")
-        Z = xp.cos(phi)[:, None] * axes.tY + xp.sin(phi)[:, None] * axes.tZ
-        approach = -Z
-        closing = (P2 - P1) / axes.width[:, None]
-        R = se3.rotmat_from_columns(closing, se3.cross(approach, closing), approach)
-        t = axes.centre - context.gripper.contact_depth * approach
+                xp = namespace(phi)
+                outside = (phi < 0.0) | (phi > math.pi)
+                if bool(xp.any(outside)):
+                    raise InfeasibleAngleError(
+                        f"{self.name}.phi: outside [0, pi] at indices {format_indices(to_numpy(outside))} "
+                        f"(angle_policy='raise'; use 'clamp' to clip to [0, pi])"
+                    )
+        else:
+            f = fields
+        P1 = f["P1"]
+        consts = (*context.platform_normal_in("base", self.name).tolist(), context.gripper.contact_depth)
+        inputs = (*columns(P1), *columns(f["P2"]), f["phi"])
+        outs = (POSE, CONTACTS, SCALAR, SCALAR) if validate else (POSE, CONTACTS, SCALAR)
+        compiled = self._compiled("decode", _decode_kernel, outs)
+        res = evaluate(_decode_kernel, consts, inputs, outs, compiled=compiled)
+        width = res[2]
+        if validate:
+            tol = default_atol(P1)
+            self._raise_degenerate(width <= tol, res[3] <= tol, DegenerateGraspError, "decode", tol)
+            g = context.gripper
+            check_widths(width, "widths", max_width=g.max_width, gripper_name=g.name)
+            check_finite(res[0][:, :3, 3], f"{self.name}: decoded hand-base origins")
         return GraspSet(
-            poses=se3.pose_from_rotmat_translation(R, t),
-            widths=axes.width,
-            frame="base",
-            contacts=xp.stack([P1, P2], axis=1),
-            gripper=context.gripper,
+            poses=res[0], widths=width, frame="base", contacts=res[1], gripper=context.gripper, validate=False
         )
 
     # ------------------------------------------------------------------ encode
-    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields:
+    def encode(self, grasps: GraspSet, context: CodecContext, *, validate: bool = True) -> Fields:
         """GraspSet -> L2G fields (see the class docstring).
 
         Args:
             grasps: N grasps in ``"base"`` or ``"camera"`` (the latter needs
                 ``context.T_base_from_cam``).
             context: supplies ``platform_normal``, ``gripper`` and ``T_base_from_cam``.
+            validate: ``False`` skips the representability checks (the caller vouches that
+                every grasp is representable, e.g. after :meth:`representable_mask`); the fields
+                are identical to the validated path's.
         Returns:
             ``{"P1": (N, 3), "P2": (N, 3), "phi": (N,)}`` in the grasps' backend and dtype, base frame.
         Raises:
@@ -263,43 +348,65 @@ class L2GRepresentation(BaseRepresentation):
                 closing axis parallel to the platform normal (indices named).
             ContextError, FrameError: the grasps cannot be expressed in the base frame.
         """
-        P1, P2, phi, bad_sin, axes = self._encode_parts(grasps, context)
-        self._raise_degenerate(axes, UnrepresentableGraspError, "encode", bad_sin=bad_sin)
-        return {"P1": P1, "P2": P2, "phi": phi}
+        res = self._encode_parts(grasps, context, checks=validate)
+        if validate:
+            zero, parallel, upward = self._encode_problems(res, res[0])
+            self._raise_degenerate(zero, parallel, UnrepresentableGraspError, "encode", default_atol(res[0]), upward)
+        return {"P1": res[0], "P2": res[1], "phi": res[2]}
 
     def representable_mask(self, grasps: GraspSet, context: CodecContext) -> Array:
         """``(N,)`` bool (grasps' backend): True where :meth:`encode` succeeds, i.e. nonzero width,
         closing axis not parallel to the platform normal and approach not pointing away from
         the platform (``sin(phi) >= -tol``). Filter with ``grasps.subset(mask)``."""
-        _, _, _, bad_sin, axes = self._encode_parts(grasps, context)
-        return ~(axes.degenerate | bad_sin)
+        res = self._encode_parts(grasps, context, checks=True)
+        zero, parallel, upward = self._encode_problems(res, res[0])
+        return ~(zero | parallel | upward)
 
-    def _encode_parts(self, grasps: GraspSet, context: CodecContext):
-        base = context.grasps_in(grasps, "base", self.name)
-        xp = namespace(base.poses)
-        contacts = base.contact_points(context.gripper)
-        P1, P2 = contacts[:, 0, :], contacts[:, 1, :]
-        up = context.platform_normal_like(base.poses)
-        axes = l2g_axes(P1, P2, up)
-        Z = -base.approach
-        cos_phi = se3.dot(Z, axes.tY)
-        sin_phi = se3.dot(Z, axes.tZ)
-        bad_sin = (sin_phi < -axes.tol) & ~axes.degenerate
-        phi = xp.atan2(xp.clip(sin_phi, 0.0, None), cos_phi)
-        return P1, P2, phi, bad_sin, axes
+    # ------------------------------------------------------------------ helpers
+    def _compiled(self, op: str, kernel, outs: tuple[Out, ...]):
+        """The ``torch.compile``-d kernel for ``op`` (``None`` unless ``compile=True``)."""
+        if not self.compile:
+            return None
+        key = (op, len(outs))
+        if key not in self._compiled_kernels:
+            self._compiled_kernels[key] = compiled_whole(kernel, outs)
+        return self._compiled_kernels[key]
 
-    def _raise_degenerate(self, axes: L2GAxes, error: type[Exception], op: str, bad_sin: Array | None = None) -> None:
-        zero = to_numpy(axes.zero_width)
-        parallel = to_numpy(axes.parallel) & ~zero
-        upward = to_numpy(bad_sin) if bad_sin is not None else np.zeros_like(zero)
+    def _encode_parts(self, grasps: GraspSet, context: CodecContext, *, checks: bool) -> list[Array]:
+        """``[P1, P2, phi]`` and, with ``checks``, ``[width, tilt, sin(phi)]`` per grasp."""
+        T = context.T_between("base", grasps.frame, self.name)
+        up = context.platform_normal_in("base", self.name)
+        consts = (*T[:3, :3].reshape(-1).tolist(), *T[:3, 3].tolist(), *up.tolist(), context.gripper.contact_depth)
+        P = grasps.poses
+        inputs = (*(P[:, r, c] for c in (0, 2, 3) for r in range(3)), grasps.widths)
+        outs = (vector(3), vector(3), SCALAR, *((SCALAR, SCALAR, SCALAR) if checks else ()))
+        return evaluate(_encode_kernel, consts, inputs, outs, compiled=self._compiled("encode", _encode_kernel, outs))
+
+    @staticmethod
+    def _encode_problems(res: list[Array], like: Array) -> tuple[Array, Array, Array]:
+        """``(N,)`` bool masks (zero width, contact axis parallel to up, approach away from the
+        platform) from :meth:`_encode_parts`'s check outputs."""
+        tol = default_atol(like)
+        width, tilt, sin_phi = res[3], res[4], res[5]
+        zero = width <= tol
+        parallel = (tilt <= tol) & ~zero
+        upward = (sin_phi < -tol) & ~(zero | parallel)
+        return zero, parallel, upward
+
+    def _raise_degenerate(
+        self, zero: Array, parallel: Array, error: type[Exception], op: str, tol: float, upward: Array | None = None
+    ) -> None:
+        zero = to_numpy(zero)
+        parallel = to_numpy(parallel) & ~zero
+        upward = to_numpy(upward) if upward is not None else np.zeros_like(zero)
         if not (zero.any() or parallel.any() or upward.any()):
             return
         parts = []
         if zero.any():
-            parts.append(f"zero width |P2 - P1| <= {axes.tol:g} m at indices {format_indices(zero)}")
+            parts.append(f"zero width |P2 - P1| <= {tol:g} m at indices {format_indices(zero)}")
         if parallel.any():
             parts.append(
-                f"contact axis parallel to the platform normal (|up x X| <= {axes.tol:g}) at indices "
+                f"contact axis parallel to the platform normal (|up x X| <= {tol:g}) at indices "
                 f"{format_indices(parallel)}"
             )
         if upward.any():

@@ -12,7 +12,9 @@ import math
 from collections.abc import Mapping
 
 from graspkit.core import se3
-from graspkit.core._array import Array, default_atol, eps_for, is_torch, namespace, to_numpy
+from graspkit.core._array import Array, default_atol, eps_for, namespace, to_numpy
+from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.checks import check_finite, check_widths
 from graspkit.core.errors import (
     ConfigError,
     DegenerateGraspError,
@@ -113,6 +115,14 @@ class MonoGraspRepresentation(BaseRepresentation):
             about ``delta / s`` for an error ``delta`` in ``n_x``, so a pipeline decoding network
             predictions may want a larger value (e.g. ``0.05``).
         approach_tol: encoding requires ``approach . n < -approach_tol`` (default ``1e-6``).
+        compile: evaluate torch inputs with a ``torch.compile`` (inductor) fused kernel (default
+            ``False``: eager). The first call per process and operation compiles (tens of seconds
+            on a CPU); later calls, any batch size, reuse it. numpy inputs are unaffected.
+
+    Evaluation: encode and decode run one fused kernel per operation
+    (:mod:`graspkit.core._fused`), cache-blocked on numpy and on torch without autograd, whole
+    and differentiable under torch autograd or on a GPU; ``validate=False`` skips every check
+    (the trusted path).
 
     Raises:
         ConfigError: ``min_sin`` not in ``(0, 1)`` or ``approach_tol`` negative.
@@ -141,66 +151,67 @@ class MonoGraspRepresentation(BaseRepresentation):
         FieldSpec("phi", (), "rad", "base", "dihedral angle in [0, pi] between gripper plane and platform"),
     )
 
-    def __init__(self, *, min_sin: float = 1e-6, approach_tol: float = 1e-6) -> None:
+    def __init__(self, *, min_sin: float = 1e-6, approach_tol: float = 1e-6, compile: bool = False) -> None:
         if not 0.0 < float(min_sin) < 1.0:
             raise ConfigError(f"{_WHO}: min_sin must lie in (0, 1), got {min_sin!r}")
         if not float(approach_tol) >= 0.0:
             raise ConfigError(f"{_WHO}: approach_tol must be >= 0, got {approach_tol!r}")
         self.min_sin = float(min_sin)
         self.approach_tol = float(approach_tol)
+        self.compile = bool(compile)
+        self._compiled_kernels: dict = {}
 
     # ------------------------------------------------------------------ decode
-    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet:
+    def decode(self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True) -> GraspSet:
         """Recover base-frame grasps from MonoGraspNet fields (see the class docstring).
 
         Args:
             fields: ``{"n_x": (N, 3), "p": (N, 2), "d": (N,), "w": (N,), "phi": (N,)}``; the
-                backend and dtype of ``n_x`` are used for everything.
+                backend and dtype of ``n_x`` are used for everything (float32 fields are decoded
+                in float32).
             context: needs ``intrinsics`` and ``T_base_from_cam``; uses ``platform_normal``,
                 ``gripper`` and ``angle_policy``.
+            validate: ``True`` (default) checks the fields and raises the errors below. ``False``
+                is the trusted path for fields the caller vouches for (exactly the declared
+                fields, ``(N, ...)`` arrays of one backend and float dtype, finite, unit ``n_x``,
+                ``d > 0``, widths in range, no degenerate grasp, feasible ``phi`` or the clamp
+                policy): no check runs, and the result is identical to the validated path's.
 
         Returns:
             ``GraspSet`` in the ``"base"`` frame with ``contacts = [P1*, P2*]`` and
-            ``gripper = context.gripper``.
+            ``gripper = context.gripper``. The poses are proper rotations by construction from
+            validated fields, so the set is not validated a second time.
 
         Raises:
             FieldError: missing/unknown field, ``n_x`` not unit (tolerance 1e-3), ``d <= 0``.
-            ShapeError, NonFiniteError: bad shapes, NaN or inf.
+            ShapeError, NonFiniteError: bad shapes, NaN or inf (also in the decoded contacts).
             ContextError: no intrinsics or no ``T_base_from_cam`` in ``context``.
             DegenerateGraspError: ``n_x`` (base) within ``min_sin`` of parallel to ``n``.
             InfeasibleAngleError: ``angle_policy == "raise"`` and ``phi`` infeasible.
             WidthError: ``w < 0`` or ``w > gripper.max_width``.
         """
-        f, n_x, nrm, T = self._prepare(fields, context)
+        f = self._checked_fields(fields, context) if validate else fields
         intrinsics = context.require_intrinsics(_WHO)
-        xp = namespace(n_x)
-        s, u = _plane_basis(n_x, nrm)
-        self._raise_degenerate(s)
-        alpha = self._alpha(f["phi"], s, context.angle_policy)
-        q = (1.0 - alpha) * (1.0 + alpha)
-        tiny = eps_for(q) ** 2
-        beta = xp.sqrt(xp.where(q > tiny, q, xp.full_like(q, tiny)))
-        v = se3.cross(n_x, u)
-        n_y = alpha[:, None] * u + beta[:, None] * v
-        n_z = alpha[:, None] * v - beta[:, None] * u
-
-        w = f["w"]
-        P1 = se3.transform_points(T, intrinsics.unproject(f["p"], f["d"]))
-        P2 = P1 + w[:, None] * n_x
-        centre = (P1 + P2) / 2.0
-        t = centre - context.gripper.contact_depth * n_z
-        poses = se3.pose_from_rotmat_translation(se3.rotmat_from_columns(n_x, n_y, n_z), t)
+        n_x = f["n_x"]
+        consts = _decode_constants(context, intrinsics, eps_for(n_x))
+        inputs = (*columns(n_x), *columns(f["p"]), f["d"], f["w"], f["phi"])
+        outs = (POSE, CONTACTS, SCALAR) if validate else (POSE, CONTACTS)
+        res = evaluate(_decode_kernel, consts, inputs, outs, compiled=self._compiled("decode", outs))
+        if validate:
+            s = res[2]
+            self._raise_degenerate(s)
+            if context.angle_policy == "raise":
+                self._raise_infeasible(f["phi"], s)
+            check_finite(res[1], f"{_WHO}: decoded contacts")
         return GraspSet(
-            poses=poses, widths=w, frame="base", contacts=xp.stack([P1, P2], axis=1), gripper=context.gripper
+            poses=res[0], widths=f["w"], frame="base", contacts=res[1], gripper=context.gripper, validate=False
         )
 
     def degenerate_mask(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
         """``(N,)`` bool (fields' backend and device): True where :meth:`decode` would raise
         :class:`DegenerateGraspError`, i.e. ``s = |n_x x n| < min_sin`` with ``n_x`` in the base
         frame. Validates the fields like :meth:`decode` (needs ``T_base_from_cam``)."""
-        _, n_x, nrm, _ = self._prepare(fields, context)
-        s, _ = _plane_basis(n_x, nrm)
-        return s < self.min_sin
+        return self._plane_sine(fields, context) < self.min_sin
 
     def phi_range(self, fields: Mapping[str, Array], context: CodecContext) -> tuple[Array, Array]:
         """Feasible ``phi`` interval ``([acos s, pi - acos s])`` per grasp, from ``n_x`` alone.
@@ -209,20 +220,22 @@ class MonoGraspRepresentation(BaseRepresentation):
             ``(phi_min (N,), phi_max (N,))`` radians; the clamp rule maps ``phi`` to the nearest
             point of this interval. Degenerate grasps give ``(~pi/2, ~pi/2)``.
         """
-        _, n_x, nrm, _ = self._prepare(fields, context)
-        xp = namespace(n_x)
-        s, _ = _plane_basis(n_x, nrm)
+        s = self._plane_sine(fields, context)
+        xp = namespace(s)
         lo = xp.acos(xp.clip(s, 0.0, 1.0))
         return lo, math.pi - lo
 
     # ------------------------------------------------------------------ encode
-    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields:
+    def encode(self, grasps: GraspSet, context: CodecContext, *, validate: bool = True) -> Fields:
         """MonoGraspNet fields of ``grasps`` (frame ``"camera"`` or ``"base"``).
 
         Args:
             grasps: the grasps; their backend and dtype are kept.
             context: needs ``intrinsics`` and ``T_base_from_cam``; uses ``platform_normal`` and
                 ``gripper`` (for ``contact_depth``).
+            validate: ``False`` skips the representability checks below (the caller vouches
+                that every grasp is representable, e.g. after :meth:`representable_mask`); the
+                fields are identical to the validated path's.
 
         Returns:
             ``{"n_x": (N, 3), "p": (N, 2), "d": (N,), "w": (N,), "phi": (N,)}`` (new arrays, no
@@ -233,51 +246,58 @@ class MonoGraspRepresentation(BaseRepresentation):
                 horizontally, have a degenerate closing axis, or whose ``P1`` is behind the camera.
             ContextError, FrameError: missing intrinsics / ``T_base_from_cam``, unknown frame.
         """
-        cam, base, p, d, nrm = self._encode_parts(grasps, context)
-        up, degenerate, behind = (to_numpy(m) for m in self._unrepresentable(base, d, nrm))
-        problems = [
-            (up, f"approach does not point towards the platform (a . n >= -{self.approach_tol:g})"),
-            (degenerate, f"closing axis parallel to the platform normal (|x x n| < {self.min_sin:g})"),
-            (behind, "contact P1 is not in front of the camera (d <= 0)"),
-        ]
-        msgs = [f"{why} at indices {format_indices(m)}" for m, why in problems if m.any()]
-        if msgs:
-            raise UnrepresentableGraspError(f"{_WHO}: cannot encode grasps: " + "; ".join(msgs))
-        xp = namespace(cam.poses)
-        y = base.rotations[:, :, 1]
-        phi = xp.atan2(se3.vector_norm(se3.cross(y, nrm)), se3.dot(y, nrm))
-        return {
-            "n_x": _copy(cam.closing),
-            "p": p,
-            "d": d,
-            "w": _copy(cam.widths),
-            "phi": phi,
-        }
+        res = self._encode_parts(grasps, context, checks=validate)
+        if validate:
+            up, degenerate, behind = (to_numpy(m) for m in self._unrepresentable(res))
+            problems = [
+                (up, f"approach does not point towards the platform (a . n >= -{self.approach_tol:g})"),
+                (degenerate, f"closing axis parallel to the platform normal (|x x n| < {self.min_sin:g})"),
+                (behind, "contact P1 is not in front of the camera (d <= 0)"),
+            ]
+            msgs = [f"{why} at indices {format_indices(m)}" for m, why in problems if m.any()]
+            if msgs:
+                raise UnrepresentableGraspError(f"{_WHO}: cannot encode grasps: " + "; ".join(msgs))
+        return {"n_x": res[0], "p": res[1], "d": res[2], "w": res[3], "phi": res[4]}
 
     def representable_mask(self, grasps: GraspSet, context: CodecContext) -> Array:
         """``(N,)`` bool (grasps' backend and device): True where :meth:`encode` accepts the grasp
         (approach towards the platform, closing axis not degenerate, ``P1`` in front of the camera)."""
-        _, base, _, d, nrm = self._encode_parts(grasps, context)
-        up, degenerate, behind = self._unrepresentable(base, d, nrm)
+        up, degenerate, behind = self._unrepresentable(self._encode_parts(grasps, context, checks=True))
         return ~(up | degenerate | behind)
 
     # ------------------------------------------------------------------ helpers
-    def _prepare(self, fields: Mapping[str, Array], context: CodecContext):
-        """Validated fields, unit base-frame ``n_x``, platform normal and ``T_base_from_cam``."""
+    def _compiled(self, op: str, outs: tuple[Out, ...]):
+        """The ``torch.compile``-d kernel for ``op`` (``None`` unless ``compile=True``)."""
+        if not self.compile:
+            return None
+        key = (op, len(outs))
+        if key not in self._compiled_kernels:
+            kernel = _decode_kernel if op == "decode" else _encode_kernel
+            self._compiled_kernels[key] = compiled_whole(kernel, outs)
+        return self._compiled_kernels[key]
+
+    def _checked_fields(self, fields: Mapping[str, Array], context: CodecContext) -> Fields:
+        """Validated fields: declared names and shapes, finite, unit ``n_x``, ``d > 0``, widths."""
         f, _ = self.check_fields(fields)
-        n_x_cam = f["n_x"]
-        self.check_unit(n_x_cam, "n_x")
-        n_x_cam = se3.normalize(n_x_cam)
-        xp = namespace(n_x_cam)
+        self.check_unit(f["n_x"], "n_x")
+        xp = namespace(f["n_x"])
         bad_d = f["d"] <= 0.0
         if bool(xp.any(bad_d)):
             raise FieldError(
                 f"{_WHO}.d: depth must be > 0 (P1 in front of the camera) at indices {format_indices(to_numpy(bad_d))}"
             )
-        T = context.T_base_from_cam_like(n_x_cam, _WHO)
-        n_x = se3.transform_directions(T, n_x_cam)
-        nrm = context.platform_normal_like(n_x_cam)
-        return f, n_x, nrm, T
+        g = context.gripper
+        check_widths(f["w"], "widths", max_width=g.max_width, gripper_name=g.name)
+        return f
+
+    def _plane_sine(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
+        """``s = |n_x x n|`` ``(N,)`` per grasp (``n_x`` in the base frame), fields validated."""
+        f, _ = self.check_fields(fields)
+        self.check_unit(f["n_x"], "n_x")
+        n_x = se3.normalize(f["n_x"])
+        T = context.T_base_from_cam_like(n_x, _WHO)
+        s, _ = _plane_basis(se3.transform_directions(T, n_x), context.platform_normal_like(n_x))
+        return s
 
     def _raise_degenerate(self, s: Array) -> None:
         bad = to_numpy(s < self.min_sin)
@@ -287,40 +307,50 @@ class MonoGraspRepresentation(BaseRepresentation):
                 f"n_y is undetermined, at indices {format_indices(bad)}; filter with degenerate_mask()"
             )
 
-    def _alpha(self, phi: Array, s: Array, policy: str) -> Array:
-        """``alpha = cos(phi) / s`` after the clamp rule (or the raise check)."""
+    def _raise_infeasible(self, phi: Array, s: Array) -> None:
+        """``angle_policy == "raise"``: ``phi`` outside ``[0, pi]`` or ``|cos phi| > s`` (beyond the
+        dtype's structural tolerance)."""
         xp = namespace(phi)
         tol = default_atol(phi)
-        if policy == "raise":
-            out = to_numpy((phi < -tol) | (phi > math.pi + tol))
-            if out.any():
-                raise InfeasibleAngleError(f"{_WHO}.phi: outside [0, pi] at indices {format_indices(out)}")
-        alpha = xp.cos(xp.clip(phi, 0.0, math.pi)) / s
-        if policy == "raise":
-            infeasible = to_numpy(xp.abs(alpha) > 1.0 + tol)
-            if infeasible.any():
-                raise InfeasibleAngleError(
-                    f"{_WHO}.phi: infeasible angle, |cos phi| > sqrt(1 - (n_x . n)^2) (no unit n_y), at indices "
-                    f"{format_indices(infeasible)}; feasible range is [acos s, pi - acos s] (see phi_range())"
-                )
-        return xp.clip(alpha, -1.0, 1.0)
+        out = to_numpy((phi < -tol) | (phi > math.pi + tol))
+        if out.any():
+            raise InfeasibleAngleError(f"{_WHO}.phi: outside [0, pi] at indices {format_indices(out)}")
+        infeasible = to_numpy(xp.abs(xp.cos(xp.clip(phi, 0.0, math.pi)) / s) > 1.0 + tol)
+        if infeasible.any():
+            raise InfeasibleAngleError(
+                f"{_WHO}.phi: infeasible angle, |cos phi| > sqrt(1 - (n_x . n)^2) (no unit n_y), at indices "
+                f"{format_indices(infeasible)}; feasible range is [acos s, pi - acos s] (see phi_range())"
+            )
 
-    def _encode_parts(self, grasps: GraspSet, context: CodecContext):
+    def _encode_parts(self, grasps: GraspSet, context: CodecContext, *, checks: bool) -> list[Array]:
+        """Fields ``[n_x, p, d, w, phi]`` of ``grasps`` and, with ``checks``, the per-grasp
+        ``[a . n, |x x n|]`` used by the representability tests."""
         if not isinstance(grasps, GraspSet):
             raise FieldError(f"{_WHO}: encode expects a GraspSet, got {type(grasps).__name__}")
         intrinsics = context.require_intrinsics(_WHO)
-        cam = context.grasps_in(grasps, "camera", _WHO)
-        base = context.grasps_in(grasps, "base", _WHO)
-        P1 = cam.contact_points(context.gripper)[:, 0]
-        p, d = intrinsics.project_with_depth(P1)
-        return cam, base, p, d, context.platform_normal_like(cam.poses)
+        frame = grasps.frame
+        T_cam = context.T_between("camera", frame, _WHO)
+        n_f = context.platform_normal_in(frame, _WHO)
+        consts = (
+            *T_cam[:3, :3].reshape(-1).tolist(),
+            *T_cam[:3, 3].tolist(),
+            *n_f.tolist(),
+            intrinsics.fx,
+            intrinsics.fy,
+            intrinsics.cx,
+            intrinsics.cy,
+            context.gripper.contact_depth,
+        )
+        P = grasps.poses
+        inputs = (*(P[:, r, c] for c in range(4) for r in range(3)), grasps.widths)
+        outs = (vector(3), vector(2), SCALAR, SCALAR, SCALAR, *((SCALAR, SCALAR) if checks else ()))
+        return evaluate(_encode_kernel, consts, inputs, outs, compiled=self._compiled("encode", outs))
 
-    def _unrepresentable(self, base: GraspSet, d: Array, nrm: Array):
+    def _unrepresentable(self, res: list[Array]):
         """``(N,)`` bool masks in the grasps' backend: (approach not towards the platform,
         degenerate closing axis, ``P1`` not in front of the camera)."""
-        up = se3.dot(base.approach, nrm) >= -self.approach_tol
-        s, _ = _plane_basis(base.closing, nrm)
-        return up, s < self.min_sin, d <= 0.0
+        d, a_dot_n, s = res[2], res[5], res[6]
+        return a_dot_n >= -self.approach_tol, s < self.min_sin, d <= 0.0
 
 
 def _plane_basis(n_x: Array, nrm: Array) -> tuple[Array, Array]:
@@ -335,6 +365,87 @@ def _plane_basis(n_x: Array, nrm: Array) -> tuple[Array, Array]:
     return s, perp / safe[:, None]
 
 
-def _copy(x: Array) -> Array:
-    """A copy of ``x`` that keeps the torch autograd graph (so fields never alias grasp arrays)."""
-    return x.clone() if is_torch(x) else x.copy()
+def _decode_constants(context: CodecContext, intrinsics, eps: float) -> tuple[float, ...]:
+    """``c`` of :func:`_decode_kernel`: ``R_base_from_cam`` (9, row-major), ``t`` (3), platform
+    normal (3), ``fx, fy, cx, cy``, contact depth, ``eps^2``."""
+    T = context.T_between("base", "camera", _WHO)
+    n = context.platform_normal_in("base", _WHO)
+    return (
+        *T[:3, :3].reshape(-1).tolist(),
+        *T[:3, 3].tolist(),
+        *n.tolist(),
+        intrinsics.fx,
+        intrinsics.fy,
+        intrinsics.cx,
+        intrinsics.cy,
+        context.gripper.contact_depth,
+        eps * eps,
+    )
+
+
+def _decode_kernel(o, c, nx0, nx1, nx2, pu, pv, d, w, phi):
+    """Per-grasp decoding (class docstring, steps 1-4) on component columns.
+
+    Returns the pose entries (``x, y, z`` columns and ``t``), the contacts ``P1*, P2*`` and
+    ``s = |n_x x n|``; ``c`` from :func:`_decode_constants`.
+    """
+    inv = 1.0 / o.sqrt(nx0 * nx0 + nx1 * nx1 + nx2 * nx2)
+    a0, a1, a2 = nx0 * inv, nx1 * inv, nx2 * inv
+    # closing axis n_x in the base frame
+    x0 = c[0] * a0 + c[1] * a1 + c[2] * a2
+    x1 = c[3] * a0 + c[4] * a1 + c[5] * a2
+    x2 = c[6] * a0 + c[7] * a1 + c[8] * a2
+    # u = (n - (n . n_x) n_x) / s, s = |n - (n . n_x) n_x|
+    cn = x0 * c[12] + x1 * c[13] + x2 * c[14]
+    q0, q1, q2 = c[12] - cn * x0, c[13] - cn * x1, c[14] - cn * x2
+    s = o.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+    si = 1.0 / s
+    u0, u1, u2 = q0 * si, q1 * si, q2 * si
+    # alpha = cos(phi) / s (clamp rule), beta = sqrt(max((1 - alpha)(1 + alpha), eps^2))
+    al = o.clip(o.cos(o.clip(phi, 0.0, math.pi)) * si, -1.0, 1.0)
+    be = o.sqrt(o.clip((1.0 - al) * (1.0 + al), c[20], None))
+    v0, v1, v2 = x1 * u2 - x2 * u1, x2 * u0 - x0 * u2, x0 * u1 - x1 * u0
+    y0, y1, y2 = al * u0 + be * v0, al * u1 + be * v1, al * u2 + be * v2
+    z0, z1, z2 = al * v0 - be * u0, al * v1 - be * u1, al * v2 - be * u2
+    # P1 = d K^-1 [u, v, 1] (camera) -> base; P2 = P1 + w n_x; t = (P1 + P2) / 2 - contact_depth n_z
+    X = (pu - c[17]) / c[15] * d
+    Y = (pv - c[18]) / c[16] * d
+    p0 = c[0] * X + c[1] * Y + c[2] * d + c[9]
+    p1 = c[3] * X + c[4] * Y + c[5] * d + c[10]
+    p2 = c[6] * X + c[7] * Y + c[8] * d + c[11]
+    r0, r1, r2 = p0 + w * x0, p1 + w * x1, p2 + w * x2
+    cd = c[19]
+    t0 = (p0 + r0) * 0.5 - cd * z0
+    t1 = (p1 + r1) * 0.5 - cd * z1
+    t2 = (p2 + r2) * 0.5 - cd * z2
+    return (x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, p0, p1, p2, r0, r1, r2, s)
+
+
+def _encode_kernel(o, c, x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, w):
+    """Per-grasp encoding on the pose columns (frame ``f``) and widths; ``c``: ``R_cam_from_f``
+    (9), ``t_cam_from_f`` (3), platform normal in ``f`` (3), ``fx, fy, cx, cy``, contact depth.
+
+    Returns ``n_x`` (camera, 3), ``p`` (2), ``d``, ``w``, ``phi`` and, for the checks,
+    ``a . n`` and ``|x x n|``."""
+    xc0 = c[0] * x0 + c[1] * x1 + c[2] * x2
+    xc1 = c[3] * x0 + c[4] * x1 + c[5] * x2
+    xc2 = c[6] * x0 + c[7] * x1 + c[8] * x2
+    zc0 = c[0] * z0 + c[1] * z1 + c[2] * z2
+    zc1 = c[3] * z0 + c[4] * z1 + c[5] * z2
+    zc2 = c[6] * z0 + c[7] * z1 + c[8] * z2
+    # P1 = t + contact_depth z - (w / 2) x (camera frame), projected
+    cd, h = c[19], w * 0.5
+    P0 = c[0] * t0 + c[1] * t1 + c[2] * t2 + c[9] + cd * zc0 - h * xc0
+    P1 = c[3] * t0 + c[4] * t1 + c[5] * t2 + c[10] + cd * zc1 - h * xc1
+    d = c[6] * t0 + c[7] * t1 + c[8] * t2 + c[11] + cd * zc2 - h * xc2
+    pu = c[15] * P0 / d + c[17]
+    pv = c[16] * P1 / d + c[18]
+    # phi = atan2(|y x n|, y . n) (rotation-invariant: computed in frame f)
+    n0, n1, n2 = c[12], c[13], c[14]
+    k0, k1, k2 = y1 * n2 - y2 * n1, y2 * n0 - y0 * n2, y0 * n1 - y1 * n0
+    phi = o.atan2(o.sqrt(k0 * k0 + k1 * k1 + k2 * k2), y0 * n0 + y1 * n1 + y2 * n2)
+    a_dot_n = z0 * n0 + z1 * n1 + z2 * n2
+    cn = x0 * n0 + x1 * n1 + x2 * n2
+    q0, q1, q2 = n0 - cn * x0, n1 - cn * x1, n2 - cn * x2
+    s = o.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+    return (xc0, xc1, xc2, pu, pv, d, w * 1.0, phi, a_dot_n, s)
