@@ -1,33 +1,87 @@
-"""Encode/decode throughput of every registered codec: vectorised (numpy, torch CPU) vs the
-per-grasp reference loop written straight from the equations.
+"""Encode/decode throughput of every registered codec next to the same-process memcpy rate.
 
-    python benchmarks/codec_throughput.py                 # 1e6 grasps, reference on 2e4
-    python benchmarks/codec_throughput.py --n 100000 --n-ref 5000 --threads 1
+    python benchmarks/codec_throughput.py                       # 1e6 grasps, reference on 2e4
+    python benchmarks/codec_throughput.py --n 100000 --n-ref 2000 --compile none
+    python benchmarks/codec_throughput.py --block 2048          # another numpy block size
 
-Prints grasps/s (best of ``--repeat`` runs) and the speed-up over the reference. The
-reference is timed on a subset (it is ~1e4x slower) and its rate extrapolated.
+For each codec and operation it prints grasps/s (best of ``--repeat``) of:
+
+* ``numpy`` and ``torch`` (CPU eager), each validated (the default) and trusted
+  (``validate=False``);
+* ``torch compiled``: ``compile=True`` (``torch.compile``, inductor), trusted; the first call's
+  compile time is printed below the table (``--compile none`` skips it, ``all`` also compiles
+  encode and the autograd decode);
+* ``torch autograd``: forward + backward of decode (``sum`` of poses and contacts), fields with
+  ``requires_grad``;
+* ``cuda`` rows (trusted, validated, autograd) when a CUDA device is present, naming the card;
+* the per-grasp reference loop (timed on ``--n-ref`` grasps; its rate is extrapolated) and the
+  speed-up of the best numpy path over it.
+
+``memcpy`` is a plain copy (``np.copyto`` into a preallocated buffer, or ``Tensor.copy_`` on the
+GPU) of as many bytes as the operation's inputs (the fields for decode, the grasps' poses and
+widths for encode), timed best-of-``--repeat`` immediately before each figure, in grasps/s; the
+headline column ``% memcpy`` is the codec's rate as a fraction of it. Decode writes about three
+times the bytes it reads (a pose is 128 B), so 100 % is out of reach by construction: the figure
+says how close the arithmetic runs to the memory system, measured under whatever load the
+machine has at the time (the load average is printed).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
+import os
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
 
 import graspkit
+from graspkit.core import _fused
 from graspkit.testing import random_tabletop_grasps, tabletop_context
 
 
-def best_rate(fn, n: int, repeat: int) -> float:
+def best_time(fn: Callable[[], object], repeat: int, sync: Callable[[], None] | None = None) -> float:
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
-        fn()
+        out = fn()
+        if sync is not None:
+            sync()
         best = min(best, time.perf_counter() - t0)
-    return n / best
+        del out
+    return best
+
+
+class Memcpy:
+    """Best-of-``repeat`` copy rate of ``nbytes`` bytes, in grasps/s for ``n`` grasps."""
+
+    def __init__(self, repeat: int, device: str = "cpu") -> None:
+        self.repeat = repeat
+        self.device = device
+        self._buffers: dict[int, tuple] = {}
+
+    def rate(self, nbytes: int, n: int) -> float:
+        if nbytes not in self._buffers:
+            if self.device == "cpu":
+                src = np.random.default_rng(0).random(nbytes // 8)
+                self._buffers[nbytes] = (src, np.empty_like(src))
+            else:
+                src = torch.rand(nbytes // 8, dtype=torch.float64, device=self.device)
+                self._buffers[nbytes] = (src, torch.empty_like(src))
+        src, dst = self._buffers[nbytes]
+        if self.device == "cpu":
+            return n / best_time(lambda: np.copyto(dst, src), self.repeat)
+        return n / best_time(lambda: dst.copy_(src), self.repeat, torch.cuda.synchronize)
+
+
+def nbytes_of(arrays) -> int:
+    total = 0
+    for a in arrays:
+        total += a.element_size() * a.numel() if isinstance(a, torch.Tensor) else a.nbytes
+    return total
 
 
 def reference_module(rep):
@@ -38,25 +92,97 @@ def reference_module(rep):
         return None
 
 
-def measure(rep, ctx, sets, args) -> list[list[str]]:
-    """Rows ``[op, numpy rate, torch rate, reference rate, ratio]`` for one codec."""
+def autograd_step(rep, fields, ctx, validate: bool) -> Callable[[], object]:
+    leaves = {k: v.detach().clone().requires_grad_(True) for k, v in fields.items()}
+
+    def step():
+        g = rep.decode(leaves, ctx, validate=validate)
+        (g.poses.sum() + g.contacts.sum()).backward()
+        return g
+
+    return step
+
+
+def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> list[list[str]]:
+    rep = graspkit.get_representation(name)
+    n = len(grasps)
+    sets = {"numpy": grasps, "torch": grasps.torch()}
     fields = {b: rep.encode(g, ctx) for b, g in sets.items()}
-    ref = reference_module(rep)
-    sub = sets["numpy"].subset(slice(0, args.n_ref))
-    sub_fields = {k: v[: args.n_ref] for k, v in fields["numpy"].items()}
-    ops = {
-        "encode": (lambda b: lambda: rep.encode(sets[b], ctx), lambda: ref.encode_reference(sub, ctx)),
-        "decode": (lambda b: lambda: rep.decode(fields[b], ctx), lambda: ref.decode_reference(sub_fields, ctx)),
+    in_bytes = {
+        "encode": nbytes_of([grasps.poses, grasps.widths]),
+        "decode": nbytes_of(fields["numpy"].values()),
     }
-    rows = []
-    for op, (fast, slow) in ops.items():
-        rates = {b: best_rate(fast(b), args.n, args.repeat) for b in sets}
-        if ref is not None:
-            r_ref = best_rate(slow, args.n_ref, 1)
-            ref_s, ratio = f"{r_ref:.3g}", f"{rates['numpy'] / r_ref:.0f}x"
-        else:
-            ref_s, ratio = "-", "-"
-        rows.append([op, f"{rates['numpy']:.3g}", f"{rates['torch']:.3g}", ref_s, ratio])
+    rows: list[list[str]] = []
+
+    def row(op: str, path: str, fn: Callable[[], object], sync=None, mc: Memcpy = memcpy) -> float:
+        m = mc.rate(in_bytes[op], n)
+        r = n / best_time(fn, args.repeat, sync)
+        rows.append([name, op, path, f"{r:.3g}", f"{m:.3g}", f"{100 * r / m:.1f} %", ""])
+        if path.startswith("numpy") and r > best_numpy.get(op, (0.0, 0))[0]:
+            best_numpy[op] = (r, len(rows) - 1)
+        return r
+
+    best_numpy: dict[str, tuple[float, int]] = {}
+    for op in ("encode", "decode"):
+
+        def call(backend: str, validate: bool, rep=rep, op=op):
+            if op == "encode":
+                return lambda: rep.encode(sets[backend], ctx, validate=validate)
+            return lambda: rep.decode(fields[backend], ctx, validate=validate)
+
+        row(op, "numpy validated", call("numpy", True))
+        row(op, "numpy trusted", call("numpy", False))
+        row(op, "torch validated", call("torch", True))
+        row(op, "torch trusted", call("torch", False))
+        if args.compile == "all" or (args.compile == "decode" and op == "decode"):
+            crep = type(rep)(compile=True)
+            t0 = time.perf_counter()
+            (
+                crep.encode(sets["torch"], ctx, validate=False)
+                if op == "encode"
+                else crep.decode(fields["torch"], ctx, validate=False)
+            )
+            notes.append(f"{name} {op}: torch.compile first call {time.perf_counter() - t0:.1f} s")
+            if op == "encode":
+                row(op, "torch compiled trusted", lambda crep=crep: crep.encode(sets["torch"], ctx, validate=False))
+            else:
+                row(op, "torch compiled trusted", lambda crep=crep: crep.decode(fields["torch"], ctx, validate=False))
+        if op == "decode":
+            row(op, "torch autograd validated (fwd+bwd)", autograd_step(rep, fields["torch"], ctx, True))
+            row(op, "torch autograd trusted (fwd+bwd)", autograd_step(rep, fields["torch"], ctx, False))
+            if args.compile == "all":
+                crep = type(rep)(compile=True)
+                step = autograd_step(crep, fields["torch"], ctx, False)
+                t0 = time.perf_counter()
+                step()
+                notes.append(f"{name} decode autograd: torch.compile first call {time.perf_counter() - t0:.1f} s")
+                row(op, "torch compiled autograd trusted (fwd+bwd)", step)
+        if torch.cuda.is_available():
+            cuda = Memcpy(args.repeat, "cuda")
+            sync = torch.cuda.synchronize
+            card = torch.cuda.get_device_name()
+            if op == "encode":
+                gc = sets["torch"].torch(device="cuda")
+                row(op, f"cuda trusted ({card})", lambda gc=gc: rep.encode(gc, ctx, validate=False), sync, cuda)
+                row(op, f"cuda validated ({card})", lambda gc=gc: rep.encode(gc, ctx), sync, cuda)
+            else:
+                fc = {k: v.cuda() for k, v in fields["torch"].items()}
+                row(op, f"cuda trusted ({card})", lambda fc=fc: rep.decode(fc, ctx, validate=False), sync, cuda)
+                row(op, f"cuda validated ({card})", lambda fc=fc: rep.decode(fc, ctx), sync, cuda)
+                row(op, f"cuda autograd trusted ({card})", autograd_step(rep, fc, ctx, False), sync, cuda)
+
+    ref = reference_module(rep)
+    if ref is not None:
+        sub = grasps.subset(slice(0, args.n_ref))
+        sub_fields = {k: v[: args.n_ref] for k, v in fields["numpy"].items()}
+        for op, slow in (
+            ("encode", lambda: ref.encode_reference(sub, ctx)),
+            ("decode", lambda: ref.decode_reference(sub_fields, ctx)),
+        ):
+            r_ref = args.n_ref / best_time(slow, 1)
+            rows.append([name, op, f"reference loop ({args.n_ref} grasps)", f"{r_ref:.3g}", "", "", ""])
+            r_best, i_best = best_numpy[op]
+            rows[i_best][6] = f"{r_best / r_ref:.0f}x"
     return rows
 
 
@@ -64,25 +190,41 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--n-ref", type=int, default=20_000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0 = torch default)")
+    ap.add_argument("--compile", choices=("none", "decode", "all"), default="decode")
+    ap.add_argument("--block", type=int, default=0, help="rows per block on numpy (0 = graspkit's default)")
+    ap.add_argument("--codecs", nargs="*", default=None, help="codec names (default: every registered one)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.block:
+        _fused.BLOCK = args.block
 
     ctx = tabletop_context()
     grasps = random_tabletop_grasps(args.n, np.random.default_rng(0), ctx, frame="base")
-    sets = {"numpy": grasps, "torch": grasps.torch()}
     print(
-        f"{args.n} grasps, float64, torch threads {torch.get_num_threads()}, "
-        f"numpy {np.__version__}, torch {torch.__version__}"
+        f"{args.n} grasps, float64, numpy block {_fused.BLOCK}, torch block {_fused.TORCH_BLOCK}, torch threads "
+        f"{torch.get_num_threads()}, numpy {np.__version__}, torch {torch.__version__}, "
+        f"load average {os.getloadavg()[0]:.1f} at start"
     )
     print()
-    print("| codec | op | numpy (grasps/s) | torch CPU (grasps/s) | reference loop (grasps/s) | numpy / reference |")
-    print("|---|---|---|---|---|---|")
-    for name in graspkit.list_representations():
-        for row in measure(graspkit.get_representation(name), ctx, sets, args):
-            print(f"| {name} | " + " | ".join(row) + " |")
+    print("| codec | op | path | grasps/s | memcpy of the inputs (grasps/s) | % memcpy | numpy / reference |")
+    print("|---|---|---|---|---|---|---|")
+    memcpy = Memcpy(args.repeat)
+    notes: list[str] = []
+    for name in args.codecs or graspkit.list_representations():
+        if "validate" not in inspect.signature(graspkit.get_representation(name).decode).parameters:
+            notes.append(f"{name}: no validate= keyword (no fused fast path), skipped")
+            continue
+        for r in measure(name, ctx, grasps, args, memcpy, notes):
+            print("| " + " | ".join(r) + " |", flush=True)
+    print()
+    for line in notes:
+        print(line)
+    if not torch.cuda.is_available():
+        print("no CUDA device: no cuda rows")
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":

@@ -118,6 +118,51 @@ _SYNTHETIC_EYES = ((0.0, -0.45, 0.55), (0.35, -0.3, 0.5), (-0.3, -0.35, 0.6))
 """Camera positions (base frame, m) of the views of :func:`synthetic_scene_data`, in turn."""
 
 
+def assert_codec_paths_agree(rep: Any, grasps: GraspSet, context: CodecContext, *, atol: float = 1e-12) -> None:
+    """Assert that every evaluation path of a fused codec gives the same result on ``grasps``.
+
+    Checks (float64): ``encode`` / ``decode`` with ``validate=False`` equal the validated
+    results exactly; torch CPU without autograd (cache-blocked) equals torch under autograd
+    (whole-array) and numpy within ``atol``; the decoded set passes full ``GraspSet``
+    validation. Run it with a small ``graspkit.core._fused.BLOCK`` (``monkeypatch``) so that
+    a few grasps span several blocks and a partial last block.
+
+    Args:
+        rep: a codec whose ``encode`` / ``decode`` take ``validate=``.
+        grasps: float64 numpy grasps that ``rep`` can encode.
+        context: the codec context.
+        atol: tolerance between backends / evaluation forms.
+    """
+    import torch
+
+    fields = rep.encode(grasps, context)
+    trusted = rep.encode(grasps, context, validate=False)
+    assert sorted(fields) == sorted(trusted)
+    for k in fields:
+        np.testing.assert_array_equal(trusted[k], fields[k], err_msg=f"encode {k}: trusted != validated")
+    back = rep.decode(fields, context)
+    fast = rep.decode(fields, context, validate=False)
+    for attr in ("poses", "widths", "contacts"):
+        np.testing.assert_array_equal(getattr(fast, attr), getattr(back, attr), err_msg=f"decode {attr}")
+    # the decoded set is valid although decode skips re-validating it
+    GraspSet(poses=back.poses, widths=back.widths, frame=back.frame, contacts=back.contacts, gripper=back.gripper)
+
+    tf = {k: torch.as_tensor(v) for k, v in fields.items()}
+    blocked = rep.decode(tf, context)
+    leaves = {k: v.clone().requires_grad_(True) for k, v in tf.items()}
+    whole = rep.decode(leaves, context)
+    for attr in ("poses", "contacts"):
+        b, w = getattr(blocked, attr), getattr(whole, attr).detach()
+        np.testing.assert_allclose(b.numpy(), w.numpy(), rtol=0, atol=atol, err_msg=f"torch blocked vs whole {attr}")
+        np.testing.assert_allclose(b.numpy(), getattr(back, attr), rtol=0, atol=atol, err_msg=f"torch vs numpy {attr}")
+    tg = grasps.torch()
+    enc_blocked = rep.encode(tg, context)
+    enc_whole = rep.encode(replace(tg, poses=tg.poses.clone().requires_grad_(True)), context)
+    for k in fields:
+        np.testing.assert_allclose(enc_blocked[k].numpy(), fields[k], rtol=0, atol=atol, err_msg=f"torch encode {k}")
+        np.testing.assert_allclose(enc_whole[k].detach().numpy(), fields[k], rtol=0, atol=atol, err_msg=f"whole {k}")
+
+
 def _box_object(name: str, material: str, split: str, extents, xy, yaw: float) -> fmt.PlacedObject:
     """A box standing on the table (object frame at its bottom-face centre), rotated by ``yaw``."""
     import trimesh

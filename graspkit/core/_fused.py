@@ -37,9 +37,12 @@ import numpy as np
 from graspkit.core._array import Array, is_torch
 
 BLOCK = 4096
-"""Rows per block of the blocked evaluation: ~40 live float64 temporaries of 32 KB stay in a
-1-2 MB L2 cache while one ufunc call still covers thousands of elements
+"""Rows per block of the blocked evaluation on numpy: ~40 live float64 temporaries of 32 KB stay
+in a 1-2 MB L2 cache while one ufunc call still covers thousands of elements
 (``benchmarks/codec_throughput.py --block`` measures other values)."""
+TORCH_BLOCK = 16384
+"""Rows per block on torch CPU without autograd (a torch op costs a few microseconds more than a
+numpy ufunc call, so larger blocks pay)."""
 
 
 class Ops:
@@ -137,7 +140,7 @@ def evaluate(
     outs: Sequence[Out],
     *,
     compiled: Callable[..., Sequence[Array]] | None = None,
-    block: int = BLOCK,
+    block: int | None = None,
 ) -> list[Array]:
     """Run ``kernel(ops, consts, *inputs)`` over all grasps and return its outputs as arrays.
 
@@ -149,7 +152,8 @@ def evaluate(
         outs: the outputs (see :class:`Out`).
         compiled: for torch inputs, a ``torch.compile``-d :func:`whole` of this kernel (from
             :func:`compiled_whole`) to use instead of the eager evaluation.
-        block: rows per block of the blocked evaluation.
+        block: rows per block of the blocked evaluation (default :data:`BLOCK` for numpy,
+            :data:`TORCH_BLOCK` for torch).
     Returns:
         One ``(N, *out.shape)`` array per output, fresh, in the inputs' backend and dtype.
     """
@@ -163,7 +167,8 @@ def evaluate(
         grad = torch.is_grad_enabled() and any(x.requires_grad for x in inputs)
         if grad or first.device.type != "cpu":
             return whole(kernel, outs, consts, *inputs)
-    return _blocked(kernel, consts, inputs, outs, block)
+        return _blocked(kernel, consts, inputs, outs, block or TORCH_BLOCK)
+    return _blocked(kernel, consts, inputs, outs, block or BLOCK)
 
 
 def whole(kernel: Kernel, outs: Sequence[Out], consts: Any, *inputs: Array) -> list[Array]:

@@ -438,3 +438,34 @@ class TestConversions:
         np.testing.assert_array_equal(s.scores, np.arange(5.0))
         with pytest.raises(ShapeError, match="scores"):
             g.with_scores(np.arange(4))
+
+
+class TestTrustedConstruction:
+    """``GraspSet(..., validate=False)``: the trusted path skips every check; the default keeps them."""
+
+    def test_default_validates_trusted_does_not(self):
+        bad = np.tile(np.eye(4), (2, 1, 1))
+        bad[1, :3, :3] *= 2.0  # not a rotation
+        with pytest.raises(NotARotationError, match=r"indices \[1\]"):
+            GraspSet(poses=bad, widths=np.array([0.01, 0.02]), frame="base")
+        g = GraspSet(poses=bad, widths=np.array([0.01, 0.02]), frame="base", validate=False)
+        assert len(g) == 2 and g.poses is not None
+
+    def test_trusted_set_equals_validated_set(self):
+        g = make(6)
+        t = GraspSet(g.poses, g.widths, g.frame, g.scores, g.contacts, g.gripper, validate=False)
+        for attr in ("poses", "widths", "scores", "contacts"):
+            np.testing.assert_array_equal(getattr(t, attr), getattr(g, attr))
+        assert t.gripper == g.gripper and t.frame == g.frame
+
+    def test_replace_revalidates(self):
+        g = make(2)
+        with pytest.raises(WidthError):
+            replace(g, widths=np.array([-1.0, 0.01]))
+
+    def test_transformed_result_is_still_a_valid_set(self):
+        g = make(5)
+        T = random_pose(np.random.default_rng(9))
+        moved = g.transformed(T, "camera")
+        GraspSet(moved.poses, moved.widths, "camera", moved.scores, moved.contacts, moved.gripper)
+        np.testing.assert_allclose(moved.poses, T @ g.poses, atol=1e-15)
