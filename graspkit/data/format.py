@@ -1104,7 +1104,7 @@ def clean_stale_temporaries(root: str | os.PathLike, *, older_than_s: float = 0.
     Returns:
         The removed paths, sorted.
     """
-    from graspkit.data.scene_lock import scene_lock
+    from graspkit.data.scene_lock import held_here, scene_lock
 
     root = Path(root)
     if not root.is_dir():
@@ -1113,7 +1113,7 @@ def clean_stale_temporaries(root: str | os.PathLike, *, older_than_s: float = 0.
     removed = []
     for entry in sorted(root.iterdir()):
         m = _TEMP_DIR_RE.match(entry.name)
-        if m is None:
+        if m is None or held_here(root, m.group(1)):  # held here: this process is writing it
             continue
         with scene_lock(root, m.group(1), blocking=False) as free:
             if not free or not entry.is_dir():

@@ -20,8 +20,10 @@ exist (Windows) the locks are no-ops and concurrent writers of one scene id are 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import threading
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -31,6 +33,7 @@ except ImportError:  # pragma: no cover - Windows
     fcntl = None  # type: ignore[assignment]
 
 LOCK_DIR = ".locks"
+_NO_FLOCK = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL}
 
 _held: dict[str, tuple[int, int]] = {}  # lock path -> (fd, depth) held by this process
 _guard = threading.RLock()
@@ -56,6 +59,16 @@ def _acquire(path: Path, blocking: bool) -> bool:
     except BlockingIOError:
         os.close(fd)
         return False
+    except OSError as e:
+        if e.errno not in _NO_FLOCK:
+            os.close(fd)
+            raise
+        warnings.warn(
+            f"{path.parent}: the file system does not support flock ({e.strerror}); concurrent writers into this "
+            "dataset root are not protected",
+            RuntimeWarning,
+            stacklevel=3,
+        )
     except BaseException:
         os.close(fd)
         raise
@@ -95,6 +108,13 @@ def scene_lock(root: str | os.PathLike, name: str, *, blocking: bool = True) -> 
     finally:
         if got:
             _release(path)
+
+
+def held_here(root: str | os.PathLike, name: str) -> bool:
+    """Whether this process holds scene ``name``'s lock."""
+    key = str(lock_path(root, name).resolve())
+    with _guard:
+        return key in _held
 
 
 def held_elsewhere(root: str | os.PathLike, name: str) -> bool:

@@ -117,3 +117,20 @@ def test_three_generators_over_the_same_ids(tmp_path):
         assert sorted(s["written"] + s["skipped"]) == list(range(8)) and s["repaired"] == []
     _all_verified(out, range(8))
     assert _temporaries(out) == []
+
+
+def test_locks_are_reentrant_and_guard_this_processs_own_temporaries(tmp_path):
+    from graspkit.data.scene_lock import held_here, scene_lock
+
+    root = tmp_path / "ds"
+    root.mkdir()
+    own = root / ".scene_000004.tmp-1-abcd"
+    own.mkdir()
+    with scene_lock(root, "scene_000004") as got:
+        assert got and held_here(root, "scene_000004") and not held_elsewhere(root, "scene_000004")
+        with scene_lock(root, "scene_000004", blocking=False) as again:  # re-entrant, no deadlock
+            assert again
+        assert held_here(root, "scene_000004")  # the inner release kept the outer hold
+        assert fmt.clean_stale_temporaries(root) == []  # this process is writing it
+    assert not held_here(root, "scene_000004")
+    assert fmt.clean_stale_temporaries(root) == [own]
