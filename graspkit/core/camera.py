@@ -178,13 +178,15 @@ class CameraIntrinsics(BaseModel):
                 projection would land on a mirrored pixel). Use :meth:`project_with_depth` and
                 check the depth where such points can occur.
         """
-        uv, z = self.project_with_depth(points)
-        behind = ~(to_numpy(z) > 0)  # NaN counts as behind
+        points = as_float_array(points, name="points")
+        check_shape(points, (3,), "points")
+        behind = ~(to_numpy(points[..., 2]) > 0)  # NaN counts as behind
         if behind.any():
             raise CameraModelError(
                 f"points: {int(behind.sum())} point(s) at z <= 0 (behind the camera) at indices "
                 f"{format_indices(behind.reshape(-1))}; project_with_depth returns their depth"
             )
+        uv, _ = self.project_with_depth(points)
         return uv
 
     def project_with_depth(self, points: Array) -> tuple[Array, Array]:

@@ -416,7 +416,11 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     """
     from tqdm import tqdm
 
+    from graspkit.core.errors import InputTypeError
     from graspkit.io import check_writable_dir
+
+    if not isinstance(cfg, GenerateConfig):
+        raise InputTypeError(f"cfg: expected a GenerateConfig, got {type(cfg).__name__}")
 
     root = check_writable_dir(cfg.out_dir, "out_dir")
     clean_stale_temporaries(root)  # only dead writers' temporaries: live ones hold their scene's lock

@@ -604,6 +604,13 @@ def make_batch(
     Raises:
         InferInputError: no inputs, different image sizes, or a consumed key an input lacks.
     """
+    if isinstance(inputs, (InferenceInput, str, bytes)) or not isinstance(inputs, Sequence):
+        raise InputTypeError(f"inputs: expected a sequence of InferenceInput, got {type(inputs).__name__}")
+    wrong = [k for k, i in enumerate(inputs) if not isinstance(i, InferenceInput)]
+    if wrong:
+        raise InputTypeError(
+            f"inputs: entries {wrong[:5]} are not InferenceInput (got {type(inputs[wrong[0]]).__name__})"
+        )
     if not inputs:
         raise InferInputError("make_batch: no inputs")
     sizes = {(i.intrinsics.height, i.intrinsics.width) for i in inputs}

@@ -112,6 +112,13 @@ CASES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     ("encode no context", lambda: _codec("contact_graspnet").encode(GOOD, None), InputTypeError, r"context: expected"),
     ("decode a dict context", lambda: _codec("l2g").decode({}, {"K": 1}), InputTypeError, r"context: expected a Codec"),
     ("mask of a list", lambda: _codec("l2g").representable_mask([1], CTX), InputTypeError, r"grasps: expected a G"),
+    ("load_scene of an int", lambda: _load_scene(42), InputTypeError, r"path: expected a scene folder path, got int"),
+    ("view index str", lambda: _sample_scene().view("0"), InputTypeError, r"view: expected an int view index"),
+    ("view out of range", lambda: _sample_scene().view(3), IndexError, r"view 3 out of range"),
+    ("generate a dict", lambda: _generate({"out_dir": "x"}), InputTypeError, r"cfg: expected a GenerateConfig"),
+    ("infer one input", lambda: _make_batch("not a list"), InputTypeError, r"inputs: expected a sequence"),
+    ("infer a dict input", lambda: _make_batch([{"rgb": 1}]), InputTypeError, r"inputs: entries \[0\] are not"),
+    ("write_scene a dict", lambda: _write_scene({}), GraspkitError, r"scene: expected a SceneData, got dict"),
     # ---- typo'd factory options from the API
     (
         "factory option typo",
@@ -128,6 +135,39 @@ CASES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
 ]
 
 
+def _load_scene(path):
+    from graspkit.data.format import load_scene
+
+    return load_scene(path)
+
+
+def _sample_scene():
+    from graspkit.bundled import bundled_scene_dir
+
+    return _load_scene(bundled_scene_dir())
+
+
+def _generate(cfg):
+    from graspkit.data.generate import generate_dataset
+
+    return generate_dataset(cfg)
+
+
+def _make_batch(inputs):
+    from graspkit.infer.app import make_batch
+
+    return make_batch(inputs)
+
+
+def _write_scene(scene):
+    import tempfile
+
+    from graspkit.data.format import write_scene
+
+    with tempfile.TemporaryDirectory() as d:
+        return write_scene(d, 0, scene)
+
+
 def _registry_create(slot, name, **options):
     from graspkit.registry import get_registry
 
@@ -138,7 +178,7 @@ def _registry_create(slot, name, **options):
 def test_bad_input_is_a_named_error(call, error, match):
     with pytest.raises(error, match=match) as info:
         call()
-    assert isinstance(info.value, GraspkitError) and isinstance(info.value, ValueError)
+    assert isinstance(info.value, GraspkitError)
 
 
 def test_a_good_camera_and_grasps_still_pass():
