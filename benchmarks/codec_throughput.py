@@ -20,7 +20,10 @@ For each codec and operation it prints grasps/s (best of ``--repeat``) of:
 ``memcpy`` is a plain copy (``np.copyto`` into a preallocated buffer, or ``Tensor.copy_`` on the
 GPU) of as many bytes as the operation's inputs (the fields for decode, the grasps' poses and
 widths for encode), timed best-of-``--repeat`` immediately before each figure, in grasps/s; the
-headline column ``% memcpy`` is the codec's rate as a fraction of it. Decode writes about three
+headline column ``% memcpy`` is the codec's rate as a fraction of it (wall-clock);
+``% memcpy, CPU time`` is the same ratio of rates counted in this thread's CPU time
+(``time.thread_time``), which discounts the time the process waits for a core on a shared
+machine (the short memcpy is rarely descheduled, the codec's second often is). Decode writes about three
 times the bytes it reads (a pose is 128 B), so 100 % is out of reach by construction: the figure
 says how close the arithmetic runs to the memory system, measured under whatever load the
 machine has at the time (the load average is printed).
@@ -43,16 +46,17 @@ from graspkit.core import _fused
 from graspkit.testing import random_tabletop_grasps, tabletop_context
 
 
-def best_time(fn: Callable[[], object], repeat: int, sync: Callable[[], None] | None = None) -> float:
-    best = float("inf")
+def best_time(fn: Callable[[], object], repeat: int, sync: Callable[[], None] | None = None) -> tuple[float, float]:
+    """Best-of-``repeat`` (wall-clock seconds, CPU seconds of this thread) of ``fn()``."""
+    wall = cpu = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         out = fn()
         if sync is not None:
             sync()
-        best = min(best, time.perf_counter() - t0)
+        wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.thread_time() - c0)
         del out
-    return best
+    return wall, cpu
 
 
 class Memcpy:
@@ -63,7 +67,8 @@ class Memcpy:
         self.device = device
         self._buffers: dict[int, tuple] = {}
 
-    def rate(self, nbytes: int, n: int) -> float:
+    def rate(self, nbytes: int, n: int) -> tuple[float, float]:
+        """(wall-clock, CPU-time) rates in grasps/s."""
         if nbytes not in self._buffers:
             if self.device == "cpu":
                 src = np.random.default_rng(0).random(nbytes // 8)
@@ -73,8 +78,10 @@ class Memcpy:
                 self._buffers[nbytes] = (src, torch.empty_like(src))
         src, dst = self._buffers[nbytes]
         if self.device == "cpu":
-            return n / best_time(lambda: np.copyto(dst, src), self.repeat)
-        return n / best_time(lambda: dst.copy_(src), self.repeat, torch.cuda.synchronize)
+            wall, cpu = best_time(lambda: np.copyto(dst, src), self.repeat)
+        else:
+            wall, cpu = best_time(lambda: dst.copy_(src), self.repeat, torch.cuda.synchronize)
+        return n / wall, n / cpu
 
 
 def nbytes_of(arrays) -> int:
@@ -115,9 +122,11 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
     rows: list[list[str]] = []
 
     def row(op: str, path: str, fn: Callable[[], object], sync=None, mc: Memcpy = memcpy) -> float:
-        m = mc.rate(in_bytes[op], n)
-        r = n / best_time(fn, args.repeat, sync)
-        rows.append([name, op, path, f"{r:.3g}", f"{m:.3g}", f"{100 * r / m:.1f} %", ""])
+        m, m_cpu = mc.rate(in_bytes[op], n)
+        wall, cpu = best_time(fn, args.repeat, sync)
+        r, r_cpu = n / wall, n / cpu
+        cpu_frac = f"{100 * r_cpu / m_cpu:.1f} %" if mc.device == "cpu" else "-"
+        rows.append([name, op, path, f"{r:.3g}", f"{m:.3g}", f"{100 * r / m:.1f} %", cpu_frac, ""])
         if path.startswith("numpy") and r > best_numpy.get(op, (0.0, 0))[0]:
             best_numpy[op] = (r, len(rows) - 1)
         return r
@@ -179,10 +188,10 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
             ("encode", lambda: ref.encode_reference(sub, ctx)),
             ("decode", lambda: ref.decode_reference(sub_fields, ctx)),
         ):
-            r_ref = args.n_ref / best_time(slow, 1)
-            rows.append([name, op, f"reference loop ({args.n_ref} grasps)", f"{r_ref:.3g}", "", "", ""])
+            r_ref = args.n_ref / best_time(slow, 1)[0]
+            rows.append([name, op, f"reference loop ({args.n_ref} grasps)", f"{r_ref:.3g}", "", "", "", ""])
             r_best, i_best = best_numpy[op]
-            rows[i_best][6] = f"{r_best / r_ref:.0f}x"
+            rows[i_best][7] = f"{r_best / r_ref:.0f}x"
     return rows
 
 
@@ -209,8 +218,11 @@ def main() -> None:
         f"load average {os.getloadavg()[0]:.1f} at start"
     )
     print()
-    print("| codec | op | path | grasps/s | memcpy of the inputs (grasps/s) | % memcpy | numpy / reference |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| codec | op | path | grasps/s | memcpy of the inputs (grasps/s) | % memcpy | % memcpy, CPU time "
+        "| numpy / reference |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     memcpy = Memcpy(args.repeat)
     notes: list[str] = []
     for name in args.codecs or graspkit.list_representations():
