@@ -103,8 +103,8 @@ def _axes(o, u0, u1, u2, p0, p1, p2, q0, q1, q2):
     width = o.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     iw = 1.0 / width
     b0, b1, b2 = d0 * iw, d1 * iw, d2 * iw
-    sg = o.where(b0 * u0 + b1 * u1 + b2 * u2 >= 0.0, 1.0, -1.0)
-    X0, X1, X2 = sg * b0, sg * b1, sg * b2
+    keep = b0 * u0 + b1 * u1 + b2 * u2 >= 0.0  # X = b, else -b (array branches keep the dtype)
+    X0, X1, X2 = o.where(keep, b0, -b0), o.where(keep, b1, -b1), o.where(keep, b2, -b2)
     k0, k1, k2 = u1 * X2 - u2 * X1, u2 * X0 - u0 * X2, u0 * X1 - u1 * X0
     tilt = o.sqrt(k0 * k0 + k1 * k1 + k2 * k2)
     it = 1.0 / tilt

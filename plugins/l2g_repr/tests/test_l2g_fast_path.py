@@ -57,3 +57,11 @@ def test_trusted_path_skips_checks_validated_path_keeps_them():
     with pytest.raises(DegenerateGraspError, match=r"parallel to the platform normal.*\[1\]"):
         REP.decode(f, CTX)
     REP.decode(f, CTX, validate=False)  # the caller vouched: no check, no error
+
+
+def test_float32_fields_decode_in_float32():
+    g = random_tabletop_grasps(9, np.random.default_rng(2), CTX)
+    f32 = {k: v.astype(np.float32) for k, v in REP.encode(g, CTX).items()}
+    out = REP.decode(f32, CTX, validate=False)
+    assert out.poses.dtype == np.float32 and out.contacts.dtype == np.float32 and out.widths.dtype == np.float32
+    np.testing.assert_allclose(out.poses, g.poses, atol=1e-4)
