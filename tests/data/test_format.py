@@ -438,10 +438,10 @@ class TestReaderErrors:
             (lambda d: d.__setitem__("platform_normal", [0, 0, 2]), r"platform_normal: .*unit vector"),
             (lambda d: d["files"].pop("grasps.npz"), r"no checksum for referenced file\(s\) \['grasps\.npz'\]"),
             (lambda d: d["objects"][0].__setitem__("mesh", "../x.ply"), r"objects\.0\.mesh: .*relative POSIX path"),
-            (lambda d: d["intrinsics"].__setitem__("fx", -1.0), r"intrinsics\.fx"),
-            (lambda d: d["intrinsics"].__setitem__("cx", float("nan")), r"intrinsics\.cx"),  # JSON NaN refused
+            (lambda d: d["intrinsics"].__setitem__("fx", -1.0), r"intrinsics: .*CameraIntrinsics: fx: "),
+            (lambda d: d["intrinsics"].__setitem__("cx", float("nan")), r"intrinsics: .*CameraIntrinsics: cx: "),  # NaN
             (lambda d: d["objects"][0]["color"].__setitem__(0, float("inf")), r"objects\.0\.color\.0"),
-            (lambda d: d["intrinsics"].__setitem__("cx", float("nan")), r"intrinsics\.cx"),  # JSON NaN refused
+            (lambda d: d["intrinsics"].__setitem__("cx", float("nan")), r"intrinsics: .*CameraIntrinsics: cx: "),  # NaN
             (lambda d: d["objects"][0]["color"].__setitem__(0, float("inf")), r"objects\.0\.color\.0"),
             (lambda d: d.__setitem__("scene_id", 43), r"scene_id: 43 does not match the folder name 'scene_000042'"),
         ],
