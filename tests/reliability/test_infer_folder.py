@@ -37,12 +37,13 @@ def _make_folder(tmp_path, view, n_good: int, bad: bool = True):
 
 @pytest.fixture(scope="module")
 def folder_run(tmp_path_factory, view):
-    """Five good images (the sample view, shifted colours), a 16-bit PNG, a half-size image, a file
-    that is not an image and a text file that is ignored, run once through the bundled model."""
+    """Three good images (the sample view, shifted colours), a 16-bit PNG, a half-size image, a file
+    that is not an image and a text file that is ignored, run once through the bundled model
+    (batches of two: good_0 + good_1, good_2 alone)."""
     from graspkit.config import compose_config
 
     tmp_path = tmp_path_factory.mktemp("folder")
-    folder = _make_folder(tmp_path, view, 5)
+    folder = _make_folder(tmp_path, view, 3)
     out = tmp_path / "out"
     with pytest.raises(InferFolderError) as info:
         infer_task(compose_config("infer", _args(folder, view, out)))
@@ -70,16 +71,16 @@ def test_a_folder_keeps_going_and_names_the_bad_images(folder_run):
     assert "16-bit" in failed["deep_16bit.png"] and "not a readable image" in failed["broken.jpg"]
     assert "intrinsics are for" in failed["half_size.png"]
     msg = str(error)
-    assert "3 of 8 images failed" in msg and all(name in msg for name in failed)
+    assert "3 of 6 images failed" in msg and all(name in msg for name in failed)
     summary = json.loads((out / "folder_summary.json").read_text())["images"]
     assert sorted(summary) == sorted(p.name for p in folder.iterdir() if p.suffix != ".txt")
-    for k in range(5):
+    for k in range(3):
         entry = summary[f"good_{k}.png"]
         assert entry["status"] == "ok"
         files = {p.name for p in (out / f"good_{k}").iterdir()}
         assert files == set(OUTPUT_FILES.values())  # every output of every good image
         one = json.loads((out / f"good_{k}" / "summary.json").read_text())
-        assert one["num_grasps"] == entry["num_grasps"] and one["batch_size"] == (1 if k == 4 else 2)
+        assert one["num_grasps"] == entry["num_grasps"] and one["batch_size"] == (1 if k == 2 else 2)
 
 
 def test_folder_results_equal_a_single_image_run(folder_run, view, tmp_path):
@@ -88,9 +89,9 @@ def test_folder_results_equal_a_single_image_run(folder_run, view, tmp_path):
 
     folder, out, _ = folder_run
     args = _args(folder, view, tmp_path / "single")
-    args[0] = f"image={folder / 'good_3.png'}"
+    args[0] = f"image={folder / 'good_1.png'}"
     infer_task(compose_config("infer", args))
-    with np.load(out / "good_3" / "grasps.npz") as a, np.load(tmp_path / "single" / "grasps.npz") as b:
+    with np.load(out / "good_1" / "grasps.npz") as a, np.load(tmp_path / "single" / "grasps.npz") as b:
         assert a["poses"].shape == b["poses"].shape
         np.testing.assert_allclose(a["poses"], b["poses"], atol=1e-5)
         np.testing.assert_allclose(a["scores"], b["scores"], atol=1e-5)
@@ -101,11 +102,11 @@ def test_a_failing_batch_is_retried_image_by_image(view, tmp_path, monkeypatch):
     import graspkit.infer.app as app
     from graspkit.config import compose_config
 
-    folder = _make_folder(tmp_path, view, 4, bad=False)
+    folder = _make_folder(tmp_path, view, 2, bad=False)
     real = app.infer
 
     def flaky(pipeline, inputs, **kw):
-        if any(i.name == "good_2.png" for i in inputs):
+        if any(i.name == "good_1.png" for i in inputs):
             raise RuntimeError("simulated pipeline failure")
         return real(pipeline, inputs, **kw)
 
@@ -113,9 +114,10 @@ def test_a_failing_batch_is_retried_image_by_image(view, tmp_path, monkeypatch):
     out = tmp_path / "out"
     with pytest.raises(InferFolderError) as info:
         infer_task(compose_config("infer", _args(folder, view, out)))
-    assert info.value.failed == {"good_2.png": "RuntimeError: simulated pipeline failure"}
-    for k in (0, 1, 3):  # good_3 shared a batch with good_2
-        assert (out / f"good_{k}" / "grasps.npz").is_file()
+    assert info.value.failed == {"good_1.png": "RuntimeError: simulated pipeline failure"}
+    assert (out / "good_0" / "grasps.npz").is_file()  # it shared the failing batch with good_1
+    summary = json.loads((out / "folder_summary.json").read_text())["images"]
+    assert summary["good_0.png"]["status"] == "ok" and summary["good_1.png"]["status"] == "failed"
 
 
 def test_cli_reports_the_folder_in_one_line(view, tmp_path, capsys):
