@@ -122,7 +122,7 @@ def _checkpoint(args: Sequence[str]) -> int:
     for d in ns.dirs:
         digests = (verify_checkpoint if ns.action == "verify" else stamp_checkpoint)(d)
         done = "verified" if ns.action == "verify" else "stamped"
-        print(f"{d}: {done} " + ", ".join(f"{name} {h[:16]}" for name, h in digests.items()))
+        print(f"{d}: {done} " + ", ".join(f"{name} sha256 {h[:16]}..." for name, h in digests.items()))
     return 0
 
 

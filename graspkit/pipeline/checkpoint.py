@@ -255,6 +255,8 @@ def stamp_checkpoint(directory: str | os.PathLike) -> dict[str, str]:
     d = Path(directory)
     if not d.is_dir():
         raise CheckpointError(f"{d}: no such checkpoint directory")
+    if not (d / WEIGHTS_FILE).is_file():
+        raise CheckpointError(f"{d}: no {WEIGHTS_FILE} here (stamp the model or checkpoint directory itself)")
     doc = read_config(d, verify=False)
     files = {WEIGHTS_FILE: _read_bytes(d / WEIGHTS_FILE, "the checkpoint's weights")}
     _decode_weights(files[WEIGHTS_FILE], d / WEIGHTS_FILE, "cpu")
@@ -268,7 +270,8 @@ def stamp_checkpoint(directory: str | os.PathLike) -> dict[str, str]:
 
 def verify_checkpoint(directory: str | os.PathLike) -> dict[str, str]:
     """Check every digest of a model/checkpoint directory (config and every listed file) and that
-    the weights parse; nothing is built.
+    the weights parse; nothing is built. A run or ``checkpoints`` directory is resolved as
+    :func:`load_pipeline` does (:func:`resolve_model_dir`).
 
     Returns:
         ``{file name: sha256}`` of the verified files.
@@ -276,9 +279,7 @@ def verify_checkpoint(directory: str | os.PathLike) -> dict[str, str]:
     Raises:
         CheckpointError: naming the first file that fails.
     """
-    d = Path(directory)
-    if not d.is_dir():
-        raise CheckpointError(f"{d}: no such checkpoint directory")
+    d = resolve_model_dir(directory)
     doc = read_config(d)
     if WEIGHTS_FILE not in doc[INTEGRITY_KEY]["files"]:
         raise CheckpointError(f"{d / CONFIG_FILE}: {INTEGRITY_KEY}.files does not list {WEIGHTS_FILE}")
