@@ -28,7 +28,7 @@ def main() -> None:
 
     from graspkit.bundled import resolve
     from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
-    from graspkit.train import load_pipeline
+    from graspkit.pipeline.checkpoint import load_pipeline
 
     pipe = load_pipeline(resolve(args.checkpoint, "model")).eval()
     ds = GraspSceneDataset(args.root, representation=pipe.representation)
