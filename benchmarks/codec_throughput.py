@@ -14,6 +14,8 @@ For each codec and operation it prints grasps/s (best of ``--repeat``) of:
 * ``torch autograd``: forward + backward of decode (``sum`` of poses and contacts), fields with
   ``requires_grad``;
 * ``cuda`` rows (trusted, validated, autograd) when a CUDA device is present, naming the card;
+* ``floor``: allocating and filling arrays of the decoded poses' and contacts' shapes, no
+  arithmetic: what returning fresh outputs costs by itself;
 * the per-grasp reference loop (timed on ``--n-ref`` grasps; its rate is extrapolated) and the
   speed-up of the best numpy path over it.
 
@@ -91,6 +93,15 @@ def nbytes_of(arrays) -> int:
     return total
 
 
+def fill_outputs(shapes) -> list[np.ndarray]:
+    """Fresh float64 arrays of the decoded set's shapes, each byte written once: the cost of
+    the output alone (page faults included), a floor for any decode that returns new arrays."""
+    out = [np.empty(s) for s in shapes]
+    for a in out:
+        a.fill(1.0)
+    return out
+
+
 def reference_module(rep):
     pkg = type(rep).__module__.rsplit(".", 1)[0]
     try:
@@ -120,6 +131,7 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
         "decode": nbytes_of(fields["numpy"].values()),
     }
     rows: list[list[str]] = []
+    back = rep.decode(fields["numpy"], ctx)
 
     def row(op: str, path: str, fn: Callable[[], object], sync=None, mc: Memcpy = memcpy) -> float:
         m, m_cpu = mc.rate(in_bytes[op], n)
@@ -157,6 +169,8 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
             else:
                 row(op, "torch compiled trusted", lambda crep=crep: crep.decode(fields["torch"], ctx, validate=False))
         if op == "decode":
+            out_shapes = [(n, *a.shape[1:]) for a in (back.poses, back.contacts)]
+            row(op, "floor: allocate + fill the outputs, no arithmetic", lambda s=out_shapes: fill_outputs(s))
             row(op, "torch autograd validated (fwd+bwd)", autograd_step(rep, fields["torch"], ctx, True))
             row(op, "torch autograd trusted (fwd+bwd)", autograd_step(rep, fields["torch"], ctx, False))
             if args.compile == "all":
