@@ -26,11 +26,17 @@ def monograsp(
     checkpoint: str | None = None,
     normal_source: str | None = None,
     normal_source_options: dict[str, Any] | None = None,
+    detector: str | None = None,
+    oracle_fields: list[str] | None = None,
+    oracle_radius: float = 4.0,
+    ladder: str | None = None,
     device: str = "cpu",
     top_k: int | None = None,
     score_threshold: float | None = None,
 ) -> Any:
-    """Trained MonoGraspNet pipeline from ``checkpoint`` (RGB only unless a component reads more)."""
+    """Trained MonoGraspNet pipeline from ``checkpoint`` (RGB only unless a component reads more);
+    ``detector=oracle``, ``normal_source=oracle``, ``oracle_fields=[d, ...]`` or ``ladder=<rung>``
+    take stages from ground truth (:func:`graspkit.eval.methods.load_monograsp_method`)."""
     from graspkit.eval.methods import load_monograsp_method
 
     return load_monograsp_method(
@@ -38,6 +44,10 @@ def monograsp(
         name="monograsp",
         normal_source=normal_source,
         normal_source_options=normal_source_options,
+        detector=detector,
+        oracle_fields=oracle_fields,
+        oracle_radius=oracle_radius,
+        ladder=ladder,
         device=device,
         top_k=top_k,
         score_threshold=score_threshold,
@@ -45,14 +55,26 @@ def monograsp(
 
 
 def monograsp_no_normals(
-    checkpoint: str | None = None, device: str = "cpu", top_k: int | None = None, score_threshold: float | None = None
+    checkpoint: str | None = None,
+    detector: str | None = None,
+    oracle_fields: list[str] | None = None,
+    oracle_radius: float = 4.0,
+    ladder: str | None = None,
+    device: str = "cpu",
+    top_k: int | None = None,
+    score_threshold: float | None = None,
 ) -> Any:
-    """MonoGraspNet trained without normals (``normal_source=none``): the normals ablation."""
+    """MonoGraspNet trained without normals (``normal_source=none``): the normals ablation; the
+    ground-truth options as for ``monograsp`` (``n_x`` is a head field here)."""
     from graspkit.eval.methods import load_monograsp_method
 
     return load_monograsp_method(
         checkpoint,
         name="monograsp_no_normals",
+        detector=detector,
+        oracle_fields=oracle_fields,
+        oracle_radius=oracle_radius,
+        ladder=ladder,
         require_no_normals=True,
         device=device,
         top_k=top_k,

@@ -68,9 +68,12 @@ __all__ = [
     "MODEL_PATH_OPTIONS",
     "DepthBaselineMethod",
     "GraspMethod",
+    "GroundTruthLabels",
     "OracleMethod",
     "PipelineMethod",
     "build_method",
+    "ladder_overrides",
+    "ladder_stages",
     "load_monograsp_method",
     "missing_model_error",
     "model_path_option",
@@ -182,30 +185,48 @@ class PipelineMethod:
             keypoints of ``detector=oracle``).
     """
 
-    def __init__(self, pipeline: Any, *, name: str = "monograsp", info: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        pipeline: Any,
+        *,
+        name: str = "monograsp",
+        info: Mapping[str, Any] | None = None,
+        labels: GroundTruthLabels | None = None,
+    ) -> None:
         from graspkit.infer.app import consumed_keys
+        from graspkit.pipeline.oracle import oracle_field_keys
 
         self.pipeline = pipeline
         self.name = name
+        self.labels = labels
         used = ["rgb"]
-        for key, slot in consumed_keys(pipeline).items():
+        keys = dict(consumed_keys(pipeline))
+        oracle_fields = tuple(getattr(pipeline, "oracle_fields", ()))
+        for key in oracle_field_keys(oracle_fields) if oracle_fields else ():
+            keys.setdefault(key, "field oracle")
+        for key, slot in keys.items():
             if key in ("platform_normal", "T_base_from_cam"):  # every batch has them
+                continue
+            if labels is not None and key in labels.provides:
+                used += list(labels.consumes)
                 continue
             if key not in BATCH_KEY_INPUTS:
                 raise ConfigError(
                     f"method {name!r}: the pipeline's {slot} reads batch[{key!r}], which the evaluation protocols "
-                    f"do not provide (they provide {sorted(BATCH_KEY_INPUTS)}); evaluate a trained {slot}"
+                    f"do not provide (they provide {sorted(BATCH_KEY_INPUTS)}); evaluate a trained {slot}, or "
+                    "build the method with ground-truth labels (detector=oracle / oracle_fields / ladder)"
                 )
             used.append(BATCH_KEY_INPUTS[key])
         self.consumes = _check_inputs(used, f"method {name!r}")
         self.info = dict(info or {})
 
     def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
-        import torch
 
+        if self.labels is not None:  # ground-truth keypoints and fields for the oracle stages
+            batch = {**batch, **self.labels(batch)}
         param = next(self.pipeline.parameters(), None)
         if param is not None:  # the protocols build CPU batches; the weights may live elsewhere
-            batch = {k: v.to(param.device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+            batch = {k: _to_device(v, param.device) for k, v in batch.items()}
         out = self.pipeline.predict(batch).grasps
         return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
 
@@ -214,34 +235,180 @@ class PipelineMethod:
         return {"name": self.name, "consumes": list(self.consumes), "normal_source": ns, **self.info}
 
 
+def _to_device(value: Any, device: Any) -> Any:
+    import torch
+
+    if isinstance(value, torch.Tensor):
+        return value.to(device)
+    if isinstance(value, dict):  # the labels' per-keypoint ``fields``
+        return {k: _to_device(v, device) for k, v in value.items()}
+    return value
+
+
+class GroundTruthLabels:
+    """Ground-truth keypoints and representation fields of an observation batch, for the oracle
+    stages of the diagnosis ladder (``detector=oracle``, ``oracle_fields``).
+
+    Per image: the :class:`OracleMethod`'s grasps (antipodal labels on the true meshes, reachable by
+    the trial's approach, best first), expressed in the camera frame, oriented so that ``P1`` is the
+    visible contact and kept where it is visible (within ``max_distance`` of the ground-truth depth's
+    point cloud; :func:`graspkit.data.labels.visible_keypoints`, the dataset's rule) and the
+    representation can express them; then encoded. The keypoint of a label is its encoded ``p`` (the
+    projection of ``P1``) when the representation has ``p`` — so an all-ground-truth pipeline
+    decodes exactly the oracle's grasps — else the visible keypoint pixel.
+
+    Adds ``keypoints (B, Kmax, 2)`` float32 px, ``keypoint_mask (B, Kmax)`` bool and ``fields``:
+    name -> ``(B, Kmax, ...)`` float32 (zero-padded, best first) to a batch; consumes
+    ``gt_objects`` and ``gt_depth``.
+    """
+
+    consumes = ("gt_objects", "gt_depth")
+    provides = ("keypoints", "keypoint_mask", "fields")
+
+    def __init__(
+        self,
+        representation: Any,
+        gripper: ParallelJawGripper | None = None,
+        oracle: OracleMethod | None = None,
+        *,
+        max_distance: float = 0.005,
+    ) -> None:
+        self.representation = representation
+        self.gripper = gripper or ParallelJawGripper.panda()
+        self.oracle = oracle or OracleMethod()
+        self.max_distance = float(max_distance)
+
+    def describe(self) -> dict[str, Any]:
+        return {"oracle": self.oracle.describe(), "max_distance": self.max_distance}
+
+    def image_labels(self, batch: Mapping[str, Any], b: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """``(keypoints (K, 2), fields name -> (K, ...))`` of image ``b``, best first."""
+        from graspkit.data.labels import visible_keypoints
+        from graspkit.pipeline.pipeline import context_from_batch
+
+        for key in ("objects", "obstacles", "platform_normal", "depth"):
+            if key not in batch:
+                raise FieldError(f"ground-truth labels: batch has no {key!r} (consume gt_objects and gt_depth)")
+        ctx = context_from_batch(batch, b, self.gripper)
+        parts = batch.get("object_parts") or [None] * len(batch["objects"])
+        normal = np.asarray(batch["platform_normal"][b], dtype=np.float64)
+        grasps = self.oracle.grasps_for_scene(batch["objects"][b], batch["obstacles"][b], normal,
+                                              seed=self.oracle.settings.seed + b, parts=parts[b])  # fmt: skip
+        rep = self.representation
+        empty = {f.name: np.zeros((0, *f.shape)) for f in rep.fields}
+        if not len(grasps):
+            return np.zeros((0, 2)), empty
+        g_cam = grasps.transformed(se3.pose_inverse(ctx.T_base_from_cam), "camera")
+        depth = np.asarray(batch["depth"][b]).reshape(ctx.intrinsics.height, ctx.intrinsics.width)
+        kp = visible_keypoints(g_cam, depth, ctx.intrinsics, max_distance=self.max_distance)
+        keep = kp.valid.copy()
+        mask_fn = getattr(rep, "representable_mask", None)
+        if mask_fn is not None:
+            keep &= np.asarray(mask_fn(kp.grasps, ctx), dtype=bool)
+        if not keep.any():
+            return np.zeros((0, 2)), empty
+        fields = {k: np.asarray(v, dtype=np.float64) for k, v in rep.encode(kp.grasps.subset(np.flatnonzero(keep)),
+                                                                           ctx).items()}  # fmt: skip
+        pixels = fields["p"] if "p" in fields else kp.pixels[keep]
+        return np.asarray(pixels, dtype=np.float64), fields
+
+    def __call__(self, batch: Mapping[str, Any]) -> dict[str, Any]:
+        import torch
+
+        per_image = [self.image_labels(batch, b) for b in range(len(batch["objects"]))]
+        k_max = max((len(p) for p, _ in per_image), default=0)
+        B = len(per_image)
+        keypoints = torch.zeros((B, k_max, 2), dtype=torch.float32)
+        mask = torch.zeros((B, k_max), dtype=torch.bool)
+        fields = {f.name: torch.zeros((B, k_max, *f.shape), dtype=torch.float32) for f in self.representation.fields}
+        for b, (px, fs) in enumerate(per_image):
+            n = len(px)
+            keypoints[b, :n] = torch.as_tensor(px, dtype=torch.float32)
+            mask[b, :n] = True
+            for k, v in fs.items():
+                fields[k][b, :n] = torch.as_tensor(v, dtype=torch.float32).reshape(n, *fields[k].shape[2:])
+        return {"keypoints": keypoints, "keypoint_mask": mask, "fields": fields}
+
+
+LADDER_ENDS = ("ground_truth", "learned")
+"""Ladder rungs besides one learned stage: every stage from ground truth, every stage learned."""
+
+
+def ladder_stages(pipeline: Any) -> tuple[str, ...]:
+    """The learned stages of ``pipeline`` that have a ground-truth twin, in data-flow order:
+    ``detector``, ``normals`` (when the normal source produces normals), then each field the head
+    regresses (``d``, ``w``, ``phi``, and ``n_x`` without normals)."""
+    stages = ["detector"]
+    if getattr(pipeline.normal_source, "produces", ()):
+        stages.append("normals")
+    head = tuple(getattr(pipeline.head, "field_names", ()))
+    stages += [f.name for f in pipeline.representation.fields if f.name in head]
+    return tuple(stages)
+
+
+def ladder_overrides(pipeline: Any, rung: str) -> tuple[str | None, str | None, tuple[str, ...]]:
+    """``(detector, normal_source, oracle_fields)`` of ladder rung ``rung``: ``ground_truth`` (every
+    stage of :func:`ladder_stages` from ground truth), ``learned`` (none), or a stage name (that
+    stage learned, every other from ground truth). Ground truth of the detector is ``oracle``, of
+    the normals the ``oracle`` normal source, of a head field the field oracle.
+
+    Raises:
+        ConfigError: ``rung`` is none of these.
+    """
+    stages = ladder_stages(pipeline)
+    if rung not in (*LADDER_ENDS, *stages):
+        raise ConfigError(f"ladder: {rung!r} is not a rung of this pipeline; choices: {[*LADDER_ENDS, *stages]}")
+    gt = set() if rung == "learned" else set(stages) - {rung}
+    fields = tuple(s for s in stages if s in gt and s not in ("detector", "normals"))
+    return ("oracle" if "detector" in gt else None, "oracle" if "normals" in gt else None, fields)
+
+
+def _weightless(module: Any) -> bool:
+    return not (hasattr(module, "parameters") and any(p.requires_grad for p in module.parameters()))
+
+
 def load_monograsp_method(
     checkpoint: str | None,
     *,
     name: str = "monograsp",
     normal_source: str | None = None,
     normal_source_options: Mapping[str, Any] | None = None,
+    detector: str | None = None,
+    oracle_fields: Sequence[str] | None = None,
+    oracle_radius: float = 4.0,
+    ladder: str | None = None,
     require_no_normals: bool = False,
     device: str = "cpu",
     top_k: int | None = None,
     score_threshold: float | None = None,
 ) -> PipelineMethod:
-    """A trained MonoGraspNet pipeline as a method.
+    """A trained MonoGraspNet pipeline as a method, optionally with stages from ground truth.
 
     Args:
         checkpoint: directory accepted by :func:`graspkit.train.load_pipeline`; ``None`` raises.
-        name: the method's name (errors and results); with ``normal_source`` given, the result
-            is named ``"<name>[normal_source=<source>]"`` (a comparison column of its own).
+        name: the method's name (errors and results). A method with a replaced stage is its own
+            comparison column: ``"<name>[normal_source=<source>]"``,
+            ``"<name>[detector=oracle,oracle_fields=d+w]"``, or for a ladder rung
+            ``"<name>[gt=all]"`` / ``"<name>[learned=<stage>]"`` / ``"<name>[learned=all]"``.
         normal_source: ``None`` keeps the checkpoint's normal source; a registered name replaces
             it by a freshly built one, which must have no trainable weights (``oracle``,
             ``from_depth``, ``none``): the pipeline is recomposed, so a head that does not fit the
             new crops (channels, or ``n_x`` not regressed for ``none``) is a ConfigError.
         normal_source_options: factory options of that normal source.
+        detector: ``None`` keeps the checkpoint's detector; a registered detector without weights
+            replaces it (``oracle``: the ground-truth keypoints of :class:`GroundTruthLabels`).
+        oracle_fields: representation fields (not ``p``) taken from ground truth at each detection
+            (:mod:`graspkit.pipeline.oracle`), e.g. ``["d"]``.
+        oracle_radius: px; a detection within it of a label takes that label's fields.
+        ladder: one rung of the diagnosis ladder (:func:`ladder_overrides`): ``ground_truth``,
+            ``learned`` or the one stage that stays learned; excludes the three options above.
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.
         top_k, score_threshold: override the pipeline's detection settings when given.
 
     Raises:
-        ConfigError: no checkpoint, a checkpoint that does not fit the request.
+        ConfigError: no checkpoint, a checkpoint that does not fit the request, ``ladder`` with
+            explicit stage options, an unknown rung or field.
         CheckpointError: nothing loadable at ``checkpoint``.
     """
     if checkpoint is None:
@@ -266,40 +433,79 @@ def load_monograsp_method(
             f"method {name!r}: checkpoint {checkpoint!r} was trained with normals ({trained_with}); the ablation "
             f"needs one trained without: {MODEL_COMMANDS['monograsp_no_normals']}"
         )
+    ladder_info = None
+    if ladder is not None:
+        if normal_source is not None or detector is not None or oracle_fields:
+            raise ConfigError(
+                f"method {name!r}: ladder={ladder!r} sets the detector, normal source and oracle fields itself; "
+                "do not combine it with normal_source / detector / oracle_fields"
+            )
+        stages = ladder_stages(pipeline)
+        detector, normal_source, fields = ladder_overrides(pipeline, ladder)
+        oracle_fields = list(fields)
+        ground = [s for s in stages if s != ladder] if ladder != "learned" else []
+        ladder_info = {"rung": ladder, "stages": list(stages), "ground_truth": ground}
+    oracle_fields = list(dict.fromkeys(oracle_fields or ()))
+    reg = get_registry()
+    new_normals, new_detector = pipeline.normal_source, pipeline.detector
     if normal_source is not None:
-        new = get_registry().create("normal_source", normal_source, **dict(normal_source_options or {}))
-        if hasattr(new, "parameters") and any(p.requires_grad for p in new.parameters()):
+        new_normals = reg.create("normal_source", normal_source, **dict(normal_source_options or {}))
+        if not _weightless(new_normals):
             raise ConfigError(
                 f"method {name!r}: normal_source={normal_source!r} has trainable weights that the checkpoint does not "
                 "hold; use a checkpoint trained with it (normal_source=null) or one without weights"
             )
+    if detector is not None:
+        new_detector = reg.create("detector", detector)
+        if not _weightless(new_detector):
+            raise ConfigError(
+                f"method {name!r}: detector={detector!r} has trainable weights that the checkpoint does not hold; "
+                "only a detector without weights (oracle) can replace the trained one"
+            )
+    if normal_source is not None or detector is not None or oracle_fields:
         try:
             pipeline = GraspPipeline(
                 pipeline.representation,
-                pipeline.detector,
-                new.to(device),
+                new_detector.to(device),
+                new_normals.to(device),
                 pipeline.head,
                 crop=pipeline.crop,
                 top_k=pipeline.top_k,
                 score_threshold=pipeline.score_threshold,
                 gripper=pipeline.gripper,
+                oracle_fields=oracle_fields,
+                oracle_radius=oracle_radius,
             ).eval()
         except ConfigError as exc:
             raise ConfigError(
                 f"method {name!r}: the checkpoint (trained with {trained_with}) does not fit "
-                f"normal_source={normal_source!r}: {exc}. For the no-normals ablation evaluate a checkpoint trained "
-                f"without normals: {MODEL_COMMANDS['monograsp_no_normals']}"
+                f"normal_source={normal_source!r}, detector={detector!r}, oracle_fields={oracle_fields}: {exc}. For "
+                f"the no-normals ablation evaluate a checkpoint trained without normals: "
+                f"{MODEL_COMMANDS['monograsp_no_normals']}"
             ) from exc
     if top_k is not None:
         pipeline.top_k = int(top_k)
     if score_threshold is not None:
         pipeline.score_threshold = float(score_threshold)
+    uses_labels = "keypoints" in getattr(pipeline.detector, "consumes", ()) or bool(oracle_fields)
+    labels = GroundTruthLabels(pipeline.representation, pipeline.gripper) if uses_labels else None
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
-            "normal_source_override": normal_source, "top_k": pipeline.top_k,
+            "normal_source_override": normal_source, "detector_override": detector,
+            "oracle_fields": oracle_fields, "oracle_radius": oracle_radius, "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold}  # fmt: skip
-    if normal_source is not None:  # a different pipeline: its own column in a comparison
-        name = f"{name}[normal_source={normal_source}]"
-    return PipelineMethod(pipeline, name=name, info=info)
+    if labels is not None:
+        info["labels"] = labels.describe()
+    if ladder_info is not None:
+        info["ladder"] = ladder_info
+        rung = {"ground_truth": "gt=all", "learned": "learned=all"}.get(ladder, f"learned={ladder}")
+        name = f"{name}[{rung}]"
+    else:
+        parts = [f"detector={detector}"] if detector is not None else []
+        parts += [f"normal_source={normal_source}"] if normal_source is not None else []
+        parts += ["oracle_fields=" + "+".join(oracle_fields)] if oracle_fields else []
+        if parts:  # a different pipeline: its own column in a comparison
+            name = f"{name}[{','.join(parts)}]"
+    return PipelineMethod(pipeline, name=name, info=info, labels=labels)
 
 
 # ============================================================================================ depth

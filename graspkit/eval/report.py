@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,8 +41,10 @@ __all__ = [
     "ComparisonCallback",
     "draw_bar_plot",
     "format_comparison_markdown",
+    "format_ladder_markdown",
     "format_results_markdown",
     "result_cells",
+    "wilson_interval",
     "write_comparison",
     "write_report",
 ]
@@ -86,6 +89,52 @@ class Cell:
 
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100.0 * x:.1f}"
+
+
+Z_95 = 1.959963984540054
+"""The standard normal's 97.5 % quantile: two-sided 95 % intervals."""
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval of a binomial rate: the ``p`` with ``|s/n - p| <= z sqrt(p (1 - p) / n)``.
+
+    ``(p̂ + z²/2n ± z sqrt(p̂(1 - p̂)/n + z²/4n²)) / (1 + z²/n)`` with ``p̂ = s / n``; unlike the
+    normal approximation it stays inside ``[0, 1]`` and is not empty at ``s = 0`` or ``s = n``
+    (Wilson 1927; Brown, Cai & DasGupta 2001 recommend it for small ``n``).
+
+    Args:
+        successes: ``s``, ``0 <= s <= n``.
+        trials: ``n > 0``.
+        z: the normal quantile (default: 95 %, two-sided).
+
+    Returns:
+        ``(low, high)`` in ``[0, 1]``.
+
+    Raises:
+        ValueError: ``n <= 0``, ``s`` outside ``[0, n]`` or ``z <= 0``.
+    """
+    s, n = int(successes), int(trials)
+    if n <= 0 or not 0 <= s <= n or z <= 0:
+        raise ValueError(f"wilson_interval: need trials > 0, 0 <= successes <= trials and z > 0, got {s}, {n}, {z}")
+    p = s / n
+    z2 = z * z
+    denom = 1.0 + z2 / n
+    centre = (p + z2 / (2 * n)) / denom
+    half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4 * n * n)) / denom
+    # at s = 0 (s = n) the low (high) root is exactly 0 (1); say so rather than round near it
+    low = 0.0 if s == 0 else max(0.0, centre - half)
+    high = 1.0 if s == n else min(1.0, centre + half)
+    return low, high
+
+
+def _pct_ci(c: Cell | None) -> str:
+    """``rate (low-high)`` in % with the 95 % Wilson interval, ``-`` for an empty cell."""
+    if c is None or c.rate is None:
+        return "-"
+    if not c.trials or c.successes is None:
+        return _pct(c.rate)
+    lo, hi = wilson_interval(int(c.successes), int(c.trials))
+    return f"{100.0 * c.rate:.1f} ({100.0 * lo:.1f}-{100.0 * hi:.1f})"
 
 
 def _cell(section: str, row: str, column: str, acc: Mapping[str, Any] | None) -> Cell:
@@ -311,11 +360,12 @@ def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[
     rule = "|---" * (1 + len(labels)) + "|"
 
     def row(key: tuple[str, str, str], title: str) -> str:
-        vals = [_pct(looked[lb][key].rate) if lb in looked and key in looked[lb] else "-" for lb in labels]
+        vals = [_pct_ci(looked[lb][key]) if lb in looked and key in looked[lb] else "-" for lb in labels]
         return f"| {title} | " + " | ".join(vals) + " |"
 
     lines = [f"# Method comparison of the sweep {sweep_dir}", "", f"{len(records)} job(s), one column per job; "
-             "success rates in % (every missing grasp is a failed trial).", "",
+             "success rates in % (every missing grasp is a failed trial) with 95 % Wilson intervals in "
+             "parentheses (clutter: of removed / initial objects).", "",
              "## Single objects: success rate", "", head, rule]  # fmt: skip
     for split in ("familiar", "unfamiliar"):
         for _, col in STYLE_COLUMNS:
@@ -340,6 +390,9 @@ def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[
     if sizes:
         lines += ["", "## Clutter removal: completion rate", "", head, rule]
         lines += [row(("clutter", s, "completion"), f"{s} objects" if s != "all" else "all") for s in sizes]
+    ladder = format_ladder_markdown(records)
+    if ladder:
+        lines += ["", ladder.rstrip("\n")]
     lines += ["", "## Jobs", "", "| column | job | status | overrides | seed | positions x grasps | clutter scenes x "
               "trials | render |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for label, r in cols:
@@ -354,6 +407,57 @@ def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[
             f"{cam.get('width', '-')}x{cam.get('height', '-')} spp {rnd.get('spp', '-')} |"
         )
     lines += ["", "Each job's complete config and method description: comparison.json.", "", f"_{PAPER_REFERENCE}_"]
+    return "\n".join(lines) + "\n"
+
+
+LADDER_ROWS = (("group", "average", "avg", "all single"), ("material", "normal", "avg", "normal"),
+               ("material", "transparent", "avg", "transparent"), ("material", "reflective", "avg", "reflective"),
+               ("clutter", "all", "completion", "clutter"))  # fmt: skip
+
+
+def format_ladder_markdown(records: Sequence[Mapping[str, Any]]) -> str:
+    """The diagnosis ladder of a sweep's ``ladder=`` jobs (``""`` when there are none).
+
+    One table per base method and checkpoint: the all-ground-truth rung, then each learned stage
+    swapped in alone (in the pipeline's data-flow order), then the all-learned rung; success rates
+    with 95 % Wilson intervals, and the points each rung loses against the all-ground-truth rung
+    (the cost of that learned stage).
+    """
+    groups: dict[tuple[str, str], dict[str, tuple[str, Mapping[str, Any]]]] = {}
+    for label, r in _job_columns(records):
+        doc = r["metrics"] or {}
+        method = doc.get("method", {})
+        info = method.get("ladder")
+        if not info:
+            continue
+        base = str(method.get("name", label)).split("[", 1)[0]
+        key = (base, str(method.get("checkpoint", "?")))
+        groups.setdefault(key, {})[info["rung"]] = (label, doc, info)
+    if not groups:
+        return ""
+    lines = ["## Diagnosis ladder", "",
+             "Each rung replaces stages by ground truth (detector: the oracle's visible keypoints; normals: the "
+             "ground-truth normal map; a head field: the nearest label within the oracle radius, else the surface "
+             "at the pixel). Success in % with 95 % Wilson intervals; *cost* = points lost against all ground "
+             "truth on single objects."]  # fmt: skip
+    for (base, ckpt), rungs in groups.items():
+        stages = next(iter(rungs.values()))[2]["stages"]
+        present = [r for r in ("ground_truth", *stages, "learned") if r in rungs]
+        cells = {r: _lookup(result_cells(rungs[r][1]["metrics"])) for r in present}
+        used = [(k, t) for *k, t in LADDER_ROWS
+                if any(tuple(k) in cells[r] and cells[r][tuple(k)].rate is not None for r in present)]  # fmt: skip
+        lines += ["", f"`{base}`, checkpoint `{ckpt}`", "",
+                  "| rung | learned | " + " | ".join(t for _, t in used) + " | cost (points) |",
+                  "|---" * (3 + len(used)) + "|"]  # fmt: skip
+        top = cells["ground_truth"].get(("group", "average", "avg")) if "ground_truth" in cells else None
+        for rung in present:
+            avg = cells[rung].get(("group", "average", "avg"))
+            cost = "-"
+            if top is not None and top.rate is not None and avg is not None and avg.rate is not None:
+                cost = f"{100.0 * (top.rate - avg.rate):.1f}"
+            learned = "none" if rung == "ground_truth" else "all" if rung == "learned" else rung
+            vals = " | ".join(_pct_ci(cells[rung].get(tuple(k))) for k, _ in used)
+            lines.append(f"| {rungs[rung][0]} | {learned} | {vals} | {cost} |")
     return "\n".join(lines) + "\n"
 
 

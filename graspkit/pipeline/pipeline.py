@@ -23,7 +23,7 @@ Batches are dicts as produced by :class:`graspkit.data.dataset.GraspSceneDataset
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +36,7 @@ from graspkit.components.crops import keypoint_crops, sample_at_pixels
 from graspkit.config.schema import ComponentConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
 from graspkit.core.errors import ConfigError, FieldError
+from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
@@ -105,6 +106,8 @@ class GraspPipeline(nn.Module):
         top_k: int = 50,
         score_threshold: float = 0.1,
         gripper: ParallelJawGripper | None = None,
+        oracle_fields: Sequence[str] = (),
+        oracle_radius: float = 4.0,
     ) -> None:
         super().__init__()
         self.representation = representation
@@ -120,6 +123,17 @@ class GraspPipeline(nn.Module):
         want = 3 + int(getattr(normal_source, "out_channels", 0))
         if getattr(head, "in_chans", want) != want:
             raise ConfigError(f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels")
+        names = [f.name for f in representation.fields]
+        bad = [f for f in oracle_fields if f not in names or f == "p"]
+        if bad:
+            raise ConfigError(
+                f"oracle_fields: {bad} are not fields of representation {representation.name!r} that a detection "
+                f"carries (choices: {[n for n in names if n != 'p']}; p is the detector's: use detector=oracle)"
+            )
+        if oracle_radius < 0:
+            raise ConfigError(f"oracle_radius: must be >= 0 px, got {oracle_radius}")
+        self.oracle_fields = tuple(dict.fromkeys(oracle_fields))
+        self.oracle_radius = float(oracle_radius)
 
     # ------------------------------------------------------------------ composition
     @classmethod
@@ -220,6 +234,13 @@ class GraspPipeline(nn.Module):
             normal_out = self.normal_maps(batch)
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out)
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
+            has_truth = None
+            if self.oracle_fields:  # the diagnosis ladder: these fields from ground truth
+                truth, has_truth = ground_truth_fields(batch, all_kp, idx, self.oracle_fields,
+                                                       radius=self.oracle_radius)  # fmt: skip
+                fields.update({k: v.to(fields[k].dtype if k in fields else v.dtype) for k, v in truth.items()})
+                if "n_x" in self.oracle_fields:
+                    has_normal = None
             out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"))
             for b, det in enumerate(dets):
                 sel = idx == b
@@ -227,12 +248,16 @@ class GraspPipeline(nn.Module):
                 ctx = context_from_batch(batch, b, self.gripper)
                 n_b = int(sel.sum())
                 with_normal = np.ones(n_b, dtype=bool) if has_normal is None else has_normal[sel].cpu().numpy()
+                with_truth = np.ones(n_b, dtype=bool) if has_truth is None else has_truth[sel].cpu().numpy()
+                with_normal = with_normal & with_truth
                 # n_x is undefined where the normal map has no normal: those are dropped, counted
                 sub_keep, dropped = self.decodable({k: v[with_normal] for k, v in f_b.items()}, ctx)
                 keep = np.zeros(n_b, dtype=bool)
                 keep[np.flatnonzero(with_normal)[sub_keep]] = True
                 if has_normal is not None:
-                    dropped["no_normal"] = int((~with_normal).sum())
+                    dropped["no_normal"] = int((~with_normal & with_truth).sum())
+                if has_truth is not None:
+                    dropped[GROUND_TRUTH_DROP] = int((~with_truth).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
                 out.grasps.append(grasps)

@@ -13,7 +13,7 @@ import trimesh
 
 import graspkit.builtin.methods as builtin_methods
 from graspkit.core.errors import ConfigError, FieldError, FrameError
-from graspkit.core.grasps import GraspSet
+from graspkit.core.grasps import GraspSet, grasp_pose_errors
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.eval.methods import (
     INPUTS,
@@ -233,3 +233,96 @@ def test_oracle_is_deterministic_per_seed_and_needs_the_objects():
     np.testing.assert_array_equal(a.poses, b.poses)
     with pytest.raises(FieldError, match="gt_objects"):
         OracleMethod().predict_grasps({"platform_normal": batch["platform_normal"]})
+
+
+# ------------------------------------------------------------------------------------ diagnosis ladder
+def _ray_cast_depth(meshes, K, T_base_from_cam):
+    """GT depth (camera z, m; 0 = no hit) of base-frame meshes by ray casting every pixel centre."""
+    rays_cam = K.pixel_rays().reshape(-1, 3)
+    R, c = T_base_from_cam[:3, :3], T_base_from_cam[:3, 3]
+    scene = trimesh.util.concatenate(meshes)
+    locs, idx, _ = scene.ray.intersects_location(np.broadcast_to(c, rays_cam.shape), rays_cam @ R.T,
+                                                 multiple_hits=False)  # fmt: skip
+    depth = np.zeros(len(rays_cam))
+    depth[idx] = ((locs - c) @ R)[:, 2]
+    return depth.reshape(K.height, K.width)
+
+
+@pytest.fixture(scope="module")
+def box_observation():
+    """The box scene seen from above at 64 x 96 with its ray-cast GT depth, as a method batch."""
+    from graspkit.core.camera import CameraIntrinsics
+    from graspkit.core.se3 import look_at
+
+    objects, obstacles = _box_scene()
+    K = CameraIntrinsics.from_fov(96, 64, 50.0)
+    T = look_at(np.array([0.05, -0.32, 0.42]), np.array([0.05, -0.02, 0.04]))
+    meshes = [obstacles[0][0].copy(), objects[0].mesh.copy().apply_transform(objects[0].T_world_from_obj)]
+    depth = _ray_cast_depth(meshes, K, T)
+    return {"image": torch.rand(1, 3, 64, 96, generator=torch.Generator().manual_seed(2)),
+            "K": torch.as_tensor(K.K[None]), "T_base_from_cam": torch.as_tensor(T[None]),
+            "platform_normal": torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64),
+            "depth": torch.as_tensor(depth[None, None], dtype=torch.float32),
+            "normals": torch.tensor([0.0, 0.0, -1.0]).reshape(1, 3, 1, 1).expand(1, 3, 64, 96).contiguous(),
+            "normal_valid": torch.ones(1, 1, 64, 96, dtype=torch.bool),  # facing the camera (fields: n_x oracle)
+            "objects": [objects], "obstacles": [obstacles]}  # fmt: skip
+
+
+def test_ground_truth_stages_decode_the_oracles_visible_grasps(oracle_normals_checkpoint, box_observation):
+    """detector=oracle + every field from ground truth: the pipeline returns the oracle's grasps whose
+    P1 is visible, best first, to float32 precision -- the top rung of the ladder is the oracle."""
+    from graspkit.data.labels import visible_keypoints
+
+    settings = OracleSettings(n_samples=120, n_rotations=4, max_grasps=40, seed=0)
+    m = load_monograsp_method(oracle_normals_checkpoint, detector="oracle", oracle_fields=["n_x", "d", "w", "phi"],
+                              top_k=40)  # fmt: skip
+    m.labels.oracle = OracleMethod(settings)
+    assert m.name == "monograsp[detector=oracle,oracle_fields=n_x+d+w+phi]"
+    assert set(m.consumes) == {"rgb", "gt_objects", "gt_depth", "gt_normals"}
+    [g] = m.predict_grasps(box_observation)
+    [ref] = OracleMethod(settings).predict_grasps(box_observation)
+    from graspkit.core import CameraIntrinsics, se3
+
+    K = CameraIntrinsics.from_K(box_observation["K"][0].numpy(), 96, 64)
+    T = box_observation["T_base_from_cam"][0].numpy()
+    kp = visible_keypoints(ref.transformed(se3.pose_inverse(T), "camera"), box_observation["depth"][0, 0].numpy(), K)
+    assert 0 < kp.n_valid < len(ref)  # the far side of the box is hidden
+    want = kp.grasps.subset(np.flatnonzero(kp.valid)).transformed(T, "base")
+    assert len(g) == len(want)
+    dt, dR, dw = (np.asarray(e) for e in grasp_pose_errors(g, want, symmetric=False))
+    assert dt.max() < 2e-5 and dR.max() < 1e-3 and dw.max() < 1e-6
+
+
+def test_each_ladder_rung_learns_one_stage(oracle_normals_checkpoint, box_observation):
+    from graspkit.eval.methods import ladder_overrides, ladder_stages
+
+    pipe = load_monograsp_method(oracle_normals_checkpoint).pipeline
+    assert ladder_stages(pipe) == ("detector", "normals", "d", "w", "phi")
+    assert ladder_overrides(pipe, "ground_truth") == ("oracle", "oracle", ("d", "w", "phi"))
+    assert ladder_overrides(pipe, "learned") == (None, None, ())
+    assert ladder_overrides(pipe, "detector") == (None, "oracle", ("d", "w", "phi"))
+    assert ladder_overrides(pipe, "normals") == ("oracle", None, ("d", "w", "phi"))
+    assert ladder_overrides(pipe, "w") == ("oracle", "oracle", ("d", "phi"))
+    names = {r: load_monograsp_method(oracle_normals_checkpoint, ladder=r).name
+             for r in ("ground_truth", "detector", "d", "learned")}  # fmt: skip
+    assert names == {"ground_truth": "monograsp[gt=all]", "detector": "monograsp[learned=detector]",
+                     "d": "monograsp[learned=d]", "learned": "monograsp[learned=all]"}  # fmt: skip
+    m = load_monograsp_method(oracle_normals_checkpoint, ladder="d")
+    assert m.pipeline.oracle_fields == ("w", "phi") and m.describe()["ladder"]["ground_truth"] == [
+        "detector", "normals", "w", "phi"]  # fmt: skip
+    [g] = m.predict_grasps(box_observation)  # runs with the learned (untrained) depth
+    assert g.frame == "base"
+    with pytest.raises(ConfigError, match=r"'x' is not a rung.*'ground_truth', 'learned', 'detector'"):
+        load_monograsp_method(oracle_normals_checkpoint, ladder="x")
+    with pytest.raises(ConfigError, match="do not combine"):
+        load_monograsp_method(oracle_normals_checkpoint, ladder="d", oracle_fields=["w"])
+    with pytest.raises(ConfigError, match="trainable weights"):
+        load_monograsp_method(oracle_normals_checkpoint, detector="heatmap")
+
+
+def test_a_no_normals_ladder_has_n_x_as_a_head_stage(tmp_path):
+    from graspkit.eval.methods import ladder_stages
+
+    m = build_method("monograsp_no_normals", {"checkpoint": _saved_pipeline(tmp_path, "none"), "ladder": "n_x"})
+    assert ladder_stages(m.pipeline) == ("detector", "n_x", "d", "w", "phi")
+    assert m.name == "monograsp_no_normals[learned=n_x]" and m.pipeline.oracle_fields == ("d", "w", "phi")

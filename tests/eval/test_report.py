@@ -14,7 +14,14 @@ from omegaconf import OmegaConf
 from PIL import Image
 
 from graspkit.eval.protocols import summarize
-from graspkit.eval.report import ComparisonCallback, format_results_markdown, result_cells, write_report
+from graspkit.eval.report import (
+    ComparisonCallback,
+    format_ladder_markdown,
+    format_results_markdown,
+    result_cells,
+    wilson_interval,
+    write_report,
+)
 
 
 def _trials(successes: int, n: int = 15, force_closure: bool | None = None) -> list[dict]:
@@ -125,10 +132,11 @@ def test_multirun_callback_merges_the_jobs_into_one_comparison(tmp_path, capsys)
     md = (tmp_path / "comparison.md").read_text()
     lines = set(md.splitlines())
     assert "| | monograsp | depth_sensor | depth_mono |" in lines
-    assert "| familiar, S | 90.0 | 0.0 | - |" in lines
-    assert "| **average** | 50.0 | 0.0 | - |" in lines
-    assert "| transparent + reflective | 40.0 | 0.0 | - |" in lines
-    assert "| 4 objects | 75.0 | 0.0 | - |" in lines
+    # rates with 95 % Wilson intervals: 27 / 30 -> (74.4-96.5), 0 / 30 -> (0.0-11.4), 45 / 90 -> (39.9-60.1)
+    assert "| familiar, S | 90.0 (74.4-96.5) | 0.0 (0.0-11.4) | - |" in lines
+    assert "| **average** | 50.0 (39.9-60.1) | 0.0 (0.0-4.1) | - |" in lines
+    assert "| transparent + reflective | 40.0 (28.6-52.6) | 0.0 (0.0-6.0) | - |" in lines
+    assert "| 4 objects | 75.0 (40.9-92.9) | 0.0 (0.0-32.4) | - |" in lines
     assert "| mug_0000 | 80.0 | 60.0 | 0.0 | 0.0 | - | - |" in lines
     assert "| depth_mono | 2 | no results.json | method=depth_mono |" in md
     assert "78.9" in md  # the paper's headline, labelled as the paper's
@@ -184,3 +192,74 @@ def test_group_rates_equal_a_direct_count(rows):
     got = groups.get("challenging")
     assert (got is None and n == 0) or got["rate"] == pytest.approx(s / n)
     assert groups["overall"]["rate"] == pytest.approx(sum(r["successes"] for r in records) / (5 * len(records)))
+
+
+# ------------------------------------------------------------------------------------ intervals, ladder
+def _wilson_reference(s: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The interval from its definition: the roots in p of (s/n - p)^2 = z^2 p (1 - p) / n, found by
+    bisection on each side of s/n (the score test's acceptance region)."""
+
+    def f(p):
+        return (s / n - p) ** 2 - z * z * p * (1 - p) / n
+
+    def bisect(lo, hi):
+        for _ in range(200):
+            mid = (lo + hi) / 2
+            if (f(lo) > 0) == (f(mid) > 0):
+                lo = mid
+            else:
+                hi = mid
+        return (lo + hi) / 2
+
+    p = s / n
+    low = 0.0 if s == 0 else bisect(0.0, p)
+    high = 1.0 if s == n else bisect(p, 1.0)
+    return low, high
+
+
+def test_wilson_interval_by_hand_and_edges():
+    lo, hi = wilson_interval(27, 30)  # p = 0.9: centre 0.9640/1.1280, half 1.96*0.06377/1.1280
+    assert lo == pytest.approx(0.74379, abs=1e-5) and hi == pytest.approx(0.96541, abs=1e-5)
+    lo, hi = wilson_interval(0, 30)
+    assert lo == 0.0 and hi == pytest.approx(3.8415 / 33.8415, abs=1e-4)  # z^2 / (n + z^2)
+    assert wilson_interval(30, 30)[1] == 1.0
+    for bad in ((1, 0), (-1, 3), (4, 3)):
+        with pytest.raises(ValueError, match="wilson_interval"):
+            wilson_interval(*bad)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 500).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
+def test_wilson_interval_matches_its_definition(sn):
+    s, n = sn
+    lo, hi = wilson_interval(s, n)
+    rlo, rhi = _wilson_reference(s, n)
+    assert lo == pytest.approx(rlo, abs=1e-9) and hi == pytest.approx(rhi, abs=1e-9)
+    assert 0.0 <= lo <= s / n <= hi <= 1.0
+
+
+def _ladder_results(rung: str, scale: int) -> dict:
+    res = _results(f"monograsp[{ {'ground_truth': 'gt=all', 'learned': 'learned=all'}.get(rung, 'learned=' + rung)}]",
+                   scale=scale)  # fmt: skip
+    stages = ["detector", "normals", "d"]
+    res["method"].update(checkpoint="ckpt", ladder={"rung": rung, "stages": stages,
+                                                    "ground_truth": [s for s in stages if s != rung]})  # fmt: skip
+    return res
+
+
+def test_the_ladder_table_orders_rungs_and_charges_each_stage(tmp_path):
+    for job, (rung, scale) in enumerate((("learned", 0), ("d", 0), ("ground_truth", 1), ("detector", 1))):
+        _job(tmp_path, job, [f"method.options.ladder={rung}"], _ladder_results(rung, scale))
+    _job(tmp_path, 4, ["method=oracle"], _results("oracle"))  # not a ladder job: not in the ladder
+    from graspkit.train.callbacks import collect_job_metrics
+
+    md = format_ladder_markdown(collect_job_metrics(tmp_path, "results.json"))
+    lines = md.splitlines()
+    rows = [ln for ln in lines if ln.startswith("| monograsp")]
+    assert [r.split(" | ")[0] for r in rows] == ["| monograsp[gt=all]", "| monograsp[learned=detector]",
+                                                 "| monograsp[learned=d]", "| monograsp[learned=all]"]  # fmt: skip
+    # all GT 45 / 90 = 50 %; the learned depth loses everything: cost 50 points
+    assert rows[0].startswith("| monograsp[gt=all] | none | 50.0 (39.9-60.1) |") and rows[0].endswith("| 0.0 |")
+    assert rows[2].startswith("| monograsp[learned=d] | d | 0.0 (0.0-4.1) |") and rows[2].endswith("| 50.0 |")
+    assert "| rung | learned | all single | normal | transparent | reflective | clutter | cost (points) |" in lines
+    assert format_ladder_markdown(collect_job_metrics(tmp_path / "4", "results.json")) == ""

@@ -1,0 +1,133 @@
+"""The field oracle of the diagnosis ladder: ground truth at detections (hand-worked), and a
+pipeline whose every field comes from ground truth decodes the labelled grasps exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import graspkit
+from graspkit.core.errors import ConfigError, FieldError
+from graspkit.pipeline import GraspPipeline, PipelineConfig
+from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
+
+
+def _label_batch(H=32, W=48):
+    """Two labels in image 0 at (10, 10) and (30, 20), none in image 1; depth 0.7 m except a 0.5 m
+    patch at rows 0..5 and no return at pixel (40, 28); normals facing the camera (0, 0, -1)."""
+    depth = torch.full((2, 1, H, W), 0.7, dtype=torch.float64)
+    depth[:, :, :6, :] = 0.5
+    depth[0, 0, 28, 40] = 0.0
+    normals = torch.zeros((2, 3, H, W), dtype=torch.float64)
+    normals[:, 2] = -1.0
+    fields = {
+        "d": torch.tensor([[0.61, 0.62], [0.0, 0.0]], dtype=torch.float64),
+        "w": torch.tensor([[0.03, 0.05], [0.0, 0.0]], dtype=torch.float64),
+        "phi": torch.tensor([[1.0, 2.0], [0.0, 0.0]], dtype=torch.float64),
+        "n_x": torch.tensor([[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [[0.0] * 3] * 2], dtype=torch.float64),
+    }
+    return {"keypoints": torch.tensor([[[10.0, 10.0], [30.0, 20.0]], [[0.0, 0.0], [0.0, 0.0]]], dtype=torch.float64),
+            "keypoint_mask": torch.tensor([[True, True], [False, False]]), "fields": fields,
+            "depth": depth, "normals": normals}  # fmt: skip
+
+
+def test_ground_truth_at_detections_by_hand():
+    batch = _label_batch()
+    kp = torch.tensor([[11.0, 13.0], [44.0, 2.2], [30.4, 19.6], [40.0, 28.0], [5.0, 5.0]], dtype=torch.float64)
+    b = torch.tensor([0, 0, 0, 0, 1])
+    out, ok = ground_truth_fields(batch, kp, b, ["d", "w", "phi", "n_x"], radius=4.0)
+    # 0: |(1, 3)| = 3.16 px from label 0 -> label 0 exactly
+    # 1: far from both (nearest label 1 at 23.9 px): surface depth 0.5 at pixel (44, 2), label 1's w / phi,
+    #    minus the surface normal (0, 0, 1)
+    # 2: 0.57 px from label 1 -> label 1
+    # 3: far, at the pixel without depth -> no ground truth for d
+    # 4: image 1 has no labels -> no ground truth
+    assert ok.tolist() == [True, True, True, False, False]
+    np.testing.assert_allclose(out["d"].numpy(), [0.61, 0.5, 0.62, 0.0, 0.0])
+    np.testing.assert_allclose(out["w"].numpy(), [0.03, 0.05, 0.05, 0.0, 0.0])
+    np.testing.assert_allclose(out["phi"].numpy(), [1.0, 2.0, 2.0, 0.0, 0.0])
+    np.testing.assert_allclose(out["n_x"].numpy()[:3], [[1, 0, 0], [0, 0, 1], [0, 1, 0]])
+    # a smaller radius turns detection 0 into a surface read-out (depth 0.7 at (11, 13))
+    out2, _ = ground_truth_fields(batch, kp, b, ["d"], radius=3.0)
+    assert out2["d"][0].item() == pytest.approx(0.7)
+    # only w: no depth needed, the pixel without depth does not matter
+    out3, ok3 = ground_truth_fields({k: v for k, v in batch.items() if k != "depth"}, kp, b, ["w"])
+    assert ok3.tolist() == [True, True, True, True, False] and out3["w"][3].item() == pytest.approx(0.05)
+
+
+def test_ground_truth_needs_its_inputs():
+    batch = _label_batch()
+    kp, b = torch.zeros((1, 2), dtype=torch.float64), torch.zeros(1, dtype=torch.long)
+    with pytest.raises(FieldError, match="'depth'"):
+        ground_truth_fields({k: v for k, v in batch.items() if k != "depth"}, kp, b, ["d"])
+    with pytest.raises(FieldError, match=r"no fields \['q'\]"):
+        ground_truth_fields(batch, kp, b, ["q"])
+    with pytest.raises(ConfigError, match="oracle_radius"):
+        ground_truth_fields(batch, kp, b, ["w"], radius=-1.0)
+
+
+BASE = {
+    "representation": {"name": "monograsp"},
+    "detector": {"name": "oracle"},
+    "normal_source": {"name": "oracle"},
+    "head": {"name": "dwa", "options": {"hidden_dim": 8}},
+    "backbone": {"name": "mobilenetv3_small"},
+    "crop": {"radius": 8, "size": 32},
+}
+
+
+def _pipeline(**kw) -> GraspPipeline:
+    torch.manual_seed(0)
+    p = GraspPipeline.from_config(PipelineConfig(**BASE))
+    return GraspPipeline(p.representation, p.detector, p.normal_source, p.head, crop=p.crop, **kw)
+
+
+def test_oracle_fields_are_checked_at_compose_time():
+    with pytest.raises(ConfigError, match=r"\['p'\].*use detector=oracle"):
+        _pipeline(oracle_fields=["p"])
+    with pytest.raises(ConfigError, match=r"\['depth'\] are not fields"):
+        _pipeline(oracle_fields=["depth"])
+
+
+def test_every_field_from_ground_truth_decodes_the_labelled_grasps_exactly():
+    """Labels = the monograsp encoding of tabletop grasps; oracle detector + oracle fields for every
+    field the detections carry: the untrained head's outputs are all replaced, so predict() returns
+    the labelled grasps (float32 labels: to 1e-5 m / 1e-4 rad)."""
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    cam, T_base_from_cam = ctx.intrinsics, ctx.T_base_from_cam
+    want = random_tabletop_grasps(12, np.random.default_rng(4), ctx)
+    rep = graspkit.get_representation("monograsp")
+    fields = rep.encode(want, ctx)
+    H, W = cam.height, cam.width
+    batch = {
+        "image": torch.rand(1, 3, H, W, generator=torch.Generator().manual_seed(1)),
+        "K": torch.as_tensor(cam.K[None]),
+        "T_base_from_cam": torch.as_tensor(T_base_from_cam[None]),
+        "normals": torch.zeros(1, 3, H, W),  # blank: n_x must come from the labels, not from here
+        "normal_valid": torch.zeros(1, 1, H, W, dtype=torch.bool),
+        "depth": torch.zeros(1, 1, H, W),
+        "keypoints": torch.as_tensor(fields["p"][None], dtype=torch.float32),
+        "keypoint_mask": torch.ones(1, len(want), dtype=torch.bool),
+        "fields": {k: torch.as_tensor(np.asarray(v)[None], dtype=torch.float32) for k, v in fields.items()},
+    }
+    plain = _pipeline().predict(batch)
+    assert plain.dropped[0]["no_normal"] == len(want)  # without the field oracle nothing decodes
+    pred = _pipeline(oracle_fields=["n_x", "d", "w", "phi"]).predict(batch)
+    assert pred.dropped[0][GROUND_TRUTH_DROP] == 0 and "no_normal" not in pred.dropped[0]  # n_x is the oracle's
+    g = pred.grasps[0]
+    assert len(g) == len(want)
+    dt, dR, _ = graspkit.grasp_pose_errors(g, want, symmetric=False)
+    assert float(np.max(dt)) < 1e-5 and float(np.max(dR)) < 1e-3
+    np.testing.assert_allclose(g.widths, want.widths, atol=1e-6)
+
+
+def test_labels_sharing_a_pixel_are_shared_out_one_to_one():
+    """Grasps about one contact share its pixel: the j-th detection there takes the j-th label."""
+    batch = _label_batch()
+    batch["keypoints"] = torch.tensor([[[10.0, 10.0], [10.0, 10.0]], [[0.0, 0.0], [0.0, 0.0]]], dtype=torch.float64)
+    kp = torch.tensor([[10.0, 10.0], [10.0, 10.0], [11.0, 10.0]], dtype=torch.float64)
+    out, ok = ground_truth_fields(batch, kp, torch.zeros(3, dtype=torch.long), ["phi"])
+    assert ok.all() and out["phi"].tolist() == [1.0, 2.0, 1.0]  # a third, off-pixel detection: the nearest (first)
