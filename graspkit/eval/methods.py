@@ -377,6 +377,7 @@ def load_monograsp_method(
     oracle_fields: Sequence[str] | None = None,
     oracle_radius: float = 4.0,
     ladder: str | None = None,
+    collision_check: str | None = None,
     require_no_normals: bool = False,
     device: str = "cpu",
     top_k: int | None = None,
@@ -402,6 +403,9 @@ def load_monograsp_method(
         oracle_radius: px; a detection within it of a label takes that label's fields.
         ladder: one rung of the diagnosis ladder (:func:`ladder_overrides`): ``ground_truth``,
             ``learned`` or the one stage that stays learned; excludes the three options above.
+        collision_check: grasp selection against the table plane and the predicted contacts
+            (:mod:`graspkit.pipeline.selection`: ``none``, ``table``, ``cloud``, ``table+cloud``);
+            ``None`` keeps the checkpoint's setting. Named in the column (``collision_check=table``).
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.
         top_k, score_threshold: override the pipeline's detection settings when given.
@@ -462,7 +466,7 @@ def load_monograsp_method(
                 f"method {name!r}: detector={detector!r} has trainable weights that the checkpoint does not hold; "
                 "only a detector without weights (oracle) can replace the trained one"
             )
-    if normal_source is not None or detector is not None or oracle_fields:
+    if normal_source is not None or detector is not None or oracle_fields or collision_check is not None:
         try:
             pipeline = GraspPipeline(
                 pipeline.representation,
@@ -475,6 +479,7 @@ def load_monograsp_method(
                 gripper=pipeline.gripper,
                 oracle_fields=oracle_fields,
                 oracle_radius=oracle_radius,
+                collision_check=pipeline.collision_check if collision_check is None else collision_check,
             ).eval()
         except ConfigError as exc:
             raise ConfigError(
@@ -491,18 +496,22 @@ def load_monograsp_method(
     labels = GroundTruthLabels(pipeline.representation, pipeline.gripper) if uses_labels else None
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
             "normal_source_override": normal_source, "detector_override": detector,
-            "oracle_fields": oracle_fields, "oracle_radius": oracle_radius, "top_k": pipeline.top_k,
+            "oracle_fields": oracle_fields, "oracle_radius": oracle_radius,
+            "collision_check": pipeline.collision_check, "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold}  # fmt: skip
     if labels is not None:
         info["labels"] = labels.describe()
+    lever = [f"collision_check={collision_check}"] if collision_check is not None else []
     if ladder_info is not None:
+        ladder_info["variant"] = ",".join(lever)
         info["ladder"] = ladder_info
         rung = {"ground_truth": "gt=all", "learned": "learned=all"}.get(ladder, f"learned={ladder}")
-        name = f"{name}[{rung}]"
+        name = f"{name}[{','.join([rung, *lever])}]"
     else:
         parts = [f"detector={detector}"] if detector is not None else []
         parts += [f"normal_source={normal_source}"] if normal_source is not None else []
         parts += ["oracle_fields=" + "+".join(oracle_fields)] if oracle_fields else []
+        parts += lever
         if parts:  # a different pipeline: its own column in a comparison
             name = f"{name}[{','.join(parts)}]"
     return PipelineMethod(pipeline, name=name, info=info, labels=labels)

@@ -423,7 +423,7 @@ def format_ladder_markdown(records: Sequence[Mapping[str, Any]]) -> str:
     with 95 % Wilson intervals, and the points each rung loses against the all-ground-truth rung
     (the cost of that learned stage).
     """
-    groups: dict[tuple[str, str], dict[str, tuple[str, Mapping[str, Any]]]] = {}
+    groups: dict[tuple[str, str, str], dict[str, tuple[str, Mapping[str, Any], Mapping[str, Any]]]] = {}
     for label, r in _job_columns(records):
         doc = r["metrics"] or {}
         method = doc.get("method", {})
@@ -431,7 +431,7 @@ def format_ladder_markdown(records: Sequence[Mapping[str, Any]]) -> str:
         if not info:
             continue
         base = str(method.get("name", label)).split("[", 1)[0]
-        key = (base, str(method.get("checkpoint", "?")))
+        key = (base, str(method.get("checkpoint", "?")), str(info.get("variant", "")))
         groups.setdefault(key, {})[info["rung"]] = (label, doc, info)
     if not groups:
         return ""
@@ -440,13 +440,14 @@ def format_ladder_markdown(records: Sequence[Mapping[str, Any]]) -> str:
              "ground-truth normal map; a head field: the nearest label within the oracle radius, else the surface "
              "at the pixel). Success in % with 95 % Wilson intervals; *cost* = points lost against all ground "
              "truth on single objects."]  # fmt: skip
-    for (base, ckpt), rungs in groups.items():
+    for (base, ckpt, variant), rungs in groups.items():
         stages = next(iter(rungs.values()))[2]["stages"]
         present = [r for r in ("ground_truth", *stages, "learned") if r in rungs]
         cells = {r: _lookup(result_cells(rungs[r][1]["metrics"])) for r in present}
         used = [(k, t) for *k, t in LADDER_ROWS
                 if any(tuple(k) in cells[r] and cells[r][tuple(k)].rate is not None for r in present)]  # fmt: skip
-        lines += ["", f"`{base}`, checkpoint `{ckpt}`", "",
+        title = f"`{base}`, checkpoint `{ckpt}`" + (f", {variant}" if variant else "")
+        lines += ["", title, "",
                   "| rung | learned | " + " | ".join(t for _, t in used) + " | cost (points) |",
                   "|---" * (3 + len(used)) + "|"]  # fmt: skip
         top = cells["ground_truth"].get(("group", "average", "avg")) if "ground_truth" in cells else None

@@ -37,6 +37,7 @@ from graspkit.config.schema import ComponentConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
 from graspkit.core.errors import ConfigError, FieldError
 from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
+from graspkit.pipeline.selection import COLLISION_CHECKS, CollisionCheck, cloud_collision_mask, table_collision_mask
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
@@ -66,6 +67,7 @@ class PipelineConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
+    collision_check: CollisionCheck = "none"
 
     def model_post_init(self, _: Any) -> None:
         for slot in ("representation", "detector", "normal_source", "head", "backbone"):
@@ -108,6 +110,9 @@ class GraspPipeline(nn.Module):
         gripper: ParallelJawGripper | None = None,
         oracle_fields: Sequence[str] = (),
         oracle_radius: float = 4.0,
+        collision_check: str = "none",
+        pregrasp_offset: float = 0.05,
+        table_height: float = 0.0,
     ) -> None:
         super().__init__()
         self.representation = representation
@@ -134,6 +139,13 @@ class GraspPipeline(nn.Module):
             raise ConfigError(f"oracle_radius: must be >= 0 px, got {oracle_radius}")
         self.oracle_fields = tuple(dict.fromkeys(oracle_fields))
         self.oracle_radius = float(oracle_radius)
+        if collision_check not in COLLISION_CHECKS:
+            raise ConfigError(f"collision_check: {collision_check!r} is not one of {list(COLLISION_CHECKS)}")
+        if pregrasp_offset < 0:
+            raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
+        self.collision_check = collision_check
+        self.pregrasp_offset = float(pregrasp_offset)
+        self.table_height = float(table_height)
 
     # ------------------------------------------------------------------ composition
     @classmethod
@@ -176,6 +188,7 @@ class GraspPipeline(nn.Module):
             top_k=cfg.top_k,
             score_threshold=cfg.score_threshold,
             gripper=gripper,
+            collision_check=cfg.collision_check,
         )
 
     # ------------------------------------------------------------------ per-keypoint fields
@@ -260,6 +273,12 @@ class GraspPipeline(nn.Module):
                     dropped[GROUND_TRUTH_DROP] = int((~with_truth).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
+                if self.collision_check != "none":  # reject grasps into the known / predicted geometry
+                    free, hits = self.collision_free(grasps, ctx)
+                    dropped.update(hits)
+                    keep[np.flatnonzero(keep)[~free]] = False
+                    f_b = {k: v[free] for k, v in f_b.items()}
+                    grasps = grasps.subset(np.flatnonzero(free))
                 out.grasps.append(grasps)
                 out.keypoints.append(kps[b][torch.as_tensor(keep, device=image.device)])
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})
@@ -287,6 +306,27 @@ class GraspPipeline(nn.Module):
             valid = (valid if valid.ndim == 4 else valid[:, None]).to(n.dtype)
             ok &= sample_at_pixels(valid, keypoints, batch_index)[:, 0] >= 0.5
         return ok
+
+    def collision_free(self, grasps: GraspSet, ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
+        """``(N,)`` bool: grasps (base frame) that pass ``collision_check``
+        (:mod:`graspkit.pipeline.selection`), and the counts of the others by reason
+        (``table_collision`` first, then ``cloud_collision``)."""
+        free = np.ones(len(grasps), dtype=bool)
+        hits: dict[str, int] = {}
+        if "table" in self.collision_check:
+            bad = table_collision_mask(grasps, self.gripper, platform_normal=np.asarray(ctx.platform_normal),
+                                       height=self.table_height, pregrasp_offset=self.pregrasp_offset)  # fmt: skip
+            hits["table_collision"] = int(bad.sum())
+            free &= ~bad
+        if "cloud" in self.collision_check and len(grasps):
+            contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points())
+            n = len(grasps)
+            own = np.zeros((n, 2 * n), dtype=bool)
+            own[np.arange(n), 2 * np.arange(n)] = own[np.arange(n), 2 * np.arange(n) + 1] = True
+            bad = cloud_collision_mask(grasps, contacts.reshape(-1, 3), self.gripper, own=own) & free
+            hits["cloud_collision"] = int(bad.sum())
+            free &= ~bad
+        return free, hits
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
         """Which predictions the representation can decode, and counts of the others by reason."""

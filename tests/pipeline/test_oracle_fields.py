@@ -90,19 +90,13 @@ def test_oracle_fields_are_checked_at_compose_time():
         _pipeline(oracle_fields=["depth"])
 
 
-def test_every_field_from_ground_truth_decodes_the_labelled_grasps_exactly():
-    """Labels = the monograsp encoding of tabletop grasps; oracle detector + oracle fields for every
-    field the detections carry: the untrained head's outputs are all replaced, so predict() returns
-    the labelled grasps (float32 labels: to 1e-5 m / 1e-4 rad)."""
-    from graspkit.testing import random_tabletop_grasps, tabletop_context
-
-    ctx = tabletop_context(width=96, height=64)
-    cam, T_base_from_cam = ctx.intrinsics, ctx.T_base_from_cam
-    want = random_tabletop_grasps(12, np.random.default_rng(4), ctx)
+def _labelled_batch(want, ctx):
+    """A one-image batch whose labels are the monograsp encoding of ``want`` (no normals, no depth)."""
     rep = graspkit.get_representation("monograsp")
     fields = rep.encode(want, ctx)
+    cam, T_base_from_cam = ctx.intrinsics, ctx.T_base_from_cam
     H, W = cam.height, cam.width
-    batch = {
+    return {
         "image": torch.rand(1, 3, H, W, generator=torch.Generator().manual_seed(1)),
         "K": torch.as_tensor(cam.K[None]),
         "T_base_from_cam": torch.as_tensor(T_base_from_cam[None]),
@@ -113,6 +107,17 @@ def test_every_field_from_ground_truth_decodes_the_labelled_grasps_exactly():
         "keypoint_mask": torch.ones(1, len(want), dtype=torch.bool),
         "fields": {k: torch.as_tensor(np.asarray(v)[None], dtype=torch.float32) for k, v in fields.items()},
     }
+
+
+def test_every_field_from_ground_truth_decodes_the_labelled_grasps_exactly():
+    """Labels = the monograsp encoding of tabletop grasps; oracle detector + oracle fields for every
+    field the detections carry: the untrained head's outputs are all replaced, so predict() returns
+    the labelled grasps (float32 labels: to 1e-5 m / 1e-4 rad)."""
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    want = random_tabletop_grasps(12, np.random.default_rng(4), ctx)
+    batch = _labelled_batch(want, ctx)
     plain = _pipeline().predict(batch)
     assert plain.dropped[0]["no_normal"] == len(want)  # without the field oracle nothing decodes
     pred = _pipeline(oracle_fields=["n_x", "d", "w", "phi"]).predict(batch)
@@ -131,3 +136,24 @@ def test_labels_sharing_a_pixel_are_shared_out_one_to_one():
     kp = torch.tensor([[10.0, 10.0], [10.0, 10.0], [11.0, 10.0]], dtype=torch.float64)
     out, ok = ground_truth_fields(batch, kp, torch.zeros(3, dtype=torch.long), ["phi"])
     assert ok.all() and out["phi"].tolist() == [1.0, 2.0, 1.0]  # a third, off-pixel detection: the nearest (first)
+
+
+def test_collision_check_drops_and_counts_grasps_into_the_table():
+    from graspkit.core import GraspSet
+    from graspkit.pipeline.selection import table_collision_mask
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    g = random_tabletop_grasps(16, np.random.default_rng(7), ctx)
+    poses = np.array(g.poses)
+    poses[::2, 2, 3] -= 0.08  # half of them pushed 8 cm down: most of those reach into the table
+    want = GraspSet(poses, g.widths, "base", scores=g.scores, gripper=g.gripper)
+    into = table_collision_mask(want, G := graspkit.ParallelJawGripper.panda())
+    assert 0 < into.sum() < len(want)
+    full = ["n_x", "d", "w", "phi"]
+    pred = _pipeline(oracle_fields=full, collision_check="table").predict(_labelled_batch(want, ctx))
+    assert pred.dropped[0]["table_collision"] == int(into.sum())
+    assert len(pred.grasps[0]) == int((~into).sum()) == len(pred.keypoints[0])
+    assert not table_collision_mask(pred.grasps[0], G).any()
+    with pytest.raises(ConfigError, match="collision_check"):
+        _pipeline(collision_check="floor")

@@ -1,0 +1,130 @@
+"""Grasp selection against known and predicted geometry: the table plane and the predicted contacts.
+
+An RGB pipeline knows the camera pose ``T_base_from_cam`` and the platform plane (base frame:
+``{X : n . X = h}``, normal ``n`` pointing up, height ``h`` m, ``h = 0`` for generated scenes), so two
+exact checks can reject grasps before ranking, as Contact-GraspNet rejects grasps that collide with
+its point cloud:
+
+* **table**: the open hand (palm and both fingers of ``ParallelJawGripper.collision_boxes`` at
+  ``opening``) must stay above the plane at the grasp pose and along the approach back to the
+  pre-grasp pose ``pregrasp_offset`` m behind it. For a box with centre ``c``, axes ``R`` and
+  extents ``e`` the lowest point's height is ``n . c - sum_i |n . R_i| e_i / 2``, and along the
+  approach the centre moves linearly, so the two end poses decide (exact, no sampling).
+* **cloud**: no predicted contact point (``P1`` and ``P2`` of every detection of the image, the
+  pipeline's sparse point cloud of the object surfaces) may lie inside the open hand's boxes at the
+  grasp pose, apart from the grasp's own two contacts (which lie between the fingers by design).
+
+:func:`table_plane_depth` gives the plane's camera ``z``-depth at pixels in closed form (the context
+a network can take as input): with ``r = K^-1 [u, v, 1]^T`` (``r_z = 1``) and the camera centre
+``c`` and rotation ``R`` of ``T_base_from_cam``, the ray ``c + t R r`` meets the plane at
+``t = (h - n . c) / (n . R r)``, and ``t`` is the depth; ``0`` where the ray does not meet the plane
+in front of the camera.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from graspkit.core import CameraIntrinsics, GraspSet, ParallelJawGripper
+from graspkit.core.checks import check_shape
+from graspkit.core.errors import ConfigError, FrameError
+
+__all__ = ["COLLISION_CHECKS", "cloud_collision_mask", "table_collision_mask", "table_plane_depth"]
+
+CollisionCheck = Literal["none", "table", "cloud", "table+cloud"]
+COLLISION_CHECKS = ("none", "table", "cloud", "table+cloud")
+"""Values of the pipeline's ``collision_check`` option."""
+
+
+def table_plane_depth(
+    intrinsics: CameraIntrinsics,
+    T_base_from_cam: np.ndarray,
+    platform_normal: np.ndarray = (0.0, 0.0, 1.0),
+    height: float = 0.0,
+    pixels: np.ndarray | None = None,
+) -> np.ndarray:
+    """Camera ``z``-depth (m) of the platform plane at ``pixels (..., 2)`` ``(u, v)``, or at every
+    pixel ``(H, W)`` when ``pixels`` is None; ``0`` where the pixel's ray misses the plane in front
+    of the camera (module docstring)."""
+    T = np.asarray(T_base_from_cam, dtype=np.float64)
+    check_shape(T, (4, 4), "T_base_from_cam", batch_ndim=0)
+    n = np.asarray(platform_normal, dtype=np.float64)
+    if pixels is None:
+        rays = intrinsics.pixel_rays()
+    else:
+        px = np.asarray(pixels, dtype=np.float64)
+        check_shape(px, (2,), "pixels")
+        rays = np.stack([(px[..., 0] - intrinsics.cx) / intrinsics.fx, (px[..., 1] - intrinsics.cy) / intrinsics.fy,
+                         np.ones(px.shape[:-1])], axis=-1)  # fmt: skip
+    c, R = T[:3, 3], T[:3, :3]
+    along = rays @ (R.T @ n)  # n . R r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (float(height) - n @ c) / along
+    return np.where(np.isfinite(t) & (t > 0), t, 0.0)
+
+
+def _box_frames(grasps: GraspSet, gripper: ParallelJawGripper, opening: float) -> tuple[np.ndarray, ...]:
+    """Box centres ``(N, B, 3)`` (base frame), the grasp rotations ``(N, 3, 3)``, half extents ``(B, 3)``."""
+    from graspkit.data.labels import gripper_boxes
+
+    extents, centres = gripper_boxes(gripper, np.full(len(grasps), float(opening)))
+    poses = np.asarray(grasps.poses, dtype=np.float64)
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    world = np.einsum("nij,nbj->nbi", R, centres) + t[:, None, :]
+    return world, R, extents / 2.0
+
+
+def table_collision_mask(
+    grasps: GraspSet,
+    gripper: ParallelJawGripper,
+    *,
+    platform_normal: np.ndarray = (0.0, 0.0, 1.0),
+    height: float = 0.0,
+    opening: float | None = None,
+    pregrasp_offset: float = 0.05,
+    tolerance: float = 0.0,
+) -> np.ndarray:
+    """``(N,)`` bool: the open hand of grasp ``i`` (base frame) dips more than ``tolerance`` m below
+    the platform plane at the grasp pose or at the pre-grasp pose (module docstring)."""
+    if grasps.frame != "base":
+        raise FrameError(f"table_collision_mask: grasps must be in the base frame, got {grasps.frame!r}")
+    if pregrasp_offset < 0:
+        raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
+    if not len(grasps):
+        return np.zeros(0, dtype=bool)
+    n = np.asarray(platform_normal, dtype=np.float64)
+    centres, R, half = _box_frames(grasps, gripper, gripper.max_width if opening is None else opening)
+    # lowest point of each box: n.c - sum_i |n . R_i| e_i / 2 (R_i = the grasp frame's axes)
+    reach = np.abs(np.einsum("i,nij->nj", n, R)) @ half.T  # (N, B)
+    low_at_grasp = (centres @ n - reach).min(axis=1)
+    back = pregrasp_offset * (R[:, :, 2] @ n)  # the pre-grasp pose is pregrasp_offset behind, along -approach
+    low_at_pre = low_at_grasp - back
+    return np.minimum(low_at_grasp, low_at_pre) < float(height) - float(tolerance)
+
+
+def cloud_collision_mask(
+    grasps: GraspSet,
+    points: np.ndarray,
+    gripper: ParallelJawGripper,
+    *,
+    own: np.ndarray | None = None,
+    opening: float | None = None,
+    margin: float = 0.0,
+) -> np.ndarray:
+    """``(N,)`` bool: some point of ``points (M, 3)`` (base frame) lies inside an open-hand box of
+    grasp ``i`` grown by ``margin`` m; ``own (N, M)`` bool marks points grasp ``i`` ignores (its
+    own contacts)."""
+    if grasps.frame != "base":
+        raise FrameError(f"cloud_collision_mask: grasps must be in the base frame, got {grasps.frame!r}")
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not len(grasps) or not len(pts):
+        return np.zeros(len(grasps), dtype=bool)
+    centres, R, half = _box_frames(grasps, gripper, gripper.max_width if opening is None else opening)
+    # point in the box frame: R^T (p - c), |.| <= half + margin on every axis
+    local = np.einsum("nji,nbmj->nbmi", R, pts[None, None, :, :] - centres[:, :, None, :])
+    inside = (np.abs(local) <= half[None, :, None, :] + float(margin)).all(axis=-1).any(axis=1)  # (N, M)
+    if own is not None:
+        inside &= ~np.asarray(own, dtype=bool)
+    return inside.any(axis=1)
