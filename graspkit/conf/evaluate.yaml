@@ -70,7 +70,7 @@ camera:
   target_jitter: 0.02
 render:
   spp: 16
-  variant: scalar_rgb
+  variant: auto             # llvm_ad_rgb where it runs (probed), else scalar_rgb
   max_depth: 10
 convex:
   method: vhacd

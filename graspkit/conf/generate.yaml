@@ -27,7 +27,7 @@ camera:
   target_jitter: 0.02
 render:
   spp: 32
-  variant: scalar_rgb       # llvm_ad_rgb aborts on some CPUs; cuda_ad_rgb on a GPU machine
+  variant: auto             # llvm_ad_rgb where it runs (probed), else scalar_rgb; cuda_ad_rgb on a GPU machine
   max_depth: 10
 grasps:
   n_samples: 300

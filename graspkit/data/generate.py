@@ -31,7 +31,7 @@ from typing import Any, Literal
 
 import numpy as np
 import trimesh
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt, model_validator
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt, field_validator, model_validator
 
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
@@ -73,8 +73,15 @@ class CameraConfig(BaseModel):
 class RenderConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     spp: PositiveInt = 32
-    variant: str = "scalar_rgb"
+    variant: str = Field("auto", validate_default=True)  # auto: llvm_ad_rgb where it runs, else scalar_rgb
     max_depth: PositiveInt = 10
+
+    @field_validator("variant")
+    @classmethod
+    def _resolve_variant(cls, v: str) -> str:  # datasets record the variant that rendered, never "auto"
+        from graspkit.render.variants import resolve_variant
+
+        return resolve_variant(v)
 
 
 class GraspLabelConfig(BaseModel):
