@@ -1,6 +1,8 @@
 """Per-image inference latency of the MonoGraspNet pipeline, by stage, for the default and the
-paper configurations (untrained weights: the timing does not depend on them).
+paper configurations (untrained weights: the timing does not depend on them) and the bundled models.
 
+    python benchmarks/infer_latency.py --configs bundled,bundled_no_normals --threads 1   # the shipped pipelines
+    python benchmarks/infer_latency.py --configs bundled --collision-check table+cloud   # with grasp selection
     python benchmarks/infer_latency.py                          # CPU, 240x320, default + paper
     python benchmarks/infer_latency.py --large                  # also 832x1088 (the paper's input)
     python benchmarks/infer_latency.py --configs default --repeats 5 --threads 2
@@ -12,7 +14,11 @@ Configurations:
     * ``paper``: heatmap detector with CenterNet DLA-34 (``HeatmapDetector.PAPER_OPTIONS``), a
       Bae-style normal network with an EfficientNet-B5 encoder (``--paper-normal-backbone``; Bae et
       al. 2021 use EfficientNet-B5), DWA head on Swin-B (``swin_base_paper``: 112x112x6 crops,
-      patch size 2, 7x7x1024 stage-4 features).
+      patch size 2, 7x7x1024 stage-4 features);
+    * ``bundled`` / ``bundled_no_normals``: the trained pipelines shipped in ``graspkit/assets``
+      (MobileNetV3-small detector and normal network, DWA head over 64x64 crops), loaded as
+      ``graspkit infer checkpoint=bundled`` loads them, on the bundled sample scene's image when
+      its size matches the input (else a synthetic image).
 
 Stages (:mod:`graspkit.infer.timing`): ``detector`` (network + NMS/top-k), ``normals`` (normal
 source), ``crops+head`` (RoI crops + head over all keypoints), ``decode`` (representation decode
@@ -73,6 +79,33 @@ def pipeline_config(name: str, top_k: int, paper_normal_backbone: str) -> Pipeli
     raise SystemExit(f"unknown configuration {name!r} (default, paper)")
 
 
+BUNDLED = {"bundled": "model", "bundled_no_normals": "model_no_normals"}
+
+
+def build_pipeline(name: str, top_k: int, paper_normal_backbone: str) -> GraspPipeline:
+    """A configuration of the module docstring; every one detects exactly ``top_k`` keypoints."""
+    if name in BUNDLED:
+        from graspkit.bundled import resolve
+        from graspkit.train import load_pipeline
+
+        pipeline = load_pipeline(resolve("bundled", BUNDLED[name]))
+        pipeline.top_k, pipeline.score_threshold = top_k, 0.0
+        return pipeline
+    return GraspPipeline.from_config(pipeline_config(name, top_k, paper_normal_backbone))
+
+
+def bundled_input(height: int, width: int) -> InferenceInput | None:
+    """The bundled sample scene's first view as an input, when it is ``height x width``."""
+    from graspkit.bundled import resolve
+    from graspkit.data.format import load_scene
+
+    view = load_scene(resolve("bundled", "scene")).view(0)
+    if view.rgb.shape[:2] != (height, width):
+        return None
+    return InferenceInput(rgb=view.rgb, intrinsics=view.intrinsics, T_base_from_cam=view.T_base_from_cam,
+                          name="bundled scene")  # fmt: skip
+
+
 def synthetic_input(height: int, width: int, seed: int = 0) -> InferenceInput:
     rng = np.random.default_rng(seed)
     return InferenceInput(
@@ -105,6 +138,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--device", default="cpu", help="cpu | cuda | auto")
     ap.add_argument("--paper-normal-backbone", default="efficientnet_b5")
+    ap.add_argument("--collision-check", default="none", help="none | table | cloud | table+cloud (in decode)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -118,20 +152,22 @@ def main() -> None:
     rows = []
     for name in [c.strip() for c in args.configs.split(",") if c.strip()]:
         t0 = time.perf_counter()
-        pipeline = GraspPipeline.from_config(pipeline_config(name, args.top_k, args.paper_normal_backbone))
+        pipeline = build_pipeline(name, args.top_k, args.paper_normal_backbone)
+        pipeline.collision_check = args.collision_check
         pipeline.to(device).eval()
         built = time.perf_counter() - t0
         n_params = sum(p.numel() for p in pipeline.parameters()) / 1e6
         print(f"{name}: built in {built:.1f} s, {n_params:.1f} M parameters", flush=True)
         for H, W in sizes:
-            ms, k = measure(pipeline, synthetic_input(H, W), device, args.warmup, args.repeats)
-            rows.append([name, f"{H}x{W}", str(k), *(f"{ms[key]:.1f}" for _, key in STAGE_COLUMNS)])
+            inp = (bundled_input(H, W) if name in BUNDLED else None) or synthetic_input(H, W)
+            ms, k = measure(pipeline, inp, device, args.warmup, args.repeats)
+            rows.append([name, f"{H}x{W} ({inp.name})", str(k), *(f"{ms[key]:.1f}" for _, key in STAGE_COLUMNS)])
             print(f"  {H}x{W}: total {ms['total']:.1f} ms", flush=True)
 
     dev = torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
     print(
         f"\nPer-image latency (ms, median of {args.repeats} after {args.warmup} warm-up; batch 1; {dev}; "
-        f"torch {torch.__version__}; untrained weights)\n"
+        f"torch {torch.__version__}; collision_check {args.collision_check}; default/paper: untrained weights)\n"
     )
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
