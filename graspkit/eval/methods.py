@@ -390,7 +390,8 @@ def load_monograsp_method(
         name: the method's name (errors and results). A method with a replaced stage is its own
             comparison column: ``"<name>[normal_source=<source>]"``,
             ``"<name>[detector=oracle,oracle_fields=d+w]"``, or for a ladder rung
-            ``"<name>[gt=all]"`` / ``"<name>[learned=<stage>]"`` / ``"<name>[learned=all]"``.
+            ``"<name>[gt=all]"`` / ``"<name>[learned=<stage>]"`` / ``"<name>[learned=all]"``; the
+            selection options (``collision_check``, ``score_threshold``, ``top_k``) are appended.
         normal_source: ``None`` keeps the checkpoint's normal source; a registered name replaces
             it by a freshly built one, which must have no trainable weights (``oracle``,
             ``from_depth``, ``none``): the pipeline is recomposed, so a head that does not fit the
@@ -502,6 +503,8 @@ def load_monograsp_method(
     if labels is not None:
         info["labels"] = labels.describe()
     lever = [f"collision_check={collision_check}"] if collision_check is not None else []
+    lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
+    lever += [f"top_k={top_k}"] if top_k is not None else []
     if ladder_info is not None:
         ladder_info["variant"] = ",".join(lever)
         info["ladder"] = ladder_info

@@ -431,7 +431,7 @@ def format_ladder_markdown(records: Sequence[Mapping[str, Any]]) -> str:
         if not info:
             continue
         base = str(method.get("name", label)).split("[", 1)[0]
-        key = (base, str(method.get("checkpoint", "?")), str(info.get("variant", "")))
+        key = (base, str(method.get("checkpoint", "?")), str(info.get("variant", "")))  # one table per lever setting
         groups.setdefault(key, {})[info["rung"]] = (label, doc, info)
     if not groups:
         return ""

@@ -277,7 +277,7 @@ def test_ground_truth_stages_decode_the_oracles_visible_grasps(oracle_normals_ch
     m = load_monograsp_method(oracle_normals_checkpoint, detector="oracle", oracle_fields=["n_x", "d", "w", "phi"],
                               top_k=40)  # fmt: skip
     m.labels.oracle = OracleMethod(settings)
-    assert m.name == "monograsp[detector=oracle,oracle_fields=n_x+d+w+phi]"
+    assert m.name == "monograsp[detector=oracle,oracle_fields=n_x+d+w+phi,top_k=40]"
     assert set(m.consumes) == {"rgb", "gt_objects", "gt_depth", "gt_normals"}
     [g] = m.predict_grasps(box_observation)
     [ref] = OracleMethod(settings).predict_grasps(box_observation)
@@ -326,3 +326,14 @@ def test_a_no_normals_ladder_has_n_x_as_a_head_stage(tmp_path):
     m = build_method("monograsp_no_normals", {"checkpoint": _saved_pipeline(tmp_path, "none"), "ladder": "n_x"})
     assert ladder_stages(m.pipeline) == ("detector", "n_x", "d", "w", "phi")
     assert m.name == "monograsp_no_normals[learned=n_x]" and m.pipeline.oracle_fields == ("d", "w", "phi")
+
+
+def test_selection_options_name_their_column(oracle_normals_checkpoint):
+    m = load_monograsp_method(oracle_normals_checkpoint, ladder="d", collision_check="table", score_threshold=0.02)
+    assert m.name == "monograsp[learned=d,collision_check=table,score_threshold=0.02]"
+    assert m.pipeline.collision_check == "table" and m.pipeline.score_threshold == 0.02
+    assert m.describe()["ladder"]["variant"] == "collision_check=table,score_threshold=0.02"
+    plain = load_monograsp_method(oracle_normals_checkpoint, collision_check="table+cloud")
+    assert plain.name == "monograsp[collision_check=table+cloud]" and plain.labels is None
+    with pytest.raises(ConfigError, match="collision_check"):
+        load_monograsp_method(oracle_normals_checkpoint, collision_check="walls")
