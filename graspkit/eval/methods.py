@@ -33,6 +33,11 @@ Methods (registered by :mod:`graspkit.builtin.methods` in the ``method`` slot):
   :func:`graspkit.train.load_pipeline`); ``normal_source=<name>`` swaps the checkpoint's normal
   source for a registered one without weights (``oracle``, ``from_depth``, ``none``) — the head must
   accept the new crops (``none`` only fits a head trained without normals, which predicts ``n_x``).
+  The diagnosis ladder: ``detector=oracle`` and ``oracle_fields=[d, ...]`` take the keypoints and
+  head fields from :class:`GroundTruthLabels` (then the method also consumes ``gt_objects`` and
+  ``gt_depth``); ``ladder=<rung>`` sets detector, normal source and oracle fields for one rung
+  (:func:`ladder_overrides`); ``collision_check`` selects grasps against the table plane and the
+  predicted contacts (:mod:`graspkit.pipeline.selection`). Each variant is its own column.
 * ``monograsp_no_normals`` — the paper's "w/o normals" ablation: a checkpoint trained with
   ``normal_source=none`` (checked); the ablation is two checkpoints, with and without normals.
 * ``depth_sensor`` / ``depth_gt`` / ``depth_mono`` — :class:`~graspkit.baselines.DepthGraspPipeline`
