@@ -24,12 +24,13 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, is_torch, namespace
+from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
-from graspkit.core.errors import ContextError, FieldError, FrameError, ShapeError
+from graspkit.core.errors import ContextError, FieldError, FrameError, InputTypeError, ShapeError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
+from graspkit.core.roles import FIELD_ROLES
 
 FieldFrame = Literal["camera", "base", "pixel", "none"]
 Fields = dict[str, Array]
@@ -45,6 +46,10 @@ class FieldSpec:
         units: ``"m"``, ``"rad"``, ``"px"``, ``"1"`` (unit vector / dimensionless).
         frame: the frame the field is expressed in (see module docstring).
         description: one line for humans.
+        role: what the field *is* for the components of a pipeline, one of
+            :data:`graspkit.core.roles.FIELD_ROLES` (``"keypoint"``, ``"closing_direction"``,
+            ``"depth"``, ``"width"``, ``"angle"``) or ``None``. Components cover fields by role, so
+            a pipeline never needs a representation's field names.
     """
 
     name: str
@@ -52,6 +57,11 @@ class FieldSpec:
     units: str
     frame: FieldFrame
     description: str = ""
+    role: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.role is not None and self.role not in FIELD_ROLES:
+            raise FieldError(f"FieldSpec {self.name!r}: unknown role {self.role!r}; valid roles: {sorted(FIELD_ROLES)}")
 
 
 @dataclass(frozen=True)
@@ -74,11 +84,17 @@ class CodecContext:
     angle_policy: Literal["clamp", "raise"] = "clamp"
 
     def __post_init__(self) -> None:
+        if self.intrinsics is not None and not isinstance(self.intrinsics, CameraIntrinsics):
+            raise InputTypeError(
+                f"intrinsics: expected a CameraIntrinsics or None, got {type(self.intrinsics).__name__}"
+            )
+        if not isinstance(self.gripper, ParallelJawGripper):
+            raise InputTypeError(f"gripper: expected a ParallelJawGripper, got {type(self.gripper).__name__}")
         if self.T_base_from_cam is not None:
-            T = as_float_array(self.T_base_from_cam)
+            T = as_float_array(self.T_base_from_cam, name="T_base_from_cam")
             check_pose(T, "T_base_from_cam", batch_ndim=0)
             object.__setattr__(self, "T_base_from_cam", T)
-        n = as_float_array(self.platform_normal)
+        n = as_float_array(self.platform_normal, name="platform_normal")
         check_shape(n, (3,), "platform_normal", batch_ndim=0)
         check_finite(n, "platform_normal")
         if abs(float(se3.vector_norm(n)) - 1.0) > 1e-6:
@@ -101,6 +117,29 @@ class CodecContext:
     def platform_normal_like(self, like: Array) -> Array:
         return as_float_array(self.platform_normal, like=like)
 
+    def T_between(self, target: str, source: str, who: str) -> np.ndarray:
+        """``(4, 4)`` float64 numpy ``T_target_from_source`` between the ``"camera"`` and ``"base"``
+        frames (identity when they are equal; a constant: no gradient flows into it).
+
+        Raises:
+            FrameError: a frame other than ``"camera"`` / ``"base"``.
+            ContextError: the frames differ and ``T_base_from_cam`` is absent.
+        """
+        for f in (target, source):
+            if f not in ("camera", "base"):
+                raise FrameError(f"{who}: cannot express grasps in frame {source!r} in the {target!r} frame")
+        if target == source:
+            return np.eye(4)
+        if self.T_base_from_cam is None:
+            raise ContextError(f"{who}: needs T_base_from_cam in the CodecContext")
+        T = np.asarray(to_numpy(self.T_base_from_cam), dtype=np.float64)
+        return T if (target, source) == ("base", "camera") else to_numpy(se3.pose_inverse(T))
+
+    def platform_normal_in(self, frame: str, who: str) -> np.ndarray:
+        """``(3,)`` float64 numpy platform normal expressed in ``"base"`` or ``"camera"``."""
+        n = np.asarray(to_numpy(self.platform_normal), dtype=np.float64)
+        return self.T_between(frame, "base", who)[:3, :3] @ n
+
     def grasps_in(self, grasps: GraspSet, frame: str, who: str) -> GraspSet:
         """Express ``grasps`` in ``"camera"`` or ``"base"`` using ``T_base_from_cam``."""
         if grasps.frame == frame:
@@ -122,9 +161,21 @@ class Representation(Protocol):
     fields: tuple[FieldSpec, ...]
     output_frame: str
 
-    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields: ...
+    def encode(self, grasps: GraspSet, context: CodecContext) -> Fields:
+        """``N`` grasps -> ``{name: (N, *spec.shape)}`` (raises on grasps it cannot write)."""
+        ...
 
-    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet: ...
+    def decode(self, fields: Mapping[str, Array], context: CodecContext) -> GraspSet:
+        """``{name: (N, *spec.shape)}`` -> ``N`` grasps in ``output_frame`` (raises on degenerate fields)."""
+        ...
+
+    def representable_mask(self, grasps: GraspSet, context: CodecContext) -> Array:
+        """``(N,)`` bool: the grasps :meth:`encode` accepts (filter instead of catching errors)."""
+        ...
+
+    def degenerate_mask(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
+        """``(N,)`` bool: the field rows :meth:`decode` would refuse as degenerate."""
+        ...
 
 
 class BaseRepresentation:
@@ -136,6 +187,14 @@ class BaseRepresentation:
     name: ClassVar[str]
     fields: ClassVar[tuple[FieldSpec, ...]]
     output_frame: ClassVar[str]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        # every codec's encode/decode/representable_mask refuses a wrong argument type with a named
+        # error before its body runs (a dict for a GraspSet, None for a CodecContext)
+        super().__init_subclass__(**kwargs)
+        for method in ("encode", "decode", "representable_mask"):
+            if method in cls.__dict__:
+                setattr(cls, method, _typed_codec_method(cls.__dict__[method], method))
 
     @property
     def field_names(self) -> tuple[str, ...]:
@@ -187,6 +246,16 @@ class BaseRepresentation:
             grasps.widths.shape, dtype=xp.bool, **({"device": grasps.widths.device} if is_torch(grasps.widths) else {})
         )
 
+    def degenerate_mask(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
+        """``(N,)`` bool: which field rows :meth:`decode` refuses as degenerate. The default (none)
+        is right for codecs whose every valid field row decodes; codecs with degenerate cases
+        (e.g. MonoGraspNet's closing axis parallel to the platform normal) override it, so a
+        pipeline can drop and count those rows before decoding. Validates the fields."""
+        checked, n = self.check_fields(fields)
+        first = checked[self.fields[0].name]
+        xp = namespace(first)
+        return xp.zeros((n,), dtype=xp.bool, **({"device": first.device} if is_torch(first) else {}))
+
     def check_unit(self, v: Array, label: str, tol: float = 1e-3) -> None:
         """Require ``(N, 3)`` vectors of unit length within ``tol`` (a relative tolerance that
         admits float32 network output after normalisation)."""
@@ -222,3 +291,37 @@ def representation_summary(rep: Representation) -> list[dict[str, Any]]:
         {"name": f.name, "shape": f.shape, "units": f.units, "frame": f.frame, "description": f.description}
         for f in rep.fields
     ]
+
+
+class GraspsTypeError(InputTypeError, FieldError):
+    """A codec's ``grasps`` argument is not a :class:`GraspSet` (also a :class:`FieldError`, what
+    codecs raised for it before the shared check)."""
+
+
+def _typed_codec_method(fn: Any, method: str) -> Any:
+    """``fn`` (a codec's ``encode``/``decode``/``representable_mask``) with its grasps argument
+    and its context checked for type first."""
+    import functools
+
+    if getattr(fn, "_graspkit_typed", False):
+        return fn
+
+    import inspect
+
+    params = list(inspect.signature(fn).parameters)[1:3]  # (grasps | fields, context)
+
+    @functools.wraps(fn)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        who = f"{getattr(self, 'name', type(self).__name__)}.{method}"
+        given = dict(zip(params, args)) | {k: v for k, v in kwargs.items() if k in params}
+        if len(params) == 2 and len(given) == 2:
+            first, context = given[params[0]], given[params[1]]
+            # decode's fields are checked by check_fields (a FieldError naming the type)
+            if method != "decode" and not isinstance(first, GraspSet):
+                raise GraspsTypeError(f"{who}: {params[0]}: expected a GraspSet, got {type(first).__name__}")
+            if not isinstance(context, CodecContext):
+                raise InputTypeError(f"{who}: {params[1]}: expected a CodecContext, got {type(context).__name__}")
+        return fn(self, *args, **kwargs)
+
+    wrapper._graspkit_typed = True  # type: ignore[attr-defined]
+    return wrapper

@@ -207,7 +207,8 @@ class PipelineMethod:
         used = ["rgb"]
         keys = dict(consumed_keys(pipeline))
         oracle_fields = tuple(getattr(pipeline, "oracle_fields", ()))
-        for key in oracle_field_keys(oracle_fields) if oracle_fields else ():
+        dense = getattr(pipeline, "dense_oracle", {})
+        for key in oracle_field_keys(oracle_fields, **dense) if oracle_fields else ():
             keys.setdefault(key, "field oracle")
         for key, slot in keys.items():
             if key in ("platform_normal", "T_base_from_cam"):  # every batch has them
@@ -314,7 +315,10 @@ class GroundTruthLabels:
             return np.zeros((0, 2)), empty
         fields = {k: np.asarray(v, dtype=np.float64) for k, v in rep.encode(kp.grasps.subset(np.flatnonzero(keep)),
                                                                            ctx).items()}  # fmt: skip
-        pixels = fields["p"] if "p" in fields else kp.pixels[keep]
+        from graspkit.core.interfaces import fields_for_roles
+
+        keypoint = fields_for_roles(rep, ["keypoint"]).get("keypoint")
+        pixels = fields[keypoint] if keypoint in fields else kp.pixels[keep]
         return np.asarray(pixels, dtype=np.float64), fields
 
     def __call__(self, batch: Mapping[str, Any]) -> dict[str, Any]:
@@ -433,8 +437,8 @@ def load_monograsp_method(
             f"{MODEL_COMMANDS.get(name, MODEL_COMMANDS['monograsp'])}"
         )
     from graspkit.pipeline import GraspPipeline
+    from graspkit.pipeline.checkpoint import load_pipeline
     from graspkit.registry import get_registry
-    from graspkit.train import load_pipeline
 
     pipeline = load_pipeline(checkpoint, device=device)
     trained_with = type(pipeline.normal_source).__name__

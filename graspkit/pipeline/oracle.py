@@ -9,11 +9,14 @@ chooses the pixels; the other fields stay learned). "Ground truth at a detection
    ``j``-th detection at that pixel takes the ``j``-th label). At ground-truth detections
    (``detector=oracle``) this is each label itself, so an all-ground-truth pipeline decodes the
    labelled grasps exactly.
-2. **Farther** from every label (a detection on the bare table, or between labels):
-   ``d`` = the ground-truth depth of the visible surface at the detection's pixel (nearest pixel,
-   camera ``z``, m); ``n_x`` = minus the ground-truth outward normal there (the normal sources'
-   rule, ``n_x = -normal(p)``); any other field (``w``, ``phi``, ...) = the nearest label's, the
-   only ground truth there is. So a detection that fires on the table becomes a grasp *on the
+2. **Farther** from every label (a detection on the bare table, or between labels): the field
+   with role ``depth`` (MonoGraspNet's ``d``) = the ground-truth depth of the visible surface at
+   the detection's pixel (nearest pixel, camera ``z``, m); the field with role
+   ``closing_direction`` (``n_x``) = minus the ground-truth outward normal there (the normal
+   sources' rule, ``n_x = -normal(p)``); any other field (``w``, ``phi``, ...) = the nearest
+   label's, the only ground truth there is. Fields are told apart by role
+   (:mod:`graspkit.core.roles`), never by name: the caller names the two dense ones. So a
+   detection that fires on the table becomes a grasp *on the
    table*, and the ladder charges its cost to the detector.
 
 A detection that has no ground truth under these rules — an image without labels, a pixel without
@@ -22,8 +25,8 @@ depth (``d``) or without a normal (``n_x``) — cannot be decoded and is dropped
 
 Batch keys (the layout of :func:`graspkit.data.dataset.collate_grasp_scenes`): labels
 ``keypoints (B, Kmax, 2)`` px, ``keypoint_mask (B, Kmax)`` bool, ``fields``: name ->
-``(B, Kmax, ...)`` (the representation's encoded labels); for ``d`` also ``depth (B, 1, H, W)`` m;
-for ``n_x`` also ``normals (B, 3, H, W)`` (OpenCV camera frame, outward) and optionally
+``(B, Kmax, ...)`` (the representation's encoded labels); for the depth field also ``depth (B, 1, H, W)`` m;
+for the closing direction also ``normals (B, 3, H, W)`` (OpenCV camera frame, outward) and optionally
 ``normal_valid (B, 1, H, W)``.
 """
 
@@ -37,21 +40,23 @@ from torch import Tensor
 
 from graspkit.core.errors import ConfigError, FieldError, ShapeError
 
-__all__ = ["DENSE_FIELDS", "GROUND_TRUTH_DROP", "ground_truth_fields", "oracle_field_keys"]
+__all__ = ["DENSE_ROLES", "GROUND_TRUTH_DROP", "ground_truth_fields", "oracle_field_keys"]
 
-DENSE_FIELDS = ("d", "n_x")
-"""Fields whose ground truth is defined at every pixel (from the depth and normal maps)."""
+DENSE_ROLES = ("depth", "closing_direction")
+"""Field roles whose ground truth is defined at every pixel (from the depth and normal maps)."""
 
 GROUND_TRUTH_DROP = "no_ground_truth"
 """The ``Prediction.dropped`` reason of detections without ground truth for an oracle field."""
 
 
-def oracle_field_keys(names: Sequence[str]) -> tuple[str, ...]:
+def oracle_field_keys(
+    names: Sequence[str], depth_field: str | None = "d", closing_field: str | None = "n_x"
+) -> tuple[str, ...]:
     """Batch keys a field oracle for ``names`` reads (labels, plus the dense maps it needs)."""
     keys = ["keypoints", "keypoint_mask", "fields"]
-    if "d" in names:
+    if depth_field is not None and depth_field in names:
         keys.append("depth")
-    if "n_x" in names:
+    if closing_field is not None and closing_field in names:
         keys += ["normals", "normal_valid"]
     return tuple(keys)
 
@@ -71,10 +76,13 @@ def ground_truth_fields(
     names: Sequence[str],
     *,
     radius: float = 4.0,
+    depth_field: str | None = "d",
+    closing_field: str | None = "n_x",
 ) -> tuple[dict[str, Tensor], Tensor]:
     """Ground truth of ``names`` at detections ``keypoints (K, 2)`` px of images ``batch_index (K,)``.
 
-    Rules: module docstring.
+    Rules: module docstring; ``depth_field`` / ``closing_field`` name the representation's fields
+    with roles ``depth`` / ``closing_direction`` (``None``: it has none; MonoGraspNet's ``d``, ``n_x``).
 
     Returns:
         ``(fields, ok)``: ``fields[name]`` ``(K, ...)`` in ``keypoints``' dtype (rows where ``ok`` is
@@ -87,7 +95,7 @@ def ground_truth_fields(
     """
     if radius < 0:
         raise ConfigError(f"oracle_radius: must be >= 0 px, got {radius}")
-    for key in oracle_field_keys(names):
+    for key in oracle_field_keys(names, depth_field, closing_field):
         if key not in batch and key != "normal_valid":
             raise FieldError(f"field oracle {list(names)}: batch has no {key!r} (have {sorted(batch)})")
     labels_px = torch.as_tensor(batch["keypoints"]).to(keypoints.device, keypoints.dtype)
@@ -125,12 +133,12 @@ def ground_truth_fields(
         lab = torch.as_tensor(label_fields[name]).to(keypoints.device, keypoints.dtype)
         value = lab[b, nearest] if lab.shape[1] else lab.new_zeros((K, *lab.shape[2:]))
         field_ok = has_label.clone()
-        if name == "d":
+        if name == depth_field:
             depth = _pixel_values(torch.as_tensor(batch["depth"]).to(keypoints.device, keypoints.dtype), keypoints, b)
             surface = depth[:, 0]
             value = torch.where(near, value, surface)
             field_ok = near | (surface > 0)
-        elif name == "n_x":
+        elif name == closing_field:
             normals = torch.as_tensor(batch["normals"]).to(keypoints.device, keypoints.dtype)
             n = _pixel_values(normals, keypoints, b)
             length = torch.linalg.vector_norm(n, dim=-1)
