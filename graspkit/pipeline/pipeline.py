@@ -25,7 +25,7 @@ Batches are dicts as produced by :class:`graspkit.data.dataset.GraspSceneDataset
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,6 +39,8 @@ from graspkit.config.schema import ComponentConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
 from graspkit.core.errors import ConfigError, FieldError, format_indices
 from graspkit.core.interfaces import Detector, GeometryHead, NormalSource, fields_for_roles, provided_roles
+from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
+from graspkit.pipeline.selection import COLLISION_CHECKS, CollisionCheck, cloud_collision_mask, table_collision_mask
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
@@ -68,6 +70,7 @@ class PipelineConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
+    collision_check: CollisionCheck = "none"
 
     def model_post_init(self, _: Any) -> None:
         for slot in ("representation", "detector", "normal_source", "head", "backbone"):
@@ -108,6 +111,11 @@ class GraspPipeline(nn.Module):
         top_k: int = 50,
         score_threshold: float = 0.1,
         gripper: ParallelJawGripper | None = None,
+        oracle_fields: Sequence[str] = (),
+        oracle_radius: float = 4.0,
+        collision_check: str = "none",
+        pregrasp_offset: float = 0.05,
+        table_height: float = 0.0,
     ) -> None:
         super().__init__()
         self.representation = representation
@@ -134,6 +142,28 @@ class GraspPipeline(nn.Module):
         want = 3 + int(normal_source.out_channels)
         if head.in_chans != want:
             raise ConfigError(f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels")
+        names = [f.name for f in representation.fields]
+        roles = fields_for_roles(representation, ["keypoint", "depth", "closing_direction"])
+        keypoint = roles.get("keypoint")
+        bad = [f for f in oracle_fields if f not in names or f == keypoint]
+        if bad:
+            raise ConfigError(
+                f"oracle_fields: {bad} are not fields of representation {representation.name!r} that a detection "
+                f"carries (choices: {[n for n in names if n != keypoint]}; the keypoint {keypoint} is the "
+                "detector's: use detector=oracle)"
+            )
+        self.dense_oracle = {"depth_field": roles.get("depth"), "closing_field": roles.get("closing_direction")}
+        if oracle_radius < 0:
+            raise ConfigError(f"oracle_radius: must be >= 0 px, got {oracle_radius}")
+        self.oracle_fields = tuple(dict.fromkeys(oracle_fields))
+        self.oracle_radius = float(oracle_radius)
+        if collision_check not in COLLISION_CHECKS:
+            raise ConfigError(f"collision_check: {collision_check!r} is not one of {list(COLLISION_CHECKS)}")
+        if pregrasp_offset < 0:
+            raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
+        self.collision_check = collision_check
+        self.pregrasp_offset = float(pregrasp_offset)
+        self.table_height = float(table_height)
 
     # ------------------------------------------------------------------ composition
     @classmethod
@@ -176,6 +206,7 @@ class GraspPipeline(nn.Module):
             top_k=cfg.top_k,
             score_threshold=cfg.score_threshold,
             gripper=gripper,
+            collision_check=cfg.collision_check,
         )
 
     # ------------------------------------------------------------------ per-keypoint fields
@@ -235,6 +266,13 @@ class GraspPipeline(nn.Module):
             normal_out = self.normal_maps(batch)
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out)
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
+            has_truth = None
+            if self.oracle_fields:  # the diagnosis ladder: these fields from ground truth
+                truth, has_truth = ground_truth_fields(batch, all_kp, idx, self.oracle_fields,
+                                                       radius=self.oracle_radius, **self.dense_oracle)  # fmt: skip
+                fields.update({k: v.to(fields[k].dtype if k in fields else v.dtype) for k, v in truth.items()})
+                if self.dense_oracle["closing_field"] in self.oracle_fields:
+                    has_normal = None
             out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"))
             for b, det in enumerate(dets):
                 sel = idx == b
@@ -242,14 +280,24 @@ class GraspPipeline(nn.Module):
                 ctx = context_from_batch(batch, b, self.gripper)
                 n_b = int(sel.sum())
                 with_normal = np.ones(n_b, dtype=bool) if has_normal is None else has_normal[sel].cpu().numpy()
+                with_truth = np.ones(n_b, dtype=bool) if has_truth is None else has_truth[sel].cpu().numpy()
+                with_normal = with_normal & with_truth
                 # n_x is undefined where the normal map has no normal: those are dropped, counted
                 sub_keep, dropped = self.decodable({k: v[with_normal] for k, v in f_b.items()}, ctx)
                 keep = np.zeros(n_b, dtype=bool)
                 keep[np.flatnonzero(with_normal)[sub_keep]] = True
                 if has_normal is not None:
-                    dropped["no_normal"] = int((~with_normal).sum())
+                    dropped["no_normal"] = int((~with_normal & with_truth).sum())
+                if has_truth is not None:
+                    dropped[GROUND_TRUTH_DROP] = int((~with_truth).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
+                if self.collision_check != "none":  # reject grasps into the known / predicted geometry
+                    free, hits = self.collision_free(grasps, ctx)
+                    dropped.update(hits)
+                    keep[np.flatnonzero(keep)[~free]] = False
+                    f_b = {k: v[free] for k, v in f_b.items()}
+                    grasps = grasps.subset(np.flatnonzero(free))
                 out.grasps.append(grasps)
                 out.keypoints.append(kps[b][torch.as_tensor(keep, device=image.device)])
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})
@@ -277,6 +325,27 @@ class GraspPipeline(nn.Module):
             valid = (valid if valid.ndim == 4 else valid[:, None]).to(n.dtype)
             ok &= sample_at_pixels(valid, keypoints, batch_index)[:, 0] >= 0.5
         return ok
+
+    def collision_free(self, grasps: GraspSet, ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
+        """``(N,)`` bool: grasps (base frame) that pass ``collision_check``
+        (:mod:`graspkit.pipeline.selection`), and the counts of the others by reason
+        (``table_collision`` first, then ``cloud_collision``)."""
+        free = np.ones(len(grasps), dtype=bool)
+        hits: dict[str, int] = {}
+        if "table" in self.collision_check:
+            bad = table_collision_mask(grasps, self.gripper, platform_normal=np.asarray(ctx.platform_normal),
+                                       height=self.table_height, pregrasp_offset=self.pregrasp_offset)  # fmt: skip
+            hits["table_collision"] = int(bad.sum())
+            free &= ~bad
+        if "cloud" in self.collision_check and len(grasps):
+            contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points())
+            n = len(grasps)
+            own = np.zeros((n, 2 * n), dtype=bool)
+            own[np.arange(n), 2 * np.arange(n)] = own[np.arange(n), 2 * np.arange(n) + 1] = True
+            bad = cloud_collision_mask(grasps, contacts.reshape(-1, 3), self.gripper, own=own) & free
+            hits["cloud_collision"] = int(bad.sum())
+            free &= ~bad
+        return free, hits
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
         """Which predictions the representation can decode, and counts of the others by reason."""
