@@ -83,5 +83,7 @@ def validate_config(model: type[BaseModel], cfg: Any) -> Any:
         lines = []
         for err in exc.errors():
             loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-            lines.append(f"  {loc}: {err['msg']}")
+            given = err.get("input")
+            shown = "" if given is None or isinstance(given, dict | list) else f" (got {given!r})"
+            lines.append(f"  {loc}: {err['msg']}{shown}")
         raise ConfigError(f"invalid {model.__name__} configuration:\n" + "\n".join(lines)) from None

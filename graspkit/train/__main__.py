@@ -1,6 +1,9 @@
-"""``python -m graspkit.train [overrides] [-m]`` (also under ``torchrun ... -m graspkit.train``)."""
+"""``python -m graspkit.train [overrides] [-m]`` (also under ``torchrun ... -m graspkit.train``):
+exactly ``graspkit train ...``, errors reported as one line like the CLI."""
 
-from graspkit.train.app import main
+import sys
+
+from graspkit.cli import main
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(["train", *sys.argv[1:]]))
