@@ -38,8 +38,9 @@ import torch
 
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.infer.app import InferenceInput, consumed_keys, make_batch, resolve_device
 from graspkit.infer.timing import timed_predict
+from graspkit.pipeline.device import resolve_device
+from graspkit.pipeline.inputs import InferenceInput, consumed_keys, make_batch
 from graspkit.pipeline.pipeline import GraspPipeline, PipelineConfig
 
 STAGE_COLUMNS = (

@@ -198,7 +198,7 @@ class PipelineMethod:
         info: Mapping[str, Any] | None = None,
         labels: GroundTruthLabels | None = None,
     ) -> None:
-        from graspkit.infer.app import consumed_keys
+        from graspkit.pipeline.inputs import consumed_keys
         from graspkit.pipeline.oracle import oracle_field_keys
 
         self.pipeline = pipeline

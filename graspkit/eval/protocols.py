@@ -332,7 +332,7 @@ def observation_batch(
     (:data:`graspkit.eval.methods.INPUTS`) plus ``K``, ``T_base_from_cam``, ``platform_normal``
     (built by :func:`graspkit.infer.app.make_batch`)."""
     from graspkit.eval.methods import INPUTS
-    from graspkit.infer.app import InferenceInput, make_batch
+    from graspkit.pipeline.inputs import InferenceInput, make_batch
 
     used = set(consumes)
     bad = sorted(used - set(INPUTS))

@@ -66,7 +66,7 @@ def scene_table_mesh(scene: Any) -> Any:
 
 
 def _batch(view: Any, scene: Any, consumes: tuple[str, ...], table: Any) -> dict[str, Any]:
-    from graspkit.infer.app import InferenceInput, make_batch
+    from graspkit.pipeline.inputs import InferenceInput, make_batch
 
     maps: dict[str, np.ndarray] = {}
     if "sensor_depth" in consumes:
