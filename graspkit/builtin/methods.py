@@ -103,8 +103,13 @@ def oracle(
     approach_checks: int = 3,
     max_grasps: int = 100,
     seed: int = 0,
+    verify: bool = True,
+    verify_budget: int = 60,
+    verify_until: int = 10,
+    max_approach_up_deg: float | None = 0.0,
 ) -> Any:
-    """Antipodal labels on the true meshes, reachable by the trial's approach (sanity upper bound)."""
+    """Antipodal labels on the true meshes, reachable by the trial's approach and (``verify``)
+    physics-verified on the isolated object (sanity upper bound); see :class:`OracleSettings`."""
     from graspkit.eval.methods import OracleMethod, OracleSettings
 
     return OracleMethod(
@@ -118,6 +123,10 @@ def oracle(
             approach_checks=approach_checks,
             max_grasps=max_grasps,
             seed=seed,
+            verify=verify,
+            verify_budget=verify_budget,
+            verify_until=verify_until,
+            max_approach_up_deg=max_approach_up_deg,
         )
     )
 

@@ -30,8 +30,8 @@ single:                     # success rate over positions x grasps_per_position 
   style_splits: [seen, unseen]
   objects_per_family: 1
   families: null            # null: every family of each split
-  materials: null           # null: the library's material per object | [normal, reflective, transparent]:
-                            #   each shape in every material its family can take (paired per-material rows)
+  materials: [normal, reflective, transparent]  # each shape in every listed material its family can take
+                            #   (paired per-material rows); null: only the library's material per object
   positions: 3
   grasps_per_position: 5
   placement: upright        # upright (random yaw) | drop (random orientation, settled)

@@ -30,6 +30,7 @@ data:
   depth_source: gt                # gt | sensor
   num_workers: 0
   verify: true
+  labels: verified          # verified (physics-checked grasps, format v2) | collision_free (all, as before)
 
 crop:
   radius: 24                # window (2r+1)^2 px around each keypoint

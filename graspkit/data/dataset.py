@@ -13,6 +13,7 @@ window radius ``heatmap_radius``, peak 1 at each nearest cell).
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -35,6 +36,7 @@ __all__ = [
 ]
 
 DepthSource = Literal["gt", "sensor"]
+LabelChoice = Literal["verified", "collision_free"]
 
 STACKED_KEYS: tuple[str, ...] = (
     "image",
@@ -86,6 +88,12 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             contact axis, so one contact pixel carries grasps that differ only in the angle; a
             per-keypoint regressor (the DWA head) would learn their mean angle. Dropped duplicates
             are counted in ``n_duplicates``.
+        labels: which labelled grasps are targets. ``"verified"`` (default): keypoints whose grasp
+            was executed in physics and failed (``grasps.npz`` ``trial_outcome > 0``) are dropped and
+            counted in ``n_physics_failed``; keypoints of grasps never executed (format-version-1
+            scenes, or scenes generated with ``grasps.verify=false``) are kept, counted in
+            ``n_not_executed``, and a warning at construction names how many such scenes there are.
+            ``"collision_free"``: every stored keypoint, as before physics-verified labels.
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):
 
@@ -117,6 +125,10 @@ class GraspSceneDataset(torch.utils.data.Dataset):
                                                           cannot encode (excluded; ``representable_mask``)
     ``n_duplicates``      int                             keypoints sharing a pixel with a more top-down
                                                           grasp (excluded; ``one_grasp_per_pixel``)
+    ``n_physics_failed``  int                             kept-so-far keypoints whose grasp failed in
+                                                          physics (excluded with ``labels="verified"``)
+    ``n_not_executed``    int                             kept-so-far keypoints whose grasp was never
+                                                          executed (``trial_outcome = -1``)
     ====================  =====================  =======  ===============================================
 
     The keypoint grasps are :meth:`View.keypoint_grasps` (camera frame, ``P1`` = the visible
@@ -148,11 +160,14 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         only_valid: bool = True,
         verify: bool = True,
         one_grasp_per_pixel: bool = True,
+        labels: LabelChoice = "verified",
     ) -> None:
         if isinstance(heatmap_stride, bool) or not isinstance(heatmap_stride, int) or heatmap_stride < 1:
             raise ConfigError(f"GraspSceneDataset: heatmap_stride must be an int >= 1, got {heatmap_stride!r}")
         if isinstance(heatmap_radius, bool) or not isinstance(heatmap_radius, int) or heatmap_radius < 0:
             raise ConfigError(f"GraspSceneDataset: heatmap_radius must be an int >= 0, got {heatmap_radius!r}")
+        if labels not in ("verified", "collision_free"):
+            raise ConfigError(f"GraspSceneDataset: labels must be 'verified' or 'collision_free', got {labels!r}")
         if depth_source not in ("gt", "sensor"):
             raise ConfigError(f"GraspSceneDataset: depth_source must be 'gt' or 'sensor', got {depth_source!r}")
         if isinstance(representation, str):
@@ -167,11 +182,14 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         self.only_valid = bool(only_valid)
         self.verify = bool(verify)
         self.one_grasp_per_pixel = bool(one_grasp_per_pixel)
+        self.labels = labels
         self.filters = {"object_split": object_split, "style_split": style_split, "layout": layout}
 
         index: list[tuple[Path, int]] = []
+        unverified = 0
         for path, manifest in _scan(self.root, **self.filters, need_manifest=True):
             assert manifest is not None
+            unverified += not _physics_verified(manifest)
             H, W = manifest.intrinsics.height, manifest.intrinsics.width
             if H % heatmap_stride or W % heatmap_stride:
                 raise ConfigError(
@@ -183,6 +201,13 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             shown = {k: v for k, v in self.filters.items() if v is not None}
             raise EmptyDatasetError(f"GraspSceneDataset: no scene under {self.root} matches {shown or 'any filter'}")
         self._index = index
+        if labels == "verified" and unverified:
+            warnings.warn(
+                f"GraspSceneDataset({self.root}): {unverified} scene(s) have no physics-verified labels (format "
+                "version 1, or generated with grasps.verify=false); their collision-free labels are used "
+                "unverified (counted per item in n_not_executed). Regenerate them to train on verified grasps.",
+                stacklevel=2,
+            )
 
     def __len__(self) -> int:
         return len(self._index)
@@ -199,10 +224,18 @@ class GraspSceneDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int) -> dict[str, Any]:
         path, v = self._index[index]
-        view = load_scene(path, verify=self.verify).view(v)
+        scene = load_scene(path, verify=self.verify)
+        view = scene.view(v)
         kp = view.keypoints
         keep = kp.valid.copy() if self.only_valid else np.ones(len(kp), dtype=bool)
         n_invalid = int((~kp.valid).sum())
+        outcome = np.asarray(scene.grasp_labels().trial_outcome)[kp.grasp_index]
+        n_not_executed = int((keep & (outcome < 0)).sum())
+        n_physics_failed = 0
+        if self.labels == "verified":
+            failed = outcome > 0
+            n_physics_failed = int((keep & failed).sum())
+            keep &= ~failed
         all_grasps = view.keypoint_grasps()
         # grasps the representation cannot express (e.g. an upward approach for MonoGraspNet, whose
         # decoder always points n_z at the platform) are excluded from this representation's
@@ -253,6 +286,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             "n_invalid": n_invalid,
             "n_unrepresentable": n_unrepresentable,
             "n_duplicates": n_duplicates,
+            "n_physics_failed": n_physics_failed,
+            "n_not_executed": n_not_executed,
         }
 
     def _encode(self, grasps: Any, view: Any, scene_name: str) -> dict[str, torch.Tensor]:
@@ -268,6 +303,15 @@ class GraspSceneDataset(torch.utils.data.Dataset):
                 raise e from None
             raise err from e
         return {k: torch.as_tensor(np.asarray(a), dtype=torch.float32) for k, a in encoded.items()}
+
+
+def _physics_verified(manifest: Any) -> bool:
+    """Whether a scene's grasps were executed in physics: format version >= 2 and not generated
+    with ``grasps.verify = false``."""
+    if manifest.format_version < 2:
+        return False
+    grasps = manifest.generator.config.get("config", {}).get("grasps", {})
+    return bool(grasps.get("verify", True)) if isinstance(grasps, Mapping) else True
 
 
 def _most_top_down_per_pixel(pixels: np.ndarray, grasps: Any, ctx: Any, keep: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The versioned on-disk scene format (version 1): writer, validating reader, listing.
+"""The versioned on-disk scene format (version 2; version 1 still reads): writer, validating reader, listing.
 
 This docstring is the reference of the format.
 
@@ -15,6 +15,10 @@ Layout (one folder per scene under a dataset ``<root>``)::
                                       contacts (G,2,3) f64    contact points [P1, P2], m
                                       object_index (G,) int32 index into manifest.objects
                                       collision_free (G,) bool
+                                      trial_outcome (G,) int8  (version 2) physics check of the grasp on
+                                                              the isolated object: -1 not executed, else
+                                                              the index of the outcome in TRIAL_OUTCOMES
+                                                              (0 = success = a verified grasp)
         view_000/rgb.png            uint8 sRGB (H,W,3), 8-bit RGB PNG
         view_000/geometry.npz       depth (H,W) f32        m, camera z (not ray length); 0 = no surface
                                     normals (H,W,3) f32    camera frame (OpenCV), outward, unit; 0 where invalid
@@ -36,7 +40,7 @@ Layout (one folder per scene under a dataset ``<root>``)::
 manifest.json (pydantic :class:`SceneManifest`, ``extra="forbid"``, strict types, no NaN/inf)::
 
     format              "graspkit-scene"
-    format_version      1
+    format_version      2 (1: scenes written before physics-verified labels; still read)
     scene_id            int >= 0 (equals the folder's number)
     seed                int
     object_split        "familiar" | "unfamiliar"
@@ -64,6 +68,12 @@ Cross-file invariants (checked on write and on read):
     * ``poses_cam[k]`` equals ``T_cam_from_world @ poses[grasp_index[k]]`` or its finger-swapped twin
       (``@ diag(-1, -1, 1, 1)``) within 1e-6, and ``widths[k] == widths[grasp_index[k]]`` (1e-9);
     * widths lie in ``[0, gripper.max_width]`` (relative slack 1e-6, as GraspSet's).
+
+Version history:
+    * 2 — ``grasps.npz`` gains ``trial_outcome``: every collision-free grasp executed in MuJoCo on its
+      object alone on the table (:func:`graspkit.sim.verify.verify_grasps`: approach, close, lift,
+      shake). Nothing else changed; the manifest's ``generator.config.grasps`` says how it was run.
+    * 1 — the first version. Read as version 2 with ``trial_outcome = -1`` (never executed) everywhere.
 
 Atomicity: :func:`write_scene` writes everything into a hidden sibling ``<root>/.scene_000042.tmp-<pid>-<hex>``,
 hashes every file, writes ``manifest.json`` last, fsyncs the files and directories and renames the
@@ -105,7 +115,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_rotation
-from graspkit.core.errors import ConfigError, GraspkitError
+from graspkit.core.errors import ConfigError, GraspkitError, format_indices
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.representation import CodecContext
@@ -119,10 +129,12 @@ __all__ = [
     "LAYOUTS",
     "MANIFEST_FILE",
     "MATERIAL_CLASSES",
+    "NOT_EXECUTED",
     "NO_INSTANCE",
     "OBJECT_SPLITS",
     "STYLE_SPLITS",
     "TABLE_INSTANCE",
+    "TRIAL_OUTCOMES",
     "GeneratorInfo",
     "Layout",
     "ObjectRecord",
@@ -149,8 +161,20 @@ __all__ = [
 ]
 
 FORMAT_NAME = "graspkit-scene"
-FORMAT_VERSION = 1
-SUPPORTED_VERSIONS: tuple[int, ...] = (1,)
+FORMAT_VERSION = 2
+SUPPORTED_VERSIONS: tuple[int, ...] = (1, 2)
+TRIAL_OUTCOMES: tuple[str, ...] = (
+    "success",
+    "collision at pre-grasp",
+    "collision on approach",
+    "no contact",
+    "slipped during lift",
+    "slipped during shake",
+    "simulation unstable",
+)
+"""``grasps.npz`` ``trial_outcome`` code ``k >= 0`` -> outcome (the values of
+:class:`graspkit.sim.grasp_trial.TrialOutcome`, in this fixed order); ``-1`` = not executed."""
+NOT_EXECUTED = -1
 MANIFEST_FILE = "manifest.json"
 GRASPS_FILE = "grasps.npz"
 
@@ -270,7 +294,7 @@ class SceneManifest(BaseModel):
 
     model_config = _CONFIG
     format: Literal["graspkit-scene"]
-    format_version: Literal[1]
+    format_version: Literal[1, 2]
     scene_id: int = Field(ge=0)
     seed: int
     object_split: Split
@@ -355,6 +379,8 @@ class SceneGrasps:
         contacts: ``(G, 2, 3)`` float64 contacts ``[P1, P2]``, world frame, m.
         object_index: ``(G,)`` int32 index of the grasped object in the manifest's ``objects``.
         collision_free: ``(G,)`` bool, the gripper does not hit the table or another object.
+        trial_outcome: ``(G,)`` int8 physics outcome code (:data:`TRIAL_OUTCOMES`; ``-1`` = not
+            executed, as every grasp of a version-1 scene). ``None`` at construction means ``-1``.
     """
 
     poses: np.ndarray
@@ -362,25 +388,51 @@ class SceneGrasps:
     contacts: np.ndarray
     object_index: np.ndarray
     collision_free: np.ndarray
+    trial_outcome: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.trial_outcome is None:
+            object.__setattr__(self, "trial_outcome", np.full(len(self.poses), NOT_EXECUTED, dtype=np.int8))
+
+    @property
+    def executed(self) -> np.ndarray:
+        """``(G,)`` bool: the grasp was executed in physics (``trial_outcome >= 0``)."""
+        return np.asarray(self.trial_outcome) >= 0
+
+    @property
+    def verified(self) -> np.ndarray:
+        """``(G,)`` bool: the grasp held its object in physics (``trial_outcome == 0``, "success")."""
+        return np.asarray(self.trial_outcome) == 0
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
 
     @classmethod
     def from_arrays(
-        cls, *, poses: Any, widths: Any, contacts: Any, object_index: Any, collision_free: Any
+        cls,
+        *,
+        poses: Any,
+        widths: Any,
+        contacts: Any,
+        object_index: Any,
+        collision_free: Any,
+        trial_outcome: Any = None,
     ) -> SceneGrasps:
-        """Convert to the stored dtypes (floats to float64, integers to int32, bool kept)."""
+        """Convert to the stored dtypes (floats to float64, ``object_index`` to int32,
+        ``trial_outcome`` to int8 (``None``: all ``-1``), bool kept)."""
         return cls(
             poses=_as_float(poses, np.float64, "grasps.poses"),
             widths=_as_float(widths, np.float64, "grasps.widths"),
             contacts=_as_float(contacts, np.float64, "grasps.contacts"),
             object_index=_as_int(object_index, np.int32, "grasps.object_index"),
             collision_free=_as_bool(collision_free, "grasps.collision_free"),
+            trial_outcome=None if trial_outcome is None else _as_int(trial_outcome, np.int8, "grasps.trial_outcome"),
         )
 
     @classmethod
-    def from_grasp_set(cls, grasps: GraspSet, object_index: Any, collision_free: Any) -> SceneGrasps:
+    def from_grasp_set(
+        cls, grasps: GraspSet, object_index: Any, collision_free: Any, trial_outcome: Any = None
+    ) -> SceneGrasps:
         """From a base-frame GraspSet with contacts (converted to the stored dtypes).
 
         Raises:
@@ -397,6 +449,7 @@ class SceneGrasps:
             contacts=g.contacts,
             object_index=object_index,
             collision_free=collision_free,
+            trial_outcome=trial_outcome,
         )
 
     def grasp_set(self, gripper: ParallelJawGripper | None = None) -> GraspSet:
@@ -410,6 +463,7 @@ class SceneGrasps:
             "contacts": self.contacts,
             "object_index": self.object_index,
             "collision_free": self.collision_free,
+            "trial_outcome": self.trial_outcome,
         }
 
 
@@ -719,9 +773,15 @@ def _validate_geometry(arrays: Mapping[str, np.ndarray], H: int, W: int, n_objec
 
 
 def _validate_grasps(
-    arrays: Mapping[str, np.ndarray], n_objects: int, gripper: ParallelJawGripper, where: str
+    arrays: Mapping[str, np.ndarray],
+    n_objects: int,
+    gripper: ParallelJawGripper,
+    where: str,
+    version: int = FORMAT_VERSION,
 ) -> SceneGrasps:
     keys = ("poses", "widths", "contacts", "object_index", "collision_free")
+    if version >= 2:
+        keys += ("trial_outcome",)
     _exact_keys(arrays, keys, where)
     poses = arrays["poses"]
     _check_array(poses, (None, 4, 4), np.float64, f"{where}: poses")
@@ -730,6 +790,21 @@ def _validate_grasps(
     _check_array(arrays["contacts"], (G, 2, 3), np.float64, f"{where}: contacts")
     _check_array(arrays["object_index"], (G,), np.int32, f"{where}: object_index")
     _check_array(arrays["collision_free"], (G,), np.bool_, f"{where}: collision_free")
+    if version >= 2:
+        outcome = arrays["trial_outcome"]
+        _check_array(outcome, (G,), np.int8, f"{where}: trial_outcome")
+        bad = np.flatnonzero((outcome < NOT_EXECUTED) | (outcome >= len(TRIAL_OUTCOMES)))
+        if bad.size:
+            raise SceneFormatError(
+                f"{where}: trial_outcome: codes must lie in [-1, {len(TRIAL_OUTCOMES)}), got {int(outcome[bad[0]])} "
+                f"at indices {format_indices(bad)}"
+            )
+        bad = np.flatnonzero((outcome >= 0) & ~arrays["collision_free"])
+        if bad.size:
+            raise SceneFormatError(
+                f"{where}: trial_outcome: only collision-free grasps are executed, but grasps "
+                f"{format_indices(bad)} have an outcome and collision_free False"
+            )
     _check_poses(poses, f"{where}: poses")
     _check_widths(arrays["widths"], gripper, f"{where}: widths")
     _check_finite(arrays["contacts"], f"{where}: contacts")
@@ -1249,7 +1324,9 @@ class Scene:
         if self._grasps is None:
             where = str(self.path / GRASPS_FILE)
             arrays = _decode_npz(self._read(GRASPS_FILE), where)
-            self._grasps = _validate_grasps(arrays, len(self.manifest.objects), self.manifest.gripper, where)
+            self._grasps = _validate_grasps(
+                arrays, len(self.manifest.objects), self.manifest.gripper, where, self.manifest.format_version
+            )
         return self._grasps
 
     def grasps(self) -> GraspSet:

@@ -8,14 +8,18 @@ One scene, following the paper's labelling procedure (``shared/REFERENCES.md``, 
 2. placed on the table (world = base frame, z up, table top z = 0) by MuJoCo settling
    (:func:`graspkit.sim.settle_objects`, convex decompositions for concave shapes);
 3. antipodal grasps sampled per object mesh in the object frame (friction cone ``mu``,
-   ``n_rotations`` approaches about the contact axis, self-collision rejected), placed in the
-   scene through the object poses and collision-checked against the table and every other
-   object with the gripper's collision geometry (python-fcl);
+   ``n_rotations`` approaches about the contact axis over the arc that does not come up through
+   the table (``max_approach_up_deg``), self-collision rejected), placed in the scene through the
+   object poses and collision-checked against the table and every other object with the
+   gripper's collision geometry (python-fcl); every collision-free grasp is then executed in
+   MuJoCo on its object alone at its scene pose (:func:`graspkit.sim.verify_grasps`: approach,
+   close, lift, shake; the object's mass from :func:`graspkit.data.objects.physical_properties`)
+   and its outcome stored (``trial_outcome``, 0 = verified);
 4. a camera trajectory on a hemisphere around the table; per view a Mitsuba render (RGB,
    ground-truth depth, normals, instance ids), a simulated sensor depth, and the visible
    keypoints of the collision-free grasps (nearest GT-depth point to the visible contact P1,
    reprojected; correspondences kept);
-5. written atomically in format version 1 (:mod:`graspkit.data.format`).
+5. written atomically in format version 2 (:mod:`graspkit.data.format`).
 
 Everything is a deterministic function of ``(config, scene_id)``: the scene's random stream is
 ``numpy.random.default_rng([seed, scene_id])``, independent of sharding and worker count.
@@ -51,7 +55,9 @@ from graspkit.data.format import (
     write_scene,
 )
 from graspkit.data.labels import collision_free_mask, place_grasps, sample_antipodal_grasps, visible_keypoints
-from graspkit.data.objects import FAMILIES, ObjectModel, families_in_split, make_object
+from graspkit.data.objects import FAMILIES, ObjectModel, families_in_split, make_object, physical_properties
+from graspkit.sim.grasp_trial import TrialConfig
+from graspkit.sim.verify import VERIFY_TRIAL
 
 CHALLENGING = ("transparent", "reflective")
 
@@ -78,11 +84,29 @@ class RenderConfig(BaseModel):
 
 
 class GraspLabelConfig(BaseModel):
+    """Grasp labelling (step 3 of the module docstring).
+
+    Attributes:
+        n_samples, mu, n_rotations, opening_margin: antipodal sampling per object
+            (:func:`graspkit.data.labels.sample_antipodal_grasps`).
+        max_approach_up_deg: approaches tilted upwards by more than this (degrees) are not sampled
+            (they come through the table); ``None`` samples all round the contact axis (format
+            version 1's labeller).
+        verify: execute every collision-free grasp in MuJoCo (``trial_outcome``); ``False`` stores
+            ``-1`` (not executed) for all, as version 1 had no physics check.
+        verify_trial: the verification trial (:class:`graspkit.sim.TrialConfig`; default
+            :data:`graspkit.sim.VERIFY_TRIAL`: the evaluation's trial plus shaking).
+        keypoint_max_distance: m, see :func:`graspkit.data.labels.visible_keypoints`.
+    """
+
     model_config = ConfigDict(extra="forbid")
     n_samples: PositiveInt = 300
     mu: float = Field(0.5, ge=0.0)
     n_rotations: PositiveInt = 8
     opening_margin: float = Field(0.01, ge=0.0, description="extra opening over the width for collision checks, m")
+    max_approach_up_deg: float | None = Field(0.0, ge=0.0, le=90.0)
+    verify: bool = True
+    verify_trial: TrialConfig = Field(default_factory=lambda: VERIFY_TRIAL)
     keypoint_max_distance: float = Field(0.005, gt=0.0, description="m")
 
 
@@ -191,6 +215,9 @@ def scene_grasps(
     sets, index, free = [], [], []
     eye = np.eye(4)
     for k, obj in enumerate(objects):
+        up = None
+        if cfg.max_approach_up_deg is not None:  # world +z in the object frame
+            up = np.asarray(obj.T_world_from_obj, dtype=np.float64)[2, :3]
         g_obj = sample_antipodal_grasps(
             obj.mesh,
             gripper,
@@ -199,6 +226,8 @@ def scene_grasps(
             mu=cfg.mu,
             n_rotations=cfg.n_rotations,
             opening_margin=cfg.opening_margin,
+            up=up,
+            max_approach_up=0.0 if up is None else float(np.radians(cfg.max_approach_up_deg)),
         )
         g = place_grasps(g_obj, obj.T_world_from_obj)
         if len(g) == 0:
@@ -214,18 +243,66 @@ def scene_grasps(
     return GraspSet.concatenate(sets), np.concatenate(index), np.concatenate(free)
 
 
+def verify_scene_grasps(
+    objects: Sequence[PlacedObject],
+    grasps: GraspSet,
+    object_index: np.ndarray,
+    collision_free: np.ndarray,
+    cfg: GraspLabelConfig,
+    parts: Sequence[Sequence[trimesh.Trimesh]],
+    table_size: Sequence[float],
+    seed: int,
+) -> np.ndarray:
+    """Physics outcome of every collision-free grasp on its object alone at its scene pose.
+
+    Args:
+        objects: the scene's placed objects; grasps: ``G`` base-frame grasps; object_index,
+            collision_free: ``(G,)`` as from :func:`scene_grasps`.
+        parts: convex parts per object (the settling's own); table_size: the trial table (m).
+        seed: trial seeds are ``seed + g`` for grasp ``g`` (its index in the scene).
+
+    Returns:
+        ``(G,)`` int8 ``trial_outcome`` codes (:data:`graspkit.data.format.TRIAL_OUTCOMES`);
+        ``-1`` where not collision-free or when ``cfg.verify`` is off.
+    """
+    from graspkit.data.format import NOT_EXECUTED
+    from graspkit.sim import verify_grasps
+
+    out = np.full(len(grasps), NOT_EXECUTED, dtype=np.int8)
+    if not cfg.verify or not len(grasps):
+        return out
+    poses, widths = np.asarray(grasps.poses), np.asarray(grasps.widths)
+    for k, obj in enumerate(objects):
+        idx = np.flatnonzero(collision_free & (object_index == k))
+        if idx.size:  # grasp g's seed is seed + g, whatever else the scene holds
+            out[idx] = verify_grasps(
+                obj.mesh, obj.T_world_from_obj, poses[idx], widths[idx], parts=parts[k],
+                mass=physical_properties(obj.model).mass, config=cfg.verify_trial, seeds=[seed + int(i) for i in idx],
+                table_size=table_size,
+            )  # fmt: skip
+    return out
+
+
 # ----------------------------------------------------------------------------- scene pieces
+def scene_parts(cfg: GenerateConfig, models: Sequence[ObjectModel]) -> list[list[trimesh.Trimesh]]:
+    """Convex parts of each model (``cfg.convex``; cached by :func:`graspkit.sim.convex_parts`)."""
+    from graspkit.sim import convex_parts
+
+    c = cfg.convex
+    return [convex_parts(m.mesh, method=c.method, max_parts=c.max_parts, resolution=c.resolution) for m in models]
+
+
 def settle_scene_objects(
     cfg: GenerateConfig, models: Sequence[ObjectModel], rng: np.random.Generator
 ) -> list[PlacedObject]:
     """Place ``models`` on the table by MuJoCo settling (convex parts per ``cfg.convex``)."""
-    from graspkit.sim import convex_parts, settle_objects
+    from graspkit.sim import settle_objects
 
-    parts = [
-        convex_parts(m.mesh, method=cfg.convex.method, max_parts=cfg.convex.max_parts, resolution=cfg.convex.resolution)
-        for m in models
-    ]
-    poses = settle_objects([m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts)
+    parts = scene_parts(cfg, models)
+    masses = [physical_properties(m).mass for m in models]
+    poses = settle_objects(
+        [m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts, masses=masses
+    )
     return [PlacedObject(m, np.asarray(T, dtype=np.float64)) for m, T in zip(models, poses, strict=True)]
 
 
@@ -254,8 +331,8 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
 
     Args:
         stats: if given, filled with per-stage wall seconds (``objects``, ``settle``, ``labels``,
-            ``render``, ``sensor``, ``keypoints``) and counts (``n_grasps``, ``n_collision_free``,
-            ``n_frames``, ``n_keypoints``) for benchmarks.
+            ``verify``, ``render``, ``sensor``, ``keypoints``) and counts (``n_grasps``, ``n_collision_free``,
+            ``n_verified``, ``n_frames``, ``n_keypoints``) for benchmarks.
     """
     clock = _Clock(stats)
     from graspkit import __version__
@@ -279,6 +356,13 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
     clock.lap("labels")
     clock.count("n_grasps", len(grasps))
     clock.count("n_collision_free", int(collision_free.sum()))
+    verify_seed = int(rng.integers(0, 2**30))  # drawn whether or not verification runs: same scene either way
+    parts = scene_parts(cfg, models)
+    trial_outcome = verify_scene_grasps(
+        placed, grasps, object_index, collision_free, cfg.grasps, parts, table_geom.size_xy, verify_seed
+    )
+    clock.lap("verify")
+    clock.count("n_verified", int((trial_outcome == 0).sum()))
 
     K = cfg.camera.intrinsics()
     cams = hemisphere_trajectory(
@@ -346,7 +430,7 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
         layout=layout,
         intrinsics=K,
         objects=placed,
-        grasps=SceneGrasps.from_grasp_set(grasps, object_index, collision_free),
+        grasps=SceneGrasps.from_grasp_set(grasps, object_index, collision_free, trial_outcome),
         views=views,
         gripper=gripper,
         platform_normal=np.array([0.0, 0.0, 1.0]),

@@ -129,6 +129,8 @@ def sample_antipodal_grasps(
     min_width: float = ...,
     opening_margin: float = ...,
     check_collision: bool = ...,
+    up: Array | None = ...,
+    max_approach_up: float = ...,
     return_stats: Literal[False] = ...,
 ) -> GraspSet: ...
 
@@ -145,6 +147,8 @@ def sample_antipodal_grasps(
     min_width: float = ...,
     opening_margin: float = ...,
     check_collision: bool = ...,
+    up: Array | None = ...,
+    max_approach_up: float = ...,
     return_stats: Literal[True],
 ) -> tuple[GraspSet, AntipodalStats]: ...
 
@@ -160,6 +164,8 @@ def sample_antipodal_grasps(
     min_width=1e-3,
     opening_margin=0.01,
     check_collision=True,
+    up=None,
+    max_approach_up=0.0,
     return_stats=False,
 ):
     """Antipodal parallel-jaw grasps on ``mesh``, in the object (mesh) frame.
@@ -177,6 +183,11 @@ def sample_antipodal_grasps(
     5. For each pair, ``n_rotations`` approach directions ``z`` perpendicular to ``x``, evenly
        spaced by ``2 pi / n_rotations`` about ``x`` starting at a random offset in
        ``[0, 2 pi / n_rotations)`` (per pair) from a fixed reference direction ``u(x)``.
+       With ``up`` (the table's upward normal in the object frame), only approaches that do not
+       point upwards by more than ``max_approach_up`` (rad) are sampled — ``z . up <= sin(max_approach_up)``;
+       an approach from below the object comes through the table — the ``n_rotations`` spread
+       evenly (same random offset rule) over that arc of the circle about ``x`` (the whole
+       circle when ``x`` is nearly vertical enough for every approach to qualify).
        Pose: ``R = [x, y = z x x, z]``, ``t = (P1 + P2) / 2 - gripper.contact_depth * z``;
        ``contacts = [P1, P2]``.
     6. If ``check_collision``, reject poses whose collision boxes, opened to
@@ -193,6 +204,10 @@ def sample_antipodal_grasps(
         min_width: smallest accepted width, m (rejects rays that re-hit the start face at an edge).
         opening_margin: extra opening (m) of the gripper for the self-collision check.
         check_collision: run step 6.
+        up: ``None`` (approaches all round the contact axis) or a ``(3,)`` vector, the table's
+            upward normal in the object frame (normalised here).
+        max_approach_up: largest upward tilt (rad, in ``[0, pi/2]``) of a sampled approach
+            when ``up`` is given; ``0`` = horizontal or downward approaches only.
         return_stats: also return an :class:`AntipodalStats`.
 
     Returns:
@@ -214,6 +229,16 @@ def sample_antipodal_grasps(
     if min_width > gripper.max_width:
         raise WidthError(f"min_width: {min_width} above the gripper's max_width {gripper.max_width}")
     rng = _as_generator(rng)
+    if up is not None:
+        up = np.asarray(to_numpy(as_float_array(up)), dtype=np.float64)
+        check_shape(up, (3,), "up", batch_ndim=0)
+        check_finite(up, "up")
+        if np.linalg.norm(up) < 1e-12:
+            raise LabelError("up: must be a non-zero vector (the table's upward normal in the object frame)")
+        up = up / np.linalg.norm(up)
+    max_approach_up = _check_float(max_approach_up, "max_approach_up", minimum=0.0)
+    if max_approach_up > np.pi / 2:
+        raise LabelError(f"max_approach_up: must lie in [0, pi/2], got {max_approach_up}")
 
     import trimesh
 
@@ -239,8 +264,10 @@ def sample_antipodal_grasps(
 
     # approach directions about the contact axis, shape (n_pairs, n_rotations, 3)
     u, v = _perpendicular_basis(x)
-    step = 2.0 * np.pi / n_rotations
-    theta = rng.uniform(0.0, step, size=(n_pairs, 1)) + step * np.arange(n_rotations)
+    start, arc = _approach_arcs(u, v, up, max_approach_up)
+    theta = start[:, None] + arc[:, None] * (rng.uniform(0.0, 1.0, size=(n_pairs, 1)) + np.arange(n_rotations)) / (
+        n_rotations
+    )
     z = np.cos(theta)[..., None] * u[:, None, :] + np.sin(theta)[..., None] * v[:, None, :]
     xr = np.broadcast_to(x[:, None, :], z.shape)
     y = np.cross(z, xr)
@@ -300,6 +327,26 @@ def _first_hits(mesh, origins: np.ndarray, directions: np.ndarray) -> tuple[np.n
         index_ray[order],
         np.asarray(locations, dtype=np.float64).reshape(-1, 3)[order],
     )
+
+
+def _approach_arcs(u: np.ndarray, v: np.ndarray, up: np.ndarray | None, max_up: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per pair, the arc ``[start, start + arc]`` of angles ``theta`` whose approach
+    ``z = cos(theta) u + sin(theta) v`` satisfies ``z . up <= sin(max_up)``.
+
+    ``z . up = r cos(theta - phi)`` with ``r = |(u . up, v . up)|``, ``phi = atan2(v . up, u . up)``;
+    the allowed set is ``theta - phi`` in ``[a, 2 pi - a]``, ``a = arccos(clip(sin(max_up) / r))``
+    (``a = 0``: the whole circle; ``max_up >= 0`` keeps ``a <= pi/2``, so the arc is at least a half
+    circle). Without ``up``: ``start = 0``, ``arc = 2 pi``.
+    """
+    n = u.shape[0]
+    if up is None:
+        return np.zeros(n), np.full(n, 2.0 * np.pi)
+    a, b = u @ up, v @ up
+    r = np.hypot(a, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(r > 1e-12, np.sin(max_up) / r, np.inf)
+    alpha = np.arccos(np.clip(ratio, -1.0, 1.0))
+    return np.arctan2(b, a) + alpha, 2.0 * np.pi - 2.0 * alpha
 
 
 def _perpendicular_basis(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -37,11 +37,11 @@ bottle         familiar   transparent 0.5, normal 0.5               0.14-0.252  
 can            familiar   reflective 0.7, normal 0.3                0.088-0.162 0.05-0.07
 bowl           familiar   normal 0.7, reflective 0.15, transp. 0.15 0.043-0.077 0.118-0.192
 box            familiar   normal 1.0                                0.038-0.222 0.038-0.202
-spoon          familiar   reflective 0.75, normal 0.25              0.006-0.012 0.138-0.195
+spoon          familiar   reflective 0.75, normal 0.25              0.016-0.026 0.138-0.195
 narrow_glass   unfamiliar transparent 1.0                           0.16-0.23   0.054-0.07
 kettle         unfamiliar reflective 0.6, normal 0.4                0.125-0.235 0.145-0.245
-tube           unfamiliar normal 0.85, reflective 0.15              0.023-0.039 0.115-0.19
-jar            unfamiliar transparent 0.6, normal 0.4               0.092-0.162 0.068-0.102
+tube           unfamiliar normal 0.85, reflective 0.15              0.033-0.045 0.115-0.19
+jar            unfamiliar transparent 0.6, normal 0.4               0.092-0.162 0.05-0.074
 ============== ========== ========================================= =========== ===========
 
 ("width" is the largest horizontal bounding-box extent; the exact envelopes are
@@ -76,6 +76,7 @@ from graspkit.core.errors import GraspkitError
 __all__ = [
     "FAMILIES",
     "MATERIAL_CLASSES",
+    "PHYSICAL_MATERIALS",
     "SECTIONS",
     "SPLITS",
     "FamilySpec",
@@ -85,12 +86,15 @@ __all__ = [
     "ObjectBuildError",
     "ObjectModel",
     "ObjectSpecError",
+    "PhysicalMaterial",
+    "PhysicalProperties",
     "Split",
     "UnknownObjectError",
     "families_in_split",
     "load_object",
     "make_object",
     "object_library",
+    "physical_properties",
 ]
 
 MaterialClass = Literal["normal", "reflective", "transparent"]
@@ -704,8 +708,9 @@ def _build_kettle(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, 
         "radius": _u(rng, 0.055, 0.070),
         "body_height": _u(rng, 0.110, 0.150),
         "lid_ratio": _u(rng, 0.55, 0.70),
-        "knob_radius": _u(rng, 0.008, 0.012),
-        "knob_height": _u(rng, 0.010, 0.016),
+        # a knob tall enough to pinch: a Panda's fingertips reach 8.8 mm below the contact line
+        "knob_radius": _u(rng, 0.010, 0.015),
+        "knob_height": _u(rng, 0.020, 0.026),
         "spout_height": _u(rng, 0.20, 0.35),
         "spout_tilt": _u(rng, math.radians(35.0), math.radians(55.0)),
         "spout_length": _u(rng, 0.060, 0.085),
@@ -772,7 +777,13 @@ def _build_box(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any
 
 
 def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
-    """Spoon lying on the table: shallow elliptic hollow bowl plus a tapered handle down to the table."""
+    """Spoon lying on the table: shallow elliptic hollow bowl plus a tapered handle arching up and down to the table.
+
+    The handle rises ``handle_arch`` above the straight line from the bowl rim to its resting end
+    (peak a third of the way along), so its neck stands 14-24 mm above the table: a Panda's
+    fingertips reach 8.8 mm below the contact line, so a spoon lying flat (6-12 mm tall, as this
+    family first was) cannot be picked without the fingers hitting the table.
+    """
     p = {
         "bowl_half_length": _u(rng, 0.020, 0.026),
         "bowl_half_width": _u(rng, 0.013, 0.018),
@@ -782,6 +793,7 @@ def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, A
         "neck_width": _u(rng, 0.005, 0.008),
         "end_width": _u(rng, 0.010, 0.016),
         "handle_thickness": _u(rng, 0.0020, 0.0030),
+        "handle_arch": _u(rng, 0.012, 0.018),
     }
     a, b, c, t = p["bowl_half_length"], p["bowl_half_width"], p["bowl_depth"], p["bowl_wall"]
     phi = np.linspace(0.0, 0.5 * np.pi, 10)
@@ -789,13 +801,17 @@ def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, A
     bowl = _revolve(_hollow_profile(outer, 0, t, t), "spoon bowl", sections=24)
     bowl.apply_scale([a / b, 1.0, 1.0])  # circular dish -> elliptic dish, longer along x
     ht = p["handle_thickness"]
-    s = np.linspace(0.0, 1.0, 10)
+    k = 16
+    s = np.linspace(0.0, 1.0, k)
     x = -a + 0.004 - (p["handle_length"] + 0.004) * s
-    z = 0.5 * ht + (c - ht) * (1.0 - s) ** 1.5
+    z = 0.5 * ht + (c - ht) * (1.0 - s) ** 1.5 + p["handle_arch"] * 6.75 * s * (1.0 - s) ** 2
     path = np.stack([x, np.zeros_like(s), z], axis=1)
     half_w = 0.5 * (p["neck_width"] + (p["end_width"] - p["neck_width"]) * _smoothstep(s / 0.8))
-    unit = _ellipse(1.0, 1.0, 12)
-    sections = np.stack([half_w[:, None] * unit[None, :, 0], np.broadcast_to(0.5 * ht * unit[:, 1], (10, 12))], -1)
+    # a flat strip with rounded edges (superellipse |u|^8 + |v|^8 = 1): its edges are nearly vertical,
+    # as a real handle's, so a pinch across the handle is antipodal (an elliptic section's are not)
+    t = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    unit = np.stack([np.sign(np.cos(t)) * np.abs(np.cos(t)) ** 0.25, np.sign(np.sin(t)) * np.abs(np.sin(t)) ** 0.25], 1)
+    sections = np.stack([half_w[:, None] * unit[None, :, 0], np.broadcast_to(0.5 * ht * unit[:, 1], (k, 16))], -1)
     handle = _sweep_planar(path, sections, (0.0, 1.0, 0.0), "spoon handle")
     return _union([bowl, handle], "spoon"), p
 
@@ -803,7 +819,9 @@ def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, A
 def _build_tube(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
     """Toothpaste tube lying on the table: round capped end flattening to a sealed crimp."""
     p = {
-        "radius": _u(rng, 0.012, 0.019),
+        # radius >= 17 mm: the contact line across the body (at its equator) must stand well above
+        # the 8.8 mm a Panda's fingertips reach below it (toothpaste tubes are 30-45 mm across)
+        "radius": _u(rng, 0.017, 0.022),
         "length": _u(rng, 0.100, 0.160),
         "crimp_thickness": _u(rng, 0.0015, 0.0025),
         "crimp_spread": _u(rng, 0.95, 1.05),
@@ -840,7 +858,9 @@ def _build_tube(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, An
 def _build_jar(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
     """Jar: closed cylinder with a short shoulder, neck, and overhanging screw lid."""
     p = {
-        "radius": _u(rng, 0.035, 0.050),
+        # radius <= 36 mm: the widest part (the lid) stays below 72 mm, inside a Panda's 80 mm
+        # opening with room for the open fingers (jam and spice jars are 45-75 mm across)
+        "radius": _u(rng, 0.026, 0.036),
         "body_height": _u(rng, 0.070, 0.120),
         "neck_ratio": _u(rng, 0.80, 0.92),
         "shoulder_height": _u(rng, 0.008, 0.015),
@@ -924,7 +944,7 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
             ),
             _spec("box", "familiar", {"normal": 1.0}, _build_box, (0.038, 0.222), (0.038, 0.202)),
             _spec(
-                "spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.006, 0.012), (0.138, 0.195)
+                "spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.016, 0.026), (0.138, 0.195)
             ),
             _spec("narrow_glass", "unfamiliar", {"transparent": 1.0}, _build_narrow_glass, (0.16, 0.23), (0.054, 0.07)),
             _spec(
@@ -936,13 +956,114 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
                 (0.145, 0.245),
             ),
             _spec(
-                "tube", "unfamiliar", {"normal": 0.85, "reflective": 0.15}, _build_tube, (0.023, 0.039), (0.115, 0.19)
+                "tube", "unfamiliar", {"normal": 0.85, "reflective": 0.15}, _build_tube, (0.033, 0.045), (0.115, 0.19)
             ),
-            _spec("jar", "unfamiliar", {"transparent": 0.6, "normal": 0.4}, _build_jar, (0.092, 0.162), (0.068, 0.102)),
+            _spec("jar", "unfamiliar", {"transparent": 0.6, "normal": 0.4}, _build_jar, (0.092, 0.162), (0.05, 0.074)),
         )
     }
 )
 """Family name -> :class:`FamilySpec` (split, material probabilities, builder, size envelope)."""
+
+
+# --------------------------------------------------------------------------- physical properties
+
+
+@dataclass(frozen=True)
+class PhysicalMaterial:
+    """A bulk material: name, density (kg/m³) and where the figure comes from."""
+
+    name: str
+    density: float
+    source: str
+
+
+PHYSICAL_MATERIALS: Mapping[str, PhysicalMaterial] = types.MappingProxyType(
+    {
+        m.name: m
+        for m in (
+            PhysicalMaterial("glass", 2500.0, "soda-lime container glass, 2.4-2.8 g/cm³ (CRC Handbook; 2.5 typical)"),
+            PhysicalMaterial("steel", 7900.0, "stainless steel AISI 304, 7.9-8.0 g/cm³ (ASTM A240 datasheets)"),
+            PhysicalMaterial("aluminium", 2700.0, "aluminium alloys 2.64-2.81 g/cm³, pure Al 2.70 (CRC Handbook)"),
+            PhysicalMaterial("ceramic", 2400.0, "stoneware / porcelain, 2.3-2.5 g/cm³ (ceramic tableware)"),
+            PhysicalMaterial("pet", 1380.0, "PET bottle plastic, 1.38 g/cm³ (polymer datasheets)"),
+            PhysicalMaterial("polypropylene", 900.0, "polypropylene, 0.90-0.91 g/cm³ (polymer datasheets)"),
+            PhysicalMaterial("paste", 1300.0, "a filled toothpaste tube: 75 ml weigh ~100 g, ~1.3 g/cm³ (retail)"),
+            PhysicalMaterial("carton", 250.0, "a filled tea / cereal carton: effective 0.15-0.3 g/cm³ (assumed)"),
+            PhysicalMaterial("user", 500.0, "unknown (a user mesh): 0.5 g/cm³, the simulator's default"),
+        )
+    }
+)
+"""Material name -> :class:`PhysicalMaterial` (densities of the objects' bulk materials)."""
+
+_OPEN_VESSELS = frozenset({"cocktail_glass", "wine_glass", "narrow_glass", "tumbler", "mug", "bowl"})
+_S = None  # a solid: mass = density x mesh volume (else a shell wall thickness, m)
+_THIN_METAL = ("steel", 0.0008)  # a metal drinking vessel / bowl: 0.8 mm sheet
+_BODY: Mapping[str, Mapping[MaterialClass, tuple[str, float | None]]] = types.MappingProxyType(
+    {
+        # hollow vessels whose walls are modelled: glass, ceramic and plastic ones are the mesh;
+        # metal ones are thinner sheet than the modelled wall
+        "cocktail_glass": {"transparent": ("glass", _S), "normal": ("pet", _S), "reflective": _THIN_METAL},
+        "wine_glass": {"transparent": ("glass", _S), "normal": ("pet", _S), "reflective": _THIN_METAL},
+        "narrow_glass": {"transparent": ("glass", _S), "normal": ("pet", _S), "reflective": _THIN_METAL},
+        "tumbler": {"transparent": ("glass", _S), "normal": ("pet", _S), "reflective": _THIN_METAL},
+        "mug": {"normal": ("ceramic", _S), "transparent": ("glass", _S), "reflective": _THIN_METAL},
+        "bowl": {"normal": ("ceramic", _S), "transparent": ("glass", _S), "reflective": _THIN_METAL},
+        # closed containers (the mesh is the outside of an empty container): shells
+        "bottle": {"transparent": ("glass", 0.003), "normal": ("pet", 0.0004), "reflective": ("aluminium", 0.0005)},
+        "can": {"reflective": ("aluminium", 0.00012), "normal": ("aluminium", 0.00012), "transparent": ("pet", 0.0004)},
+        "jar": {"transparent": ("glass", 0.0035), "normal": ("pet", 0.001), "reflective": ("aluminium", 0.0005)},
+        "kettle": {
+            "reflective": ("aluminium", 0.001),
+            "normal": ("polypropylene", 0.002),
+            "transparent": ("glass", 0.0015),
+        },
+        # solids
+        "box": {"normal": ("carton", _S), "reflective": ("carton", _S), "transparent": ("carton", _S)},
+        "spoon": {"reflective": ("steel", _S), "normal": ("polypropylene", _S), "transparent": ("pet", _S)},
+        "tube": {"normal": ("paste", _S), "reflective": ("paste", _S), "transparent": ("paste", _S)},
+    }
+)
+
+
+@dataclass(frozen=True)
+class PhysicalProperties:
+    """What an object weighs and what it is made of.
+
+    Attributes:
+        material: a key of :data:`PHYSICAL_MATERIALS`.
+        density: kg/m³ of that material.
+        wall: ``None`` for a solid (mass = density x mesh volume), else the wall thickness (m) of a
+            shell: mass = density x wall x area, with area = the mesh's outer surface for a closed
+            container (modelled as its outside, empty) and half the mesh area for an open vessel
+            (whose modelled wall has an inner and an outer surface).
+        mass: kg.
+    """
+
+    material: str
+    density: float
+    wall: float | None
+    mass: float
+
+
+def physical_properties(obj: ObjectModel) -> PhysicalProperties:
+    """Material, density and mass of ``obj`` (library families: :data:`_BODY`; anything else,
+    e.g. a user mesh, is a 0.5 g/cm³ solid).
+
+    Example (an 80 x 50 x 120 mm box is a 0.25 g/cm³ carton: 0.12 kg):
+        >>> import numpy as np
+        >>> o = make_object("box", np.random.default_rng(0))
+        >>> p = physical_properties(o)
+        >>> p.material, round(p.mass / o.volume)
+        ('carton', 250)
+    """
+    material, wall = _BODY.get(obj.family, {}).get(obj.material, ("user", None))
+    density = PHYSICAL_MATERIALS[material].density
+    if wall is None:
+        mass = density * obj.volume
+    else:
+        area = float(obj.mesh.area) * (0.5 if obj.family in _OPEN_VESSELS else 1.0)
+        mass = density * wall * area
+    return PhysicalProperties(material=material, density=density, wall=wall, mass=float(mass))
 
 
 # --------------------------------------------------------------------------- public API

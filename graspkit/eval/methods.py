@@ -342,6 +342,15 @@ class OracleSettings:
         approach_checks: number of poses checked along the approach (>= 1; the grasp pose is one).
         max_grasps: at most this many grasps are returned (best first).
         seed: seed of the sampling (the same scene and seed give the same grasps).
+        verify: physics-verified labels (the default): the reachable grasps are executed best
+            first on their object alone (:func:`graspkit.sim.verify_grasps`, the labeller's
+            :data:`graspkit.sim.VERIFY_TRIAL`), and only those that held are returned; ``False``
+            returns the analytic labels as before (format version 1's oracle).
+        verify_budget: at most this many trials per scene (best first).
+        verify_until: verification stops once this many grasps held (the protocols execute at most
+            ``grasps_per_position`` = 5), so at most ``min(verify_until, max_grasps)`` are returned.
+        max_approach_up_deg: the labeller's approach restriction
+            (:class:`graspkit.data.generate.GraspLabelConfig`; ``None``: all round the contact axis).
     """
 
     n_samples: int = 300
@@ -353,6 +362,10 @@ class OracleSettings:
     approach_checks: int = 3
     max_grasps: int = 100
     seed: int = 0
+    verify: bool = True
+    verify_budget: int = 60
+    verify_until: int = 10
+    max_approach_up_deg: float | None = 0.0
 
 
 class OracleMethod:
@@ -381,8 +394,11 @@ class OracleMethod:
     def __init__(self, settings: OracleSettings | None = None, *, name: str = "oracle") -> None:
         self.settings = settings or OracleSettings()
         s = self.settings
-        if s.approach_checks < 1 or s.max_grasps < 1 or s.n_samples < 1 or s.n_rotations < 1:
-            raise ConfigError(f"oracle: approach_checks, max_grasps, n_samples, n_rotations must be >= 1, got {s}")
+        if min(s.approach_checks, s.max_grasps, s.n_samples, s.n_rotations, s.verify_budget, s.verify_until) < 1:
+            raise ConfigError(
+                "oracle: approach_checks, max_grasps, n_samples, n_rotations, verify_budget, verify_until must be "
+                f">= 1, got {s}"
+            )
         if s.pregrasp_offset < 0:
             raise ConfigError(f"oracle: pregrasp_offset must be >= 0, got {s.pregrasp_offset}")
         self.name = name
@@ -421,7 +437,8 @@ class OracleMethod:
             raise FieldError(f"method {self.name!r}: expected one obstacle (the table), got {len(obstacles)}")
         table = obstacles[0][0]
         cfg = GraspLabelConfig(n_samples=s.n_samples, mu=s.mu, n_rotations=s.n_rotations,
-                               opening_margin=s.opening_margin)  # fmt: skip
+                               opening_margin=s.opening_margin, max_approach_up_deg=s.max_approach_up_deg,
+                               verify=False)  # fmt: skip
         grasps, index, free = scene_grasps(objects, g, cfg, table, np.random.default_rng(seed))
         keep = np.flatnonzero(free)
         grasps, index = grasps.subset(keep), index[keep]
@@ -448,7 +465,37 @@ class OracleMethod:
         top_down = (1.0 - grasps.approach @ platform_normal) / 2.0
         scores = 0.5 * top_down + 0.5 * np.clip(1.0 - d / radius[index], 0.0, 1.0)
         ranked = sort_best_first(grasps.with_scores(scores), f"method {self.name!r}")
+        if s.verify:
+            order = np.argsort(-scores, kind="stable")  # the order of `ranked`
+            ranked = ranked.subset(self._held(objects, ranked, index[order], parts, seed))
         return ranked.subset(slice(0, s.max_grasps))
+
+    def _held(self, objects: Sequence[Any], ranked: GraspSet, index: np.ndarray, parts: Any, seed: int) -> np.ndarray:
+        """Indices (best first) of the ``ranked`` grasps that held their object alone in physics,
+        trying at most ``verify_budget`` in chunks until ``min(verify_until, max_grasps)`` held."""
+        from graspkit.data.objects import physical_properties
+        from graspkit.sim import convex_parts, verify_grasps
+
+        s = self.settings
+        held: list[int] = []
+        n = min(len(ranked), s.verify_budget)
+        want = min(s.verify_until, s.max_grasps)
+        chunk = want
+        for lo in range(0, n, chunk):
+            idx = np.arange(lo, min(lo + chunk, n))
+            for k in np.unique(index[idx]):
+                sel = idx[index[idx] == k]
+                o = objects[k]
+                model = getattr(o, "model", None)
+                codes = verify_grasps(
+                    o.mesh, o.T_world_from_obj, np.asarray(ranked.poses)[sel], np.asarray(ranked.widths)[sel],
+                    parts=convex_parts(o.mesh) if parts is None else parts[k],
+                    mass=None if model is None else physical_properties(model).mass, seeds=[seed + int(i) for i in sel],
+                )  # fmt: skip
+                held += [int(i) for i in sel[codes == 0]]
+            if len(held) >= want:
+                break
+        return np.sort(np.asarray(held, dtype=np.int64))
 
 
 # ============================================================================================ building

@@ -97,17 +97,20 @@ _FELL_OFF_DEPTH = 0.02  # m below the table top: an object lower than this fell 
 # ============================================================================================ config
 class SingleConfig(BaseModel):
     """Single-object protocol (module docstring). ``families`` restricts the library (``None``:
-    every family of each split). ``materials``: ``None`` evaluates each library object in the
-    material the library drew for it (as the paper's objects each have one); a list evaluates every
+    every family of each split). ``materials``: a list (default all three classes) evaluates every
     object in each listed material its family can take (the same shape at the same poses: rows
-    ``"<name> (<material>)"``), so material classes compare shape for shape."""
+    ``"<name> (<material>)"``), so material classes compare shape for shape and every class has a
+    row; ``None`` evaluates each library object in the material the library drew for it only (as
+    the paper's objects each have one)."""
 
     model_config = ConfigDict(extra="forbid")
     object_splits: list[Literal["familiar", "unfamiliar"]] = Field(default_factory=lambda: ["familiar", "unfamiliar"])
     style_splits: list[Literal["seen", "unseen"]] = Field(default_factory=lambda: ["seen", "unseen"])
     objects_per_family: PositiveInt = 1
     families: list[str] | None = None
-    materials: list[Literal["normal", "reflective", "transparent"]] | None = None
+    materials: list[Literal["normal", "reflective", "transparent"]] | None = Field(
+        default_factory=lambda: ["normal", "reflective", "transparent"]
+    )
     positions: PositiveInt = 3
     grasps_per_position: PositiveInt = 5
     placement: Literal["upright", "drop"] = "upright"
@@ -450,7 +453,7 @@ def execute_grasps(
     if len(chosen):
         g = grasps.numpy().subset(chosen)
         sim = GraspTrialSim(
-            [SceneObject(o.mesh, o.T_world_from_obj, parts=setup.parts(o)) for o in objects],
+            [SceneObject(o.mesh, o.T_world_from_obj, mass=_mass(o), parts=setup.parts(o)) for o in objects],
             gripper=setup.gripper,
             config=setup.trial,
             table_size=setup.table.size_xy,
@@ -476,6 +479,15 @@ def execute_grasps(
     return records, batch
 
 
+def _mass(obj: Any) -> float | None:
+    """The object's mass (kg, :func:`graspkit.data.objects.physical_properties`), or ``None`` (the
+    simulator's default density) for an object without a library model."""
+    from graspkit.data.objects import physical_properties
+
+    model = getattr(obj, "model", None)
+    return None if model is None else physical_properties(model).mass
+
+
 def _resettle(setup: SceneSetup, objects: Sequence[Any], poses: np.ndarray, max_time: float) -> tuple[np.ndarray, str]:
     """Let ``objects`` at ``poses`` come to rest on the table (no hand); returns the poses and ``""``
     or why they are not at rest."""
@@ -485,7 +497,7 @@ def _resettle(setup: SceneSetup, objects: Sequence[Any], poses: np.ndarray, max_
 
     b = SceneBuilder(timestep=setup.trial.timestep)
     b.add_table(setup.table.size_xy)
-    names = [b.add_free_body(f"obj{i}", setup.parts(o), poses[i]) for i, o in enumerate(objects)]
+    names = [b.add_free_body(f"obj{i}", setup.parts(o), poses[i], mass=_mass(o)) for i, o in enumerate(objects)]
     model = b.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)

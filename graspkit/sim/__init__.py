@@ -24,8 +24,10 @@ from graspkit.sim.mjcf import (
     set_free_body_poses,
 )
 from graspkit.sim.settle import RestReport, SettleResult, settle_objects, settle_scene, simulate_until_rest
+from graspkit.sim.verify import VERIFY_TRIAL, outcome_codes, verify_grasps
 
 __all__ = [
+    "VERIFY_TRIAL",
     "GraspTrialSim",
     "MeshError",
     "PlacementError",
@@ -43,10 +45,12 @@ __all__ = [
     "clear_convex_cache",
     "convex_parts",
     "free_body_velocities",
+    "outcome_codes",
     "run_grasp_trial",
     "run_trials",
     "set_free_body_poses",
     "settle_objects",
     "settle_scene",
     "simulate_until_rest",
+    "verify_grasps",
 ]

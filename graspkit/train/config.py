@@ -173,7 +173,7 @@ class DataConfig(BaseModel):
     Attributes:
         train: training root. test: held-out root for the per-epoch loss and the final metrics
             (None: no evaluation). Relative paths resolve against the working directory.
-        heatmap_stride, heatmap_radius, depth_source, verify: :class:`GraspSceneDataset` options
+        heatmap_stride, heatmap_radius, depth_source, verify, labels: :class:`GraspSceneDataset` options
             (the detector trains on the dataset's heatmaps: ``heatmap_stride`` must equal its stride).
         num_workers: DataLoader worker processes.
     """
@@ -186,6 +186,7 @@ class DataConfig(BaseModel):
     depth_source: Literal["gt", "sensor"] = "gt"
     num_workers: NonNegativeInt = 0
     verify: bool = True
+    labels: Literal["verified", "collision_free"] = "verified"
 
 
 class EvalConfig(BaseModel):

@@ -120,6 +120,7 @@ def _datasets(conf: TrainConfig, representation: Any) -> tuple[Any, Any]:
         "heatmap_radius": conf.data.heatmap_radius,
         "depth_source": conf.data.depth_source,
         "verify": conf.data.verify,
+        "labels": conf.data.labels,
     }
     train = GraspSceneDataset(conf.data.train, **kw)
     test = GraspSceneDataset(conf.data.test, **kw) if conf.data.test else None

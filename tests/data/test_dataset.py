@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -84,6 +87,8 @@ class TestDataset:
             "n_invalid",
             "n_unrepresentable",
             "n_duplicates",
+            "n_physics_failed",
+            "n_not_executed",
         }
         assert {k: tuple(v.shape) for k, v in item["fields"].items()} == {
             "n_x": (K, 3),
@@ -274,3 +279,52 @@ class TestCollate:
             collate_grasp_scenes([dataset[0], other])
         with pytest.raises(ShapeError, match="empty batch"):
             collate_grasp_scenes([])
+
+
+# ------------------------------------------------------------------------------------------ physics-verified labels
+def _scene_with_outcomes(seed: int) -> fmt.SceneData:
+    data = synthetic_scene_data(seed, n_views=1, n_objects=2, layout="clutter", n_grasps=30)
+    g = data.grasps
+    outcome = np.full(len(g), fmt.NOT_EXECUTED, dtype=np.int8)
+    free = np.flatnonzero(g.collision_free)
+    outcome[free] = np.where(np.arange(free.size) % 3 == 0, 4, 0)  # every third "slipped during lift"
+    return replace(data, grasps=fmt.SceneGrasps.from_arrays(**{**g.arrays(), "trial_outcome": outcome}))
+
+
+@pytest.fixture(scope="module")
+def vroot(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("verified")
+    fmt.write_scene(root, 0, _scene_with_outcomes(5))
+    return root
+
+
+class TestLabelChoice:
+    def test_verified_drops_exactly_the_physics_failures(self, vroot):
+        outcome = fmt.load_scene(vroot / "scene_000000").grasp_labels().trial_outcome
+        old = GraspSceneDataset(vroot, labels="collision_free", one_grasp_per_pixel=False)[0]
+        new = GraspSceneDataset(vroot, one_grasp_per_pixel=False)[0]  # labels="verified" is the default
+        old_idx, new_idx = old["grasp_index"].numpy(), new["grasp_index"].numpy()
+        assert (outcome[old_idx] > 0).any()  # the fixture has failures to drop
+        np.testing.assert_array_equal(new_idx, old_idx[outcome[old_idx] <= 0])
+        assert new["n_physics_failed"] == int((outcome[old_idx] > 0).sum()) and old["n_physics_failed"] == 0
+        assert new["n_not_executed"] == old["n_not_executed"] == int((outcome[old_idx] < 0).sum())
+
+    def test_version_1_scenes_warn_and_keep_their_labels(self, tmp_path):
+        written = fmt.write_scene(tmp_path, 0, synthetic_scene_data(6, n_views=1))
+        with np.load(written / "grasps.npz") as z:
+            arrays = {k: z[k] for k in z.files if k != "trial_outcome"}
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        (written / "grasps.npz").write_bytes(buf.getvalue())
+        manifest = json.loads((written / "manifest.json").read_text())
+        manifest["format_version"] = 1
+        manifest["files"]["grasps.npz"] = hashlib.sha256(buf.getvalue()).hexdigest()
+        (written / "manifest.json").write_text(json.dumps(manifest))
+        with pytest.warns(UserWarning, match=r"1 scene\(s\) have no physics-verified labels"):
+            ds = GraspSceneDataset(tmp_path)
+        item = ds[0]
+        assert item["n_physics_failed"] == 0 and item["n_not_executed"] == len(item["grasp_index"]) > 0
+
+    def test_bad_choice(self, vroot):
+        with pytest.raises(ConfigError, match="labels must be 'verified' or 'collision_free'"):
+            GraspSceneDataset(vroot, labels="all")

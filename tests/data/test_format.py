@@ -92,7 +92,7 @@ class TestRoundTrip:
             "format", "format_version", "scene_id", "seed", "object_split", "style", "layout", "intrinsics",
             "gripper", "platform_normal", "objects", "views", "render", "generator", "files",
         }  # fmt: skip
-        assert manifest["format"] == "graspkit-scene" and manifest["format_version"] == 1
+        assert manifest["format"] == "graspkit-scene" and manifest["format_version"] == 2
         assert manifest["scene_id"] == 42
         assert manifest["generator"]["graspkit_version"]
 
@@ -104,6 +104,7 @@ class TestRoundTrip:
                 "contacts": ("<f8", (2, 3)),
                 "object_index": ("<i4", ()),
                 "collision_free": ("|b1", ()),
+                "trial_outcome": ("|i1", ()),
             }
         with np.load(written / "view_000/geometry.npz") as z:
             assert {k: (z[k].dtype.str, z[k].shape) for k in z.files} == {
@@ -384,10 +385,10 @@ class TestReaderErrors:
             fmt.load_scene(tmp_path / "nope")
 
     def test_wrong_version_and_format(self, written):
-        _edit_manifest(written, lambda d: d.__setitem__("format_version", 2))
-        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: format_version: unknown version 2.*\[1\]"):
+        _edit_manifest(written, lambda d: d.__setitem__("format_version", 3))
+        with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: format_version: unknown version 3.*\[1, 2\]"):
             fmt.load_scene(written)
-        _edit_manifest(written, lambda d: d.update(format_version=1, format="other"))
+        _edit_manifest(written, lambda d: d.update(format_version=2, format="other"))
         with pytest.raises(fmt.SceneFormatError, match=r"manifest\.json: format: expected 'graspkit-scene'"):
             fmt.load_scene(written)
 
@@ -509,3 +510,73 @@ class TestListing:
             fmt.list_scenes(tmp_path / "missing")
         assert fmt.scene_path(tmp_path, 7) == tmp_path / "scene_000007"
         assert fmt.clean_stale_temporaries(tmp_path) == [tmp_path / ".scene_000099.tmp-1-abcd"]
+
+
+# ------------------------------------------------------------------------------------------ version 2: physics labels
+def _with_outcomes(scene_data: fmt.SceneData) -> fmt.SceneData:
+    """The scene with a trial outcome on every collision-free grasp (codes cycling 0..6)."""
+    g = scene_data.grasps
+    outcome = np.full(len(g), fmt.NOT_EXECUTED, dtype=np.int8)
+    free = np.flatnonzero(g.collision_free)
+    outcome[free] = np.arange(free.size) % len(fmt.TRIAL_OUTCOMES)
+    return replace(scene_data, grasps=fmt.SceneGrasps.from_arrays(**{**g.arrays(), "trial_outcome": outcome}))
+
+
+class TestVersion2:
+    def test_trial_outcome_round_trip(self, tmp_path, scene_data):
+        data = _with_outcomes(scene_data)
+        labels = fmt.load_scene(fmt.write_scene(tmp_path / "ds", 7, data)).grasp_labels()
+        np.testing.assert_array_equal(labels.trial_outcome, data.grasps.trial_outcome)
+        assert labels.trial_outcome.dtype == np.int8
+        np.testing.assert_array_equal(labels.verified, data.grasps.trial_outcome == 0)
+        np.testing.assert_array_equal(labels.executed, labels.collision_free)
+
+    def test_default_outcome_is_not_executed(self, scene_data):
+        g = scene_data.grasps
+        fresh = fmt.SceneGrasps.from_arrays(**{k: v for k, v in g.arrays().items() if k != "trial_outcome"})
+        assert fresh.trial_outcome.dtype == np.int8 and (fresh.trial_outcome == -1).all()
+        assert not fresh.verified.any() and not fresh.executed.any()
+
+    def test_version_1_scene_still_loads(self, tmp_path, scene_data):
+        written = fmt.write_scene(tmp_path / "ds", 3, _with_outcomes(scene_data))
+        _replace_npz(written, "grasps.npz", trial_outcome=None)  # what a version-1 writer stored
+        _edit_manifest(written, lambda d: d.__setitem__("format_version", 1))
+        scene = fmt.load_scene(written)
+        assert scene.manifest.format_version == 1
+        labels = scene.grasp_labels()
+        assert (labels.trial_outcome == fmt.NOT_EXECUTED).all() and not labels.verified.any()
+        np.testing.assert_array_equal(labels.poses, scene_data.grasps.poses)
+        scene.view(0)  # the keypoints still validate against the grasps
+
+    def test_version_1_file_with_version_2_arrays_is_rejected(self, tmp_path, scene_data):
+        written = fmt.write_scene(tmp_path / "ds", 3, scene_data)
+        _edit_manifest(written, lambda d: d.__setitem__("format_version", 1))
+        unexpected = r"grasps\.npz: expected arrays .*unexpected \['trial_outcome'\]"
+        with pytest.raises(fmt.SceneFormatError, match=unexpected):
+            fmt.load_scene(written).grasp_labels()
+
+    def test_missing_outcome_in_version_2(self, written):
+        _replace_npz(written, "grasps.npz", trial_outcome=None)
+        with pytest.raises(fmt.SceneFormatError, match=r"grasps\.npz: expected arrays .*missing \['trial_outcome'\]"):
+            fmt.load_scene(written).grasp_labels()
+
+    @pytest.mark.parametrize("code", [-2, 7])
+    def test_unknown_outcome_code(self, written, scene_data, code):
+        outcome = np.full(len(scene_data.grasps), -1, dtype=np.int8)
+        outcome[np.flatnonzero(scene_data.grasps.collision_free)[0]] = code
+        _replace_npz(written, "grasps.npz", trial_outcome=outcome)
+        with pytest.raises(fmt.SceneFormatError, match=rf"trial_outcome: codes must lie in \[-1, 7\), got {code}"):
+            fmt.load_scene(written).grasp_labels()
+
+    def test_outcome_of_a_colliding_grasp_is_rejected(self, written, scene_data):
+        outcome = np.full(len(scene_data.grasps), -1, dtype=np.int8)
+        bad = int(np.flatnonzero(~scene_data.grasps.collision_free)[0])
+        outcome[bad] = 0
+        _replace_npz(written, "grasps.npz", trial_outcome=outcome)
+        with pytest.raises(fmt.SceneFormatError, match=rf"only collision-free grasps are executed.*grasps \[{bad}\]"):
+            fmt.load_scene(written).grasp_labels()
+
+    def test_wrong_outcome_dtype(self, written, scene_data):
+        _replace_npz(written, "grasps.npz", trial_outcome=np.full(len(scene_data.grasps), -1, dtype=np.int64))
+        with pytest.raises(fmt.SceneFormatError, match=r"trial_outcome"):
+            fmt.load_scene(written).grasp_labels()

@@ -243,6 +243,39 @@ def test_determinism_per_seed():
     assert len(a) != len(c) or not np.array_equal(np.asarray(a.poses), np.asarray(c.poses))
 
 
+@pytest.mark.parametrize("max_up_deg", [0.0, 20.0])
+@pytest.mark.parametrize("up", [(0.0, 0.0, 1.0), (0.3, -0.5, 0.8)])
+def test_approaches_never_come_up_through_the_table(up, max_up_deg):
+    """With ``up``: every approach satisfies ``z . up <= sin(max_up)``; each pair's ``n_rotations``
+    approaches are evenly spaced about its contact axis over the allowed arc, which a naive
+    reference computes by a fine sweep of the circle."""
+    mesh, n_rot = make_cup(), 6
+    max_up = np.radians(max_up_deg)
+    g = sample_antipodal_grasps(mesh, GRIPPER, n_samples=80, rng=3, n_rotations=n_rot, up=up, max_approach_up=max_up,
+                                check_collision=False)  # fmt: skip
+    up_n = np.asarray(up) / np.linalg.norm(up)
+    z = np.asarray(g.approach).reshape(-1, n_rot, 3)
+    x = np.asarray(g.closing).reshape(-1, n_rot, 3)[:, 0]
+    assert np.all(z @ up_n <= np.sin(max_up) + 1e-9)
+    # spacing: consecutive approaches of a pair differ by arc / n_rot about x
+    sweep = np.linspace(0.0, 2 * np.pi, 20001)[:-1]
+    for xi, zi in zip(x[:25], z[:25], strict=True):
+        u = np.cross(xi, np.cross(zi[0], xi))  # in the approach plane
+        u /= np.linalg.norm(u)
+        v = np.cross(xi, u)
+        circle = np.cos(sweep)[:, None] * u + np.sin(sweep)[:, None] * v
+        arc = 2 * np.pi * np.mean(circle @ up_n <= np.sin(max_up))  # allowed fraction of the circle
+        steps = np.arctan2(np.einsum("ij,ij->i", np.cross(zi[:-1], zi[1:]), np.broadcast_to(xi, (n_rot - 1, 3))),
+                           np.einsum("ij,ij->i", zi[:-1], zi[1:]))  # fmt: skip
+        np.testing.assert_allclose(np.abs(steps), arc / n_rot, atol=2e-3)
+
+
+def test_without_up_the_sampler_is_unchanged():
+    """``up=None`` (the default) is the version-1 labeller: the whole circle about the contact axis."""
+    a = sample_antipodal_grasps(make_cup(), GRIPPER, n_samples=60, rng=5)
+    assert (np.asarray(a.approach)[:, 2] > 0.1).any()  # some approaches come from below
+
+
 class TestSamplingBadInput:
     box = trimesh.creation.box(extents=(0.04, 0.1, 0.1))
 
@@ -257,6 +290,10 @@ class TestSamplingBadInput:
             (dict(rng="seed"), LabelError),
             (dict(min_width=0.2), WidthError),
             (dict(opening_margin=-0.01), LabelError),
+            (dict(up=(0.0, 0.0, 0.0)), LabelError),
+            (dict(up=(0.0, 1.0)), ShapeError),
+            (dict(up=(0.0, 0.0, 1.0), max_approach_up=2.0), LabelError),
+            (dict(up=(0.0, 0.0, 1.0), max_approach_up=-0.1), LabelError),
         ],
     )
     def test_bad_parameters_raise(self, kwargs, error):

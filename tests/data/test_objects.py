@@ -24,6 +24,7 @@ from graspkit.data.objects import (
     load_object,
     make_object,
     object_library,
+    physical_properties,
 )
 
 SEEDS = (0, 1, 2)
@@ -194,7 +195,8 @@ def test_closed_containers_are_solid(family: str, seed: int) -> None:
 def test_spoon_is_thin_with_a_shallow_hollow_bowl(seed: int) -> None:
     obj = built("spoon", seed)
     p = obj.params
-    assert obj.height <= 0.012 and obj.extents[1] <= 0.04 and obj.extents[0] >= 0.14
+    # the arched handle lifts the neck 16-26 mm: above the 8.8 mm a Panda's fingertips reach below the contacts
+    assert 0.016 <= obj.height <= 0.026 and obj.extents[1] <= 0.04 and obj.extents[0] >= 0.14
     bowl_centre_x = float(obj.mesh.bounds[1, 0] - p["bowl_half_length"])
     # the bowl's floor, seen from above, is one wall thickness above the table
     assert floor_height(obj.mesh, (bowl_centre_x, 0.0), 0.05) == pytest.approx(p["bowl_wall"], abs=1e-7)
@@ -409,3 +411,74 @@ def test_load_object_bad_inputs(tmp_path) -> None:
         load_object(good, material="chrome")  # type: ignore[arg-type]
     with pytest.raises(ObjectSpecError, match="split"):
         load_object(good, split="held_out")  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- physical properties
+
+
+def test_densities_are_the_handbook_values():
+    from graspkit.data.objects import PHYSICAL_MATERIALS
+
+    assert {k: m.density for k, m in PHYSICAL_MATERIALS.items() if k in ("glass", "steel", "ceramic", "aluminium")} == {
+        "glass": 2500.0,
+        "steel": 7900.0,
+        "ceramic": 2400.0,
+        "aluminium": 2700.0,
+    }
+    assert all(m.source for m in PHYSICAL_MATERIALS.values())
+
+
+def test_mass_models_by_hand():
+    """Solid: density x volume; closed shell: density x wall x area; open vessel: half the area."""
+    box = built("box", 0)  # a filled carton, solid
+    assert physical_properties(box).mass == pytest.approx(250.0 * box.mesh.volume, rel=1e-12)
+    can = make_object("can", np.random.default_rng(0), material="reflective")  # empty aluminium shell
+    assert physical_properties(can).mass == pytest.approx(2700.0 * 0.00012 * can.mesh.area, rel=1e-12)
+    mug = make_object("mug", np.random.default_rng(0), material="reflective")  # steel sheet, walls both sides
+    assert physical_properties(mug).mass == pytest.approx(7900.0 * 0.0008 * mug.mesh.area / 2, rel=1e-12)
+    glass = make_object("wine_glass", np.random.default_rng(0))  # modelled glass walls: solid
+    p = physical_properties(glass)
+    assert (p.material, p.wall) == ("glass", None) and p.mass == pytest.approx(2500.0 * glass.volume, rel=1e-12)
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_every_family_is_light_enough_for_a_panda(family):
+    """2 pads x 40 N x mu 0.8 hold 64 N: every instance in every class its family takes weighs
+    under 0.8 kg (a tenth of that), and glasses, mugs and bowls weigh what real ones do."""
+    for material in FAMILIES[family].materials:
+        masses = [physical_properties(make_object(family, np.random.default_rng([7, i]), material=material)).mass
+                  for i in range(5)]  # fmt: skip
+        assert min(masses) > 0.002 and max(masses) < 0.8, (material, masses)
+    if family in ("wine_glass", "mug", "bowl"):
+        assert 0.1 < physical_properties(built(family, 0)).mass < 0.6
+
+
+def test_user_meshes_keep_the_simulator_default(tmp_path):
+    path = tmp_path / "b.stl"
+    trimesh.creation.box((0.1, 0.1, 0.1)).export(path)
+    p = physical_properties(load_object(path))
+    assert p.material == "user" and p.mass == pytest.approx(0.5, rel=1e-5)  # float32 STL vertices
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_every_family_has_a_grasp_that_holds_in_physics(family):
+    """A family whose every instance is ungraspable is a bug: an upright instance (seed 0) has a
+    collision-free antipodal grasp that holds through lift and shake in MuJoCo (labeller +
+    :func:`graspkit.sim.verify_grasps` on 30 collision-free grasps spread over the label set)."""
+    from graspkit.core.gripper import ParallelJawGripper
+    from graspkit.data.generate import GenerateConfig, GraspLabelConfig, scene_grasps, settle_scene_objects, table_mesh
+    from graspkit.sim import convex_parts, verify_grasps
+
+    cfg = GenerateConfig(placement="upright", progress=False)
+    obj = built(family, 0)
+    [placed] = settle_scene_objects(cfg, [obj], np.random.default_rng(0))
+    grasps, _, free = scene_grasps([placed], ParallelJawGripper.panda(), GraspLabelConfig(), table_mesh((1.2, 0.8)),
+                                   np.random.default_rng(0))  # fmt: skip
+    free_idx = np.flatnonzero(free)
+    idx = free_idx[np.unique(np.linspace(0, free_idx.size - 1, min(30, free_idx.size)).astype(int))]
+    assert idx.size, f"{family}: no collision-free grasp"
+    codes = verify_grasps(obj.mesh, placed.T_world_from_obj, np.asarray(grasps.poses)[idx],
+                          np.asarray(grasps.widths)[idx], parts=convex_parts(obj.mesh),
+                          mass=physical_properties(obj).mass, table_size=(1.2, 0.8))  # fmt: skip
+    assert (codes == 0).any(), f"{family}: none of {idx.size} grasps held ({np.bincount(codes, minlength=7)})"
