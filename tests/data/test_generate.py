@@ -214,7 +214,9 @@ def test_torch_dataset_on_generated_scenes(dataset):
     import graspkit
     from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
 
-    ds = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4, one_grasp_per_pixel=False)
+    # every stored keypoint (labels="collision_free"): this checks the codec round trip on all of them
+    kw = {"representation": "monograsp", "heatmap_stride": 4, "labels": "collision_free"}
+    ds = GraspSceneDataset(dataset, one_grasp_per_pixel=False, **kw)
     assert len(ds) == 4
     item = ds[0]
     assert item["image"].shape == (3, 96, 128) and item["heatmap"].shape == (1, 24, 32)
@@ -232,10 +234,16 @@ def test_torch_dataset_on_generated_scenes(dataset):
     batch = collate_grasp_scenes([ds[0], ds[1]])
     assert batch["image"].shape[0] == 2 and batch["keypoint_mask"].shape[0] == 2
     # one grasp per keypoint pixel (the most top-down one), duplicates counted
-    dedup = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4)[0]
+    dedup = GraspSceneDataset(dataset, **kw)[0]
     pix = np.rint(dedup["keypoints"].numpy()).astype(int)
     assert len({tuple(p) for p in pix}) == len(pix)
     assert dedup["keypoints"].shape[0] + dedup["n_duplicates"] == item["keypoints"].shape[0]
+    # the default drops exactly the keypoints whose grasp failed in physics
+    outcome = scene.grasp_labels().trial_outcome
+    verified = GraspSceneDataset(dataset, representation="monograsp", heatmap_stride=4, one_grasp_per_pixel=False)[0]
+    all_idx = item["grasp_index"].numpy()
+    np.testing.assert_array_equal(verified["grasp_index"].numpy(), all_idx[outcome[all_idx] == 0])
+    assert verified["n_physics_failed"] == int((outcome[all_idx] > 0).sum()) and verified["n_not_executed"] == 0
 
 
 def test_bad_config_is_rejected():
@@ -280,3 +288,20 @@ def test_cli_shards_in_parallel_with_the_joblib_launcher(tmp_path):
     assert [p.name for p in list_scenes(out)] == ["scene_000000", "scene_000001"]
     summaries = [json.loads(p.read_text()) for p in sorted((tmp_path / "sweep").glob("*/generate.json"))]
     assert sorted(s["written"][0] for s in summaries) == [0, 1]  # one scene per shard, no overlap
+
+
+def test_verification_changes_only_the_trial_outcomes():
+    """Physics verification (on by default) adds trial_outcome on exactly the collision-free grasps and
+    changes nothing else; with grasps.verify=false every grasp is 'not executed' (-1)."""
+    from graspkit.data.format import NOT_EXECUTED, TRIAL_OUTCOMES
+
+    kw = dict(layout="single", views=1, grasps={"n_samples": 60, "n_rotations": 4})
+    on = gen.generate_scene(make_cfg("unused", **kw), 3)
+    off = gen.generate_scene(make_cfg("unused", **{**kw, "grasps": {**kw["grasps"], "verify": False}}), 3)
+    g_on, g_off = on.grasps, off.grasps
+    for key in ("poses", "widths", "contacts", "object_index", "collision_free"):
+        np.testing.assert_array_equal(getattr(g_on, key), getattr(g_off, key))
+    np.testing.assert_array_equal(on.views[0].rgb, off.views[0].rgb)
+    assert (g_off.trial_outcome == NOT_EXECUTED).all()
+    np.testing.assert_array_equal(g_on.trial_outcome >= 0, g_on.collision_free)
+    assert g_on.trial_outcome.max() < len(TRIAL_OUTCOMES)

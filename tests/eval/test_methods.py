@@ -233,3 +233,21 @@ def test_oracle_is_deterministic_per_seed_and_needs_the_objects():
     np.testing.assert_array_equal(a.poses, b.poses)
     with pytest.raises(FieldError, match="gt_objects"):
         OracleMethod().predict_grasps({"platform_normal": batch["platform_normal"]})
+
+
+def test_oracle_returns_only_grasps_that_held_in_physics():
+    """verify=True (the default): the analytic ranking (verify=False) filtered, in order, to the grasps
+    that held their object alone through lift and shake; re-running them in MuJoCo holds again."""
+    from graspkit.sim import verify_grasps
+
+    objects, obstacles = _box_scene(extents=(0.05, 0.05, 0.12))
+    batch = {"objects": [objects], "obstacles": [obstacles], "platform_normal": np.array([[0.0, 0.0, 1.0]])}
+    kw = dict(n_samples=80, n_rotations=4, seed=2, verify_budget=12, verify_until=4)
+    [plain] = OracleMethod(OracleSettings(verify=False, **kw)).predict_grasps(batch)
+    [held] = OracleMethod(OracleSettings(**kw)).predict_grasps(batch)
+    assert 0 < len(held) <= 12 and len(held) < len(plain)
+    rows = [int(np.flatnonzero(np.all(np.isclose(plain.poses, p), axis=(1, 2)))[0]) for p in held.poses]
+    assert rows == sorted(rows) and max(rows) < 12  # best-first order kept, only the budget tried
+    o = objects[0]
+    codes = verify_grasps(o.mesh, o.T_world_from_obj, held.poses, held.widths, seeds=[2 + r for r in rows])
+    assert (codes == 0).all()

@@ -170,7 +170,7 @@ def test_single_object_protocol_with_the_oracle_end_to_end(tmp_path):
     """2 style splits x 1 position x 2 grasps of one can: real renders and trials, through the app."""
     cfg = compose_config("evaluate", ["method=oracle", *TINY, "protocol=single", "single.object_splits=[familiar]",
                                       "single.families=[can]", "single.positions=1", "single.grasps_per_position=2",
-                                      f"output_dir={tmp_path}"])  # fmt: skip
+                                      "single.materials=null", f"output_dir={tmp_path}"])  # fmt: skip
     rate = evaluate_task(cfg)
     doc = json.loads((tmp_path / "results.json").read_text())
     for f in ("results.md", "results.csv", "results.png"):
@@ -196,8 +196,7 @@ def test_single_object_protocol_with_the_oracle_end_to_end(tmp_path):
 
 
 def test_clutter_round_with_the_oracle_removes_objects_by_the_rules():
-    # seed 3: a cocktail glass and a spoon lying flat (whose 6-12 mm the Panda's fingertips, 8.8 mm
-    # beyond the contact line, cannot reach around without touching the table: no reachable label)
+    # seed 3: a cocktail glass and a spoon
     conf = _conf("seed=3", "clutter.sizes=[2]", "clutter.scenes_per_size=1", "clutter.trials=1")
     [rnd] = run_clutter_protocol(conf, build_method("oracle"))
     assert rnd["size"] == 2 and rnd["initial"] == 2 and len(rnd["objects"]) == 2
@@ -307,3 +306,25 @@ def test_materials_option_evaluates_each_shape_in_each_material_its_family_takes
     assert recs[0]["cell"]["style"] == recs[1]["cell"]["style"]
     groups = summarize(recs, [])["single"]["groups"]
     assert "material/transparent" not in groups and groups["material/reflective"]["trials"] == 1
+
+
+def test_the_default_protocol_has_every_material_class():
+    """``graspkit evaluate``'s default single-object protocol puts every material class in each object
+    split, so no "By material" row is empty (the same shapes in each class their family takes)."""
+    from graspkit.data.objects import FAMILIES, families_in_split
+
+    conf = _conf()
+    assert conf.single.materials == ["normal", "reflective", "transparent"]
+    for split in conf.single.object_splits:
+        taken = {m for f in families_in_split(split) for m in FAMILIES[f].materials if m in conf.single.materials}
+        assert taken == {"normal", "reflective", "transparent"}, split
+
+
+def test_wilson_interval_by_hand():
+    from graspkit.eval.protocols import wilson_interval
+
+    lo, hi = wilson_interval(50, 100)  # p = 0.5: centre 0.5, half-width 1.96 sqrt(0.0025 + 3.84 / 40000) / 1.0384
+    assert (lo, hi) == (pytest.approx(0.40383, abs=1e-5), pytest.approx(0.59617, abs=1e-5))
+    lo, hi = wilson_interval(15, 15)  # all successes: [n / (n + z^2), 1]
+    assert lo == pytest.approx(15 / (15 + 1.959963984540054**2), rel=1e-12) and hi == 1.0
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(0, 0) is None
