@@ -11,7 +11,8 @@ None``, format version 1's labeller) and once without approaches that point upwa
 the scene collision check (the *yield*), and -- executing up to ``--verify`` collision-free grasps per
 scene, spread over the set, on their object alone (:func:`graspkit.data.generate.verify_scene_grasps`'s
 trial: approach, close, lift, shake) -- the fraction that held and the verification rate in grasps per
-second of one thread (model compilation included, as in generation).
+CPU-second of the one thread (the per-core rate, whatever else shares the machine) and per wall second
+(model compilation included, as in generation).
 """
 
 from __future__ import annotations
@@ -64,9 +65,9 @@ def main() -> None:
             idx = np.flatnonzero(free)
             pick = np.zeros_like(free)
             pick[idx[np.unique(np.linspace(0, idx.size - 1, min(args.verify, idx.size)).astype(int))]] = idx.size > 0
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             codes = verify_scene_grasps(placed, grasps, index, pick, label_cfg, parts, geom.size_xy, seed=s)
-            t_verify = time.perf_counter() - t0
+            t_verify, c_verify = time.perf_counter() - t0, time.process_time() - c0
             r = rows[name]
             r["candidates"] += len(grasps)
             r["collision_free"] += int(free.sum())
@@ -74,17 +75,18 @@ def main() -> None:
             r["held"] += int((codes == 0).sum())
             r["label_s"] += t_label
             r["verify_s"] += t_verify
+            r["verify_cpu_s"] += c_verify
             outcomes[name].update(TRIAL_OUTCOMES[c] for c in codes[codes >= 0])
         print(f"scene {s} ({split}, {layout}: {', '.join(m.name for m in models)}) done", flush=True)
     print(f"\n{args.scenes} scenes, up to {args.verify} executed grasps per scene and setting")
-    print("| approaches | candidates | collision-free (yield) | executed | held | verified grasps/s (1 thread) |")
-    print("|---|---|---|---|---|---|")
+    print("| approaches | candidates | collision-free (yield) | executed | held | grasps/s per CPU-second | wall |")
+    print("|---|---|---|---|---|---|---|")
     for name, r in rows.items():
         yield_ = r["collision_free"] / max(r["candidates"], 1)
         print(
             f"| {name} | {r['candidates']} | {r['collision_free']} ({yield_:.1%}) "
             f"| {r['executed']} | {r['held']} ({r['held'] / max(r['executed'], 1):.1%}) "
-            f"| {r['executed'] / max(r['verify_s'], 1e-9):.1f} |"
+            f"| {r['executed'] / max(r['verify_cpu_s'], 1e-9):.1f} | {r['executed'] / max(r['verify_s'], 1e-9):.1f} |"
         )
     for name, c in outcomes.items():
         print(f"{name}: outcomes {dict(c)}")

@@ -290,7 +290,7 @@ class GeneratorInfo(BaseModel):
 
 
 class SceneManifest(BaseModel):
-    """``manifest.json`` of format version 1 (see the module docstring for every field)."""
+    """``manifest.json`` of format version 2 or 1 (see the module docstring for every field)."""
 
     model_config = _CONFIG
     format: Literal["graspkit-scene"]

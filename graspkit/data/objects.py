@@ -37,7 +37,7 @@ bottle         familiar   transparent 0.5, normal 0.5               0.14-0.252  
 can            familiar   reflective 0.7, normal 0.3                0.088-0.162 0.05-0.07
 bowl           familiar   normal 0.7, reflective 0.15, transp. 0.15 0.043-0.077 0.118-0.192
 box            familiar   normal 1.0                                0.038-0.222 0.038-0.202
-spoon          familiar   reflective 0.75, normal 0.25              0.016-0.026 0.138-0.195
+spoon          familiar   reflective 0.75, normal 0.25              0.02-0.03   0.138-0.195
 narrow_glass   unfamiliar transparent 1.0                           0.16-0.23   0.054-0.07
 kettle         unfamiliar reflective 0.6, normal 0.4                0.125-0.235 0.145-0.245
 tube           unfamiliar normal 0.85, reflective 0.15              0.033-0.045 0.115-0.19
@@ -780,7 +780,7 @@ def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, A
     """Spoon lying on the table: shallow elliptic hollow bowl plus a tapered handle arching up and down to the table.
 
     The handle rises ``handle_arch`` above the straight line from the bowl rim to its resting end
-    (peak a third of the way along), so its neck stands 14-24 mm above the table: a Panda's
+    (peak a third of the way along), so its neck stands 18-26 mm above the table: a Panda's
     fingertips reach 8.8 mm below the contact line, so a spoon lying flat (6-12 mm tall, as this
     family first was) cannot be picked without the fingers hitting the table.
     """
@@ -793,7 +793,7 @@ def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, A
         "neck_width": _u(rng, 0.005, 0.008),
         "end_width": _u(rng, 0.010, 0.016),
         "handle_thickness": _u(rng, 0.0020, 0.0030),
-        "handle_arch": _u(rng, 0.012, 0.018),
+        "handle_arch": _u(rng, 0.016, 0.022),
     }
     a, b, c, t = p["bowl_half_length"], p["bowl_half_width"], p["bowl_depth"], p["bowl_wall"]
     phi = np.linspace(0.0, 0.5 * np.pi, 10)
@@ -944,7 +944,7 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
             ),
             _spec("box", "familiar", {"normal": 1.0}, _build_box, (0.038, 0.222), (0.038, 0.202)),
             _spec(
-                "spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.016, 0.026), (0.138, 0.195)
+                "spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.02, 0.03), (0.138, 0.195)
             ),
             _spec("narrow_glass", "unfamiliar", {"transparent": 1.0}, _build_narrow_glass, (0.16, 0.23), (0.054, 0.07)),
             _spec(

@@ -344,8 +344,10 @@ class OracleSettings:
         seed: seed of the sampling (the same scene and seed give the same grasps).
         verify: physics-verified labels (the default): the reachable grasps are executed best
             first on their object alone (:func:`graspkit.sim.verify_grasps`, the labeller's
-            :data:`graspkit.sim.VERIFY_TRIAL`), and only those that held are returned; ``False``
-            returns the analytic labels as before (format version 1's oracle).
+            :data:`graspkit.sim.VERIFY_TRIAL`: lift and shake) and only those that held through
+            the lift are returned: first the ones that also held through the shake (the verified
+            labels), then the ones that slipped only while shaken (the evaluation's trial does not
+            shake); ``False`` returns the analytic labels as before (format version 1's oracle).
         verify_budget: at most this many trials per scene (best first).
         verify_until: verification stops once this many grasps held (the protocols execute at most
             ``grasps_per_position`` = 5), so at most ``min(verify_until, max_grasps)`` are returned.
@@ -467,17 +469,27 @@ class OracleMethod:
         ranked = sort_best_first(grasps.with_scores(scores), f"method {self.name!r}")
         if s.verify:
             order = np.argsort(-scores, kind="stable")  # the order of `ranked`
-            ranked = ranked.subset(self._held(objects, ranked, index[order], parts, seed))
+            shaken, lifted = self._held(objects, ranked, index[order], parts, seed)
+            # shake-robust grasps first: scores mapped to [0.5, 1] and [0, 0.5), order kept within each
+            s_kept = np.concatenate([0.5 + 0.5 * np.asarray(ranked.scores)[shaken],
+                                     0.5 * np.asarray(ranked.scores)[lifted] * (1 - 1e-9)])  # fmt: skip
+            ranked = ranked.subset(np.concatenate([shaken, lifted])).with_scores(s_kept)
         return ranked.subset(slice(0, s.max_grasps))
 
-    def _held(self, objects: Sequence[Any], ranked: GraspSet, index: np.ndarray, parts: Any, seed: int) -> np.ndarray:
-        """Indices (best first) of the ``ranked`` grasps that held their object alone in physics,
-        trying at most ``verify_budget`` in chunks until ``min(verify_until, max_grasps)`` held."""
+    def _held(
+        self, objects: Sequence[Any], ranked: GraspSet, index: np.ndarray, parts: Any, seed: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (best first) of the ``ranked`` grasps that held their object alone through lift
+        and shake, and of those that held through the lift but slipped while shaken; at most
+        ``verify_budget`` tried, in chunks, until ``min(verify_until, max_grasps)`` held through both."""
         from graspkit.data.objects import physical_properties
         from graspkit.sim import convex_parts, verify_grasps
+        from graspkit.sim.grasp_trial import TrialOutcome
+        from graspkit.sim.verify import OUTCOME_CODES
 
         s = self.settings
         held: list[int] = []
+        lifted: list[int] = []
         n = min(len(ranked), s.verify_budget)
         want = min(s.verify_until, s.max_grasps)
         chunk = want
@@ -493,9 +505,10 @@ class OracleMethod:
                     mass=None if model is None else physical_properties(model).mass, seeds=[seed + int(i) for i in sel],
                 )  # fmt: skip
                 held += [int(i) for i in sel[codes == 0]]
+                lifted += [int(i) for i in sel[codes == OUTCOME_CODES[TrialOutcome.SLIPPED_SHAKE]]]
             if len(held) >= want:
                 break
-        return np.sort(np.asarray(held, dtype=np.int64))
+        return np.sort(np.asarray(held, dtype=np.int64)), np.sort(np.asarray(lifted, dtype=np.int64))
 
 
 # ============================================================================================ building

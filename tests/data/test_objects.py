@@ -195,8 +195,8 @@ def test_closed_containers_are_solid(family: str, seed: int) -> None:
 def test_spoon_is_thin_with_a_shallow_hollow_bowl(seed: int) -> None:
     obj = built("spoon", seed)
     p = obj.params
-    # the arched handle lifts the neck 16-26 mm: above the 8.8 mm a Panda's fingertips reach below the contacts
-    assert 0.016 <= obj.height <= 0.026 and obj.extents[1] <= 0.04 and obj.extents[0] >= 0.14
+    # the arched handle lifts the neck 20-30 mm: above the 8.8 mm a Panda's fingertips reach below the contacts
+    assert 0.02 <= obj.height <= 0.03 and obj.extents[1] <= 0.04 and obj.extents[0] >= 0.14
     bowl_centre_x = float(obj.mesh.bounds[1, 0] - p["bowl_half_length"])
     # the bowl's floor, seen from above, is one wall thickness above the table
     assert floor_height(obj.mesh, (bowl_centre_x, 0.0), 0.05) == pytest.approx(p["bowl_wall"], abs=1e-7)

@@ -205,7 +205,7 @@ def test_oracle_grasps_are_reachable_scored_and_sorted():
     from graspkit.data.labels import collision_free_mask
 
     objects, obstacles = _box_scene()
-    m = OracleMethod(OracleSettings(n_samples=120, n_rotations=4, max_grasps=40, seed=3))
+    m = OracleMethod(OracleSettings(n_samples=120, n_rotations=4, max_grasps=40, seed=3, verify=False))
     [g] = m.predict_grasps({"objects": [objects], "obstacles": [obstacles],
                             "platform_normal": np.array([[0.0, 0.0, 1.0]])})  # fmt: skip
     assert 0 < len(g) <= 40 and g.frame == "base"
@@ -236,8 +236,10 @@ def test_oracle_is_deterministic_per_seed_and_needs_the_objects():
 
 
 def test_oracle_returns_only_grasps_that_held_in_physics():
-    """verify=True (the default): the analytic ranking (verify=False) filtered, in order, to the grasps
-    that held their object alone through lift and shake; re-running them in MuJoCo holds again."""
+    """verify=True (the default): the analytic ranking (verify=False) filtered to the grasps that held
+    their object alone through the lift -- those that held through the shake too first (scores in
+    [0.5, 1]), then those that slipped only while shaken ([0, 0.5)), best first within each;
+    re-running them in MuJoCo gives the same outcomes."""
     from graspkit.sim import verify_grasps
 
     objects, obstacles = _box_scene(extents=(0.05, 0.05, 0.12))
@@ -246,8 +248,12 @@ def test_oracle_returns_only_grasps_that_held_in_physics():
     [plain] = OracleMethod(OracleSettings(verify=False, **kw)).predict_grasps(batch)
     [held] = OracleMethod(OracleSettings(**kw)).predict_grasps(batch)
     assert 0 < len(held) <= 12 and len(held) < len(plain)
-    rows = [int(np.flatnonzero(np.all(np.isclose(plain.poses, p), axis=(1, 2)))[0]) for p in held.poses]
-    assert rows == sorted(rows) and max(rows) < 12  # best-first order kept, only the budget tried
+    rows = np.array([int(np.flatnonzero(np.all(np.isclose(plain.poses, p), axis=(1, 2)))[0]) for p in held.poses])
+    assert max(rows) < 12  # only the budget was tried
     o = objects[0]
-    codes = verify_grasps(o.mesh, o.T_world_from_obj, held.poses, held.widths, seeds=[2 + r for r in rows])
-    assert (codes == 0).all()
+    codes = verify_grasps(o.mesh, o.T_world_from_obj, held.poses, held.widths, seeds=[2 + int(r) for r in rows])
+    assert set(codes.tolist()) <= {0, 5} and (codes == 0).any()  # success, or slipped during shake only
+    scores = np.asarray(held.scores)
+    assert np.all(np.diff(scores) <= 0) and np.all((scores >= 0.5) == (codes == 0))
+    for tier in (codes == 0, codes == 5):
+        assert list(rows[tier]) == sorted(rows[tier])  # best first within a tier
