@@ -3,9 +3,12 @@ collision checks against the background and visible-keypoint ground truth.
 
 Pipeline (Zhai et al., MonoGraspNet, "Labels"; see ``/work/shared/REFERENCES.md``):
 
-1. :func:`sample_antipodal_grasps` — antipodal grasps on one object mesh, in the *object* frame;
+1. :func:`sample_antipodal_grasps` — antipodal grasps on one object mesh, in the *object* frame
+   (with ``up``, only approaches that do not come up through the table);
 2. :func:`place_grasps` — into the scene (``G_base = T_base_from_obj G_obj``);
-3. :func:`collision_free_mask` — gripper vs. table and other objects, in the scene frame;
+3. :func:`collision_free_mask` — gripper vs. table and other objects, in the scene frame (then
+   the generator executes every collision-free grasp in MuJoCo on its object alone,
+   :func:`graspkit.sim.verify_grasps`, and stores the outcome: physics-verified labels);
 4. :func:`grasps_in_camera` — per camera (``G_cam = T_cam_from_base T_base_from_obj G_obj``);
 5. :func:`visible_keypoints` — the visible contact ``P1``, its nearest GT-depth point and that
    point's pixel, with the keypoint -> grasp correspondence.
