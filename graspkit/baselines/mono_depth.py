@@ -1,6 +1,6 @@
 """Monocular metric depth, trained by graspkit on its own generated scenes (the NeWCRFs stand-in).
 
-MonoGraspNet compares against "NeWCRFs monocular depth + Contact-GraspNet" (``shared/REFERENCES.md``).
+MonoGraspNet compares against "NeWCRFs monocular depth + Contact-GraspNet" (Zhai et al., MonoGraspNet, experiments).
 No weights are downloaded here: :class:`MonoDepthNet` is a light encoder-decoder trained from
 scratch on graspkit scenes by :func:`train_mono_depth`; :func:`predict_depth` gives metric depth
 that :class:`graspkit.baselines.depth_grasps.DepthGraspPipeline` (``depth_source="mono"``) feeds to
@@ -54,6 +54,7 @@ import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
+from graspkit.components.layers import conv_bn_act
 from graspkit.core.errors import ConfigError, FieldError, NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -109,12 +110,6 @@ class MonoDepthConfig(BaseModel):
         return self
 
 
-def _conv_bn_act(c_in: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.1, inplace=True)
-    )
-
-
 class MonoDepthNet(nn.Module):
     """Image ``(B, 3, H, W)`` in ``[0, 1]`` -> metric depth ``(B, 1, H, W)`` (module docstring).
 
@@ -135,12 +130,9 @@ class MonoDepthNet(nn.Module):
             except Exception as exc:  # pydantic.ValidationError
                 raise ConfigError(f"MonoDepthNet: {exc}") from exc
         self.config = base
-        from graspkit.builtin.backbones import create_timm_backbone
+        from graspkit.components.backbones import build_backbone
 
-        try:
-            self.encoder = create_timm_backbone(base.backbone, in_chans=3, features_only=True, **base.backbone_kwargs)
-        except Exception as exc:
-            raise ConfigError(f"backbone: timm cannot build {base.backbone!r} with features_only=True: {exc}") from exc
+        self.encoder = build_backbone(base.backbone, in_chans=3, features_only=True, **base.backbone_kwargs)
         channels = list(self.encoder.feature_info.channels())
         skips = channels[:-1][::-1]
         dec = base.decoder_channels or tuple(max(32, c // 2) for c in skips)
@@ -148,7 +140,7 @@ class MonoDepthNet(nn.Module):
             raise ConfigError(f"decoder_channels: {base.backbone} has {len(skips)} skip levels, got {len(dec)}")
         stages, prev = [], channels[-1]
         for skip_c, out_c in zip(skips, dec):
-            stages.append(nn.Sequential(_conv_bn_act(prev + skip_c, int(out_c)), _conv_bn_act(int(out_c), int(out_c))))
+            stages.append(nn.Sequential(conv_bn_act(prev + skip_c, int(out_c)), conv_bn_act(int(out_c), int(out_c))))
             prev = int(out_c)
         self.decoder = nn.ModuleList(stages)
         self.head = nn.Sequential(

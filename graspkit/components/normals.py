@@ -36,6 +36,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from graspkit.components.backbones import build_backbone
+from graspkit.components.layers import conv_bn_act
 from graspkit.core._array import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import FieldError, ShapeError, format_indices
@@ -302,6 +304,7 @@ class NormalSource(nn.Module):
 
     consumes: ClassVar[tuple[str, ...]] = ()
     produces: ClassVar[tuple[str, ...]] = ("normals",)
+    provides: ClassVar[tuple[str, ...]] = ("closing_direction",)
     out_channels: ClassVar[int] = 3
     trainable: ClassVar[bool] = False
 
@@ -317,12 +320,6 @@ class NormalSource(nn.Module):
             return self(batch)
         finally:
             self.train(was_training)
-
-
-def _conv_bn_act(c_in: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.1, inplace=True)
-    )
 
 
 class LearnedNormalSource(NormalSource):
@@ -365,13 +362,11 @@ class LearnedNormalSource(NormalSource):
         object_weight: float = 1.0,
     ) -> None:
         super().__init__()
-        from graspkit.builtin.backbones import create_timm_backbone
-
         if not (math.isfinite(float(object_weight)) and float(object_weight) >= 0):
             raise FieldError(f"object_weight: must be finite and >= 0, got {object_weight!r}")
         self.object_weight = float(object_weight)
 
-        self.encoder = create_timm_backbone(backbone, in_chans=3, features_only=True, **dict(backbone_kwargs or {}))
+        self.encoder = build_backbone(backbone, in_chans=3, features_only=True, **dict(backbone_kwargs or {}))
         channels = list(self.encoder.feature_info.channels())
         skips = channels[:-1][::-1]
         if decoder_channels is None:
@@ -384,7 +379,7 @@ class LearnedNormalSource(NormalSource):
         stages = []
         prev = channels[-1]
         for skip_c, out_c in zip(skips, decoder_channels):
-            stages.append(nn.Sequential(_conv_bn_act(prev + skip_c, out_c), _conv_bn_act(out_c, out_c)))
+            stages.append(nn.Sequential(conv_bn_act(prev + skip_c, out_c), conv_bn_act(out_c, out_c)))
             prev = out_c
         self.decoder = nn.ModuleList(stages)
         self.head = nn.Sequential(
@@ -477,6 +472,7 @@ class NoNormalSource(NormalSource):
     crops have only the 3 RGB channels and ``n_x`` must come from elsewhere (e.g. the head)."""
 
     produces: ClassVar[tuple[str, ...]] = ()
+    provides: ClassVar[tuple[str, ...]] = ()
     out_channels: ClassVar[int] = 0
 
     def forward(self, batch: Batch) -> dict[str, Tensor]:

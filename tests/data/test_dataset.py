@@ -320,6 +320,8 @@ class TestLabelChoice:
         manifest["format_version"] = 1
         manifest["files"]["grasps.npz"] = hashlib.sha256(buf.getvalue()).hexdigest()
         (written / "manifest.json").write_text(json.dumps(manifest))
+        (written / fmt.MANIFEST_DIGEST_FILE).unlink()  # the edited manifest gets a fresh digest
+        fmt.stamp_scene_digest(written)
         with pytest.warns(UserWarning, match=r"1 scene\(s\) have no physics-verified labels"):
             ds = GraspSceneDataset(tmp_path)
         item = ds[0]
