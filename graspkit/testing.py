@@ -124,7 +124,7 @@ def assert_codec_paths_agree(rep: Any, grasps: GraspSet, context: CodecContext, 
     Checks (float64): ``encode`` / ``decode`` with ``validate=False`` equal the validated
     results exactly; torch CPU without autograd (cache-blocked) equals torch under autograd
     (whole-array) and numpy within ``atol``; the decoded set passes full ``GraspSet``
-    validation. Run it with a small ``graspkit.core._fused.BLOCK`` (``monkeypatch``) so that
+    validation. Run it with a small ``graspkit.core.fused.BLOCK`` (``monkeypatch``) so that
     a few grasps span several blocks and a partial last block.
 
     Args:

@@ -20,7 +20,7 @@ import numpy as np
 
 from graspkit.config.schema import RoundtripConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, convert, grasp_pose_errors
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.errors import GraspkitError
 from graspkit.registry import get_registry
 

@@ -98,7 +98,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt, model_validator
 
-from graspkit.core._array import Array, to_numpy
+from graspkit.core.arrays import Array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ConfigError, FieldError, ParameterError, ShapeError, WidthError

@@ -38,7 +38,7 @@ from torch import Tensor, nn
 
 from graspkit.components.backbones import build_backbone
 from graspkit.components.layers import conv_bn_act
-from graspkit.core._array import Array, as_float_array, namespace
+from graspkit.core.arrays import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import FieldError, ShapeError, format_indices
 

@@ -5,8 +5,8 @@ torch.nn, datasets, Hydra or the plugin registry, and does no IO.
 """
 
 from graspkit.core import se3
-from graspkit.core._array import Array
-from graspkit.core._array import namespace as array_namespace
+from graspkit.core.arrays import Array
+from graspkit.core.arrays import namespace as array_namespace
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.grasps import GraspSet, grasp_pose_errors
 from graspkit.core.gripper import ParallelJawGripper

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from graspkit.core._array import Array, as_float_array, namespace, to_numpy
+from graspkit.core.arrays import Array, as_float_array, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import CameraModelError, InputTypeError, ShapeError, format_indices
 

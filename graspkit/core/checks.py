@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from graspkit.core._array import Array, default_atol, is_torch, namespace, to_numpy
+from graspkit.core.arrays import Array, default_atol, is_torch, namespace, to_numpy
 from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, WidthError, format_indices
 
 

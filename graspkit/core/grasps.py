@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
+from graspkit.core.arrays import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_pose, check_same_length, check_shape, check_widths
 from graspkit.core.errors import FrameError, InputTypeError, ShapeError
 from graspkit.core.gripper import ParallelJawGripper

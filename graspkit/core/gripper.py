@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from graspkit.core._array import Array, as_float_array, namespace
+from graspkit.core.arrays import Array, as_float_array, namespace
 from graspkit.core.checks import check_shape
 
 if TYPE_CHECKING:  # pragma: no cover

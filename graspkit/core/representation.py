@@ -24,7 +24,7 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
+from graspkit.core.arrays import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ContextError, FieldError, FrameError, InputTypeError, ShapeError
@@ -263,7 +263,7 @@ class BaseRepresentation:
         xp = namespace(v)
         bad = xp.abs(norms - 1.0) > tol
         if bool(xp.any(bad)):
-            from graspkit.core._array import to_numpy
+            from graspkit.core.arrays import to_numpy
             from graspkit.core.errors import format_indices
 
             raise FieldError(

@@ -15,7 +15,7 @@ Conventions:
 
 from __future__ import annotations
 
-from graspkit.core._array import Array, as_float_array, namespace, to_numpy
+from graspkit.core.arrays import Array, as_float_array, namespace, to_numpy
 from graspkit.core.checks import check_shape
 from graspkit.core.errors import FrameError, NotARotationError, ShapeError, format_indices
 
@@ -70,7 +70,7 @@ def pose_from_rotmat_translation(R: Array, t: Array) -> Array:
 
 
 def _dev(x: Array) -> dict:
-    from graspkit.core._array import is_torch
+    from graspkit.core.arrays import is_torch
 
     return {"device": x.device} if is_torch(x) else {}
 

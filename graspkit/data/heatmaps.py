@@ -34,7 +34,7 @@ from collections.abc import Sequence
 
 import torch
 
-from graspkit.core._array import Array, as_float_array, namespace
+from graspkit.core.arrays import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import ConfigError, FieldError, ShapeError, format_indices
 

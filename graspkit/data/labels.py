@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any, Literal, overload
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
+from graspkit.core.arrays import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import (

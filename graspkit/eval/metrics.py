@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, namespace, to_numpy
+from graspkit.core.arrays import Array, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import ConfigError, FieldError, ShapeError, format_indices
 from graspkit.data.objects import MATERIAL_CLASSES

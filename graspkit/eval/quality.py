@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from graspkit.core._array import Array, as_float_array, is_torch, to_numpy
+from graspkit.core.arrays import Array, as_float_array, is_torch, to_numpy
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import NonFiniteError, ParameterError, ShapeError, WidthError, format_indices
 from graspkit.core.grasps import GraspSet

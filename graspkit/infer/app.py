@@ -57,7 +57,7 @@ from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveFloat
 
 from graspkit.config.schema import ComponentConfig
 from graspkit.core import se3
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.errors import ConfigError, ParameterError
 from graspkit.core.grasps import GraspSet
 from graspkit.infer.exports import save_acronym, save_graspnet, save_grasps_json, save_grasps_npz

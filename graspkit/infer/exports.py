@@ -72,7 +72,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.checks import check_finite, check_rotation, check_shape
 from graspkit.core.errors import FieldError, GraspkitError, ShapeError, format_indices
 from graspkit.core.grasps import GraspSet

@@ -29,7 +29,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from graspkit.core import se3
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import FieldError, FrameError, ShapeError
 from graspkit.core.grasps import GraspSet

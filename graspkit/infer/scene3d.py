@@ -27,7 +27,7 @@ import numpy as np
 import trimesh
 
 from graspkit.core import se3
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import FieldError, FrameError, ShapeError

@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from graspkit.core._array import as_float_array, to_numpy
+from graspkit.core.arrays import as_float_array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_pose
 from graspkit.core.errors import ConfigError, ContextError, ShapeError

@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from graspkit.core._array import as_float_array, to_numpy
+from graspkit.core.arrays import as_float_array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ConfigError, NonFiniteError, ShapeError

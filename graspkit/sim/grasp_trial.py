@@ -88,7 +88,7 @@ import numpy as np
 import trimesh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from graspkit.core._array import Array, as_float_array, to_numpy
+from graspkit.core.arrays import Array, as_float_array, to_numpy
 from graspkit.core.checks import check_finite, check_pose
 from graspkit.core.errors import ShapeError, WidthError, format_indices
 from graspkit.core.gripper import ParallelJawGripper

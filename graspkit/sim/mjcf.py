@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 import trimesh
 
-from graspkit.core._array import Array, as_float_array, to_numpy
+from graspkit.core.arrays import Array, as_float_array, to_numpy
 from graspkit.core.checks import check_finite, check_pose, check_shape
 from graspkit.core.errors import ShapeError
 from graspkit.core.se3 import rotmat_to_quat_wxyz

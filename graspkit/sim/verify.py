@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from graspkit.core._array import Array, to_numpy
+from graspkit.core.arrays import Array, to_numpy
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.sim.grasp_trial import GraspTrialSim, SceneObject, TrialConfig, TrialOutcome
 from graspkit.sim.mjcf import DEFAULT_FRICTION, Friction

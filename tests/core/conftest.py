@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from graspkit.core._array import is_torch, to_numpy
+from graspkit.core.arrays import is_torch, to_numpy
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""graspkit.core.checks, graspkit.core._array and graspkit.core.errors: the one-line input
+"""graspkit.core.checks, graspkit.core.arrays and graspkit.core.errors: the one-line input
 checks every public function uses, the array-backend helpers and the error hierarchy."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from graspkit.core import errors
-from graspkit.core._array import as_float_array, default_atol, eps_for, is_torch, namespace, to_numpy
+from graspkit.core.arrays import as_float_array, default_atol, eps_for, is_torch, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_rotation, check_same_length, check_shape, rotation_error
 from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, format_indices
 from graspkit.core.se3 import random_rotmat

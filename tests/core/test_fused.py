@@ -1,4 +1,4 @@
-"""graspkit.core._fused: blocked, whole and autograd evaluation of a kernel give the same arrays,
+"""graspkit.core.fused: blocked, whole and autograd evaluation of a kernel give the same arrays,
 laid out as the Out specs say (pose columns, constant bottom row, contacts, scalars)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from graspkit.core import _fused
-from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, evaluate, vector
+from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, evaluate, vector
 
 
 def toy_kernel(o, c, a, b):

@@ -14,8 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from graspkit.core._array import Array, as_float_array, is_torch, namespace, to_numpy
-from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.arrays import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_widths
 from graspkit.core.errors import (
     ContextError,
@@ -25,6 +24,7 @@ from graspkit.core.errors import (
     WidthError,
     format_indices,
 )
+from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.representation import BaseRepresentation, CodecContext, Fields, FieldSpec
@@ -93,7 +93,7 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         compile: evaluate torch inputs with a ``torch.compile`` (inductor) fused kernel (default
             ``False``: eager); the first call per process and operation compiles.
 
-    Evaluation: one fused kernel per operation (:mod:`graspkit.core._fused`), cache-blocked on
+    Evaluation: one fused kernel per operation (:mod:`graspkit.core.fused`), cache-blocked on
     numpy and on torch without autograd, whole and differentiable under autograd or on a GPU;
     ``validate=False`` skips every check (the trusted path).
 

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from graspkit.core._array import Array, to_numpy
+from graspkit.core.arrays import Array, to_numpy
 from graspkit.core.errors import ContextError, DegenerateGraspError, FrameError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.representation import CodecContext

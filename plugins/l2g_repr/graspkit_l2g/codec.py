@@ -14,8 +14,7 @@ from typing import ClassVar
 import numpy as np
 
 from graspkit.core import se3
-from graspkit.core._array import Array, as_float_array, default_atol, namespace, to_numpy
-from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.arrays import Array, as_float_array, default_atol, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_widths
 from graspkit.core.errors import (
     DegenerateGraspError,
@@ -23,6 +22,7 @@ from graspkit.core.errors import (
     UnrepresentableGraspError,
     format_indices,
 )
+from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
 from graspkit.core.grasps import GraspSet
 from graspkit.core.representation import BaseRepresentation, CodecContext, Fields, FieldSpec
 
@@ -44,7 +44,7 @@ class L2GAxes:
         zero_width: ``(N,)`` bool, ``width <= tol`` (``X`` undefined).
         parallel: ``(N,)`` bool, ``tilt <= tol`` (contact axis parallel to ``up``: ``tY`` undefined);
             also True where ``zero_width``.
-        tol: the dtype's structural tolerance (:func:`graspkit.core._array.default_atol`:
+        tol: the dtype's structural tolerance (:func:`graspkit.core.arrays.default_atol`:
             1e-8 for float64, 1e-4 for float32), used for both degeneracy tests.
     """
 
@@ -231,7 +231,7 @@ class L2GRepresentation(BaseRepresentation):
           ``[0, pi]``; ``"raise"`` raises :class:`InfeasibleAngleError` naming the indices.
         * ``|P2 - P1| <= tol`` (``X`` undefined) or ``|up x X| <= tol`` (contact axis parallel
           to ``up``, ``tY`` undefined) raise :class:`DegenerateGraspError` naming the indices;
-          ``tol`` is 1e-8 (float64) / 1e-4 (float32) (:func:`graspkit.core._array.default_atol`).
+          ``tol`` is 1e-8 (float64) / 1e-4 (float32) (:func:`graspkit.core.arrays.default_atol`).
         * widths above ``context.gripper.max_width`` raise :class:`WidthError` (from GraspSet).
         * differentiable in torch (``phi``, ``P1``, ``P2``), away from ``X . up = 0``, where
           L2G's sign flip of ``X`` makes the pose jump.
@@ -249,7 +249,7 @@ class L2GRepresentation(BaseRepresentation):
         compile: evaluate torch inputs with a ``torch.compile`` (inductor) fused kernel (default
             ``False``: eager); the first call per process and operation compiles.
 
-    Evaluation: one fused kernel per operation (:mod:`graspkit.core._fused`), cache-blocked on
+    Evaluation: one fused kernel per operation (:mod:`graspkit.core.fused`), cache-blocked on
     numpy and on torch without autograd, whole and differentiable under autograd or on a GPU;
     ``validate=False`` skips every check (the trusted path).
 

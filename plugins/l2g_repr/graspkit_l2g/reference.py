@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.errors import (
     ContextError,
     DegenerateGraspError,

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from graspkit import grasp_pose_errors
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.testing import random_tabletop_grasps, tabletop_context, tabletop_grasp_sets
 from graspkit_l2g import L2GRepresentation
 from graspkit_l2g.reference import decode_reference, encode_reference

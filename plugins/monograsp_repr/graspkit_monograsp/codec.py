@@ -12,8 +12,7 @@ import math
 from collections.abc import Mapping
 
 from graspkit.core import se3
-from graspkit.core._array import Array, default_atol, eps_for, namespace, to_numpy
-from graspkit.core._fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.arrays import Array, default_atol, eps_for, namespace, to_numpy
 from graspkit.core.checks import check_finite, check_widths
 from graspkit.core.errors import (
     ConfigError,
@@ -23,6 +22,7 @@ from graspkit.core.errors import (
     UnrepresentableGraspError,
     format_indices,
 )
+from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
 from graspkit.core.grasps import GraspSet
 from graspkit.core.representation import BaseRepresentation, CodecContext, Fields, FieldSpec
 
@@ -120,7 +120,7 @@ class MonoGraspRepresentation(BaseRepresentation):
             on a CPU); later calls, any batch size, reuse it. numpy inputs are unaffected.
 
     Evaluation: encode and decode run one fused kernel per operation
-    (:mod:`graspkit.core._fused`), cache-blocked on numpy and on torch without autograd, whole
+    (:mod:`graspkit.core.fused`), cache-blocked on numpy and on torch without autograd, whole
     and differentiable under torch autograd or on a GPU; ``validate=False`` skips every check
     (the trusted path).
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from graspkit import GraspSet, grasp_pose_errors
 from graspkit.core import se3
-from graspkit.core._array import to_numpy
+from graspkit.core.arrays import to_numpy
 from graspkit.core.errors import InfeasibleAngleError
 from graspkit.testing import random_tabletop_grasps, tabletop_context, tabletop_grasp_sets
 from graspkit_monograsp import MonoGraspRepresentation

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from graspkit.core._array import Array, is_torch
+from graspkit.core.arrays import Array, is_torch
 
 BLOCK = 4096
 """Rows per block of the blocked evaluation on numpy: ~40 live float64 temporaries of 32 KB stay
