@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from graspkit.core import _fused
+from graspkit.core import fused
 from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, evaluate, vector
 
 
@@ -36,7 +36,7 @@ def expected(a, b, c):
 
 @pytest.mark.parametrize("n", [1, 4, 5, 13])
 def test_blocked_numpy_layout_matches_hand_built_arrays(monkeypatch, n):
-    monkeypatch.setattr(_fused, "BLOCK", 4)  # 13 rows = three full blocks and a partial one
+    monkeypatch.setattr(fused, "BLOCK", 4)  # 13 rows = three full blocks and a partial one
     rng = np.random.default_rng(n)
     ab = rng.normal(size=(n, 2))
     c = (0.5, -2.0)
@@ -48,7 +48,7 @@ def test_blocked_numpy_layout_matches_hand_built_arrays(monkeypatch, n):
 
 
 def test_torch_blocked_whole_and_autograd_agree(monkeypatch):
-    monkeypatch.setattr(_fused, "TORCH_BLOCK", 3)
+    monkeypatch.setattr(fused, "TORCH_BLOCK", 3)
     ab = torch.tensor(np.random.default_rng(1).normal(size=(10, 2)))
     c = (0.5, -2.0)
     blocked = evaluate(toy_kernel, c, columns(ab), (POSE, CONTACTS, SCALAR))

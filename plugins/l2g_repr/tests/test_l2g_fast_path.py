@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graspkit.core import _fused, se3
+from graspkit.core import fused, se3
 from graspkit.core.errors import DegenerateGraspError
 from graspkit.core.grasps import grasp_pose_errors
 from graspkit.testing import assert_codec_paths_agree, random_tabletop_grasps, tabletop_context
@@ -20,13 +20,13 @@ CTX = tabletop_context()
 @pytest.mark.parametrize("n", [1, 7, 23])
 @pytest.mark.parametrize("frame", ["camera", "base"])
 def test_paths_agree_across_blocks(monkeypatch, n, frame):
-    monkeypatch.setattr(_fused, "BLOCK", 5)
-    monkeypatch.setattr(_fused, "TORCH_BLOCK", 4)
+    monkeypatch.setattr(fused, "BLOCK", 5)
+    monkeypatch.setattr(fused, "TORCH_BLOCK", 4)
     assert_codec_paths_agree(REP, random_tabletop_grasps(n, np.random.default_rng(n), CTX, frame=frame), CTX)
 
 
 def test_blocked_matches_reference_loop(monkeypatch):
-    monkeypatch.setattr(_fused, "BLOCK", 6)
+    monkeypatch.setattr(fused, "BLOCK", 6)
     g = random_tabletop_grasps(40, np.random.default_rng(1), CTX)
     f = REP.encode(g, CTX, validate=False)
     ref = encode_reference(g, CTX)

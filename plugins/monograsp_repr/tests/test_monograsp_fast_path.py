@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from graspkit.core import _fused
+from graspkit.core import fused
 from graspkit.core.errors import DegenerateGraspError, FieldError
 from graspkit.core.grasps import grasp_pose_errors
 from graspkit.testing import assert_codec_paths_agree, random_tabletop_grasps, tabletop_context
@@ -22,14 +22,14 @@ CTX = tabletop_context()
 @pytest.mark.parametrize("n", [1, 7, 23])
 @pytest.mark.parametrize("frame", ["camera", "base"])
 def test_paths_agree_across_blocks(monkeypatch, n, frame):
-    monkeypatch.setattr(_fused, "BLOCK", 5)
-    monkeypatch.setattr(_fused, "TORCH_BLOCK", 4)
+    monkeypatch.setattr(fused, "BLOCK", 5)
+    monkeypatch.setattr(fused, "TORCH_BLOCK", 4)
     assert_codec_paths_agree(REP, random_tabletop_grasps(n, np.random.default_rng(n), CTX, frame=frame), CTX)
 
 
 @pytest.mark.parametrize("policy", ["clamp", "raise"])
 def test_blocked_matches_reference_loop(monkeypatch, policy):
-    monkeypatch.setattr(_fused, "BLOCK", 6)
+    monkeypatch.setattr(fused, "BLOCK", 6)
     ctx = replace(CTX, angle_policy=policy)
     g = random_tabletop_grasps(40, np.random.default_rng(1), ctx)
     f = REP.encode(g, ctx, validate=False)
@@ -42,7 +42,7 @@ def test_blocked_matches_reference_loop(monkeypatch, policy):
 
 def test_clamped_angles_identical_on_both_paths(monkeypatch):
     """Infeasible angles (clamped) and the eps floor of beta give the same poses on both paths."""
-    monkeypatch.setattr(_fused, "BLOCK", 4)
+    monkeypatch.setattr(fused, "BLOCK", 4)
     g = random_tabletop_grasps(11, np.random.default_rng(5), CTX)
     f = REP.encode(g, CTX)
     f["phi"] = np.linspace(-0.5, np.pi + 0.5, 11)
