@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 import graspkit
-from graspkit.core import _fused
+from graspkit.core import fused
 from graspkit.testing import random_tabletop_grasps, tabletop_context
 
 
@@ -222,12 +222,12 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.block:
-        _fused.BLOCK = args.block
+        fused.BLOCK = args.block
 
     ctx = tabletop_context()
     grasps = random_tabletop_grasps(args.n, np.random.default_rng(0), ctx, frame="base")
     print(
-        f"{args.n} grasps, float64, numpy block {_fused.BLOCK}, torch block {_fused.TORCH_BLOCK}, torch threads "
+        f"{args.n} grasps, float64, numpy block {fused.BLOCK}, torch block {fused.TORCH_BLOCK}, torch threads "
         f"{torch.get_num_threads()}, numpy {np.__version__}, torch {torch.__version__}, "
         f"load average {os.getloadavg()[0]:.1f} at start"
     )
