@@ -100,7 +100,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveInt, model_validator
 
 from graspkit.core.arrays import Array, to_numpy
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.checks import check_finite, check_pose, check_shape
+from graspkit.core.checks import as_generator, check_finite, check_pose, check_shape
 from graspkit.core.errors import ConfigError, FieldError, ParameterError, ShapeError, WidthError
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
@@ -675,7 +675,7 @@ class DepthAntipodalDetector:
         check_finite(n_plat, "platform_normal")
         if abs(float(np.linalg.norm(n_plat)) - 1.0) > 1e-6:
             raise BaselineError(f"platform_normal: must be a unit vector, got norm {float(np.linalg.norm(n_plat)):.6g}")
-        return intrinsics, T, n_plat, _as_generator(seed)
+        return intrinsics, T, n_plat, as_generator(seed, "seed", BaselineError)
 
     def _observe(
         self,
@@ -984,14 +984,6 @@ class DepthAntipodalDetector:
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle (rad) between unit vectors, ``atan2(|a x b|, a . b)`` (as :func:`in_friction_cone`)."""
     return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-
-
-def _as_generator(seed: int | np.random.Generator) -> np.random.Generator:
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise BaselineError(f"seed: expected an int or numpy.random.Generator, got {type(seed).__name__}")
-    return np.random.default_rng(int(seed))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -115,3 +115,10 @@ def default_atol(x: Array) -> float:
     """Tolerance used for structural checks (orthonormality, unit norm) for ``x``'s dtype:
     1e-4 for float32 (and lower), 1e-8 for float64."""
     return 1e-8 if eps_for(x) < 1e-10 else 1e-4
+
+
+def smoothstep(x: Any) -> Any:
+    """``3 x^2 - 2 x^3`` of ``x`` clipped to ``[0, 1]`` (numpy): 0 at 0, 1 at 1, zero slope at both
+    ends (motion profiles, colour ramps, profile blends)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)

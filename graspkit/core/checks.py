@@ -7,11 +7,19 @@ the argument and says what was expected and what was found.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from graspkit.core.arrays import Array, default_atol, is_torch, namespace, to_numpy
-from graspkit.core.errors import NonFiniteError, NotARotationError, ShapeError, WidthError, format_indices
+from graspkit.core.errors import (
+    InputTypeError,
+    NonFiniteError,
+    NotARotationError,
+    ShapeError,
+    WidthError,
+    format_indices,
+)
 
 
 def check_shape(x: Array, trailing: Sequence[int | None], name: str, *, batch_ndim: int | None = None) -> None:
@@ -111,3 +119,19 @@ def check_widths(w: Array, name: str, *, max_width: float | None = None, gripper
                 f"{name}: above the {gripper_name!r} gripper's maximum {max_width} m at indices "
                 f"{format_indices(over.reshape(-1))} (largest {float(wn.max()):.4f} m)"
             )
+
+
+def as_generator(seed: Any, name: str = "seed", error: type[Exception] | None = None) -> np.random.Generator:
+    """``seed`` as a ``numpy.random.Generator``: a Generator is returned as is, an integer seeds a
+    new one (``numpy.random.default_rng``).
+
+    Raises:
+        InputTypeError (or ``error``, a caller's typed error): anything else, naming ``name``.
+    """
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        return np.random.default_rng(int(seed))
+    raise (error or InputTypeError)(
+        f"{name}: expected a numpy.random.Generator or an integer seed, got {type(seed).__name__}"
+    )

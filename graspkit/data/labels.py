@@ -48,7 +48,7 @@ import numpy as np
 from graspkit.core import se3
 from graspkit.core.arrays import Array, as_float_array, is_torch, namespace, to_numpy
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.checks import check_finite, check_pose, check_shape
+from graspkit.core.checks import as_generator, check_finite, check_pose, check_shape
 from graspkit.core.errors import (
     FrameError,
     NonFiniteError,
@@ -231,7 +231,7 @@ def sample_antipodal_grasps(
     opening_margin = _check_float(opening_margin, "opening_margin", minimum=0.0)
     if min_width > gripper.max_width:
         raise WidthError(f"min_width: {min_width} above the gripper's max_width {gripper.max_width}")
-    rng = _as_generator(rng)
+    rng = as_generator(rng, "rng", LabelError)
     if up is not None:
         up = np.asarray(to_numpy(as_float_array(up)), dtype=np.float64)
         check_shape(up, (3,), "up", batch_ndim=0)
@@ -859,14 +859,6 @@ def _check_float(value, name: str, *, minimum: float) -> float:
     if value < minimum:
         raise LabelError(f"{name}: must be >= {minimum}, got {value}")
     return value
-
-
-def _as_generator(rng) -> np.random.Generator:
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if isinstance(rng, int | np.integer) and not isinstance(rng, bool):
-        return np.random.default_rng(int(rng))
-    raise LabelError(f"rng: expected a numpy.random.Generator or an integer seed, got {type(rng).__name__}")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -71,6 +71,7 @@ from typing import Any, Literal, cast
 import numpy as np
 import trimesh
 
+from graspkit.core.arrays import smoothstep
 from graspkit.core.errors import GraspkitError
 from graspkit.render.scene import MATERIAL_CLASSES, MaterialClass  # the renderer's photometric classes
 
@@ -464,11 +465,6 @@ def _difference(a: trimesh.Trimesh, b: trimesh.Trimesh, where: str) -> trimesh.T
     return _orient_outward(trimesh.boolean.difference([a, b], engine="manifold"), where)
 
 
-def _smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
 def _to_object_frame(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """Translate ``mesh`` (in place) so its bbox centre is at x = y = 0 and its min z is 0."""
     lo, hi = mesh.bounds
@@ -639,7 +635,7 @@ def _build_bottle(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, 
     rn = p["neck_radius"]
     H = hb + hs + p["neck_height"]
     s = np.linspace(0.0, 1.0, 8)[1:]
-    shoulder = np.stack([R + (rn - R) * _smoothstep(s), hb + hs * s], axis=1)
+    shoulder = np.stack([R + (rn - R) * smoothstep(s), hb + hs * s], axis=1)
     profile = np.vstack(
         [
             [[0.0, 0.0], [R - 0.004, 0.0], [R, 0.004], [R, hb]],
@@ -721,7 +717,7 @@ def _build_kettle(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, 
     R, hb = p["radius"], p["body_height"]
     rl = R * p["lid_ratio"]
     s = np.linspace(0.0, 1.0, 6)[1:]
-    shoulder = np.stack([R + (rl - R) * _smoothstep(s), 0.65 * hb + 0.35 * hb * s], axis=1)
+    shoulder = np.stack([R + (rl - R) * smoothstep(s), 0.65 * hb + 0.35 * hb * s], axis=1)
     z_knob = hb + 0.010
     profile = np.vstack(
         [
@@ -802,7 +798,7 @@ def _build_spoon(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, A
     x = -a + 0.004 - (p["handle_length"] + 0.004) * s
     z = 0.5 * ht + (c - ht) * (1.0 - s) ** 1.5 + p["handle_arch"] * 6.75 * s * (1.0 - s) ** 2
     path = np.stack([x, np.zeros_like(s), z], axis=1)
-    half_w = 0.5 * (p["neck_width"] + (p["end_width"] - p["neck_width"]) * _smoothstep(s / 0.8))
+    half_w = 0.5 * (p["neck_width"] + (p["end_width"] - p["neck_width"]) * smoothstep(s / 0.8))
     # a flat strip with rounded edges (superellipse |u|^8 + |v|^8 = 1): its edges are nearly vertical,
     # as a real handle's, so a pinch across the handle is antipodal (an elliptic section's are not)
     t = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)

@@ -41,6 +41,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy import ndimage, special
 
+from graspkit.core.arrays import smoothstep
 from graspkit.core.errors import ConfigError, ShapeError
 from graspkit.render.scene import SceneGeometry
 
@@ -111,8 +112,7 @@ def metal_dropout_probability(theta: np.ndarray, model: DepthSensorModel | None 
     m = DepthSensorModel() if model is None else model
     theta = np.asarray(theta, dtype=np.float64)
     start, full = np.deg2rad(m.metal_grazing_start_deg), np.deg2rad(m.metal_grazing_full_deg)
-    x = np.clip((theta - start) / (full - start), 0.0, 1.0)
-    p = m.metal_dropout_base + (1.0 - m.metal_dropout_base) * x * x * (3.0 - 2.0 * x)
+    p = m.metal_dropout_base + (1.0 - m.metal_dropout_base) * smoothstep((theta - start) / (full - start))
     return np.where(theta < np.deg2rad(m.metal_specular_deg), 1.0, p)
 
 

@@ -38,6 +38,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
+from graspkit.core.arrays import smoothstep
 from graspkit.core.errors import ConfigError
 
 
@@ -67,11 +68,6 @@ Point3 = Annotated[tuple[float, float, float], AfterValidator(_finite3)]
 
 ENVMAP_TO_WORLD = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 """``(4, 4)`` map from Mitsuba's environment-map frame (``+y`` = zenith) to the world (``+z`` up)."""
-
-
-def _smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
 
 
 class TableAppearance(BaseModel):
@@ -182,12 +178,12 @@ class EnvironmentLight(BaseModel):
         s = np.clip(d[..., 2], -1.0, 1.0)[..., None]
         zen, hor, gnd = (np.asarray(c, np.float64) for c in (self.zenith, self.horizon, self.ground))
         up = hor + (zen - hor) * np.sqrt(np.clip(s, 0.0, 1.0))
-        down = hor + (gnd - hor) * _smoothstep(4.0 * np.clip(-s, 0.0, 1.0))
+        down = hor + (gnd - hor) * smoothstep(4.0 * np.clip(-s, 0.0, 1.0))
         L = np.where(s >= 0.0, up, down)
         for box in self.softboxes:
             delta = np.arccos(np.clip(d @ box.direction(), -1.0, 1.0))
             r, edge = np.deg2rad(box.radius_deg), 0.2 * np.deg2rad(box.radius_deg)
-            weight = _smoothstep((r + 0.5 * edge - delta) / edge)
+            weight = smoothstep((r + 0.5 * edge - delta) / edge)
             L = L + weight[..., None] * np.asarray(box.radiance)
         return self.scale * L
 

@@ -88,7 +88,7 @@ import numpy as np
 import trimesh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from graspkit.core.arrays import Array, as_float_array, to_numpy
+from graspkit.core.arrays import Array, as_float_array, smoothstep, to_numpy
 from graspkit.core.checks import check_finite, check_pose
 from graspkit.core.errors import ShapeError, WidthError, format_indices
 from graspkit.core.gripper import ParallelJawGripper
@@ -364,11 +364,6 @@ class TrialBatch:
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def _smoothstep(s: np.ndarray) -> np.ndarray:
-    """``3 s^2 - 2 s^3`` on ``[0, 1]``: zero velocity at both ends."""
-    return s * s * (3.0 - 2.0 * s)
 
 
 def _n_chunks(duration: float, chunk_dt: float) -> int:
@@ -757,7 +752,7 @@ class GraspTrialSim:
         # = [slides (grasp frame) x3, hinges x3, finger_1, finger_2].
         s0 = np.array([0.0, 0.0, -cfg.pregrasp_offset, 0.0, 0.0, 0.0, q_open, q_open])
         k = _n_chunks(cfg.pregrasp_offset / cfg.approach_speed, dtc)
-        a = _smoothstep(np.arange(1, k + 1) / k)
+        a = smoothstep(np.arange(1, k + 1) / k)
         sp = np.tile(s0, (k, 1))
         sp[:, 2] = -cfg.pregrasp_offset * (1.0 - a)
         phases.append(("approach", self._with_dwell(sp), "approach"))
@@ -769,7 +764,7 @@ class GraspTrialSim:
         up_local = R.T @ np.array([0.0, 0.0, cfg.lift_height])  # world +z in the grasp frame
         base = sp[-1]
         sp = np.tile(base, (k, 1))
-        sp[:, :3] += _smoothstep(np.arange(1, k + 1) / k)[:, None] * up_local
+        sp[:, :3] += smoothstep(np.arange(1, k + 1) / k)[:, None] * up_local
         phases.append(("lift", self._with_dwell(sp), "lift"))
         if cfg.shake:
             base = sp[-1]
