@@ -5,7 +5,7 @@
 
 Prints one row per file (seed) and a pooled row: single-object success (successes / trials, missing
 grasps counted as failures) overall, per material class and per family, and the clutter completion
-(removed / initial objects); each with its Wilson interval (:func:`graspkit.eval.protocols.wilson_interval`).
+(removed / initial objects); each with its Wilson interval (:func:`graspkit.eval.report.wilson_interval`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import argparse
 import json
 from collections import Counter
 
-from graspkit.eval.protocols import wilson_interval
+from graspkit.eval.report import wilson_interval
 
 
 def _fmt(s: int, n: int) -> str:

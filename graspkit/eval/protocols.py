@@ -83,7 +83,6 @@ __all__ = [
     "run_evaluation",
     "run_single_protocol",
     "summarize",
-    "wilson_interval",
 ]
 
 MISSING = "missing"
@@ -686,20 +685,6 @@ def _progress(items: list, enabled: bool, desc: str) -> Iterable:
 
 
 # ============================================================================================ summary
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float] | None:
-    """Wilson score interval of a binomial rate (95 % for the default ``z``); ``None`` for 0 trials.
-
-    ``(p + z^2/2n -+ z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n)`` with ``p = successes / n``;
-    unlike the normal approximation it stays inside [0, 1] and is not empty at 0 % or 100 %
-    (15 of 15 gives [0.796, 1]).
-    """
-    if trials <= 0:
-        return None
-    n, p = float(trials), successes / trials
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2.0 * n)) / denom
-    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _rate(successes: int, trials: int) -> dict[str, Any]:

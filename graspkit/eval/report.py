@@ -34,6 +34,8 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from graspkit.core.errors import ParameterError
+
 __all__ = [
     "PAPER_REFERENCE",
     "SUMMARY_ROWS",
@@ -111,11 +113,11 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float
         ``(low, high)`` in ``[0, 1]``.
 
     Raises:
-        ValueError: ``n <= 0``, ``s`` outside ``[0, n]`` or ``z <= 0``.
+        ParameterError (a ValueError): ``n <= 0``, ``s`` outside ``[0, n]`` or ``z <= 0``.
     """
     s, n = int(successes), int(trials)
     if n <= 0 or not 0 <= s <= n or z <= 0:
-        raise ValueError(f"wilson_interval: need trials > 0, 0 <= successes <= trials and z > 0, got {s}, {n}, {z}")
+        raise ParameterError(f"wilson_interval: need trials > 0, 0 <= successes <= trials and z > 0, got {s}, {n}, {z}")
     p = s / n
     z2 = z * z
     denom = 1.0 + z2 / n

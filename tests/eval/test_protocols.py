@@ -321,10 +321,10 @@ def test_the_default_protocol_has_every_material_class():
 
 
 def test_wilson_interval_by_hand():
-    from graspkit.eval.protocols import wilson_interval
+    from graspkit.eval.report import wilson_interval
 
     lo, hi = wilson_interval(50, 100)  # p = 0.5: centre 0.5, half-width 1.96 sqrt(0.0025 + 3.84 / 40000) / 1.0384
     assert (lo, hi) == (pytest.approx(0.40383, abs=1e-5), pytest.approx(0.59617, abs=1e-5))
     lo, hi = wilson_interval(15, 15)  # all successes: [n / (n + z^2), 1]
     assert lo == pytest.approx(15 / (15 + 1.959963984540054**2), rel=1e-12) and hi == 1.0
-    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(0, 0) is None
+    assert wilson_interval(0, 10)[0] == 0.0
