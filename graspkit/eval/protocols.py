@@ -61,6 +61,7 @@ from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.data.generate import CameraConfig, ConvexConfig, GenerateConfig, RenderConfig
 from graspkit.eval.quality import CONTACT_TOL, GRASPNET_MUS, OPENING_MARGIN
+from graspkit.progress import progress as progress_bar
 from graspkit.sim.grasp_trial import TrialConfig
 
 __all__ = [
@@ -545,7 +546,7 @@ def run_single_protocol(
                           for style in sc.style_splits]  # fmt: skip
     records = []
     last: tuple[Any, ...] = (None,)
-    for split, label, obj, p, style_split in _progress(cells, progress, f"single ({method.name})"):
+    for split, label, obj, p, style_split in progress_bar(cells, enabled=progress, desc=f"single ({method.name})"):
         if last[0] != (obj.name, p):  # the same pose and camera for every style split (and material): paired
             [placed] = settle_scene_objects(gen, [obj], cell_rng(conf.seed, "single", obj.name, p, "settle"))
             cam = _camera(setup, [placed], cell_rng(conf.seed, "single", obj.name, p, "camera"))
@@ -655,7 +656,7 @@ def run_clutter_protocol(
     cc = conf.clutter
     cells = [(n, s, t) for n in cc.sizes for s in range(cc.scenes_per_size) for t in range(cc.trials)]
     records = []
-    for n, s, t in _progress(cells, progress, f"clutter ({method.name})"):
+    for n, s, t in progress_bar(cells, enabled=progress, desc=f"clutter ({method.name})"):
         gen = conf.generate_config(cc.placement, clutter_size=n, min_challenging=cc.min_challenging)
         models = choose_objects(gen, cell_rng(conf.seed, "clutter", n, s, "objects"), "clutter")
         rng = cell_rng(conf.seed, "clutter", n, s, t)
@@ -674,14 +675,6 @@ def run_clutter_protocol(
         })  # fmt: skip
         records.append(out)
     return records
-
-
-def _progress(items: list, enabled: bool, desc: str) -> Iterable:
-    if not enabled:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc)
 
 
 # ============================================================================================ summary

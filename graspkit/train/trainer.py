@@ -38,6 +38,7 @@ from torch import nn
 from graspkit.core.errors import ConfigError
 from graspkit.data.dataset import move_to_device
 from graspkit.io import atomic_write_json, atomic_write_text
+from graspkit.progress import progress
 from graspkit.train import runtime as rt
 from graspkit.train.checkpoint import (
     CONFIG_FILE,
@@ -305,8 +306,13 @@ class Trainer:
             batches = self._batches(stage, stage_index, epoch)
             start = self.position.batch
             loader = _loader(self.train_set, batches[start:], conf, rt.derive_seed(conf.seed, stage_index, epoch, 2))
-            bar = _progress(
-                conf.progress and dist.is_main, len(batches), start, f"{stage.name} {epoch + 1}/{cfg.epochs}"
+            bar = progress(
+                enabled=conf.progress and dist.is_main,
+                total=len(batches),
+                initial=start,
+                desc=f"{stage.name} {epoch + 1}/{cfg.epochs}",
+                unit="batch",
+                leave=False,
             )
             t0 = time.perf_counter()
             items0, steps0 = rec["items"], rec["steps"]
@@ -413,14 +419,6 @@ class Trainer:
             stage.skipped_items = skipped  # held-out skips are not training skips
             module.train()
         return total / items if items else None
-
-
-def _progress(enabled: bool, total: int, initial: int, desc: str) -> Any:
-    if not enabled:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, initial=initial, desc=desc, unit="batch", leave=False, dynamic_ncols=True)
 
 
 def _f(x: float | None) -> str:

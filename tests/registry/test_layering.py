@@ -16,7 +16,7 @@ ROOT = Path(graspkit.__file__).resolve().parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("core", "conf"),
-    ("io", "registry", "bundled"),
+    ("io", "registry", "bundled", "progress"),
     ("graspkit", "config", "sim", "render"),
     ("data",),
     ("components", "testing"),
