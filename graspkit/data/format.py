@@ -130,7 +130,8 @@ import secrets
 import shutil
 import time
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -142,7 +143,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
-from graspkit.core.checks import check_rotation
+from graspkit.core.checks import check_finite, check_pose, check_rotation, check_widths
 from graspkit.core.errors import ConfigError, GraspkitError, InputTypeError, format_indices
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
@@ -779,29 +780,31 @@ def _check_array(a: np.ndarray, shape: tuple[int | None, ...], dtype: Any, where
         raise SceneFormatError(f"{where}: expected dtype {np.dtype(dtype).name}, got {a.dtype}")
 
 
-def _check_finite(a: np.ndarray, where: str) -> None:
-    if not np.isfinite(a).all():
-        raise SceneFormatError(f"{where}: contains NaN or inf")
-
-
-def _check_poses(a: np.ndarray, where: str) -> None:
-    _check_finite(a, where)
-    if a.shape[0] == 0:
-        return
-    bad = np.abs(a[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1) > 0
-    if bad.any():
-        raise SceneFormatError(f"{where}: bottom row is not [0, 0, 0, 1] at {np.flatnonzero(bad)[:10].tolist()}")
+@contextmanager
+def _as_scene_error() -> Iterator[None]:
+    """The core checks' errors (:mod:`graspkit.core.checks`) as :class:`SceneFormatError`."""
     try:
-        check_rotation(a[:, :3, :3], where)
+        yield
+    except SceneFormatError:
+        raise
     except GraspkitError as e:
         raise SceneFormatError(str(e)) from e
 
 
+def _check_finite(a: np.ndarray, where: str) -> None:
+    with _as_scene_error():
+        check_finite(a, where)
+
+
+def _check_poses(a: np.ndarray, where: str) -> None:
+    with _as_scene_error():
+        check_pose(a, where, batch_ndim=1)
+
+
 def _check_widths(w: np.ndarray, gripper: ParallelJawGripper, where: str) -> None:
-    _check_finite(w, where)
-    bad = (w < 0) | (w > gripper.max_width * (1 + 1e-6))
-    if bad.any():
-        raise SceneFormatError(f"{where}: outside [0, {gripper.max_width}] m at {np.flatnonzero(bad)[:10].tolist()}")
+    with _as_scene_error():
+        check_finite(w, where)
+        check_widths(w, where, max_width=gripper.max_width, gripper_name=gripper.name)
 
 
 def _validate_rgb(rgb: np.ndarray, H: int, W: int, where: str) -> None:

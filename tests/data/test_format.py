@@ -474,7 +474,7 @@ class TestReaderErrors:
             ("view_000/keypoints.npz", {"grasp_index": np.full(2, 99, np.int64)}, r"grasp_index: expected shape"),
             ("view_001/keypoints.npz", {"distance": np.zeros(1, np.float32)}, r"distance: expected shape"),
             ("grasps.npz", {"object_index": np.full(10, 5, np.int32)}, r"object_index: must lie in \[0, 2\)"),
-            ("grasps.npz", {"widths": np.full(10, 0.2)}, r"widths: outside \[0, 0\.08\] m"),
+            ("grasps.npz", {"widths": np.full(10, 0.2)}, r"widths: above the 'panda' gripper's maximum 0\.08 m"),
         ],
     )
     def test_inconsistent_arrays(self, written, rel, changes, match):
