@@ -16,8 +16,8 @@ N_SAMPLES = 40
 
 
 def _cfg(bop_root, out, **kw) -> ImportBopConfig:
-    return ImportBopConfig(root=str(bop_root), split="test", out_dir=str(out), grasps={"n_samples": N_SAMPLES},
-                           progress=False, **kw)  # fmt: skip
+    kw.setdefault("grasps", {"n_samples": N_SAMPLES})
+    return ImportBopConfig(root=str(bop_root), split="test", out_dir=str(out), progress=False, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -125,11 +125,14 @@ def test_labels_and_keypoints(imported):
 
 def test_plane_from_objects_and_dataset_world_in_shards(bop_root, tmp_path):
     cams = fixture_cameras()
-    a = import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}, shard_index=0, num_shards=2))
-    b = import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}, shard_index=1, num_shards=2))
+    free = {"n_samples": N_SAMPLES, "max_approach_up_deg": None}
+    a = import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}, shard_index=0, num_shards=2,
+                        grasps=free))  # fmt: skip
+    b = import_bop(_cfg(bop_root, tmp_path / "objects", plane={"method": "objects"}, shard_index=1, num_shards=2,
+                        grasps=free))  # fmt: skip
     # two shards partition the images
     assert (a["written"], b["written"]) == (["000001/000000", "000001/000002"], ["000001/000001"])
-    import_bop(_cfg(bop_root, tmp_path / "world", plane={"method": "dataset_world"}))
+    import_bop(_cfg(bop_root, tmp_path / "world", plane={"method": "dataset_world"}, grasps=free))
     for i, (po, pw) in enumerate(zip(list_scenes(tmp_path / "objects"), list_scenes(tmp_path / "world"), strict=True)):
         so, sw = load_scene(po), load_scene(pw)
         assert so.manifest.base_frame.method == "objects" and sw.manifest.base_frame.method == "dataset_world"
@@ -139,7 +142,9 @@ def test_plane_from_objects_and_dataset_world_in_shards(bop_root, tmp_path):
         assert _angle_deg(T_cam_from_base[:3, 2], T_cam_from_world[:3, 2]) < 1e-4
         # dataset_world: the base frame is the dataset's world frame exactly
         np.testing.assert_allclose(sw.manifest.views[0].T_world_from_cam, cams[i], atol=1e-12)
-        # labels do not depend on the plane method's random draws: same object-frame grasps
+        # labels do not depend on the plane method's random draws: the same camera-frame grasps
+        # (the sampler's no-upward-approach rule is off here, since it reads the base frame's up,
+        # which the two methods give 1e-4 deg apart)
         go, gw = so.grasp_labels(), sw.grasp_labels()
         T_cam_o = se3.pose_inverse(np.asarray(so.manifest.views[0].T_world_from_cam))
         np.testing.assert_allclose(T_cam_o @ go.poses, se3.pose_inverse(cams[i]) @ gw.poses, atol=1e-9)
