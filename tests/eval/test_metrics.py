@@ -282,8 +282,12 @@ def _slow_reference(pipeline, dataset):
                     errs["sq"][c].append((d - dg) ** 2)
                     errs["w"][c].append(1000 * abs(float(fields["w"][j]) - float(gt["w"])))
                     errs["phi"][c].append(math.degrees(abs(float(fields["phi"][j]) - float(gt["phi"]))))
-                    cosang = float(fields["n_x"][j].double() @ gt["n_x"]) / float(gt["n_x"].norm())
-                    errs["n_x"][c].append(math.degrees(math.acos(max(-1.0, min(1.0, cosang)))))
+                    # the angle between the vectors (atan2 of |a x b| and a . b: acos of a float32
+                    # unit vector's dot product is off by ~0.03 deg near 0 deg)
+                    a, b = fields["n_x"][j].double(), gt["n_x"]
+                    errs["n_x"][c].append(
+                        math.degrees(math.atan2(float(torch.linalg.cross(a, b).norm()), float(a @ b)))
+                    )
                 u, v = round(float(kps[j, 0])), round(float(kps[j, 1]))
                 if bool(batch["normal_valid"][0, 0, v, u]):
                     for c in ("overall", cls):

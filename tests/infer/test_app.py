@@ -35,7 +35,7 @@ from graspkit.infer.app import (
 from graspkit.infer.timing import STAGES, timed_predict
 
 SMALL = ["crop.radius=12", "crop.size=32"]
-ORACLE = ["detector=oracle", "normal_source=oracle", *SMALL]
+ORACLE = ["detector=oracle", "normal_source=oracle", "top_k=500", *SMALL]  # every valid keypoint
 
 
 def _compose(*overrides):
