@@ -6,6 +6,7 @@ graspkit import-bop <root> --split <name> [overrides]   # BOP captures -> graspk
 graspkit export-bop <scenes_root> [overrides]           # graspkit scenes -> a BOP dataset
 graspkit evaluate-scenes data=<root> method=<name>      # analytic precision@k on stored scenes
 graspkit checkpoint verify|stamp DIR  # check / add the sha256 digests of a saved pipeline
+graspkit checkpoint half SRC DST      # copy a saved pipeline with float16 weights (stamped)
 graspkit <app> --help                 # Hydra's help for an app (config groups and options)
 
 Errors: one line on stderr and a non-zero exit (2: a graspkit error naming the bad input; 1: any
@@ -134,15 +135,22 @@ def _sheet(args: Sequence[str]) -> int:
 def _checkpoint(args: Sequence[str]) -> int:
     import argparse
 
-    from graspkit.pipeline.checkpoint import stamp_checkpoint, verify_checkpoint
+    from graspkit.pipeline.checkpoint import export_half, stamp_checkpoint, verify_checkpoint
 
     ap = argparse.ArgumentParser(
         prog="graspkit checkpoint",
-        description="verify the sha256 digests of saved pipelines, or stamp them into a directory you trust",
+        description="verify the sha256 digests of saved pipelines, stamp them into a directory you trust, "
+        "or copy one with float16 weights (half SRC DST)",
     )
-    ap.add_argument("action", choices=["verify", "stamp"])
+    ap.add_argument("action", choices=["verify", "stamp", "half"])
     ap.add_argument("dirs", nargs="+", help="model or checkpoint directories (config.json + weights.safetensors)")
     ns = ap.parse_args(list(args))
+    if ns.action == "half":
+        if len(ns.dirs) != 2:
+            ap.error("half takes two directories: SRC DST")
+        dest = export_half(ns.dirs[0], ns.dirs[1])
+        print(f"{dest}: float16 copy of {ns.dirs[0]}, stamped")
+        return 0
     for d in ns.dirs:
         digests = (verify_checkpoint if ns.action == "verify" else stamp_checkpoint)(d)
         done = "verified" if ns.action == "verify" else "stamped"

@@ -26,6 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from graspkit.components.backbones import build_backbone
+from graspkit.components.layers import halve_resolution
 from graspkit.components.losses import focal_loss
 from graspkit.core.checks import check_finite
 from graspkit.core.errors import ConfigError, FieldError, ShapeError
@@ -130,6 +131,43 @@ def _conv_bn_relu(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
+def neck_levels(backbone: nn.Module, stride: int, name: str, deepest: int = 32
+                ) -> tuple[tuple[int, ...], list[int], tuple[int, ...]]:  # fmt: skip
+    """The levels of a timm ``features_only`` backbone that an upsampling neck to ``stride`` uses.
+
+    Returns:
+        ``(levels, channels, reductions)``: indices into the backbone's feature list whose
+        reductions double from ``stride`` to ``deepest``, their channel counts and reductions.
+    Raises:
+        ConfigError: ``stride`` is not a reduction of the backbone, or the reductions do not double.
+    """
+    all_reductions = list(backbone.feature_info.reduction())
+    if stride not in all_reductions or max(all_reductions) > deepest:
+        raise ConfigError(
+            f"stride: {stride} is not a feature reduction of backbone {name!r} "
+            f"(available: {all_reductions}, at most {deepest})"
+        )
+    levels = tuple(i for i, r in enumerate(all_reductions) if r >= stride)
+    used = [all_reductions[i] for i in levels]
+    if used != [stride * 2**k for k in range(len(used))] or used[-1] != deepest:
+        raise ConfigError(
+            f"backbone: {name!r} feature reductions {all_reductions} do not double from stride {stride} "
+            f"to {deepest}, which the upsampling neck needs"
+        )
+    channels = [int(backbone.feature_info.channels()[i]) for i in levels]
+    return levels, channels, tuple(all_reductions[i] for i in levels)
+
+
+def neck_forward(feats: list[torch.Tensor], lateral: nn.ModuleList, fuse: nn.ModuleList) -> torch.Tensor:
+    """The IDA-style upsampling neck: from the deepest feature, aligned bilinear x2
+    (:func:`_upsample2_aligned`), add the 1x1 lateral projection of the next finer feature,
+    3x3 conv-BN-ReLU; down to the finest of ``feats`` (the output stride)."""
+    y = fuse[-1](lateral[-1](feats[-1]))
+    for level in range(len(feats) - 2, -1, -1):
+        y = fuse[level](_upsample2_aligned(y) + lateral[level](feats[level]))
+    return y
+
+
 class HeatmapDetector(nn.Module):
     """Keypoint heatmap detector (MonoGraspNet Keypoint-Network: CenterNet/GKNet centre-point branch).
 
@@ -152,7 +190,11 @@ class HeatmapDetector(nn.Module):
     Args:
         backbone: timm model name (any model supporting ``features_only`` with reductions
             up to 32, e.g. ``"resnet18"``, ``"dla34"``, ``"convnext_atto"``).
-        stride: output stride ``s`` of the heatmap; one of the backbone's feature reductions.
+        stride: output stride of the heatmap on the network's input; one of the backbone's
+            feature reductions.
+        downsample: ``1`` or ``2``: the network reads the image at ``1 / downsample`` resolution
+            (:func:`~graspkit.components.layers.halve_resolution`), so the heatmap's stride in image
+            pixels, :attr:`stride`, is ``stride * downsample`` (``data.heatmap_stride`` must match).
         neck_channels: channels of the upsampling neck.
         head_channels: channels of the head's 3x3 conv.
         alpha, beta: focal-loss exponents (CornerNet: 2 and 4).
@@ -179,27 +221,16 @@ class HeatmapDetector(nn.Module):
         alpha: float = 2.0,
         beta: float = 4.0,
         normalize: bool = True,
+        downsample: int = 1,
     ) -> None:
         super().__init__()
         check_stride(stride)
+        if downsample not in (1, 2) or isinstance(downsample, bool):
+            raise ConfigError(f"downsample: must be 1 or 2, got {downsample!r}")
+        self.downsample = int(downsample)
         self.backbone = build_backbone(backbone, features_only=True)
-        all_reductions = list(self.backbone.feature_info.reduction())
-        if stride not in all_reductions or max(all_reductions) > self.PAD_MULTIPLE:
-            raise ConfigError(
-                f"stride: {stride} is not a feature reduction of backbone {backbone!r} "
-                f"(available: {all_reductions}, at most {self.PAD_MULTIPLE})"
-            )
-        # Backbone levels the neck uses: output stride up to the deepest (the rest is ignored).
-        self.levels = tuple(i for i, r in enumerate(all_reductions) if r >= stride)
-        used = [all_reductions[i] for i in self.levels]
-        if used != [stride * 2**k for k in range(len(used))] or used[-1] != self.PAD_MULTIPLE:
-            raise ConfigError(
-                f"backbone: {backbone!r} feature reductions {all_reductions} do not double from stride {stride} "
-                f"to {self.PAD_MULTIPLE}, which the upsampling neck needs"
-            )
-        channels = [self.backbone.feature_info.channels()[i] for i in self.levels]
-        self.reductions = tuple(all_reductions[i] for i in self.levels)
-        self.stride = stride
+        self.levels, channels, self.reductions = neck_levels(self.backbone, stride, backbone, self.PAD_MULTIPLE)
+        self.stride = stride * self.downsample  # of the heatmap, in image pixels
         self.alpha, self.beta = float(alpha), float(beta)
         self.normalize = bool(normalize)
         self.backbone_name = backbone
@@ -226,14 +257,12 @@ class HeatmapDetector(nn.Module):
         _check_image(image)
         H, W = image.shape[-2:]
         x = (image - self.mean.to(image.dtype)) / self.std.to(image.dtype) if self.normalize else image
+        if self.downsample == 2:
+            x = halve_resolution(x)
         m = self.PAD_MULTIPLE
-        x = F.pad(x, (0, -W % m, 0, -H % m))
+        x = F.pad(x, (0, -x.shape[-1] % m, 0, -x.shape[-2] % m))
         all_feats = self.backbone(x)
-        feats = [all_feats[i] for i in self.levels]
-        y = self.fuse[-1](self.lateral[-1](feats[-1]))
-        for level in range(len(feats) - 2, -1, -1):
-            up = _upsample2_aligned(y)
-            y = self.fuse[level](up + self.lateral[level](feats[level]))
+        y = neck_forward([all_feats[i] for i in self.levels], self.lateral, self.fuse)
         h, w = heatmap_shape((H, W), self.stride)
         return {"heatmap": self.head(y)[..., :h, :w]}
 

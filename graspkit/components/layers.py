@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -13,4 +15,15 @@ def conv_bn_act(c_in: int, c_out: int) -> nn.Sequential:
     )
 
 
-__all__ = ["conv_bn_act"]
+def halve_resolution(x: torch.Tensor) -> torch.Tensor:
+    """Half resolution with output sample ``k`` centred on input pixel ``2k`` (so the cell
+    convention "cell ``j`` of stride ``s`` sits on pixel ``j s``" carries over, with twice the
+    stride): a ``[1, 2, 1] / 4`` tent filter on each axis (replicated border), then every other
+    pixel. ``(B, C, H, W) -> (B, C, ceil(H / 2), ceil(W / 2))``."""
+    c = x.shape[1]
+    k = torch.tensor([0.25, 0.5, 0.25], dtype=x.dtype, device=x.device)
+    k2 = (k[:, None] * k[None, :]).expand(c, 1, 3, 3).contiguous()
+    return F.conv2d(F.pad(x, (1, 1, 1, 1), mode="replicate"), k2, groups=c)[..., ::2, ::2]
+
+
+__all__ = ["conv_bn_act", "halve_resolution"]

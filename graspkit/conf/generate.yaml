@@ -36,6 +36,7 @@ grasps:
   opening_margin: 0.01
   max_approach_up_deg: 0.0  # approaches tilted up by more than this come through the table: not sampled (null: all)
   verify: true              # execute every collision-free grasp in MuJoCo (trial_outcome; false: -1, not executed)
+  verify_max_per_object: null  # at most this many executed per object (spread evenly; others -1): a budget knob
   verify_trial:             # graspkit.sim.TrialConfig of the verification (any of its fields)
     shake: true
   keypoint_max_distance: 0.005

@@ -16,11 +16,12 @@ defaults:
   - head: dwa
   - backbone: resnet18
   - _self_
-  - preset: quick           # quick | paper: optimisation settings (conf/preset/*.yaml), applied last
+  - preset: quick           # quick | paper | cpu: optimisation settings (conf/preset/*.yaml), applied last
   # a preset's options for one component choice (conf/preset/components/<preset>_<slot>_<choice>.yaml),
   # merged only when that component is selected (e.g. DLA-34 for detector=heatmap under preset=paper)
   - optional preset/components@detector.options: ${preset}_detector_${detector}
   - optional preset/components@normal_source.options: ${preset}_normal_source_${normal_source}
+  - optional preset/components@head.options: ${preset}_head_${head}
 
 data:
   train: data/familiar_seen
@@ -42,6 +43,15 @@ score_threshold: 0.1
 train:
   stages: [detector, normals, dwa]
   dwa_normals: gt           # gt | source: normal channels of the DWA training crops
+  init:                     # slot -> saved pipeline (run/model dir): start that component from its weights
+    detector: null
+    normal_source: null
+    head: null
+  augment:                  # photometric augmentation of the training images (graspkit.train.augment); 0 = off
+    brightness: 0.0
+    contrast: 0.0
+    saturation: 0.0
+    noise_std: 0.0
   max_steps: null           # stop after this many optimizer steps (checkpointed; resume=true continues)
   checkpoint_every_n_steps: null
   keep_checkpoints: 2

@@ -105,6 +105,11 @@ class GraspLabelConfig(BaseModel):
             ``-1`` (not executed) for all, as version 1 had no physics check.
         verify_trial: the verification trial (:class:`graspkit.sim.TrialConfig`; default
             :data:`graspkit.sim.VERIFY_TRIAL`: the evaluation's trial plus shaking).
+        verify_max_per_object: execute at most this many collision-free grasps per object, spread
+            evenly over the object's collision-free set in sampling order (deterministic); the
+            others keep ``trial_outcome = -1`` (not executed), so ``labels="verified"`` leaves
+            them out. ``None`` (default) executes all. A budget knob for large training sets:
+            verification costs ~50 ms CPU per grasp against ~1 s per rendered view.
         keypoint_max_distance: m, see :func:`graspkit.data.labels.visible_keypoints`.
     """
 
@@ -116,6 +121,7 @@ class GraspLabelConfig(BaseModel):
     max_approach_up_deg: float | None = Field(0.0, ge=0.0, le=90.0)
     verify: bool = True
     verify_trial: TrialConfig = Field(default_factory=lambda: VERIFY_TRIAL)
+    verify_max_per_object: PositiveInt | None = None
     keypoint_max_distance: float = Field(0.005, gt=0.0, description="m")
 
 
@@ -287,6 +293,8 @@ def verify_scene_grasps(
     poses, widths = np.asarray(grasps.poses), np.asarray(grasps.widths)
     for k, obj in enumerate(objects):
         idx = np.flatnonzero(collision_free & (object_index == k))
+        if cfg.verify_max_per_object is not None and idx.size > cfg.verify_max_per_object:
+            idx = idx[evenly_spread(idx.size, cfg.verify_max_per_object)]
         if idx.size:  # grasp g's seed is seed + g, whatever else the scene holds
             out[idx] = verify_grasps(
                 obj.mesh, obj.T_world_from_obj, poses[idx], widths[idx], parts=parts[k],
@@ -294,6 +302,18 @@ def verify_scene_grasps(
                 table_size=table_size,
             )  # fmt: skip
     return out
+
+
+def evenly_spread(n: int, k: int) -> np.ndarray:
+    """``min(k, n)`` distinct indices into ``range(n)`` spread evenly, first and last included
+    (``k = 1``: ``[0]``); sorted, int64."""
+    if n <= 0 or k <= 0:
+        return np.zeros(0, dtype=np.int64)
+    if k >= n:
+        return np.arange(n, dtype=np.int64)
+    if k == 1:
+        return np.zeros(1, dtype=np.int64)
+    return np.round(np.arange(k) * ((n - 1) / (k - 1))).astype(np.int64)
 
 
 # ----------------------------------------------------------------------------- scene pieces

@@ -379,6 +379,73 @@ def resolve_model_dir(path: str | os.PathLike) -> Path:
     )
 
 
+def export_half(source: str | os.PathLike, destination: str | os.PathLike) -> Path:
+    """Copy a saved pipeline with its floating-point weights cast to float16 (half the size; loaded
+    back into float32 modules), digests verified on the way in and stamped on the way out.
+
+    Args:
+        source: a run, model or checkpoint directory (:func:`resolve_model_dir`).
+        destination: the model directory to write (``config.json`` + ``weights.safetensors``).
+    Returns:
+        ``destination``.
+    """
+    import torch
+
+    directory = resolve_model_dir(source)
+    doc = read_config(directory)
+    weights = _decode_weights(verified_bytes(directory, WEIGHTS_FILE, doc), directory / WEIGHTS_FILE, "cpu")
+    half = {k: v.to(torch.float16) if v.is_floating_point() else v for k, v in weights.items()}
+    from safetensors.torch import save
+
+    data = save({k: v.contiguous() for k, v in half.items()}, metadata={"format": "pt"})
+    dest = Path(destination)
+    atomic_write_bytes(dest / WEIGHTS_FILE, data)
+    body = {k: v for k, v in doc.items() if k != INTEGRITY_KEY}
+    body[INTEGRITY_KEY] = _integrity(body, {WEIGHTS_FILE: data})
+    atomic_write_json(dest / CONFIG_FILE, body, allow_nan=False)
+    return dest
+
+
+INIT_SLOTS: tuple[str, ...] = ("detector", "normal_source", "head")
+"""Pipeline slots whose weights :func:`load_component_weights` can take from another checkpoint."""
+
+
+def load_component_weights(
+    pipeline: Any, slot: str, checkpoint_dir: str | os.PathLike, expected: Mapping[str, Any] | None = None
+) -> Path:
+    """Load one component's weights (``slot`` in :data:`INIT_SLOTS`) from a saved pipeline into
+    ``pipeline`` (e.g. a detector trained once, shared by two pipelines that differ elsewhere).
+
+    The saved pipeline must have built that slot from the same registered component with the same
+    options (``expected``: this pipeline's slot config as saved, ``{"name": ..., "options": ...}``;
+    compared with the saved config's when given), and every weight must fit (strict).
+
+    Returns:
+        the model directory the weights came from.
+    Raises:
+        CheckpointError: nothing loadable, digests, or weights that do not fit;
+        CheckpointConfigError: an unknown slot, or the saved slot differs from this pipeline's.
+    """
+    if slot not in INIT_SLOTS:
+        raise CheckpointConfigError(f"init: {slot!r} is not one of {list(INIT_SLOTS)}")
+    directory = resolve_model_dir(checkpoint_dir)
+    doc = read_config(directory)
+    saved = (doc.get("pipeline") or {}).get(slot)
+    mine = None if expected is None else dict(expected)
+    if mine is not None and saved != mine:
+        raise CheckpointConfigError(
+            f"init.{slot}={checkpoint_dir}: its {slot} is {saved}, this pipeline's is {mine}; weights of another "
+            "component or other options do not transfer"
+        )
+    weights = _decode_weights(verified_bytes(directory, WEIGHTS_FILE, doc), directory / WEIGHTS_FILE, "cpu")
+    prefix = f"{slot}."
+    state = {k[len(prefix) :]: v for k, v in weights.items() if k.startswith(prefix)}
+    module = getattr(pipeline, slot)
+    device = next((t.device for t in module.state_dict().values()), "cpu")
+    load_state_dict_strict(module, {k: v.to(device) for k, v in state.items()}, f"{directory / WEIGHTS_FILE} [{slot}]")
+    return directory
+
+
 def load_pipeline(checkpoint_dir: str | os.PathLike, *, device: Any = "cpu") -> Any:
     """Rebuild a :class:`~graspkit.pipeline.GraspPipeline` from a saved config and load its weights.
 

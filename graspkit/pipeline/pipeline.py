@@ -35,6 +35,8 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveInt
 from torch import Tensor, nn
 
 from graspkit.components.crops import keypoint_crops, sample_at_pixels
+from graspkit.components.dense import plane_depth_at_keypoints
+from graspkit.components.plane import plane_depth_map
 from graspkit.config.schema import ComponentConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
 from graspkit.core.errors import ConfigError, FieldError, format_indices
@@ -232,10 +234,15 @@ class GraspPipeline(nn.Module):
         if "normals" in normal_out:
             maps.append(normal_out["normals"].to(image.dtype))
         stacked = torch.cat(maps, dim=1)
-        crops = keypoint_crops(
-            stacked, keypoints, batch_index, radius=self.crop.radius, out_size=self.crop.size, border=self.crop.border
-        )
-        head_out = self.head(crops)
+        if getattr(self.head, "input_kind", "crops") == "image":  # a dense head: one pass, read at keypoints
+            plane = self.plane_depth(batch)
+            maps_out = self.head(stacked, plane)
+            at_kp = plane_depth_at_keypoints(batch, keypoints.to(image.dtype), batch_index, height=self.table_height)
+            head_out = self.head.at_pixels(maps_out, keypoints.to(image.dtype), batch_index, at_kp)
+        else:
+            crops = keypoint_crops(stacked, keypoints, batch_index, radius=self.crop.radius, out_size=self.crop.size,
+                                   border=self.crop.border)  # fmt: skip
+            head_out = self.head(crops)
         fields: dict[str, Tensor] = dict(head_out)
         names = {f.name for f in self.representation.fields}
         by_role = self.provided_by_role
@@ -245,6 +252,18 @@ class GraspPipeline(nn.Module):
             n = sample_at_pixels(normal_out["normals"], keypoints, batch_index)
             fields[by_role["closing_direction"]] = -torch.nn.functional.normalize(n, dim=-1, eps=1e-12)
         return {k: v for k, v in fields.items() if k in names}, head_out
+
+    def plane_depth(self, batch: Batch) -> Tensor:
+        """``(B, 1, H, W)`` z-depth (m) of the known table plane at every pixel of the batch's images
+        (:func:`graspkit.components.plane.plane_depth_map`; ``platform_normal`` of the batch, else
+        ``+z``, at ``table_height``)."""
+        image = batch["image"]
+        normal = batch.get("platform_normal")
+        n = None if normal is None else torch.as_tensor(normal).to(image.device)
+        depth, _ = plane_depth_map(torch.as_tensor(batch["K"]).to(image.device),
+                                   torch.as_tensor(batch["T_base_from_cam"]).to(image.device),
+                                   tuple(image.shape[-2:]), normal=n, height=self.table_height)  # fmt: skip
+        return depth.to(image.dtype)
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()

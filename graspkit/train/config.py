@@ -24,6 +24,7 @@ from pydantic import (
 
 from graspkit.config.schema import ComponentConfig
 from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, PipelineConfig
+from graspkit.train.augment import AugmentConfig
 
 StageName = Literal["detector", "normals", "dwa"]
 STAGE_ORDER: tuple[str, ...] = ("detector", "normals", "dwa")
@@ -69,6 +70,9 @@ class StageConfig(BaseModel):
         div_factor, final_div_factor: OneCycle's initial ``lr / div_factor`` and final
             ``initial / final_div_factor``.
         grad_clip_norm: clip the gradient's global L2 norm to this (None: no clipping).
+        warmup_steps: scale the learning rate by ``(n + 1) / warmup_steps`` on the stage's first
+            ``warmup_steps`` optimizer steps ``n = 0, 1, ...`` (linear warm-up, on top of any
+            scheduler; 0: none).
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -84,6 +88,7 @@ class StageConfig(BaseModel):
     div_factor: PositiveFloat = 25.0
     final_div_factor: PositiveFloat = 1e4
     grad_clip_norm: PositiveFloat | None = None
+    warmup_steps: NonNegativeInt = 0
 
     @model_validator(mode="after")
     def _check(self) -> StageConfig:
@@ -112,10 +117,6 @@ class DWAStageConfig(StageConfig):
     def _check_dwa(self) -> DWAStageConfig:
         if self.batch_size < 2:
             raise ValueError("batch_size (crops per step) must be >= 2: BatchNorm needs more than one crop")
-        if self.scheduler == "onecycle":
-            raise ValueError(
-                "scheduler 'onecycle' is not supported for dwa (its steps per epoch depend on the keypoints)"
-            )
         return self
 
 
@@ -131,6 +132,12 @@ class TrainingConfig(BaseModel):
             truth decouples the stage from the normal network's quality) or ``"source"`` (the
             configured normal source's output, frozen, e.g. after its own stage). At inference the
             pipeline always uses the normal source.
+        init: ``slot -> saved pipeline`` (a run, model or checkpoint directory): that component's
+            weights are loaded from there before training (same component and options required,
+            :func:`graspkit.pipeline.checkpoint.load_component_weights`), e.g. one detector shared
+            by the models with and without normals; leave its stage out of ``stages`` to keep it.
+        augment: photometric augmentation of the training images of every stage
+            (:mod:`graspkit.train.augment`; off by default; never applied to held-out images).
         max_steps: stop once this many optimizer steps have run in total (counted across stages
             and resumptions), after finishing the image batch that reaches it; a checkpoint is
             written and ``resume=true`` continues. None: run to the end.
@@ -147,6 +154,8 @@ class TrainingConfig(BaseModel):
     detector: StageConfig = Field(default_factory=StageConfig)
     normals: StageConfig = Field(default_factory=StageConfig)
     dwa: DWAStageConfig = Field(default_factory=DWAStageConfig)
+    augment: AugmentConfig = Field(default_factory=AugmentConfig)
+    init: dict[Literal["detector", "normal_source", "head"], str | None] = Field(default_factory=dict)
     max_steps: PositiveInt | None = None
     checkpoint_every_n_steps: PositiveInt | None = None
     keep_checkpoints: PositiveInt = 2

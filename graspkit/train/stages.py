@@ -6,12 +6,15 @@ networks separately).
   detector's cell convention, :mod:`graspkit.data.heatmaps`; the strides must agree).
 * ``normals`` — the normal network, Bae et al.'s NLL (:meth:`LearnedNormalSource.loss`) on the
   ground-truth normal map; skipped for sources that are not trainable.
-* ``dwa`` — the per-keypoint head on crops at the *ground-truth* keypoints
+* ``dwa`` — the head (named after the paper's DWA network). A crop head trains on crops at the *ground-truth* keypoints
   (``batch["keypoints"]`` where ``batch["keypoint_mask"]``), targets ``batch["fields"]`` for the
   head's field names, L2 per field (:meth:`DWAHead.loss`). Crops are RGB ‖ normals exactly as the
   pipeline builds them (:func:`graspkit.components.crops.keypoint_crops` with the pipeline's
   ``crop`` settings); the normal channels are the ground-truth map (``dwa_normals="gt"``) or the
   frozen normal source's prediction (``"source"``); 3-channel crops when the source has none.
+  A dense head (``input_kind == "image"``, :class:`~graspkit.components.dense.DenseFieldHead`)
+  takes one step per image batch on the whole images (the same image ‖ normal channels) with
+  its own loss (dense depth + fields at the ground-truth keypoints).
 
 A stage's :meth:`Stage.losses` is a generator over the optimizer steps of one image batch: it
 yields ``(loss, logs, n_items)`` and the trainer runs ``backward`` / ``step`` before resuming it.
@@ -116,13 +119,21 @@ class NormalsStage(Stage):
 
 class DWAStage(Stage):
     name = "dwa"
-    unit = "crops"
     variable_steps = True
 
     def __init__(self, pipeline: nn.Module, conf: Any) -> None:
         super().__init__(pipeline, conf)
         self.crops_per_step = int(conf.train.dwa.batch_size)
         self.normal_mode = conf.train.dwa_normals
+        if conf.train.dwa.scheduler == "onecycle" and not self.dense:
+            raise ConfigError(
+                "train.dwa.scheduler: 'onecycle' needs a fixed number of steps per epoch, which a crop head "
+                "does not have (its steps depend on the keypoints); use it with head=dense"
+            )
+
+    @property
+    def unit(self) -> str:  # type: ignore[override]
+        return "images" if self.dense else "crops"
 
     @property
     def module(self) -> nn.Module:
@@ -132,7 +143,15 @@ class DWAStage(Stage):
     def images_per_batch(self) -> int:
         return int(self.conf.train.dwa.images_per_batch)
 
+    @property
+    def dense(self) -> bool:
+        """The head reads whole images (:class:`~graspkit.components.dense.DenseFieldHead`): one
+        step per image batch instead of one per chunk of crops."""
+        return getattr(self.module, "input_kind", "crops") == "image"
+
     def n_steps(self, batch: Batch) -> int:
+        if self.dense:
+            return 1
         k = int(batch["keypoint_mask"].sum())
         if k < 2:
             return 0
@@ -159,6 +178,9 @@ class DWAStage(Stage):
         step so every rank takes part in every gradient all-reduce."""
         from graspkit.components.heads import dwa_l2_terms
 
+        if self.dense:
+            yield from self.dense_losses(batch, forward)
+            return
         mask = batch["keypoint_mask"]
         kps = batch["keypoints"][mask]
         bidx = torch.nonzero(mask, as_tuple=True)[0]
@@ -191,6 +213,25 @@ class DWAStage(Stage):
                 continue
             terms = {f"loss_{n}": v.detach() for n, v in dwa_l2_terms(pred, tgt).items()}
             yield loss, {"loss": loss.detach(), **terms}, int(idx.numel())
+
+    def dense_losses(self, batch: Batch, forward: nn.Module) -> Iterator[StepOutput]:
+        """One step on the whole image batch: the dense head's maps from the image (and normal
+        channels, as for crops), its loss at the ground-truth keypoints and on every depth pixel."""
+        from graspkit.components.dense import plane_depth_at_keypoints
+
+        mask = batch["keypoint_mask"]
+        kps = batch["keypoints"][mask].to(batch["image"].dtype)
+        bidx = torch.nonzero(mask, as_tuple=True)[0]
+        maps = self.crop_maps(batch)
+        plane = self.pipeline.plane_depth(batch)
+        out = forward(maps, plane)
+        height = self.pipeline.table_height
+        at_kp = plane_depth_at_keypoints(batch, kps, bidx, height=height)
+        targets = {n: batch["fields"][n][mask] for n in self.module.field_names}
+        terms = self.module.loss_terms(out, batch, plane, kps, bidx, targets, at_kp)
+        loss = self.module.loss_from_terms(terms)
+        logs = {"loss": loss.detach(), **{f"loss_{n}": v.detach() for n, v in terms.items()}}
+        yield loss, logs, int(batch["image"].shape[0])
 
 
 STAGES: dict[str, type[Stage]] = {"detector": DetectorStage, "normals": NormalsStage, "dwa": DWAStage}

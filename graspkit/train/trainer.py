@@ -40,6 +40,7 @@ from graspkit.data.dataset import move_to_device
 from graspkit.io import atomic_write_json, atomic_write_text
 from graspkit.progress import progress
 from graspkit.train import runtime as rt
+from graspkit.train.augment import augment_batch
 from graspkit.train.checkpoint import (
     CONFIG_FILE,
     MODEL_DIR,
@@ -129,7 +130,10 @@ def _datasets(conf: TrainConfig, representation: Any) -> tuple[Any, Any]:
 
 
 def _check_crops(pipeline: nn.Module, in_chans: int) -> None:
-    """One dry forward of the head on a crop of the configured size (e.g. Swin-B needs 112 px)."""
+    """One dry forward of the head on a crop of the configured size (e.g. Swin-B needs 112 px);
+    nothing to check for a dense head (it reads whole images)."""
+    if getattr(pipeline.head, "input_kind", "crops") == "image":
+        return
     size = pipeline.crop.size
     was = pipeline.head.training
     pipeline.head.eval()
@@ -177,6 +181,23 @@ class _Writer:
 
 
 # ----------------------------------------------------------------------------------- the trainer
+def _step_with_warmup(optimizer: Any, step: int, warmup_steps: int) -> None:
+    """``optimizer.step()``, with every group's learning rate scaled by ``(step + 1) / warmup_steps``
+    while ``step < warmup_steps`` (restored afterwards, so schedulers see their own rates)."""
+    if step >= warmup_steps:
+        optimizer.step()
+        return
+    factor = (step + 1) / warmup_steps
+    saved = [g["lr"] for g in optimizer.param_groups]
+    for g in optimizer.param_groups:
+        g["lr"] = g["lr"] * factor
+    try:
+        optimizer.step()
+    finally:
+        for g, lr in zip(optimizer.param_groups, saved, strict=True):
+            g["lr"] = lr
+
+
 class Trainer:
     """The state of one training run (use :func:`run_training`)."""
 
@@ -191,6 +212,16 @@ class Trainer:
         self.pipeline_config = conf.pipeline_config()
         torch.manual_seed(conf.seed)  # deterministic initial weights
         self.pipeline = GraspPipeline.from_config(self.pipeline_config).to(self.device)
+        if conf.train.init:
+            from graspkit.pipeline.checkpoint import load_component_weights
+
+            saved = self.pipeline_config.model_dump(mode="json")
+            for slot, path in conf.train.init.items():
+                if path is None:
+                    continue
+                where = load_component_weights(self.pipeline, slot, path, expected=saved[slot])
+                if dist.is_main:
+                    print(f"init: {slot} weights from {where}")
         self.in_chans = 3 + int(getattr(self.pipeline.normal_source, "out_channels", 0))
         _check_crops(self.pipeline, self.in_chans)
         self.train_set, self.test_set = _datasets(conf, self.pipeline.representation)
@@ -319,6 +350,8 @@ class Trainer:
             for bi, raw in enumerate(loader, start=start):
                 torch.manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi))
                 batch = move_to_device(raw, self.device)
+                aug = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 4))
+                batch = augment_batch(batch, conf.train.augment, aug)
                 gen = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 1))
                 # a stage whose step count depends on the batch (dwa) takes the maximum over ranks, so
                 # every rank joins every gradient all-reduce
@@ -330,7 +363,7 @@ class Trainer:
                     loss.backward()
                     if cfg.grad_clip_norm is not None:
                         torch.nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip_norm)
-                    optimizer.step()
+                    _step_with_warmup(optimizer, rec["steps"], cfg.warmup_steps)
                     if cfg.scheduler == "onecycle":
                         scheduler.step()
                     self.position.global_step += 1

@@ -22,6 +22,13 @@ TINY_MODELS: tuple[str, ...] = (
     "crop.radius=8",
 )
 
+TINY_DENSE_MODELS: tuple[str, ...] = (
+    f"backbone={TINY_BACKBONE}",
+    "head.options.neck_channels=8",
+    "head.options.head_channels=8",
+)
+"""The tiny models with ``head=dense`` (no crops; its own neck and branch widths)."""
+
 
 class _TinyBackbonePlugin:
     """An in-process plugin, registered the way a third party's would be (no installation)."""
@@ -68,11 +75,13 @@ def tiny_overrides(tiny_root) -> Callable[..., list[str]]:
     (train and held-out root are the same folder: these tests check mechanics, not generalisation)."""
 
     def make(out_dir: Path | str | None, *extra: str) -> list[str]:
-        choice = {e.split("=")[0]: e.split("=", 1)[1] for e in extra if e.startswith(("detector=", "normal_source="))}
+        choice = {e.split("=")[0]: e.split("=", 1)[1] for e in extra
+                  if e.startswith(("detector=", "normal_source=", "head="))}  # fmt: skip
+        models = TINY_MODELS if choice.get("head", "dwa") == "dwa" else TINY_DENSE_MODELS
         base = [
             f"data.train={tiny_root}",
             f"data.test={tiny_root}",
-            *TINY_MODELS,
+            *models,
             *(TINY_DETECTOR if choice.get("detector", "heatmap") == "heatmap" else ()),
             *(TINY_NORMALS if choice.get("normal_source", "learned") == "learned" else ()),
             "train.detector.epochs=1",

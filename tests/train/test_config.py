@@ -68,7 +68,6 @@ def test_pipeline_config_drops_the_head_options_the_pipeline_supplies():
         (["train.detector.scheduler=multistep"], "needs milestones"),
         (["train.detector.milestones=[3]"], "only used by scheduler"),
         (["train.dwa.batch_size=1"], "BatchNorm"),
-        (["train.dwa.scheduler=onecycle"], "onecycle"),
         (["train.detector.lr=0"], "train.detector.lr"),
         (["eval.objective=accuracy"], "objective"),
         (["device=tpu"], "device"),

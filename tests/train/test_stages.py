@@ -180,3 +180,33 @@ def test_single_process_distributed_info(monkeypatch):
     assert (info.rank, info.world_size, info.enabled, info.is_main) == (0, 1, False, True)
     assert info.device.type == "cpu"
     assert rt.all_reduce_sum(info, [1.0, 2]) == [1.0, 2.0] and rt.broadcast_object(info, "x") == "x"
+
+
+@pytest.mark.parametrize("normal_source", ["none", "learned"])
+def test_dense_head_overfits_whole_images(tiny_config, batch, normal_source):
+    conf = tiny_config(None, "head=dense", f"normal_source={normal_source}")
+    pipeline = _pipeline(conf)
+    stage = make_stage("dwa", pipeline, conf)
+    assert stage.dense and stage.unit == "images" and stage.n_steps(batch) == 1
+    expected = {"d", "w", "phi"} | ({"n_x"} if normal_source == "none" else set())
+    assert set(stage.module.field_names) == expected
+    logs = _overfit(stage, _distinct_keypoints(batch), 40, 3e-3)
+    assert {"loss_dense_depth", *(f"loss_{n}" for n in expected)} <= set(logs[0])
+    assert logs[-1]["loss"] < logs[0]["loss"] / 4
+    # the pipeline reads the trained maps at the keypoints: predicted depth at the ground-truth
+    # keypoints is closer to the truth than the initial 0.9-of-the-table guess
+    mask = batch["keypoint_mask"]
+    kps, bidx = batch["keypoints"][mask], torch.nonzero(mask, as_tuple=True)[0]
+    fields, _ = pipeline.keypoint_fields(batch, kps, bidx)
+    err = (torch.log(fields["d"]) - torch.log(batch["fields"]["d"][mask])).abs().mean()
+    assert float(err) < 0.05
+
+
+def test_a_crop_head_refuses_onecycle(tiny_config):
+    from graspkit.core.errors import ConfigError
+
+    conf = tiny_config(None, "train.dwa.scheduler=onecycle")
+    with pytest.raises(ConfigError, match="onecycle"):
+        make_stage("dwa", _pipeline(conf), conf)
+    dense = tiny_config(None, "head=dense", "train.dwa.scheduler=onecycle")
+    assert make_stage("dwa", _pipeline(dense), dense).dense

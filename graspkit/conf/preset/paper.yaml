@@ -27,6 +27,7 @@ train:
     scheduler: none
     milestones: []
     grad_clip_norm: null
+    warmup_steps: 0
   normals:
     epochs: 30
     batch_size: 4
@@ -38,6 +39,7 @@ train:
     final_div_factor: 1.0e4
     milestones: []
     grad_clip_norm: 0.1
+    warmup_steps: 0
   dwa:
     epochs: 30
     batch_size: 32
@@ -49,3 +51,4 @@ train:
     milestones: [15, 20]
     gamma: 0.1
     grad_clip_norm: null
+    warmup_steps: 0

@@ -14,6 +14,7 @@ train:
     scheduler: none
     milestones: []
     grad_clip_norm: null
+    warmup_steps: 0
   normals:
     epochs: 4
     batch_size: 2
@@ -23,6 +24,7 @@ train:
     scheduler: none
     milestones: []
     grad_clip_norm: null
+    warmup_steps: 0
   dwa:
     epochs: 4
     batch_size: 32          # crops per optimizer step
@@ -33,3 +35,4 @@ train:
     scheduler: none
     milestones: []
     grad_clip_norm: null
+    warmup_steps: 0

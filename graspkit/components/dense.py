@@ -1,0 +1,329 @@
+"""A dense geometry head: one encoder-decoder pass regresses per-pixel field maps, read at keypoints.
+
+Beside the paper's crop head (:class:`~graspkit.components.heads.DWAHead`, one backbone pass per
+keypoint crop), :class:`DenseFieldHead` is CenterNet-style: a timm ``features_only`` backbone on
+the whole image, the detector's upsampling neck to stride ``s`` (4), and a ``3x3 conv, ReLU, 1x1
+conv`` branch per field, giving a map of every regressed field at every cell. The fields of a
+detection are the maps sampled bilinearly at its keypoint (cell ``(i, j)`` is centred on pixel
+``(j s, i s)``, :mod:`graspkit.data.heatmaps`' convention). Two things a crop cannot give:
+
+* **context**: the receptive field covers the image, so the network sees where an object stands
+  on the table, not only a 49-pixel window around the contact;
+* **the known table plane** (:mod:`graspkit.components.plane`): its z-depth at every pixel is an
+  input channel, and depth is regressed as the ratio to it, ``d = plane_depth(p) * ratio`` with
+  ``log ratio = -softplus(x) <= 0`` -- exact where the surface is the table, bounded by it
+  everywhere else (every point on or above the plane lies in front of it along the ray). The
+  plane depth at a keypoint is computed in closed form at the keypoint's own pixel, not
+  interpolated.
+
+Supervision (:meth:`DenseFieldHead.loss`): the depth ratio on *every* pixel with ground-truth
+depth (object cells weight 1, table cells ``table_weight``), and every regressed field at the
+ground-truth keypoints. Each term is an L1 error in units of a tolerance (``tolerances``:
+0.02 in log depth, about 1 cm at 0.5 m; 0.01 m of width; 0.1 rad of angle or of a unit vector's
+chord), so a term of 1 means "off by one tolerance on average".
+
+Output parameterisation by field (the role-based :func:`~graspkit.components.heads.default_activation`):
+``"depth"`` as above; ``"width"`` ``sigmoid(x) * max_width``; ``"angle"`` ``sigmoid(x) * pi``;
+``"unit"`` ``x / |x|`` over the field's components; ``"identity"`` as is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from graspkit.components.backbones import build_backbone
+from graspkit.components.crops import sample_at_pixels
+from graspkit.components.detectors import IMAGENET_MEAN, IMAGENET_STD, _conv_bn_relu, neck_forward, neck_levels
+from graspkit.components.heads import ACTIVATIONS, default_activation
+from graspkit.components.layers import halve_resolution
+from graspkit.components.plane import plane_depth
+from graspkit.core.checks import check_shape
+from graspkit.core.errors import FieldError, WidthError
+from graspkit.core.representation import FieldSpec
+
+__all__ = ["DEFAULT_TOLERANCES", "DenseFieldHead", "plane_depth_at_keypoints"]
+
+DEFAULT_TOLERANCES: dict[str, float] = {"depth": 0.02, "width": 0.01, "angle": 0.1, "unit": 0.1, "identity": 1.0}
+"""Loss tolerance per activation kind (log depth; m; rad; chord; the field's units)."""
+
+PLANE_INPUT_CLIP = 2.0
+"""Plane depths (m) are clipped to this before they enter the network (no plane: ``max_depth``)."""
+
+
+def plane_depth_at_keypoints(
+    batch: Mapping[str, Any], keypoints: Tensor, batch_index: Tensor, *, height: float = 0.0, max_depth: float = 5.0
+) -> Tensor:
+    """``(K,)`` z-depth (m) of the table plane at each keypoint's own pixel (closed form,
+    :func:`graspkit.components.plane.plane_depth`), from the batch's ``K``, ``T_base_from_cam``
+    and ``platform_normal`` (default ``+z``) of image ``batch_index``."""
+    if keypoints.shape[0] == 0:
+        return keypoints.new_zeros((0,))
+    b = batch_index.long().to(keypoints.device)
+    K = torch.as_tensor(batch["K"]).to(keypoints.device)[b]
+    T = torch.as_tensor(batch["T_base_from_cam"]).to(keypoints.device)[b]
+    normal = batch.get("platform_normal")
+    n = None if normal is None else torch.as_tensor(normal).to(keypoints.device)[b]
+    depth, _ = plane_depth(K, T, keypoints[:, None, :], normal=n, height=height, max_depth=max_depth)
+    return depth[:, 0]
+
+
+class DenseFieldHead(nn.Module):
+    """Dense field regression: ``maps (B, in_chans, H, W)`` + plane depth -> per-cell field maps.
+
+    Args:
+        fields: the fields to regress (names unique).
+        max_width: the gripper's maximum opening, m.
+        backbone: a registered backbone or timm model name (``features_only``, reductions doubling
+            up to 32, e.g. ``"resnet18"``, ``"mobilenetv3_large_100"``); randomly initialised.
+        in_chans: image channels (3 RGB + the normal source's channels); the plane depth is one
+            more channel the head adds itself.
+        stride: output stride of the maps on the network's input (a backbone reduction).
+        downsample: ``1`` or ``2``: the network reads the image at ``1 / downsample`` resolution
+            (a ``[1, 2, 1]`` tent filter, then every other pixel, so input pixel ``k`` is image
+            pixel ``2k`` exactly); the maps then have stride ``stride * downsample`` in image
+            pixels. ``2`` is four times cheaper.
+        neck_channels, head_channels: widths of the neck and of each field's branch.
+        plane_input: feed the plane depth as an input channel (the depth ratio is always relative
+            to the plane).
+        table_weight: weight of table cells in the dense depth term (object cells: 1).
+        tolerances: per activation kind, see :data:`DEFAULT_TOLERANCES`.
+        loss_weights: per field (default 1), and ``"dense_depth"`` for the dense term.
+        activations: per-field overrides of the activation kind.
+        max_plane_depth: depth (m) used where a ray misses the plane.
+        backbone_kwargs: extra backbone options.
+    """
+
+    input_kind: ClassVar[str] = "image"
+
+    def __init__(
+        self,
+        fields: Sequence[FieldSpec],
+        *,
+        max_width: float,
+        backbone: str = "resnet18",
+        in_chans: int = 3,
+        stride: int = 4,
+        downsample: int = 1,
+        neck_channels: int = 64,
+        head_channels: int = 64,
+        plane_input: bool = True,
+        table_weight: float = 0.1,
+        tolerances: Mapping[str, float] | None = None,
+        loss_weights: Mapping[str, float] | None = None,
+        activations: Mapping[str, str] | None = None,
+        max_plane_depth: float = 5.0,
+        backbone_kwargs: Mapping[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        fields = tuple(fields)
+        if not fields or not all(isinstance(f, FieldSpec) for f in fields):
+            raise FieldError(f"fields: need a non-empty sequence of FieldSpec, got {fields!r}")
+        names = [f.name for f in fields]
+        if len(set(names)) != len(names):
+            raise FieldError(f"fields: duplicate names in {names}")
+        if isinstance(max_width, bool) or not (isinstance(max_width, int | float) and math.isfinite(max_width)
+                                               and max_width > 0):  # fmt: skip
+            raise WidthError(f"max_width: must be a finite number > 0 m, got {max_width!r}")
+        if isinstance(in_chans, bool) or not isinstance(in_chans, int) or in_chans < 1:
+            raise FieldError(f"in_chans: must be an integer >= 1, got {in_chans!r}")
+        if not table_weight >= 0:
+            raise FieldError(f"table_weight: must be >= 0, got {table_weight!r}")
+        overrides = dict(activations or {})
+        unknown = sorted(set(overrides) - set(names))
+        if unknown:
+            raise FieldError(f"activations: unknown fields {unknown}; head fields are {names}")
+        self.activations: dict[str, str] = {}
+        for f in fields:
+            kind = overrides.get(f.name, default_activation(f))
+            if kind not in ACTIVATIONS:
+                raise FieldError(f"activations[{f.name!r}]: expected one of {list(ACTIVATIONS)}, got {kind!r}")
+            if kind == "unit" and (len(f.shape) != 1 or f.shape[0] < 2):
+                raise FieldError(f"activations[{f.name!r}]: 'unit' needs a vector field, shape is {f.shape}")
+            self.activations[f.name] = kind
+        tol = {**DEFAULT_TOLERANCES, **dict(tolerances or {})}
+        bad = {k: v for k, v in tol.items() if k not in DEFAULT_TOLERANCES or not (math.isfinite(v) and v > 0)}
+        if bad:
+            raise FieldError(f"tolerances: need positive values for kinds {list(DEFAULT_TOLERANCES)}, got {bad}")
+        self.tolerances = {k: float(v) for k, v in tol.items()}
+        weights = dict(loss_weights or {})
+        unknown = sorted(set(weights) - set(names) - {"dense_depth"})
+        if unknown:
+            raise FieldError(f"loss_weights: unknown keys {unknown}; fields are {names} (+ 'dense_depth')")
+        if any(not (math.isfinite(float(w)) and float(w) >= 0) for w in weights.values()):
+            raise FieldError(f"loss_weights: must be finite and >= 0, got {weights}")
+        self.loss_weights = {n: float(weights.get(n, 1.0)) for n in [*names, "dense_depth"]}
+        self.fields = fields
+        self.max_width = float(max_width)
+        self.in_chans = in_chans
+        if downsample not in (1, 2) or isinstance(downsample, bool):
+            raise FieldError(f"downsample: must be 1 or 2, got {downsample!r}")
+        self.downsample = int(downsample)
+        self.net_stride = int(stride)
+        self.stride = int(stride) * self.downsample  # of the maps, in image pixels
+        self.plane_input = bool(plane_input)
+        self.table_weight = float(table_weight)
+        self.max_plane_depth = float(max_plane_depth)
+        self.depth_fields = tuple(f.name for f in fields if self.activations[f.name] == "depth")
+        net_in = in_chans + int(self.plane_input)
+        self.backbone = build_backbone(backbone, in_chans=net_in, features_only=True, **dict(backbone_kwargs or {}))
+        self.levels, channels, _ = neck_levels(self.backbone, self.net_stride, backbone)
+        self.lateral = nn.ModuleList(nn.Conv2d(c, neck_channels, 1) for c in channels)
+        self.fuse = nn.ModuleList(_conv_bn_relu(neck_channels, neck_channels) for _ in channels)
+        self.branches = nn.ModuleDict(
+            {
+                f.name: nn.Sequential(
+                    nn.Conv2d(neck_channels, head_channels, 3, padding=1),
+                    nn.ReLU(inplace=True),
+                    nn.Conv2d(head_channels, math.prod(f.shape), 1),
+                )
+                for f in fields
+            }
+        )
+        for name in self.depth_fields:  # start near the table: ratio exp(-softplus(b)) ~ 0.9
+            nn.init.constant_(self.branches[name][-1].bias, math.log(math.expm1(-math.log(0.9))))
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1), persistent=False)
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fields)
+
+    def forward(self, maps: Tensor, plane: Tensor) -> dict[str, Tensor]:
+        """Field maps at stride ``s``.
+
+        Args:
+            maps: ``(B, in_chans, H, W)``: RGB in ``[0, 1]`` (normalised here with the ImageNet
+                statistics) and the normal source's channels.
+            plane: ``(B, 1, H, W)`` the table plane's z-depth, m (:func:`~graspkit.components.plane.plane_depth_map`).
+        Returns:
+            ``{name: (B, *shape, h, w)}`` with ``(h, w) = (ceil(H/s), ceil(W/s))``, activated; a
+            depth field's map is the log ratio to the plane depth (``<= 0``), not metres.
+        """
+        check_shape(maps, (self.in_chans, None, None), "maps", batch_ndim=1)
+        B, _, H, W = maps.shape
+        check_shape(plane, (1, H, W), "plane", batch_ndim=1)
+        rgb = (maps[:, :3] - self.mean.to(maps.dtype)) / self.std.to(maps.dtype)
+        parts = [rgb, maps[:, 3:]]
+        if self.plane_input:
+            parts.append(plane.to(maps.dtype).clamp(max=PLANE_INPUT_CLIP) - 0.5)
+        x = torch.cat(parts, dim=1)
+        if self.downsample == 2:
+            x = halve_resolution(x)
+        h_in, w_in = x.shape[-2:]
+        x = F.pad(x, (0, -w_in % 32, 0, -h_in % 32))
+        feats = self.backbone(x)
+        y = neck_forward([feats[i] for i in self.levels], self.lateral, self.fuse)
+        h, w = -(-H // self.stride), -(-W // self.stride)
+        y = y[..., :h, :w]
+        if y.shape[-2:] != (h, w):
+            raise FieldError(f"maps: expected ({h}, {w}) cells from a {H}x{W} image, got {tuple(y.shape[-2:])}")
+        out: dict[str, Tensor] = {}
+        for f in self.fields:
+            z = self.branches[f.name](y).reshape(B, *f.shape, h, w)
+            out[f.name] = self._activate(self.activations[f.name], z, len(f.shape))
+        return out
+
+    def _activate(self, kind: str, x: Tensor, n_dims: int) -> Tensor:
+        if kind == "depth":
+            return -F.softplus(x)
+        if kind == "width":
+            return torch.sigmoid(x) * self.max_width
+        if kind == "angle":
+            return torch.sigmoid(x) * math.pi
+        if kind == "unit":
+            return F.normalize(x, dim=1, eps=1e-12)
+        return x
+
+    def at_pixels(
+        self, out: Mapping[str, Tensor], keypoints: Tensor, batch_index: Tensor, plane_at_keypoints: Tensor
+    ) -> dict[str, Tensor]:
+        """The fields at ``keypoints (K, 2)`` px of images ``batch_index (K,)``: ``{name: (K, *shape)}``
+        in the fields' units (depth ``= plane_at_keypoints * exp(log ratio)``, m); differentiable."""
+        check_shape(keypoints, (2,), "keypoints", batch_ndim=1)
+        cells = keypoints.to(next(iter(out.values())).dtype) / self.stride
+        if keypoints.shape[0] == 0:
+            return {f.name: cells.new_zeros((0, *f.shape)) for f in self.fields}
+        result: dict[str, Tensor] = {}
+        for f in self.fields:
+            m = out[f.name]
+            flat = m.reshape(m.shape[0], -1, *m.shape[-2:])
+            v = sample_at_pixels(flat, cells, batch_index).reshape(-1, *f.shape)
+            kind = self.activations[f.name]
+            if kind == "depth":
+                v = plane_at_keypoints.to(v.dtype) * torch.exp(v)
+            elif kind == "unit":
+                v = F.normalize(v, dim=-1, eps=1e-12)
+            result[f.name] = v
+        return result
+
+    def loss_terms(
+        self,
+        out: Mapping[str, Tensor],
+        batch: Mapping[str, Any],
+        plane: Tensor,
+        keypoints: Tensor,
+        batch_index: Tensor,
+        targets: Mapping[str, Tensor],
+        plane_at_keypoints: Tensor,
+    ) -> dict[str, Tensor]:
+        """Per-term losses (see the module docstring): ``"dense_depth"`` (when the head regresses
+        depth and the batch has ``"depth"``) and one per field at the keypoints."""
+        terms: dict[str, Tensor] = {}
+        ref = next(iter(out.values()))
+        if self.depth_fields and "depth" in batch:
+            s = self.stride
+            gt = batch["depth"][:, :, ::s, ::s].to(ref.dtype)
+            pl = plane[:, :, ::s, ::s].to(ref.dtype)
+            pred = out[self.depth_fields[0]][:, None]  # (B, 1, h, w) like the targets
+            ok = (gt > 0) & (pl < self.max_plane_depth)
+            weight = ok.to(ref.dtype)
+            if "instance" in batch:
+                inst = torch.as_tensor(batch["instance"]).to(ref.device)[:, None, ::s, ::s]
+                weight = weight * torch.where(inst > 0, 1.0, self.table_weight).to(ref.dtype)
+            target = torch.log(torch.where(ok, gt, pl).clamp(min=1e-6) / pl.clamp(min=1e-6)).clamp(max=0.0)
+            err = (pred - target).abs() / self.tolerances["depth"]
+            terms["dense_depth"] = (err * weight).sum() / weight.sum().clamp(min=1.0)
+        pred_k = self.at_pixels(out, keypoints, batch_index, plane_at_keypoints)
+        for f in self.fields:
+            kind = self.activations[f.name]
+            p, t = pred_k[f.name], targets[f.name].to(ref.dtype)
+            if kind == "depth":
+                e = (torch.log(p.clamp(min=1e-6)) - torch.log(t.clamp(min=1e-6))).abs()
+            elif kind == "unit":
+                e = torch.linalg.vector_norm(p - t, dim=-1)
+            else:
+                e = (p - t).abs().reshape(p.shape[0], max(1, math.prod(f.shape))).mean(dim=-1)
+            e = e / self.tolerances[kind]
+            terms[f.name] = e.mean() if e.numel() else ref.sum() * 0.0
+        return terms
+
+    def loss(
+        self,
+        out: Mapping[str, Tensor],
+        batch: Mapping[str, Any],
+        plane: Tensor,
+        keypoints: Tensor,
+        batch_index: Tensor,
+        targets: Mapping[str, Tensor],
+        plane_at_keypoints: Tensor,
+    ) -> Tensor:
+        """The weighted sum of :meth:`loss_terms` (same arguments)."""
+        return self.loss_from_terms(
+            self.loss_terms(out, batch, plane, keypoints, batch_index, targets, plane_at_keypoints)
+        )
+
+    def loss_from_terms(self, terms: Mapping[str, Tensor]) -> Tensor:
+        """``sum_t loss_weights[t] * terms[t]``."""
+        total: Tensor | None = None
+        for name, term in terms.items():
+            part = self.loss_weights[name] * term
+            total = part if total is None else total + part
+        if total is None:
+            raise FieldError("loss: no terms")
+        return total

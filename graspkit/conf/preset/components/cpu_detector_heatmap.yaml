@@ -1,0 +1,3 @@
+# preset=cpu, detector=heatmap: the network reads the image at half resolution (heatmap stride 8 px).
+backbone: resnet18
+downsample: 2

@@ -1,0 +1,215 @@
+"""The table-plane depth (closed form vs. the plane equation) and the dense field head."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from graspkit.components.dense import DenseFieldHead, plane_depth_at_keypoints
+from graspkit.components.layers import halve_resolution
+from graspkit.components.plane import plane_depth, plane_depth_map
+from graspkit.core.errors import FieldError
+from graspkit.core.representation import FieldSpec
+
+
+def _look_at(eye, target=(0.0, 0.0, 0.0)):
+    """``T_base_from_cam`` of an OpenCV camera at ``eye`` looking at ``target`` (base +z up)."""
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x = x / np.linalg.norm(x) if np.linalg.norm(x) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, z], axis=1)
+    T[:3, 3] = eye
+    return T
+
+
+K1 = torch.tensor([[[100.0, 0.0, 50.0], [0.0, 100.0, 40.0], [0.0, 0.0, 1.0]]], dtype=torch.float64)
+
+
+def test_straight_down_camera_hand_worked():
+    # a camera 0.8 m above the plane z = 0.1 looking straight down: every pixel's z-depth is 0.7
+    T = torch.from_numpy(_look_at((0.0, 0.0, 0.8), (0.0, 0.0, 0.0)))[None]
+    uv = torch.tensor([[[50.0, 40.0], [0.0, 0.0], [99.0, 79.0]]], dtype=torch.float64)
+    depth, valid = plane_depth(K1, T, uv, height=0.1)
+    assert valid.all()
+    assert torch.allclose(depth, torch.full_like(depth, 0.7), atol=1e-12)
+
+
+def test_tilted_camera_hand_worked():
+    # camera at (0, -1, 1) looking at the origin (45 deg down): the centre ray meets z = 0 at the
+    # origin, at distance sqrt(2), which is its z-depth (the principal ray)
+    T = torch.from_numpy(_look_at((0.0, -1.0, 1.0)))[None]
+    depth, valid = plane_depth(K1, T, torch.tensor([[[50.0, 40.0]]], dtype=torch.float64))
+    assert bool(valid.all()) and math.isclose(float(depth), math.sqrt(2.0), rel_tol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(0.3, 1.5), st.floats(20.0, 80.0), st.floats(0.0, 360.0), st.floats(-0.05, 0.05),
+    st.floats(0.0, 99.0), st.floats(0.0, 79.0),
+)  # fmt: skip
+def test_points_at_the_plane_depth_lie_on_the_plane(radius, elevation, azimuth, height, u, v):
+    el, az = math.radians(elevation), math.radians(azimuth)
+    eye = radius * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    T = _look_at(eye)
+    depth, valid = plane_depth(K1, torch.from_numpy(T)[None], torch.tensor([[[u, v]]], dtype=torch.float64),
+                               height=height)  # fmt: skip
+    ray = np.linalg.solve(K1[0].numpy(), [u, v, 1.0])
+    if bool(valid[0, 0]):
+        p = T[:3, :3] @ (float(depth[0, 0]) * ray) + T[:3, 3]
+        assert abs(p[2] - height) < 1e-9
+        assert float(depth[0, 0]) > 0
+    else:  # the ray does not go down towards the plane, only grazes it, or meets it beyond 5 m
+        down = -(T[:3, :3] @ ray)[2]
+        assert down / np.linalg.norm(ray) <= 1e-3 + 1e-12 or (T[2, 3] - height) / down > 5.0 - 1e-9
+        assert float(depth[0, 0]) == 5.0
+
+
+def test_rays_above_the_horizon_are_invalid():
+    T = torch.from_numpy(_look_at((0.0, 0.0, 0.5), (1.0, 0.0, 0.6)))[None]  # looking slightly up
+    depth, valid = plane_depth(K1, T, torch.tensor([[[50.0, 0.0]]], dtype=torch.float64), max_depth=4.0)
+    assert not bool(valid[0, 0]) and float(depth[0, 0]) == 4.0
+
+
+def test_plane_depth_map_follows_the_cell_convention():
+    T = torch.from_numpy(_look_at((0.2, -0.5, 0.6)))[None]
+    dmap, vmap = plane_depth_map(K1, T, (80, 100), stride=4)
+    assert dmap.shape == (1, 1, 20, 25) and bool(vmap.all())
+    i, j = 7, 11
+    d, _ = plane_depth(K1, T, torch.tensor([[[4.0 * j, 4.0 * i]]], dtype=torch.float64))
+    assert float(dmap[0, 0, i, j]) == pytest.approx(float(d), abs=1e-12)
+
+
+def test_halve_centres_sample_k_on_pixel_2k():
+    ramp = torch.arange(20, dtype=torch.float64).expand(1, 1, 10, 20).clone()
+    half = halve_resolution(ramp)
+    assert half.shape == (1, 1, 5, 10)
+    assert torch.allclose(half[0, 0, 2, 1:], 2.0 * torch.arange(1, 10, dtype=torch.float64))  # interior exact
+
+
+FIELDS = (
+    FieldSpec("d", (), "m", "camera", "depth", role="depth"),
+    FieldSpec("w", (), "m", "none", "width", role="width"),
+    FieldSpec("phi", (), "rad", "base", "angle", role="angle"),
+    FieldSpec("n_x", (3,), "1", "camera", "closing axis", role="closing_direction"),
+)
+
+
+def _head(**kw):
+    torch.manual_seed(0)
+    return DenseFieldHead(FIELDS, max_width=0.08, backbone="test_resnet", neck_channels=8, head_channels=8, **kw)
+
+
+def _plane(B, H, W):
+    T = torch.from_numpy(_look_at((0.0, -0.4, 0.4))).float().expand(B, 4, 4)
+    K = K1.float().expand(B, 3, 3)
+    d, _ = plane_depth_map(K, T, (H, W))
+    return K, T, d
+
+
+@pytest.mark.parametrize("downsample", [1, 2])
+def test_dense_head_shapes_and_ranges(downsample):
+    head = _head(downsample=downsample).eval()
+    K, T, plane = _plane(2, 64, 96)
+    out = head(torch.rand(2, 3, 64, 96), plane)
+    s = 4 * downsample
+    assert head.stride == s
+    assert out["d"].shape == (2, 64 // s, 96 // s) and out["n_x"].shape == (2, 3, 64 // s, 96 // s)
+    kp = torch.tensor([[10.0, 5.5], [95.0, 63.0], [0.0, 0.0]])
+    bidx = torch.tensor([0, 1, 1])
+    at = plane_depth_at_keypoints({"K": K, "T_base_from_cam": T}, kp, bidx)
+    f = head.at_pixels(out, kp, bidx, at)
+    assert f["d"].shape == (3,) and f["n_x"].shape == (3, 3)
+    assert bool((f["d"] > 0).all() and (f["d"] <= at + 1e-6).all())  # never behind the table
+    assert bool(((f["w"] > 0) & (f["w"] < 0.08)).all() and ((f["phi"] > 0) & (f["phi"] < math.pi)).all())
+    assert torch.allclose(torch.linalg.vector_norm(f["n_x"], dim=-1), torch.ones(3), atol=1e-5)
+    # the initial depth is 0.9 of the table's (the bias)
+    assert torch.allclose(torch.exp(out["d"]).mean(), torch.tensor(0.9), atol=0.05)
+
+
+def test_dense_head_depth_at_a_keypoint_is_the_ratio_map_times_the_exact_plane_depth():
+    head = _head().eval()
+    K, T, plane = _plane(1, 64, 96)
+    out = head(torch.rand(1, 3, 64, 96), plane)
+    kp = torch.tensor([[8.0, 12.0]])  # exactly on cell (3, 2)
+    at = plane_depth_at_keypoints({"K": K, "T_base_from_cam": T}, kp, torch.tensor([0]))
+    d = head.at_pixels(out, kp, torch.tensor([0]), at)["d"]
+    assert float(d) == pytest.approx(float(at * torch.exp(out["d"][0, 3, 2])), rel=1e-6)
+    assert float(at) == pytest.approx(float(plane[0, 0, 12, 8]), rel=1e-6)
+
+
+def test_dense_head_loss_has_gradients_and_overfits():
+    head = _head().train()
+    K, T, plane = _plane(2, 64, 96)
+    g = torch.Generator().manual_seed(1)
+    image = torch.rand(2, 3, 64, 96, generator=g)
+    depth = plane * 0.8
+    instance = torch.zeros(2, 64, 96, dtype=torch.long)
+    instance[:, 20:40, 30:60] = 1
+    kp = torch.tensor([[40.0, 28.0], [50.0, 30.0], [33.0, 22.0], [57.0, 37.0]])
+    bidx = torch.tensor([0, 0, 1, 1])
+    n = torch.nn.functional.normalize(torch.randn(4, 3, generator=g), dim=-1)
+    batch = {"K": K, "T_base_from_cam": T, "depth": depth, "instance": instance}
+    at = plane_depth_at_keypoints(batch, kp, bidx)
+    targets = {"d": at * 0.8, "w": torch.tensor([0.02, 0.03, 0.04, 0.05]),
+               "phi": torch.tensor([0.5, 1.0, 1.5, 2.0]), "n_x": n}  # fmt: skip
+    opt = torch.optim.Adam(head.parameters(), lr=3e-3)
+    first = None
+    for _ in range(40):
+        terms = head.loss_terms(head(image, plane), batch, plane, kp, bidx, targets, at)
+        loss = head.loss_from_terms(terms)
+        if first is None:
+            first = {k: float(v) for k, v in terms.items()}
+            loss.backward()
+            grads = [p.grad for p in head.parameters() if p.grad is not None]
+            assert grads and all(torch.isfinite(g).all() for g in grads)
+            opt.zero_grad()
+            continue
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    last = {k: float(v) for k, v in head.loss_terms(head(image, plane), batch, plane, kp, bidx, targets, at).items()}
+    assert set(first) == {"dense_depth", "d", "w", "phi", "n_x"}
+    assert sum(last.values()) < sum(first.values()) / 4
+
+
+def test_dense_head_rejects_bad_options():
+    with pytest.raises(FieldError, match="downsample"):
+        _head(downsample=3)
+    with pytest.raises(FieldError, match="tolerances"):
+        _head(tolerances={"depth": 0.0})
+    with pytest.raises(FieldError, match="loss_weights"):
+        _head(loss_weights={"nope": 1.0})
+
+
+def test_dense_depth_term_matches_a_per_image_reference():
+    # two images with different depths: the term must pair each image's prediction with its own truth
+    head = _head().eval()
+    _, _, plane = _plane(2, 64, 96)
+    depth = torch.stack([plane[0] * 0.9, plane[1] * 0.7])
+    instance = torch.zeros(2, 64, 96, dtype=torch.long)
+    instance[0, :, :48] = 1
+    pred = torch.log(torch.tensor([0.8, 0.7])).reshape(2, 1, 1).expand(2, 16, 24).clone()
+    out = {"d": pred, "w": torch.zeros(2, 16, 24), "phi": torch.zeros(2, 16, 24), "n_x": torch.zeros(2, 3, 16, 24)}
+    batch = {"depth": depth, "instance": instance}
+    empty = torch.zeros((0, 2))
+    targets = {f.name: torch.zeros((0, *f.shape)) for f in FIELDS}
+    terms = head.loss_terms(out, batch, plane, empty, torch.zeros(0, dtype=torch.long), targets, torch.zeros(0))
+    num = den = 0.0
+    for b in range(2):  # slow reference, cell by cell
+        for i in range(16):
+            for j in range(24):
+                w = 1.0 if instance[b, 4 * i, 4 * j] > 0 else 0.1
+                t = math.log(float(depth[b, 0, 4 * i, 4 * j] / plane[b, 0, 4 * i, 4 * j]))
+                num += w * abs(float(pred[b, i, j]) - t) / 0.02
+                den += w
+    assert float(terms["dense_depth"]) == pytest.approx(num / den, rel=1e-4)
+    assert {k: float(v) for k, v in terms.items() if k != "dense_depth"} == {"d": 0.0, "w": 0.0, "phi": 0.0, "n_x": 0.0}

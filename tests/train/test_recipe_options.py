@@ -1,0 +1,105 @@
+"""Training options of the CPU recipe: component initialisation from a saved pipeline (``train.init``),
+photometric augmentation, linear warm-up, and a dense-head run end to end."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from graspkit.pipeline.checkpoint import CheckpointConfigError, load_component_weights
+from graspkit.train.augment import AugmentConfig, augment_images
+from graspkit.train.trainer import _step_with_warmup, run_training
+
+
+@pytest.fixture(scope="module")
+def dense_run(tmp_path_factory, tiny_config):
+    """A 1-epoch run of the detector and a dense head without normals on the tiny set."""
+    out = tmp_path_factory.mktemp("dense") / "run"
+    conf = tiny_config(out, "head=dense", "normal_source=none", "train.stages=[detector,dwa]",
+                       "train.augment.brightness=0.2", "train.dwa.warmup_steps=2")  # fmt: skip
+    return out, conf, run_training(conf, out, overrides=[])
+
+
+def test_a_dense_head_trains_and_predicts(dense_run, tiny_root):
+    from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
+    from graspkit.pipeline.checkpoint import load_pipeline
+
+    out, _, result = dense_run
+    assert result.completed and result.stages["dwa"]["unit"] == "images"
+    assert (out / "metrics.json").is_file()
+    pipeline = load_pipeline(out)
+    assert type(pipeline.head).__name__ == "DenseFieldHead"
+    ds = GraspSceneDataset(tiny_root)
+    pred = pipeline.predict(collate_grasp_scenes([ds[0]]))
+    assert pred.grasps[0].frame == "base" and len(pred.keypoints) == 1
+
+
+def test_init_copies_one_component_and_checks_it_is_the_same(dense_run, tiny_config, tmp_path):
+    out, _, _ = dense_run
+    conf = tiny_config(tmp_path / "b", "head=dense", "normal_source=none", "train.stages=[]",
+                       f"train.init.detector={out}", f"train.init.head={out}")  # fmt: skip
+    result = run_training(conf, tmp_path / "b", overrides=[])
+    assert result.completed
+    from safetensors.torch import load_file
+
+    a = load_file(str(out / "model" / "weights.safetensors"))
+    b = load_file(str(tmp_path / "b" / "model" / "weights.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    # a detector with other options does not take those weights
+    from graspkit.pipeline import GraspPipeline
+
+    other = tiny_config(None, "head=dense", "normal_source=none", "detector.options.head_channels=8")
+    pipe = GraspPipeline.from_config(other.pipeline_config())
+    expected = other.pipeline_config().model_dump(mode="json")["detector"]
+    with pytest.raises(CheckpointConfigError, match="do not transfer"):
+        load_component_weights(pipe, "detector", out, expected=expected)
+    with pytest.raises(CheckpointConfigError, match="not one of"):
+        load_component_weights(pipe, "backbone", out)
+
+
+def test_augmentation_is_seeded_photometric_and_off_by_default():
+    image = torch.rand(3, 3, 8, 10, generator=torch.Generator().manual_seed(0))
+    assert augment_images(image, AugmentConfig(), torch.Generator()) is image
+    cfg = AugmentConfig(brightness=0.3, contrast=0.3, saturation=0.3, noise_std=0.02)
+    a = augment_images(image, cfg, torch.Generator().manual_seed(5))
+    b = augment_images(image, cfg, torch.Generator().manual_seed(5))
+    assert torch.equal(a, b) and not torch.equal(a, image)
+    assert a.shape == image.shape and float(a.min()) >= 0.0 and float(a.max()) <= 1.0
+    # brightness alone scales each image by one factor in [0.7, 1.3]
+    only = augment_images(image * 0.5, AugmentConfig(brightness=0.3), torch.Generator().manual_seed(1))
+    ratio = only / (image * 0.5)
+    for r in ratio:
+        assert torch.allclose(r, r.flatten()[0].expand_as(r), atol=1e-5) and 0.7 <= float(r.flatten()[0]) <= 1.3
+
+
+def test_warmup_scales_the_first_steps_linearly():
+    p = torch.nn.Parameter(torch.zeros(1))
+    opt = torch.optim.SGD([p], lr=1.0)
+    moves = []
+    for step in range(5):
+        p.grad = torch.ones(1)
+        before = float(p)
+        _step_with_warmup(opt, step, 4)
+        moves.append(before - float(p))
+        assert opt.param_groups[0]["lr"] == 1.0  # restored for the scheduler
+    assert moves == pytest.approx([0.25, 0.5, 0.75, 1.0, 1.0])
+
+
+def test_half_copy_is_stamped_and_close_to_the_original(dense_run, tmp_path):
+    from safetensors.torch import load_file
+
+    from graspkit.cli import main
+    from graspkit.pipeline.checkpoint import load_pipeline, verify_checkpoint
+
+    out, _, _ = dense_run
+    assert main(["checkpoint", "half", str(out), str(tmp_path / "half")]) == 0
+    verify_checkpoint(tmp_path / "half")
+    w = load_file(str(tmp_path / "half" / "weights.safetensors"))
+    ref = load_file(str(out / "model" / "weights.safetensors"))
+    assert w.keys() == ref.keys()
+    assert all(w[k].dtype == torch.float16 for k in w if ref[k].is_floating_point())
+    a, b = load_pipeline(out), load_pipeline(tmp_path / "half")
+    sa, sb = a.state_dict(), b.state_dict()
+    assert all(
+        torch.allclose(sa[k].float(), sb[k].float(), rtol=1e-3, atol=1e-4) for k in sa if sa[k].is_floating_point()
+    )
