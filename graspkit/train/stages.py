@@ -147,7 +147,8 @@ class DWAStage(Stage):
     def dense(self) -> bool:
         """The head reads whole images (:class:`~graspkit.components.dense.DenseFieldHead`): one
         step per image batch instead of one per chunk of crops."""
-        return getattr(self.module, "input_kind", "crops") == "image"
+        head = getattr(getattr(self, "pipeline", None), "head", None)
+        return getattr(head, "input_kind", "crops") == "image"
 
     def n_steps(self, batch: Batch) -> int:
         if self.dense:

@@ -212,7 +212,7 @@ def test_registered_through_the_hook():
     reg = Registry(autoload=False)
     assert reg.pm.get_plugin("graspkit.builtin.heads") is heads_plugin
     assert reg.get("head", reg.names("head")[0]).distribution == "graspkit"
-    assert reg.names("head") == ["dwa"]
+    assert sorted(reg.names("head")) == ["dense", "dwa"]
     fields = [f for f in graspkit.get_representation("monograsp").fields if f.name not in ("p", "n_x")]
     head = reg.create("head", "dwa", fields=fields, max_width=MAX_WIDTH, backbone="resnet18", in_chans=3)
     assert isinstance(head, DWAHead) and head.in_chans == 3
