@@ -40,11 +40,11 @@ from torch import Tensor, nn
 from graspkit.components.backbones import build_backbone
 from graspkit.components.crops import sample_at_pixels
 from graspkit.components.detectors import IMAGENET_MEAN, IMAGENET_STD, _conv_bn_relu, neck_forward, neck_levels
-from graspkit.components.heads import ACTIVATIONS, default_activation
+from graspkit.components.heads import _check_weights, check_head_fields
 from graspkit.components.layers import halve_resolution
 from graspkit.components.plane import plane_depth
 from graspkit.core.checks import check_shape
-from graspkit.core.errors import FieldError, WidthError
+from graspkit.core.errors import FieldError
 from graspkit.core.representation import FieldSpec
 
 __all__ = ["DEFAULT_TOLERANCES", "DenseFieldHead", "plane_depth_at_keypoints"]
@@ -121,43 +121,16 @@ class DenseFieldHead(nn.Module):
         backbone_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
-        fields = tuple(fields)
-        if not fields or not all(isinstance(f, FieldSpec) for f in fields):
-            raise FieldError(f"fields: need a non-empty sequence of FieldSpec, got {fields!r}")
+        fields, self.activations = check_head_fields(fields, max_width, in_chans, activations)
         names = [f.name for f in fields]
-        if len(set(names)) != len(names):
-            raise FieldError(f"fields: duplicate names in {names}")
-        if isinstance(max_width, bool) or not (isinstance(max_width, int | float) and math.isfinite(max_width)
-                                               and max_width > 0):  # fmt: skip
-            raise WidthError(f"max_width: must be a finite number > 0 m, got {max_width!r}")
-        if isinstance(in_chans, bool) or not isinstance(in_chans, int) or in_chans < 1:
-            raise FieldError(f"in_chans: must be an integer >= 1, got {in_chans!r}")
         if not table_weight >= 0:
             raise FieldError(f"table_weight: must be >= 0, got {table_weight!r}")
-        overrides = dict(activations or {})
-        unknown = sorted(set(overrides) - set(names))
-        if unknown:
-            raise FieldError(f"activations: unknown fields {unknown}; head fields are {names}")
-        self.activations: dict[str, str] = {}
-        for f in fields:
-            kind = overrides.get(f.name, default_activation(f))
-            if kind not in ACTIVATIONS:
-                raise FieldError(f"activations[{f.name!r}]: expected one of {list(ACTIVATIONS)}, got {kind!r}")
-            if kind == "unit" and (len(f.shape) != 1 or f.shape[0] < 2):
-                raise FieldError(f"activations[{f.name!r}]: 'unit' needs a vector field, shape is {f.shape}")
-            self.activations[f.name] = kind
         tol = {**DEFAULT_TOLERANCES, **dict(tolerances or {})}
         bad = {k: v for k, v in tol.items() if k not in DEFAULT_TOLERANCES or not (math.isfinite(v) and v > 0)}
         if bad:
             raise FieldError(f"tolerances: need positive values for kinds {list(DEFAULT_TOLERANCES)}, got {bad}")
         self.tolerances = {k: float(v) for k, v in tol.items()}
-        weights = dict(loss_weights or {})
-        unknown = sorted(set(weights) - set(names) - {"dense_depth"})
-        if unknown:
-            raise FieldError(f"loss_weights: unknown keys {unknown}; fields are {names} (+ 'dense_depth')")
-        if any(not (math.isfinite(float(w)) and float(w) >= 0) for w in weights.values()):
-            raise FieldError(f"loss_weights: must be finite and >= 0, got {weights}")
-        self.loss_weights = {n: float(weights.get(n, 1.0)) for n in [*names, "dense_depth"]}
+        self.loss_weights = _check_weights(loss_weights, [*names, "dense_depth"], "loss_weights")
         self.fields = fields
         self.max_width = float(max_width)
         self.in_chans = in_chans

@@ -59,6 +59,45 @@ def default_activation(spec: FieldSpec) -> Activation:
     return "identity"
 
 
+def check_head_fields(
+    fields: Sequence[FieldSpec], max_width: float, in_chans: int, activations: Mapping[str, str] | None
+) -> tuple[tuple[FieldSpec, ...], dict[str, str]]:
+    """The checks every head's constructor shares: non-empty, uniquely named ``fields``; a finite
+    ``max_width > 0`` m; an integer ``in_chans >= 1``; ``activations`` overrides naming head fields
+    and valid kinds. Returns the fields as a tuple and ``{name: activation kind}``.
+
+    Raises:
+        FieldError / WidthError: naming the argument that is wrong.
+    """
+    fields = tuple(fields)
+    if not fields or not all(isinstance(f, FieldSpec) for f in fields):
+        raise FieldError(f"fields: need a non-empty sequence of FieldSpec, got {fields!r}")
+    names = [f.name for f in fields]
+    if len(set(names)) != len(names):
+        raise FieldError(f"fields: duplicate names in {names}")
+    try:
+        width_ok = not isinstance(max_width, bool) and math.isfinite(float(max_width)) and float(max_width) > 0
+    except (TypeError, ValueError):
+        width_ok = False
+    if not width_ok:
+        raise WidthError(f"max_width: must be a finite number > 0 m, got {max_width!r}")
+    if isinstance(in_chans, bool) or not isinstance(in_chans, int) or in_chans < 1:
+        raise FieldError(f"in_chans: must be an integer >= 1, got {in_chans!r}")
+    overrides = dict(activations or {})
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise FieldError(f"activations: unknown fields {unknown}; head fields are {names}")
+    kinds: dict[str, str] = {}
+    for f in fields:
+        kind = overrides.get(f.name, default_activation(f))
+        if kind not in ACTIVATIONS:
+            raise FieldError(f"activations[{f.name!r}]: expected one of {list(ACTIVATIONS)}, got {kind!r}")
+        if kind == "unit" and (len(f.shape) != 1 or f.shape[0] < 2):
+            raise FieldError(f"activations[{f.name!r}]: 'unit' needs a vector field, shape is {f.shape}")
+        kinds[f.name] = kind
+    return fields, kinds
+
+
 class DWAHead(nn.Module):
     """Per-keypoint field regression: crops ``(K, in_chans, S, S)`` -> ``{name: (K, *shape)}``.
 
@@ -90,34 +129,10 @@ class DWAHead(nn.Module):
         backbone_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
-        fields = tuple(fields)
-        if not fields or not all(isinstance(f, FieldSpec) for f in fields):
-            raise FieldError(f"fields: need a non-empty sequence of FieldSpec, got {fields!r}")
+        fields, self.activations = check_head_fields(fields, max_width, in_chans, activations)
         names = [f.name for f in fields]
-        if len(set(names)) != len(names):
-            raise FieldError(f"fields: duplicate names in {names}")
-        try:
-            width_ok = not isinstance(max_width, bool) and math.isfinite(float(max_width)) and float(max_width) > 0
-        except (TypeError, ValueError):
-            width_ok = False
-        if not width_ok:
-            raise WidthError(f"max_width: must be a finite number > 0 m, got {max_width!r}")
         if not min_depth >= 0:
             raise FieldError(f"min_depth: must be >= 0 m, got {min_depth!r}")
-        if isinstance(in_chans, bool) or not isinstance(in_chans, int) or in_chans < 1:
-            raise FieldError(f"in_chans: must be an integer >= 1, got {in_chans!r}")
-        overrides = dict(activations or {})
-        unknown = sorted(set(overrides) - set(names))
-        if unknown:
-            raise FieldError(f"activations: unknown fields {unknown}; head fields are {names}")
-        self.activations: dict[str, str] = {}
-        for f in fields:
-            kind = overrides.get(f.name, default_activation(f))
-            if kind not in ACTIVATIONS:
-                raise FieldError(f"activations[{f.name!r}]: expected one of {list(ACTIVATIONS)}, got {kind!r}")
-            if kind == "unit" and (len(f.shape) != 1 or f.shape[0] < 2):
-                raise FieldError(f"activations[{f.name!r}]: 'unit' needs a vector field, shape is {f.shape}")
-            self.activations[f.name] = kind
         self.loss_weights = _check_weights(loss_weights, names, "loss_weights")
         self.fields = fields
         self.max_width = float(max_width)
@@ -245,4 +260,4 @@ def dwa_l2_loss(
     return total
 
 
-__all__ = ["ACTIVATIONS", "DWAHead", "default_activation", "dwa_l2_loss", "dwa_l2_terms"]
+__all__ = ["ACTIVATIONS", "DWAHead", "check_head_fields", "default_activation", "dwa_l2_loss", "dwa_l2_terms"]
