@@ -18,7 +18,8 @@ PLUGINS=(plugins/contact_graspnet_repr plugins/l2g_repr plugins/monograsp_repr)
 # Mitsuba's llvm_ad_rgb (render.variant=auto picks it where it runs, ~2.5x faster than scalar_rgb)
 # needs the LLVM runtime: install it where we can (root + apt-get), else say what falls back.
 ensure_llvm() {
-  if ldconfig -p 2>/dev/null | grep -q 'libLLVM'; then return 0; fi
+  # Dr.Jit's LLVM backend aborts with the LLVM 14/15 some images ship: want 17 or newer
+  if ldconfig -p 2>/dev/null | grep -qE 'libLLVM(\.so\.|-)(1[7-9]|[2-9][0-9])'; then return 0; fi
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "== installing the LLVM runtime for Mitsuba's llvm_ad_rgb (apt-get install libllvm19)" >&2
     if (apt-get install -y -qq libllvm19 >/dev/null 2>&1 || { apt-get update -qq >/dev/null 2>&1 &&
