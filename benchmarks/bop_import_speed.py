@@ -27,11 +27,11 @@ def make_dataset(base: Path, args: argparse.Namespace) -> tuple[Path, str]:
 
     scenes = base / "generated"
     generate_dataset(
-        GenerateConfig(out_dir=str(scenes), n_scenes=args.scenes, views=args.views, layout="clutter",
+        GenerateConfig(output_dir=str(scenes), n_scenes=args.scenes, views=args.views, layout="clutter",
                        clutter_objects=(4, 4), camera={"width": args.width, "height": args.height},
                        render={"spp": 4, "variant": args.variant}, grasps={"n_samples": 40}, progress=False)
     )  # fmt: skip
-    export_bop(ExportBopConfig(scenes_root=str(scenes), out_dir=str(base / "bop"), progress=False))
+    export_bop(ExportBopConfig(scenes_root=str(scenes), output_dir=str(base / "bop"), progress=False))
     return base / "bop", "test"
 
 
@@ -62,7 +62,7 @@ def main() -> None:
         scenes = sorted({im.scene_id for im in images})
 
         def cfg(out: str, workers: int = 1) -> ImportBopConfig:
-            return ImportBopConfig(root=str(root), split=split, out_dir=out, scenes=scenes, workers=workers,
+            return ImportBopConfig(root=str(root), split=split, output_dir=out, scenes=scenes, workers=workers,
                                    grasps={"n_samples": args.n_samples}, plane={"method": args.plane},
                                    variant=args.variant, progress=False, on_missing_model="skip")  # fmt: skip
 
@@ -73,7 +73,7 @@ def main() -> None:
             t0, c0 = time.perf_counter(), time.process_time()
             scene = import_image(c, im, stats)
             t1 = time.perf_counter()
-            write_scene(c.out_dir, graspkit_scene_id(im.scene_id, im.im_id), scene)
+            write_scene(c.output_dir, graspkit_scene_id(im.scene_id, im.im_id), scene)
             stats["write"] = stats.get("write", 0.0) + time.perf_counter() - t1
             seconds.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)

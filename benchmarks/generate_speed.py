@@ -32,7 +32,7 @@ def main() -> None:
     single = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        generate_dataset(GenerateConfig(out_dir=tmp, n_scenes=args.scenes, workers=args.workers, **base))
+        generate_dataset(GenerateConfig(output_dir=tmp, n_scenes=args.scenes, workers=args.workers, **base))
         wall = time.perf_counter() - t0
     frames, grasps = stats["n_frames"], stats["n_grasps"]
     cam = cfg.camera

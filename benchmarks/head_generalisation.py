@@ -20,7 +20,7 @@ import torch
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint", help="pipeline directory (graspkit train's model/, or 'bundled')")
-    ap.add_argument("root", help="dataset root (graspkit generate's out_dir)")
+    ap.add_argument("root", help="dataset root (graspkit generate's output_dir)")
     ap.add_argument("--images", type=int, default=8, help="images, evenly spaced over the dataset")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()

@@ -57,7 +57,7 @@ def _generate_task(cfg: Any) -> int:
     out = Path(HydraConfig.get().runtime.output_dir) / "generate.json"
     atomic_write_json(out, {"config": conf.model_dump(mode="json"), **summary})
     print(
-        f"{conf.out_dir}: wrote {len(summary['written'])} scene(s), repaired {len(summary['repaired'])} damaged, "
+        f"{conf.output_dir}: wrote {len(summary['written'])} scene(s), repaired {len(summary['repaired'])} damaged, "
         f"skipped {len(summary['skipped'])} finished; summary in {out}"
     )
     return len(summary["written"]) + len(summary["repaired"])

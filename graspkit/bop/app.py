@@ -61,7 +61,7 @@ def import_bop_task(cfg: Any) -> int:
     if path is not None:
         atomic_write_json(path, {"config": conf.model_dump(mode="json"), **summary})
     refused = f", refused {len(summary['refused'])} (objects without a model)" if summary["refused"] else ""
-    print(f"{conf.out_dir}: imported {len(summary['written'])} image(s), skipped {len(summary['skipped'])} finished"
+    print(f"{conf.output_dir}: imported {len(summary['written'])} image(s), skipped {len(summary['skipped'])} finished"
           f"{refused}" + (f"; summary in {path}" if path else ""))  # fmt: skip
     return len(summary["written"])
 
@@ -77,6 +77,6 @@ def export_bop_task(cfg: Any) -> int:
     path = _summary_path("export_bop.json")
     if path is not None:
         atomic_write_json(path, {"config": conf.model_dump(mode="json"), **summary})
-    print(f"{conf.out_dir}: exported {len(summary['written'])} scene(s) to split {conf.split!r}, "
+    print(f"{conf.output_dir}: exported {len(summary['written'])} scene(s) to split {conf.split!r}, "
           f"skipped {len(summary['skipped'])}")  # fmt: skip
     return len(summary["written"])

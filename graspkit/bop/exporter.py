@@ -44,11 +44,11 @@ __all__ = ["ExportBopConfig", "export_bop", "export_scene"]
 
 
 class ExportBopConfig(BaseModel):
-    """``graspkit export-bop <scenes_root> out_dir=... split=...`` (``conf/export_bop.yaml``)."""
+    """``graspkit export-bop <scenes_root> output_dir=... split=...`` (``conf/export_bop.yaml``)."""
 
     model_config = ConfigDict(extra="forbid")
     scenes_root: str
-    out_dir: str
+    output_dir: str
     split: str = Field("test", min_length=1)
     depth_source: Literal["sensor", "gt"] = "sensor"
     depth_scale: float = Field(0.1, gt=0.0, description="mm per depth unit")
@@ -82,9 +82,9 @@ def _pose_mm(T: np.ndarray) -> tuple[list[float], list[float]]:
 
 
 def export_scene(
-    scene: Scene, out_dir: Path, split: str, bop_scene_id: int, obj_ids: list[int], cfg: ExportBopConfig
+    scene: Scene, output_dir: Path, split: str, bop_scene_id: int, obj_ids: list[int], cfg: ExportBopConfig
 ) -> Path:
-    """Write one graspkit scene as BOP scene ``bop_scene_id`` under ``out_dir/split`` (atomically;
+    """Write one graspkit scene as BOP scene ``bop_scene_id`` under ``output_dir/split`` (atomically;
     models are written by :func:`export_bop`). Returns the scene folder.
 
     Raises:
@@ -92,7 +92,7 @@ def export_scene(
     """
     m = scene.manifest
     K = m.intrinsics
-    target = out_dir / split / f"{bop_scene_id:06d}"
+    target = output_dir / split / f"{bop_scene_id:06d}"
     if target.exists():
         return target
     tmp = target.parent / f".{target.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
@@ -172,7 +172,7 @@ def export_bop(cfg: ExportBopConfig) -> dict[str, Any]:
     from tqdm import tqdm
 
     paths = list_scenes(cfg.scenes_root)
-    out = Path(cfg.out_dir)
+    out = Path(cfg.output_dir)
     (out / "models").mkdir(parents=True, exist_ok=True)
     (out / cfg.split).mkdir(parents=True, exist_ok=True)
     info_path = out / "models" / "models_info.json"

@@ -102,12 +102,12 @@ class PlaneConfig(BaseModel):
 
 
 class ImportBopConfig(BaseModel):
-    """``graspkit import-bop <root> --split <name> out_dir=...`` (``conf/import_bop.yaml``)."""
+    """``graspkit import-bop <root> --split <name> output_dir=...`` (``conf/import_bop.yaml``)."""
 
     model_config = ConfigDict(extra="forbid")
     root: str
     split: str = Field(min_length=1)
-    out_dir: str
+    output_dir: str
     scenes: list[NonNegativeInt] | None = None
     model_scale: float = Field(0.001, gt=0.0, description="model units to metres (BOP: mm -> 0.001)")
     materials: dict[int, MaterialClass] = Field(default_factory=dict, description="obj_id -> material class")
@@ -377,15 +377,15 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------------------- the run
 def _import_one(cfg: ImportBopConfig, image: BopImage) -> tuple[str, int, str, float]:
     sid = graspkit_scene_id(image.scene_id, image.im_id)
-    if scene_is_complete(cfg.out_dir, sid):
+    if scene_is_complete(cfg.output_dir, sid):
         return image.name, sid, "skipped", 0.0
     t0 = time.perf_counter()
-    write_scene(cfg.out_dir, sid, import_image(cfg, image), exist_ok=True)
+    write_scene(cfg.output_dir, sid, import_image(cfg, image), exist_ok=True)
     return image.name, sid, "written", time.perf_counter() - t0
 
 
 def import_bop(cfg: ImportBopConfig) -> dict[str, Any]:
-    """Import this shard's images of ``cfg.root/cfg.split`` into ``cfg.out_dir``, resuming (finished
+    """Import this shard's images of ``cfg.root/cfg.split`` into ``cfg.output_dir``, resuming (finished
     scenes are skipped, stale temporaries removed); ``workers > 1`` uses a process pool.
 
     Every image of the split is checked first; nothing is written when one is broken.
@@ -409,9 +409,9 @@ def import_bop(cfg: ImportBopConfig) -> dict[str, Any]:
         )
     images = [im for im in images if im.name not in missing]
     images = [im for i, im in enumerate(images) if i % cfg.num_shards == cfg.shard_index]
-    out_dir = Path(cfg.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    clean_stale_temporaries(out_dir)
+    output_dir = Path(cfg.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    clean_stale_temporaries(output_dir)
     out: dict[str, Any] = {"written": [], "skipped": [], "refused": missing, "scene_ids": {}, "seconds": {}}
     bar = tqdm(total=len(images), desc=f"BOP images (shard {cfg.shard_index}/{cfg.num_shards})",
                disable=not cfg.progress)  # fmt: skip

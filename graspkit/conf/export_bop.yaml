@@ -1,8 +1,8 @@
 # graspkit export-bop: graspkit scenes (generated or imported) -> a BOP dataset (bop_toolkit layout).
-#   graspkit export-bop data/familiar_seen out_dir=data/bop_export split=test   (scenes_root=... also works)
+#   graspkit export-bop data/familiar_seen output_dir=data/bop_export split=test   (scenes_root=... also works)
 # Resumable: BOP scene folders that exist are skipped.
 scenes_root: null
-out_dir: data/bop_export
+output_dir: data/bop_export
 split: test
 depth_source: sensor        # sensor | gt: which depth goes to depth/
 depth_scale: 0.1            # mm per uint16 unit

@@ -4,7 +4,7 @@
 #   graspkit generate -m shard_index=0,1 num_shards=2 hydra/launcher=joblib      # shards in parallel
 #   graspkit generate -m 'shard_index=range(0,16)' num_shards=16 hydra/launcher=submitit_slurm
 # Resumable: finished scenes are skipped; re-run the same command after a crash or kill.
-out_dir: data/${object_split}_${style_split}
+output_dir: data/${object_split}_${style_split}
 n_scenes: 8
 first_scene: 0
 seed: 0

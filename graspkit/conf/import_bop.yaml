@@ -1,12 +1,12 @@
 # graspkit import-bop: real RGB-D captures in the BOP format -> graspkit scenes (one per image).
-#   graspkit import-bop /data/bop/ycbv --split test out_dir=data/ycbv_test      (root=..., split=... also work)
-#   graspkit import-bop /data/bop/lmo --split test out_dir=data/lmo plane.method=objects workers=2
+#   graspkit import-bop /data/bop/ycbv --split test output_dir=data/ycbv_test      (root=..., split=... also work)
+#   graspkit import-bop /data/bop/lmo --split test output_dir=data/lmo plane.method=objects workers=2
 #   graspkit import-bop ... 'materials={1: transparent, 5: reflective}'          # obj_id -> material class
 #   graspkit import-bop ... -m shard_index=0,1 num_shards=2 hydra/launcher=joblib
 # Resumable: finished scenes are skipped; re-run the same command after a crash or kill.
 root: null                  # the BOP dataset folder (models/, <split>/XXXXXX/)
 split: null                 # e.g. test, train_real, val
-out_dir: data/bop_${split}
+output_dir: data/bop_${split}
 scenes: null                # null: every BOP scene of the split; or a list of scene ids
 model_scale: 0.001          # model units -> metres (BOP models are in mm)
 materials: {}               # obj_id -> normal | reflective | transparent (default normal)

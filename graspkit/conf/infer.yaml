@@ -39,7 +39,7 @@ device: auto              # auto | cpu | cuda | cuda:1 ...
 warmup: 0                 # untimed passes before the timed one
 
 # outputs
-out_dir: null             # null: the Hydra run directory
+output_dir: null             # null: the Hydra run directory
 graspnet_frame: camera    # camera (GraspNet evaluation) | base
 graspnet_height: 0.02
 overlay_scale: 4

@@ -6,6 +6,9 @@
 * :func:`job_output_dir`: **the** output-directory rule of every app: the configured directory
   when one is given, else the running Hydra job's directory, else a :class:`ConfigError`.
 * :func:`hydra_output_dir`, :func:`hydra_overrides`: the running job's directory and overrides.
+* :data:`RENAMED_KEYS`, :func:`check_renamed_keys`: a key that was renamed (``out_dir`` is
+  ``output_dir`` in every app) fails with a :class:`ConfigError` naming its new name, before
+  Hydra would report it as merely unknown.
 * :func:`collect_job_records`: one record per job directory of a multirun sweep (the sweep
   callbacks' tables are built from it).
 
@@ -22,6 +25,22 @@ from typing import Any
 
 from graspkit.core.errors import ConfigError
 
+#: Top-level config keys that were renamed: old name -> new name (every app's).
+RENAMED_KEYS: dict[str, str] = {"out_dir": "output_dir"}
+
+
+def check_renamed_keys(keys: Sequence[str]) -> None:
+    """Refuse a renamed key among ``keys`` (config keys, or ``key=value`` overrides, ``+``/``~``
+    prefixes allowed).
+
+    Raises:
+        ConfigError: ``"out_dir= was renamed output_dir="``, for the first renamed key.
+    """
+    for key in _override_pairs(list(keys)):
+        if key in RENAMED_KEYS:
+            new = RENAMED_KEYS[key]
+            raise ConfigError(f"{key}= was renamed {new}=; use {new}=<directory>")
+
 
 def run_hydra_app(
     config_name: str, task: Callable[[Any], Any], overrides: Sequence[str], prog: str | None = None
@@ -34,6 +53,9 @@ def run_hydra_app(
     A single run hands the task's exception back to the caller unprinted (Hydra would print its
     own traceback and exit 1; the CLI reports it as one line); a sweep keeps Hydra's handling
     (its first failure stops it).
+
+    Raises:
+        ConfigError: an override of a renamed key (:func:`check_renamed_keys`).
     """
     import functools
     import os
@@ -42,6 +64,7 @@ def run_hydra_app(
 
     from graspkit.config.store import CONFIG_PATH, register_component_configs
 
+    check_renamed_keys(overrides)
     register_component_configs()
     multirun = any(o in ("-m", "--multirun") for o in overrides)
     failure: list[BaseException] = []
@@ -165,6 +188,8 @@ def collect_job_records(sweep_dir: str | Path, results_file: str = "metrics.json
 
 
 __all__ = [
+    "RENAMED_KEYS",
+    "check_renamed_keys",
     "collect_job_records",
     "hydra_output_dir",
     "hydra_overrides",

@@ -71,12 +71,16 @@ class RoundtripConfig(BaseModel):
 
 def validate_config(model: type[BaseModel], cfg: Any) -> Any:
     """Resolve a Hydra/OmegaConf config and validate it with ``model``; any error becomes a
-    :class:`ConfigError` that lists every problem with its key path."""
+    :class:`ConfigError` that lists every problem with its key path (a renamed key given in
+    its old name: a ConfigError naming the new one, :func:`graspkit.config.hydra.check_renamed_keys`)."""
     from omegaconf import DictConfig, OmegaConf
+
+    from graspkit.config.hydra import check_renamed_keys
 
     data = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
     if isinstance(data, dict):
         data = {k: v for k, v in data.items() if k != "hydra"}
+        check_renamed_keys([str(k) for k in data if k not in model.model_fields])
     try:
         return model.model_validate(data)
     except ValidationError as exc:

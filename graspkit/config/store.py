@@ -68,9 +68,16 @@ def register_component_configs(registry: Registry | None = None) -> None:
 
 def compose_config(config_name: str, overrides: list[str] | None = None) -> Any:
     """Compose packaged app config ``config_name`` with Hydra's compose API (no job is run,
-    no working-directory change): for tests, notebooks and scripts."""
+    no working-directory change): for tests, notebooks and scripts.
+
+    Raises:
+        ConfigError: an override of a renamed key (:func:`graspkit.config.hydra.check_renamed_keys`).
+    """
     from hydra import compose, initialize_config_module
 
+    from graspkit.config.hydra import check_renamed_keys
+
+    check_renamed_keys(list(overrides or []))
     register_component_configs()
     with initialize_config_module(CONFIG_MODULE, version_base="1.3"):
         return compose(config_name, overrides=list(overrides or []))

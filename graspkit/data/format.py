@@ -108,7 +108,7 @@ folder but never a partial one), then the old folder is deleted.
 Concurrency: a writer holds the scene's lock (:mod:`graspkit.data.scene_lock`, ``flock`` on
 ``<root>/.locks/scene_XXXXXX.lock``, released by the kernel when the process dies) while its
 temporary exists; :func:`clean_stale_temporaries` removes only temporaries whose lock it can take,
-i.e. those of dead writers, so generators may share one ``out_dir``.
+i.e. those of dead writers, so generators may share one ``output_dir``.
 
 Reading: :func:`load_scene` parses and validates the manifest and checks that every listed file
 exists; images, arrays and meshes are read lazily (``Scene.view(i)``, ``Scene.grasps()``,

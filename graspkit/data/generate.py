@@ -136,7 +136,7 @@ class GenerateConfig(BaseModel):
     """``graspkit generate``: what to make and where (validated at the entry point)."""
 
     model_config = ConfigDict(extra="forbid")
-    out_dir: str = "data/scenes"
+    output_dir: str = "data/scenes"
     n_scenes: PositiveInt = 4
     first_scene: NonNegativeInt = 0
     seed: int = 0
@@ -495,7 +495,7 @@ def _make_one(cfg: GenerateConfig, scene_id: int) -> tuple[int, str, float, str 
     generator of the same id waits, then skips it). Returns ``(id, status, seconds, reason)``."""
     from graspkit.data.scene_lock import scene_lock
 
-    root = Path(cfg.out_dir)
+    root = Path(cfg.output_dir)
     with scene_lock(root, scene_dirname(scene_id)):
         path = scene_path(root, scene_id)
         reason = check_scene(path, verify=cfg.verify)
@@ -512,12 +512,12 @@ def _make_one(cfg: GenerateConfig, scene_id: int) -> tuple[int, str, float, str 
 
 
 def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
-    """Generate this shard's scenes into ``cfg.out_dir``, resuming.
+    """Generate this shard's scenes into ``cfg.output_dir``, resuming.
 
     Every scene this shard would skip is checked first (:func:`~graspkit.data.format.check_scene`:
     the manifest against its digest, every file's size; every file's sha256 too with
     ``cfg.verify``); a damaged one is generated again and swapped in atomically ("repaired").
-    Several generators (shards, or repeated runs) may write into one ``out_dir`` at once: each
+    Several generators (shards, or repeated runs) may write into one ``output_dir`` at once: each
     scene is worked on under its lock (:mod:`graspkit.data.scene_lock`), and only temporaries of
     dead writers are removed. ``workers > 1`` uses a process pool.
 
@@ -533,7 +533,7 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     if not isinstance(cfg, GenerateConfig):
         raise InputTypeError(f"cfg: expected a GenerateConfig, got {type(cfg).__name__}")
 
-    root = check_writable_dir(cfg.out_dir, "out_dir")
+    root = check_writable_dir(cfg.output_dir, "output_dir")
     clean_stale_temporaries(root)  # only dead writers' temporaries: live ones hold their scene's lock
     ids = cfg.scene_ids()
     out: dict[str, Any] = {"written": [], "repaired": [], "skipped": [], "seconds": {}, "damage": {}}

@@ -1,4 +1,4 @@
-"""Per-scene locks of a dataset root: safe concurrent writers into one ``out_dir``.
+"""Per-scene locks of a dataset root: safe concurrent writers into one ``output_dir``.
 
 A writer of scene ``k`` holds an exclusive advisory lock (``fcntl.flock``) on
 ``<root>/.locks/scene_<k>.lock`` for as long as it works on that scene — from checking whether it

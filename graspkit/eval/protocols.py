@@ -763,11 +763,11 @@ def analytic_agreement(single: Sequence[Mapping[str, Any]], clutter: Sequence[Ma
 
 # ============================================================================================ app
 def run_evaluation(
-    conf: EvaluateConfig, method: Any, out_dir: str | Path | None = None, overrides: Sequence[str] = ()
+    conf: EvaluateConfig, method: Any, output_dir: str | Path | None = None, overrides: Sequence[str] = ()
 ) -> dict[str, Any]:
     """Run the configured protocols with ``method``; write ``results.json`` (summary under
     ``metrics``, every record, the config and the method) and the report files
-    (:func:`graspkit.eval.report.write_report`) into ``out_dir`` when given."""
+    (:func:`graspkit.eval.report.write_report`) into ``output_dir`` when given."""
     from graspkit import __version__
 
     setup = SceneSetup.from_config(conf)
@@ -788,11 +788,11 @@ def run_evaluation(
         "single": single,
         "clutter": clutter,
     }
-    if out_dir is not None:
+    if output_dir is not None:
         from graspkit.eval.report import write_report
         from graspkit.io import atomic_write_json
 
-        out = Path(out_dir)
+        out = Path(output_dir)
         atomic_write_json(out / "results.json", _jsonable(results))
         write_report(results, out)
     return results

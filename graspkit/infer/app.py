@@ -15,8 +15,8 @@ Input (exactly one of):
       8-bit RGB (``RGB``, ``RGBA`` with alpha dropped, or palette); a 16-bit or grey image is refused.
     * ``image=<folder>``: every image in it (``IMAGE_SUFFIXES``, sorted by name), one camera for all,
       ``batch_size`` images per forward pass, with a progress bar. Outputs go to
-      ``out_dir/<image stem>/``; an image that cannot be read or run is skipped and reported by name
-      at the end (``out_dir/folder_summary.json``, and a non-zero exit), after every good image's
+      ``output_dir/<image stem>/``; an image that cannot be read or run is skipped and reported by name
+      at the end (``output_dir/folder_summary.json``, and a non-zero exit), after every good image's
       outputs are written.
 
 Pipeline: ``checkpoint=<dir>`` (:func:`graspkit.pipeline.checkpoint.load_pipeline`, digests
@@ -24,7 +24,7 @@ verified), or the pipeline config groups (``representation``, ``detector``, ``no
 ``head``, ``backbone``, ``crop``) for oracle or untrained runs. ``top_k`` / ``score_threshold``
 override the pipeline's when set.
 
-Outputs, in ``out_dir`` (default: the Hydra run directory):
+Outputs, in ``output_dir`` (default: the Hydra run directory):
 
 =======================  =======  ============================================================
 file                     frame    content (:mod:`graspkit.infer.exports` documents the formats)
@@ -97,7 +97,7 @@ __all__ = [
     "load_scene_input",
     "make_batch",
     "resolve_device",
-    "resolve_out_dir",
+    "resolve_output_dir",
     "write_outputs",
 ]
 
@@ -162,7 +162,7 @@ class InferConfig(BaseModel):
     device: str = "auto"
     warmup: NonNegativeInt = 0
     # outputs
-    out_dir: str | None = None
+    output_dir: str | None = None
     graspnet_frame: Literal["camera", "base"] = "camera"
     graspnet_height: PositiveFloat = 0.02
     overlay_scale: PositiveInt = 4
@@ -233,15 +233,15 @@ class InferConfig(BaseModel):
         )
 
 
-def resolve_out_dir(out_dir: str | None) -> Path:
-    """``out_dir`` if given, else the Hydra run's output directory.
+def resolve_output_dir(output_dir: str | None) -> Path:
+    """``output_dir`` if given, else the Hydra run's output directory.
 
     Raises:
-        ConfigError: no ``out_dir`` and no Hydra run (Hydra's compose API sets no HydraConfig).
+        ConfigError: no ``output_dir`` and no Hydra run (Hydra's compose API sets no HydraConfig).
     """
     from graspkit.config.hydra import job_output_dir
 
-    return job_output_dir(out_dir, "out_dir")
+    return job_output_dir(output_dir, "output_dir")
 
 
 def build_pipeline(conf: InferConfig) -> GraspPipeline:
@@ -343,7 +343,7 @@ def infer(
 
 def write_outputs(
     result: InferenceResult,
-    out_dir: str | os.PathLike,
+    output_dir: str | os.PathLike,
     *,
     graspnet_frame: Literal["camera", "base"] = "camera",
     graspnet_height: float = 0.02,
@@ -351,12 +351,12 @@ def write_outputs(
     point_stride: int = 2,
     extra_summary: Mapping[str, Any] | None = None,
 ) -> dict[str, Path]:
-    """Write every file of :data:`OUTPUT_FILES` for ``result`` into ``out_dir`` (atomically each).
+    """Write every file of :data:`OUTPUT_FILES` for ``result`` into ``output_dir`` (atomically each).
 
     Returns:
         ``{kind: path}`` of the files written (kinds as in :data:`OUTPUT_FILES`).
     """
-    out = Path(out_dir)
+    out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     inp, grasps = result.input, result.grasps
     T_cam_from_base = se3.pose_inverse(inp.T_base_from_cam)
@@ -431,7 +431,7 @@ def _stats(a: np.ndarray) -> dict[str, float] | None:
     return {"min": float(a.min()), "max": float(a.max()), "mean": float(a.mean())}
 
 
-def format_summary_line(result: InferenceResult, out_dir: Path) -> str:
+def format_summary_line(result: InferenceResult, output_dir: Path) -> str:
     """The one-line report ``graspkit infer`` prints."""
     ms = result.latency_ms
     n = len(result.grasps)
@@ -441,7 +441,7 @@ def format_summary_line(result: InferenceResult, out_dir: Path) -> str:
     return (
         f"infer {result.input.name}: {n} grasps ({best}{dropped} dropped) in {ms['total']:.1f} ms "
         f"[detector {ms['detector']:.1f} | normals {ms['normal_source']:.1f} | crops+head {ms['crops_head']:.1f} | "
-        f"decode {ms['decode']:.1f}] on {result.device} -> {out_dir}"
+        f"decode {ms['decode']:.1f}] on {result.device} -> {output_dir}"
     )
 
 
@@ -488,7 +488,7 @@ def infer_task(cfg: Any) -> int:
 
     Raises:
         ConfigError: an invalid config (every problem listed). OutputPathError: an unusable
-            ``out_dir``. InferInputError, SceneFormatError: unusable inputs. CheckpointError: a bad
+            ``output_dir``. InferInputError, SceneFormatError: unusable inputs. CheckpointError: a bad
             checkpoint. InferFolderError: some images of a folder failed (after the others' outputs
             were written). Errors of the pipeline's components as they are.
     """
@@ -496,15 +496,15 @@ def infer_task(cfg: Any) -> int:
     from graspkit.io import check_writable_dir
 
     conf = validate_config(InferConfig, cfg)
-    out_dir = check_writable_dir(resolve_out_dir(conf.out_dir), "out_dir")
+    output_dir = check_writable_dir(resolve_output_dir(conf.output_dir), "output_dir")
     device = resolve_device(conf.device)
     if conf.image is not None and Path(conf.image).is_dir():
-        return infer_folder(conf, out_dir, device)
+        return infer_folder(conf, output_dir, device)
     inp = load_input(conf)
     pipeline = build_pipeline(conf)
     [result] = infer(pipeline, [inp], device=device, warmup=conf.warmup)
-    write_outputs(result, out_dir, **_output_options(conf))
-    print(format_summary_line(result, out_dir))
+    write_outputs(result, output_dir, **_output_options(conf))
+    print(format_summary_line(result, output_dir))
     return len(result.grasps)
 
 
@@ -526,12 +526,12 @@ def list_images(folder: str | os.PathLike) -> list[Path]:
     return files
 
 
-def infer_folder(conf: InferConfig, out_dir: Path, device: torch.device) -> int:
+def infer_folder(conf: InferConfig, output_dir: Path, device: torch.device) -> int:
     """``graspkit infer image=<folder>``: every image of the folder, ``conf.batch_size`` per pass.
 
-    Each image's outputs go to ``out_dir/<stem>/`` as soon as its batch is done. An image that
+    Each image's outputs go to ``output_dir/<stem>/`` as soon as its batch is done. An image that
     cannot be loaded, run or written is recorded and the run goes on (a failing batch is retried
-    image by image, so one bad image costs no good one its outputs). ``out_dir/folder_summary.json``
+    image by image, so one bad image costs no good one its outputs). ``output_dir/folder_summary.json``
     lists every image with its status, grasp count or the reason it failed.
 
     Returns:
@@ -568,7 +568,7 @@ def infer_folder(conf: InferConfig, out_dir: Path, device: torch.device) -> int:
             return
         for res in results:
             try:
-                write_outputs(res, out_dir / Path(res.input.name).stem, **_output_options(conf))
+                write_outputs(res, output_dir / Path(res.input.name).stem, **_output_options(conf))
             except Exception as exc:
                 failed[res.input.name] = _reason(exc)
                 continue
@@ -606,14 +606,14 @@ def infer_folder(conf: InferConfig, out_dir: Path, device: torch.device) -> int:
         else {"status": "failed", "reason": failed.get(p.name, "not processed")}
         for p in files
     }
-    atomic_write_json(out_dir / FOLDER_SUMMARY, {"folder": str(conf.image), "images": images}, allow_nan=False)
+    atomic_write_json(output_dir / FOLDER_SUMMARY, {"folder": str(conf.image), "images": images}, allow_nan=False)
     total = sum(done.values())
-    print(f"infer {conf.image}: {len(done)} of {len(files)} images, {total} grasps -> {out_dir}")
+    print(f"infer {conf.image}: {len(done)} of {len(files)} images, {total} grasps -> {output_dir}")
     if failed:
         names = ", ".join(f"{name} ({why})" for name, why in sorted(failed.items()))
         raise InferFolderError(
             f"{len(failed)} of {len(files)} images failed (the other {len(done)} were written; "
-            f"{out_dir / FOLDER_SUMMARY}): {names}",
+            f"{output_dir / FOLDER_SUMMARY}): {names}",
             failed,
         )
     return total

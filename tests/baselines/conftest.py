@@ -35,7 +35,7 @@ def tiny_dataset(tmp_path_factory) -> str:
     root = tmp_path_factory.mktemp("baseline_scenes")
     generate_dataset(
         GenerateConfig(
-            out_dir=str(root),
+            output_dir=str(root),
             n_scenes=2,
             views=1,
             layout="single",

@@ -136,7 +136,7 @@ def tiny_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.getbasetemp() / "graspkit_tiny_scenes"
     generate_dataset(
         GenerateConfig(
-            out_dir=str(root), n_scenes=2, views=2, camera={"width": 96, "height": 64}, render={"spp": 2},
+            output_dir=str(root), n_scenes=2, views=2, camera={"width": 96, "height": 64}, render={"spp": 2},
             grasps={"n_samples": 80}, layout="clutter", clutter_objects=(4, 4), progress=False,
         )
     )  # fmt: skip

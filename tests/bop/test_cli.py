@@ -35,7 +35,7 @@ def _precision_checks(results: dict, top_k: int) -> np.ndarray:
 
 def test_import_train_and_evaluate_from_the_cli(bop_root, tmp_path, capsys):
     scenes, model = tmp_path / "scenes", tmp_path / "model"
-    rc = main(["import-bop", str(bop_root), "--split", "test", f"out_dir={scenes}", "grasps.n_samples=40",
+    rc = main(["import-bop", str(bop_root), "--split", "test", f"output_dir={scenes}", "grasps.n_samples=40",
                "progress=false", f"hydra.run.dir={tmp_path / 'run_import'}"])  # fmt: skip
     assert rc == 0
     summary = json.loads((tmp_path / "run_import" / "import_bop.json").read_text())
@@ -67,9 +67,9 @@ def test_import_train_and_evaluate_from_the_cli(bop_root, tmp_path, capsys):
 
 def test_export_from_the_cli(tmp_path, bop_root):
     scenes = tmp_path / "scenes"
-    assert main(["import-bop", str(bop_root), "--split=test", f"out_dir={scenes}", "grasps.n_samples=10",
+    assert main(["import-bop", str(bop_root), "--split=test", f"output_dir={scenes}", "grasps.n_samples=10",
                  "plane.method=dataset_world", "progress=false", f"hydra.run.dir={tmp_path / 'r1'}"]) == 0  # fmt: skip
-    assert main(["export-bop", str(scenes), f"out_dir={tmp_path / 'bop'}", "split=val", "progress=false",
+    assert main(["export-bop", str(scenes), f"output_dir={tmp_path / 'bop'}", "split=val", "progress=false",
                  f"hydra.run.dir={tmp_path / 'r2'}"]) == 0  # fmt: skip
     exported = sorted(p.name for p in (tmp_path / "bop" / "val").iterdir())
     assert exported == [f"{1_000_000 + i:06d}" for i in range(3)]

@@ -17,7 +17,7 @@ SCENE = Path("test") / "000001"
 
 
 def _run(root: Path, out: Path, **kw) -> dict:
-    cfg = ImportBopConfig(root=str(root), split="test", out_dir=str(out), grasps={"n_samples": 20}, progress=False,
+    cfg = ImportBopConfig(root=str(root), split="test", output_dir=str(out), grasps={"n_samples": 20}, progress=False,
                           **kw)  # fmt: skip
     return import_bop(cfg)
 
@@ -116,7 +116,7 @@ def test_image_listed_in_one_file_only(bop_copy, tmp_path):
 
 def test_unknown_split_lists_the_folders(bop_copy, tmp_path):
     with pytest.raises(BopFormatError, match=r"val: no such split folder .*\['test'\]"):
-        import_bop(ImportBopConfig(root=str(bop_copy), split="val", out_dir=str(tmp_path / "o"), progress=False))
+        import_bop(ImportBopConfig(root=str(bop_copy), split="val", output_dir=str(tmp_path / "o"), progress=False))
 
 
 def test_objects_missing_from_models_are_refused_by_name(bop_copy, tmp_path):

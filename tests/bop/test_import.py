@@ -17,7 +17,7 @@ N_SAMPLES = 40
 
 def _cfg(bop_root, out, **kw) -> ImportBopConfig:
     kw.setdefault("grasps", {"n_samples": N_SAMPLES})
-    return ImportBopConfig(root=str(bop_root), split="test", out_dir=str(out), progress=False, **kw)
+    return ImportBopConfig(root=str(bop_root), split="test", output_dir=str(out), progress=False, **kw)
 
 
 @pytest.fixture(scope="module")

@@ -123,10 +123,10 @@ def test_project_to_rotation():
 
 
 def test_positional_overrides():
-    assert positional_overrides("import-bop", ["/d/ycbv", "--split", "test", "out_dir=x"]) == [
-        "root=/d/ycbv", "split=test", "out_dir=x"]  # fmt: skip
+    assert positional_overrides("import-bop", ["/d/ycbv", "--split", "test", "output_dir=x"]) == [
+        "root=/d/ycbv", "split=test", "output_dir=x"]  # fmt: skip
     assert positional_overrides("import-bop", ["--split=val", "root=/r", "-m"]) == ["split=val", "root=/r", "-m"]
-    assert positional_overrides("export-bop", ["data/s", "out_dir=o"]) == ["scenes_root=data/s", "out_dir=o"]
+    assert positional_overrides("export-bop", ["data/s", "output_dir=o"]) == ["scenes_root=data/s", "output_dir=o"]
     with pytest.raises(ConfigError, match="--split needs a value"):
         positional_overrides("import-bop", ["/r", "--split"])
     with pytest.raises(ConfigError, match="a second one 'b'"):

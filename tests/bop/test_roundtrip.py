@@ -36,14 +36,14 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def roundtrip(tiny_root, tmp_path_factory):
     base = tmp_path_factory.mktemp("roundtrip")
-    summary = export_bop(ExportBopConfig(scenes_root=str(tiny_root), out_dir=str(base / "bop"), progress=False))
+    summary = export_bop(ExportBopConfig(scenes_root=str(tiny_root), output_dir=str(base / "bop"), progress=False))
     gen = GenerateConfig.model_validate(load_scene(list_scenes(tiny_root)[0]).manifest.generator.config["config"])
     out = {}
     # the sampler's no-upward-approach rule reads the base frame's up, which RANSAC estimates 0.1-0.5
     # deg off the true one: off here, so that the two base frames can be compared grasp by grasp
     grasps = gen.grasps.model_copy(update={"max_approach_up_deg": None})
     for method in ("dataset_world", "ransac"):
-        cfg = ImportBopConfig(root=str(base / "bop"), split="test", out_dir=str(base / method), grasps=grasps,
+        cfg = ImportBopConfig(root=str(base / "bop"), split="test", output_dir=str(base / method), grasps=grasps,
                               plane={"method": method}, scenes=[0], progress=False)  # fmt: skip
         import_bop(cfg)
         out[method] = (cfg, base / method)

@@ -76,3 +76,32 @@ def test_unknown_name_bypassing_hydra_groups_is_rejected():
     data["representation"]["name"] = "nope"
     with pytest.raises(ConfigError, match=r"unknown representation 'nope'; valid choices"):
         validate_config(RoundtripConfig, data)
+
+
+@pytest.mark.parametrize(
+    "app", ["generate", "infer", "import_bop", "export_bop", "train", "evaluate", "evaluate_scenes"]
+)
+def test_every_app_names_its_output_directory_output_dir(app):
+    cfg = compose_app(app)
+    assert "output_dir" in cfg and "out_dir" not in cfg
+
+
+@pytest.mark.parametrize("override", ["out_dir=data/x", "+out_dir=data/x", "++out_dir=data/x"])
+def test_the_old_out_dir_key_names_its_new_name(override):
+    with pytest.raises(ConfigError, match=r"out_dir= was renamed output_dir="):
+        compose_app("generate", [override])
+
+
+def test_the_old_out_dir_key_fails_on_the_command_line(tmp_path, capsys):
+    from graspkit.cli import main
+
+    assert main(["generate", f"out_dir={tmp_path}", f"hydra.run.dir={tmp_path / 'run'}"]) == 2
+    assert "out_dir= was renamed output_dir=" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()  # refused before Hydra ran the job
+
+
+def test_the_old_out_dir_key_is_refused_in_a_config_document():
+    from graspkit.data.generate import GenerateConfig
+
+    with pytest.raises(ConfigError, match=r"out_dir= was renamed output_dir="):
+        validate_config(GenerateConfig, {"out_dir": "data/x"})

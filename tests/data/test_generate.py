@@ -32,8 +32,8 @@ CFG = {
 }
 
 
-def make_cfg(out_dir, **kw):
-    return gen.GenerateConfig(out_dir=str(out_dir), **{**CFG, **kw})
+def make_cfg(output_dir, **kw):
+    return gen.GenerateConfig(output_dir=str(output_dir), **{**CFG, **kw})
 
 
 @pytest.fixture(scope="module")
@@ -272,7 +272,7 @@ def test_resume_repairs_a_damaged_scene(dataset, tmp_path):
     for rel in ("view_001/rgb.png", "grasps.npz"):
         assert (scene_path(root, 1) / rel).read_bytes() == (scene_path(dataset, 1) / rel).read_bytes()
     manifests = [json.loads((scene_path(r, 1) / "manifest.json").read_text()) for r in (root, dataset)]
-    assert manifests[0]["files"] == manifests[1]["files"]  # the config differs only in out_dir
+    assert manifests[0]["files"] == manifests[1]["files"]  # the config differs only in output_dir
     assert not [p for p in root.iterdir() if p.name.startswith(".scene_")]  # no temporary left
 
 
@@ -293,7 +293,7 @@ def test_cli_shards_in_parallel_with_the_joblib_launcher(tmp_path):
         "num_shards=2",
         "hydra/launcher=joblib",
         "hydra.launcher.n_jobs=2",
-        f"out_dir={out}",
+        f"output_dir={out}",
         "n_scenes=2",
         "views=1",
         "layout=single",

@@ -31,7 +31,7 @@ def scene_dir(tmp_path_factory) -> Path:
 
     root = tmp_path_factory.mktemp("infer_data")
     cfg = GenerateConfig(
-        out_dir=str(root),
+        output_dir=str(root),
         seed=2,
         n_scenes=1,
         views=1,

@@ -44,7 +44,7 @@ def _compose(*overrides):
 
 def test_end_to_end_oracle_scene(scene_dir, tmp_path, capsys):
     out = tmp_path / "run"
-    n = infer_task(_compose(f"scene={scene_dir}", "view=0", f"out_dir={out}", *ORACLE))
+    n = infer_task(_compose(f"scene={scene_dir}", "view=0", f"output_dir={out}", *ORACLE))
     line = capsys.readouterr().out.strip()
     assert line.startswith("infer scene_000000 view 0:") and f"{n} grasps" in line and "\n" not in line
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES.values())
@@ -144,7 +144,7 @@ def test_image_input_with_depth_and_heatmap_detector(scene_dir, tmp_path, capsys
             "normal_source=from_depth",
             "score_threshold=0.0",
             "top_k=5",
-            f"out_dir={out}",
+            f"output_dir={out}",
             *SMALL,
         )
     )
@@ -163,7 +163,7 @@ def test_image_input_with_depth_and_heatmap_detector(scene_dir, tmp_path, capsys
 
 # ------------------------------------------------------------------------------ bad inputs
 def test_missing_scene_and_view(scene_dir, tmp_path):
-    cfg = _compose(f"scene={tmp_path / 'nope'}", f"out_dir={tmp_path}", *ORACLE)
+    cfg = _compose(f"scene={tmp_path / 'nope'}", f"output_dir={tmp_path}", *ORACLE)
     with pytest.raises(SceneFormatError, match="no such scene folder"):
         infer_task(cfg)
     with pytest.raises(InferInputError, match="view"):
@@ -196,7 +196,7 @@ def test_bad_configs_raise_config_errors(overrides, message, tmp_path):
     keys = {o.split("=")[0] for o in overrides}
     cfg = [o for o in base if o.split("=")[0] not in keys] + overrides
     with pytest.raises(ConfigError, match=message):
-        infer_task(_compose(*cfg, f"out_dir={tmp_path}"))
+        infer_task(_compose(*cfg, f"output_dir={tmp_path}"))
 
 
 def test_bad_image_inputs(scene_dir, tmp_path):
@@ -214,13 +214,13 @@ def test_bad_image_inputs(scene_dir, tmp_path):
         load_image_input(tmp_path / "rgb.png", [500, 500, 48, 32, 96, 64], good_T, depth=tmp_path / "depth.npy")
     # an oracle detector has no keypoints to read on a plain image
     image = [f"image={tmp_path / 'rgb.png'}", "intrinsics=[500,500,48,32,96,64]", f"T_base_from_cam={good_T}"]
-    cfg = _compose(*image, f"out_dir={tmp_path}", *ORACLE)
+    cfg = _compose(*image, f"output_dir={tmp_path}", *ORACLE)
     with pytest.raises(InferInputError, match="keypoints"):
         infer_task(cfg)
 
 
-def test_out_dir_and_checkpoint_errors(scene_dir, tmp_path, monkeypatch):
-    with pytest.raises(ConfigError, match="out_dir"):
+def test_output_dir_and_checkpoint_errors(scene_dir, tmp_path, monkeypatch):
+    with pytest.raises(ConfigError, match="output_dir"):
         infer_task(_compose(f"scene={scene_dir}", *ORACLE))  # compose API: no Hydra run directory
     conf = validate_config(InferConfig, _compose(f"scene={scene_dir}", f"checkpoint={tmp_path / 'none'}", *ORACLE))
     with pytest.raises(InferInputError, match="not a directory"):
@@ -265,7 +265,7 @@ def test_checkpoint_pipeline_gives_the_saved_pipelines_grasps(scene_dir, oracle_
     ckpt.save_model(model, oracle_pipeline, doc)
     out = tmp_path / "run"
     # the config groups say heatmap/learned: with checkpoint= the saved (oracle) pipeline is used
-    n = infer_task(_compose(f"scene={scene_dir}", f"checkpoint={model}", f"out_dir={out}", *SMALL))
+    n = infer_task(_compose(f"scene={scene_dir}", f"checkpoint={model}", f"output_dir={out}", *SMALL))
     [ref] = infer(oracle_pipeline, [load_scene_input(scene_dir, 0)])
     got = ex.load_grasps_npz(out / "grasps.npz")
     assert n == len(ref.grasps) == len(got)

@@ -52,7 +52,7 @@ def test_bundled_model_on_a_generated_scene(pipeline, tmp_path):
 
     generate_dataset(
         GenerateConfig(
-            out_dir=str(tmp_path),
+            output_dir=str(tmp_path),
             n_scenes=1,
             views=1,
             seed=99,
@@ -76,7 +76,7 @@ def test_main_command_writes_overlay_and_grasps(tmp_path):
             "infer",
             "checkpoint=bundled",
             "scene=bundled",
-            f"out_dir={out}",
+            f"output_dir={out}",
             f"hydra.run.dir={tmp_path / 'run'}",
         ],
         capture_output=True,

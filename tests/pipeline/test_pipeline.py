@@ -33,7 +33,7 @@ def batch(tmp_path_factory):
     root = tmp_path_factory.mktemp("pipe")
     generate_dataset(
         GenerateConfig(
-            out_dir=str(root),
+            output_dir=str(root),
             n_scenes=1,
             views=2,
             layout="clutter",

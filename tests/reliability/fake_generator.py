@@ -24,7 +24,7 @@ from graspkit.testing import synthetic_scene_data
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("out_dir")
+    ap.add_argument("output_dir")
     ap.add_argument("first", type=int)
     ap.add_argument("n", type=int)
     ap.add_argument("--ready-file")
@@ -48,7 +48,7 @@ def main() -> None:
             return out
 
         fmt.atomic_save_npz = holding
-    cfg = gen.GenerateConfig(out_dir=ns.out_dir, first_scene=ns.first, n_scenes=ns.n, progress=False)
+    cfg = gen.GenerateConfig(output_dir=ns.output_dir, first_scene=ns.first, n_scenes=ns.n, progress=False)
     summary = gen.generate_dataset(cfg)
     if ns.summary:
         Path(ns.summary).write_text(json.dumps({k: summary[k] for k in ("written", "repaired", "skipped")}))

@@ -115,7 +115,7 @@ CASES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     ("load_scene of an int", lambda: _load_scene(42), InputTypeError, r"path: expected a scene folder path, got int"),
     ("view index str", lambda: _sample_scene().view("0"), InputTypeError, r"view: expected an int view index"),
     ("view out of range", lambda: _sample_scene().view(3), IndexError, r"view 3 out of range"),
-    ("generate a dict", lambda: _generate({"out_dir": "x"}), InputTypeError, r"cfg: expected a GenerateConfig"),
+    ("generate a dict", lambda: _generate({"output_dir": "x"}), InputTypeError, r"cfg: expected a GenerateConfig"),
     ("infer one input", lambda: _make_batch("not a list"), InputTypeError, r"inputs: expected a sequence"),
     ("infer a dict input", lambda: _make_batch([{"rgb": 1}]), InputTypeError, r"inputs: entries \[0\] are not"),
     ("write_scene a dict", lambda: _write_scene({}), GraspkitError, r"scene: expected a SceneData, got dict"),
@@ -247,8 +247,8 @@ def test_four_value_intrinsics_are_refused(tmp_path):
 
 
 # ============================================================================ output paths, CLI
-def test_infer_out_dir_is_checked_before_any_work(tmp_path, monkeypatch):
-    """Regression: an unwritable out_dir was reported only after the inference, as a raw
+def test_infer_output_dir_is_checked_before_any_work(tmp_path, monkeypatch):
+    """Regression: an unwritable output_dir was reported only after the inference, as a raw
     FileNotFoundError. Now it is an OutputPathError before the pipeline is built."""
     import graspkit.infer.app as app
     from graspkit.config import compose_config
@@ -257,22 +257,22 @@ def test_infer_out_dir_is_checked_before_any_work(tmp_path, monkeypatch):
     monkeypatch.setattr(app, "build_pipeline", lambda conf: built.append(conf))
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    cfg = compose_config("infer", ["scene=bundled", f"out_dir={blocker / 'sub'}"])
-    with pytest.raises(OutputPathError, match=r"out_dir: cannot create .*file/sub"):
+    cfg = compose_config("infer", ["scene=bundled", f"output_dir={blocker / 'sub'}"])
+    with pytest.raises(OutputPathError, match=r"output_dir: cannot create .*file/sub"):
         app.infer_task(cfg)
-    cfg = compose_config("infer", ["scene=bundled", f"out_dir={blocker}"])
-    with pytest.raises(OutputPathError, match=r"out_dir: .*file exists and is not a directory"):
+    cfg = compose_config("infer", ["scene=bundled", f"output_dir={blocker}"])
+    with pytest.raises(OutputPathError, match=r"output_dir: .*file exists and is not a directory"):
         app.infer_task(cfg)
     assert built == []
 
 
-def test_generate_out_dir_is_checked(tmp_path):
+def test_generate_output_dir_is_checked(tmp_path):
     from graspkit.data.generate import GenerateConfig, generate_dataset
 
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    with pytest.raises(OutputPathError, match=r"out_dir: .*file exists and is not a directory"):
-        generate_dataset(GenerateConfig(out_dir=str(blocker), n_scenes=1, progress=False))
+    with pytest.raises(OutputPathError, match=r"output_dir: .*file exists and is not a directory"):
+        generate_dataset(GenerateConfig(output_dir=str(blocker), n_scenes=1, progress=False))
 
 
 def _one_line(err: str) -> str:
@@ -299,7 +299,7 @@ def test_cli_errors_are_one_line(tmp_path, capsys, argv, rc, match):
     from graspkit.cli import main
 
     argv = [str(bundled_scene_dir()) if a == "BUNDLED" else a for a in argv]
-    argv = [f"out_dir={tmp_path / 'out'}" if a == "OUT" else a for a in argv]
+    argv = [f"output_dir={tmp_path / 'out'}" if a == "OUT" else a for a in argv]
     assert main([*argv, f"hydra.run.dir={tmp_path / 'run'}"] if argv[0] in ("infer", "generate") else argv) == rc
     err = _one_line(capsys.readouterr().err)
     assert re.search(match, err), err

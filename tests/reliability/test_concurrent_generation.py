@@ -1,4 +1,4 @@
-"""Concurrent generators into one ``out_dir``, with real processes (issue 12, finding 3).
+"""Concurrent generators into one ``output_dir``, with real processes (issue 12, finding 3).
 
 Each process is a real ``generate_dataset`` run (``fake_generator.py``: only the scene synthesis is
 replaced by a millisecond synthetic scene); locks, resume checks, the writer and the clean-up are

@@ -59,7 +59,7 @@ def _args(folder, view, out, *extra):
         "checkpoint=bundled",
         "batch_size=2",
         "progress=false",
-        f"out_dir={out}",
+        f"output_dir={out}",
         *extra,
     ]
 

@@ -25,7 +25,7 @@ def fast_generator(monkeypatch):
 
 
 def _cfg(root: Path, **kw) -> gen.GenerateConfig:
-    return gen.GenerateConfig(out_dir=str(root), n_scenes=2, progress=False, **kw)
+    return gen.GenerateConfig(output_dir=str(root), n_scenes=2, progress=False, **kw)
 
 
 @pytest.fixture
@@ -67,7 +67,7 @@ def test_an_edited_manifest_is_refused(reference, tmp_path, what, capsys):
     with pytest.raises(fmt.SceneFormatError, match=match):
         fmt.load_scene(scene, verify=False)  # the manifest digest is always checked: it is cheap
     assert "checksum mismatch" in fmt.check_scene(scene)
-    for argv in (["sheet", str(scene)], ["infer", f"scene={scene}", f"out_dir={tmp_path / 'out'}"]):
+    for argv in (["sheet", str(scene)], ["infer", f"scene={scene}", f"output_dir={tmp_path / 'out'}"]):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "manifest.json: checksum mismatch" in err, argv
@@ -185,7 +185,7 @@ def test_a_failed_repair_leaves_the_old_scene_and_no_temporary(reference, tmp_pa
 def test_generate_prints_the_repair(reference, tmp_path, fast_generator, capsys):
     root = _copy(reference, tmp_path)
     (fmt.scene_path(root, 0) / "view_000" / "rgb.png").unlink()
-    argv = ["generate", f"out_dir={root}", "n_scenes=2", "progress=false", f"hydra.run.dir={tmp_path / 'run'}"]
+    argv = ["generate", f"output_dir={root}", "n_scenes=2", "progress=false", f"hydra.run.dir={tmp_path / 'run'}"]
     assert main(argv) == 0
     assert "wrote 0 scene(s), repaired 1 damaged, skipped 1 finished" in capsys.readouterr().out
     assert fmt.check_scene(fmt.scene_path(root, 0), verify=True) is None

@@ -172,7 +172,7 @@ def test_cli_infer_refuses_a_tampered_checkpoint_in_one_line(model_copy, tmp_pat
     data = bytearray(p.read_bytes())
     data[-100] ^= 0x01
     p.write_bytes(bytes(data))
-    rc = main(["infer", "scene=bundled", f"checkpoint={model_copy}", f"out_dir={tmp_path / 'out'}"])
+    rc = main(["infer", "scene=bundled", f"checkpoint={model_copy}", f"output_dir={tmp_path / 'out'}"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "sha256 mismatch" in err and WEIGHTS_FILE in err
     assert "Traceback" not in err

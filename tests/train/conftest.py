@@ -62,7 +62,7 @@ def tiny_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.getbasetemp() / "graspkit_tiny_scenes"
     generate_dataset(
         GenerateConfig(
-            out_dir=str(root), n_scenes=2, views=2, camera={"width": 96, "height": 64}, render={"spp": 2},
+            output_dir=str(root), n_scenes=2, views=2, camera={"width": 96, "height": 64}, render={"spp": 2},
             grasps={"n_samples": 80}, layout="clutter", clutter_objects=(4, 4), progress=False,
         )
     )  # fmt: skip
@@ -71,10 +71,10 @@ def tiny_root(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_overrides(tiny_root) -> Callable[..., list[str]]:
-    """``tiny_overrides(out_dir, *extra)``: overrides of a 1-epoch run of every stage on the tiny set
+    """``tiny_overrides(output_dir, *extra)``: overrides of a 1-epoch run of every stage on the tiny set
     (train and held-out root are the same folder: these tests check mechanics, not generalisation)."""
 
-    def make(out_dir: Path | str | None, *extra: str) -> list[str]:
+    def make(output_dir: Path | str | None, *extra: str) -> list[str]:
         choice = {e.split("=")[0]: e.split("=", 1)[1] for e in extra
                   if e.startswith(("detector=", "normal_source=", "head="))}  # fmt: skip
         models = TINY_MODELS if choice.get("head", "dwa") == "dwa" else TINY_DENSE_MODELS
@@ -91,8 +91,8 @@ def tiny_overrides(tiny_root) -> Callable[..., list[str]]:
             "train.dwa.images_per_batch=2",
             "progress=false",
         ]
-        if out_dir is not None:
-            base.append(f"output_dir={out_dir}")
+        if output_dir is not None:
+            base.append(f"output_dir={output_dir}")
         return [*base, *extra]
 
     return make
@@ -100,12 +100,12 @@ def tiny_overrides(tiny_root) -> Callable[..., list[str]]:
 
 @pytest.fixture(scope="session")
 def tiny_config(tiny_overrides) -> Callable[..., object]:
-    """``tiny_config(out_dir, *extra)``: the validated :class:`TrainConfig` of :func:`tiny_overrides`."""
+    """``tiny_config(output_dir, *extra)``: the validated :class:`TrainConfig` of :func:`tiny_overrides`."""
     from graspkit.config import compose_config, validate_config
     from graspkit.train.config import TrainConfig
 
-    def make(out_dir: Path | str | None, *extra: str):
-        return validate_config(TrainConfig, compose_config("train", tiny_overrides(out_dir, *extra)))
+    def make(output_dir: Path | str | None, *extra: str):
+        return validate_config(TrainConfig, compose_config("train", tiny_overrides(output_dir, *extra)))
 
     return make
 
