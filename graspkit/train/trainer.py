@@ -30,7 +30,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, TypedDict
 
 import torch
 from torch import nn
@@ -52,7 +52,7 @@ from graspkit.train.checkpoint import (
     read_config,
     save_model,
 )
-from graspkit.train.config import STAGE_ORDER, TrainConfig
+from graspkit.train.config import STAGE_ORDER, StageConfig, TrainConfig
 from graspkit.train.stages import Stage, make_stage
 
 METRICS_FILE = "metrics.json"
@@ -73,6 +73,41 @@ class Position:
         return {"stage": self.stage, "epoch": self.epoch, "batch": self.batch, "global_step": self.global_step}
 
 
+class StageRecord(TypedDict, total=False):
+    """What one stage did: an entry of :attr:`TrainResult.stages`, of the checkpoints' ``history``
+    and of ``metrics.json``'s ``training.stages`` (a plain dict on disk; keys appear as they become
+    known).
+
+    Attributes:
+        status: ``"running"``, ``"trained"`` or ``"skipped"``.
+        reason: why a skipped stage was skipped (only key besides ``status`` then).
+        unit: what ``items`` counts (``"images"``, ``"crops"``).
+        steps: optimizer steps. items: items trained on. skipped_items: items that could not
+            contribute (counted, never silently dropped).
+        seconds: wall time spent in the stage's training batches (held-out validation excluded).
+        epochs: epochs finished. train_loss: mean loss of the last finished epoch (None: no item).
+        val_loss: held-out loss of the last validated epoch.
+        items_per_s: ``items / seconds`` once trained.
+    """
+
+    status: Literal["running", "trained", "skipped"]
+    reason: str
+    unit: str
+    steps: int
+    items: int
+    seconds: float
+    skipped_items: int
+    epochs: int
+    train_loss: float | None
+    val_loss: float | None
+    items_per_s: float | None
+
+
+def new_stage_record(unit: str) -> StageRecord:
+    """The record of a stage that starts training."""
+    return StageRecord(status="running", unit=unit, steps=0, items=0, seconds=0.0, skipped_items=0)
+
+
 @dataclass
 class TrainResult:
     """What :func:`run_training` returns.
@@ -81,8 +116,7 @@ class TrainResult:
         output_dir: where everything was written.
         completed: every stage finished (False when ``max_steps`` stopped the run).
         position: where the run stopped.
-        stages: per stage ``{"status": "trained" | "skipped", "reason", "epochs", "steps", "items",
-            "seconds", "items_per_s", "unit", "train_loss", "val_loss", "skipped_items"}``.
+        stages: per stage, its :class:`StageRecord`.
         metrics: the :func:`evaluate_pipeline` result (None when not evaluated).
         objective: ``metrics["metrics"]["overall"][eval.objective]``; ``inf`` when there is none
             (not evaluated, interrupted, or the metric is undefined).
@@ -91,7 +125,7 @@ class TrainResult:
     output_dir: Path
     completed: bool
     position: Position
-    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+    stages: dict[str, StageRecord] = field(default_factory=dict)
     metrics: dict[str, Any] | None = None
     objective: float = math.inf
 
@@ -181,6 +215,23 @@ class _Writer:
 
 
 # ----------------------------------------------------------------------------------- the trainer
+@dataclass
+class _StageRun:
+    """The working state of one stage's training (:meth:`Trainer._start_stage` builds it)."""
+
+    stage: Stage
+    cfg: StageConfig
+    module: nn.Module  # the component trained
+    forward: nn.Module  # what the step calls: ``module``, or its DistributedDataParallel wrapper
+    stage_index: int  # in STAGE_ORDER (seeds depend on the stage's identity, not its slot)
+    optimizer: torch.optim.Optimizer
+    scheduler: Any
+    record: StageRecord  # the stage's entry of Trainer.history, updated in place
+    running: tuple[float, int] = (0.0, 0)  # (sum of loss * items, items) of the epoch so far
+    clock: float = 0.0  # perf_counter() since which time is not yet in record["seconds"]
+    epoch_start: tuple[int, int] = (0, 0)  # (items, steps) of the record when the epoch began
+
+
 def _step_with_warmup(optimizer: Any, step: int, warmup_steps: int) -> None:
     """``optimizer.step()``, with every group's learning rate scaled by ``(step + 1) / warmup_steps``
     while ``step < warmup_steps`` (restored afterwards, so schedulers see their own rates)."""
@@ -230,7 +281,7 @@ class Trainer:
         )  # fmt: skip
         self.ckpt = Checkpointer(output_dir / "checkpoints", keep=conf.train.keep_checkpoints)
         self.position = Position()
-        self.history: dict[str, dict[str, Any]] = {}
+        self.history: dict[str, StageRecord] = {}
         self.resume_state: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ resume
@@ -284,7 +335,7 @@ class Trainer:
             reason = stage.skip_reason()
             cfg = self.conf.train.stage(stage.name)
             if reason is not None or cfg.epochs == 0:
-                self.history[stage.name] = {"status": "skipped", "reason": reason or "epochs=0"}
+                self.history[stage.name] = StageRecord(status="skipped", reason=reason or "epochs=0")
                 if self.dist.is_main:
                     print(f"stage {stage.name}: skipped ({self.history[stage.name]['reason']})")
                 self.position = Position(self.position.stage + 1, 0, 0, self.position.global_step)
@@ -296,8 +347,21 @@ class Trainer:
         return True
 
     def _run_stage(self, stage: Stage, writer: _Writer) -> bool:
-        conf, dist = self.conf, self.dist
-        cfg = conf.train.stage(stage.name)
+        """Train ``stage`` from the current position to its last epoch; False when ``max_steps``
+        stopped the run (a checkpoint holds where)."""
+        run = self._start_stage(stage)
+        for epoch in range(self.position.epoch, run.cfg.epochs):
+            if not self._train_epoch(run, epoch, writer):
+                return False
+            self._end_epoch(run, epoch, writer)
+        self._finish_stage(run)
+        return True
+
+    # ------------------------------------------------------------------ the steps of a stage
+    def _start_stage(self, stage: Stage) -> _StageRun:
+        """Only ``stage``'s component trains (the rest frozen, in eval mode), wrapped in DDP when
+        distributed; its optimizer, scheduler and record, restored when resuming inside this stage."""
+        cfg = self.conf.train.stage(stage.name)
         module = stage.module
         for p in self.pipeline.parameters():
             p.requires_grad_(False)
@@ -305,126 +369,172 @@ class Trainer:
             p.requires_grad_(True)
         self.pipeline.eval()
         module.train()
-        forward: nn.Module = module
-        if dist.enabled:
-            from torch.nn.parallel import DistributedDataParallel
-
-            forward = DistributedDataParallel(
-                module, device_ids=[self.device.index] if self.device.type == "cuda" else None,
-                find_unused_parameters=conf.train.find_unused_parameters,
-            )  # fmt: skip
-        si = self.position.stage
+        forward = self._distributed(module)
         stage_index = STAGE_ORDER.index(stage.name)  # seeds depend on the stage's identity, not its slot
         n_batches = len(self._batches(stage, stage_index, 0))
         optimizer = _make_optimizer(cfg, [p for p in module.parameters() if p.requires_grad])
-        scheduler = _make_scheduler(cfg, optimizer, n_batches)
-        running = (0.0, 0)
-        rec = self.history.setdefault(stage.name, {"status": "running", "unit": stage.unit, "steps": 0,
-                                                    "items": 0, "seconds": 0.0, "skipped_items": 0})  # fmt: skip
-        if self.resume_state is not None and self.resume_state["position"]["stage"] == si:
-            if self.resume_state.get("optimizer") is not None:
-                optimizer.load_state_dict(self.resume_state["optimizer"])
-            if scheduler is not None and self.resume_state.get("scheduler") is not None:
-                scheduler.load_state_dict(self.resume_state["scheduler"])
-            r = self.resume_state.get("running", {})
-            running = (float(r.get("loss_sum", 0.0)), int(r.get("items", 0)))
-        self.resume_state = None
-        stage.skipped_items = int(rec.get("skipped_items", 0))
-        max_steps = conf.train.max_steps
-        every = conf.train.checkpoint_every_n_steps
+        record = self.history.setdefault(stage.name, new_stage_record(stage.unit))
+        run = _StageRun(
+            stage=stage, cfg=cfg, module=module, forward=forward, stage_index=stage_index,
+            optimizer=optimizer, scheduler=_make_scheduler(cfg, optimizer, n_batches), record=record,
+        )  # fmt: skip
+        self._resume_stage(run)
+        stage.skipped_items = int(record.get("skipped_items", 0))
+        return run
 
-        for epoch in range(self.position.epoch, cfg.epochs):
-            batches = self._batches(stage, stage_index, epoch)
-            start = self.position.batch
-            loader = _loader(self.train_set, batches[start:], conf, rt.derive_seed(conf.seed, stage_index, epoch, 2))
-            bar = progress(
-                enabled=conf.progress and dist.is_main,
-                total=len(batches),
-                initial=start,
-                desc=f"{stage.name} {epoch + 1}/{cfg.epochs}",
-                unit="batch",
-                leave=False,
-            )
-            t0 = time.perf_counter()
-            items0, steps0 = rec["items"], rec["steps"]
-            for bi, raw in enumerate(loader, start=start):
-                torch.manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi))
-                batch = move_to_device(raw, self.device)
-                aug = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 4))
-                batch = augment_batch(batch, conf.train.augment, aug)
-                gen = torch.Generator().manual_seed(rt.derive_seed(conf.seed, stage_index, epoch, bi, 1))
-                # a stage whose step count depends on the batch (dwa) takes the maximum over ranks, so
-                # every rank joins every gradient all-reduce
-                n_steps = (
-                    rt.all_reduce_max_int(dist, stage.n_steps(batch)) if dist.enabled and stage.variable_steps else None
-                )
-                for loss, logs, n in stage.losses(batch, forward, gen, n_steps=n_steps):
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    if cfg.grad_clip_norm is not None:
-                        torch.nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip_norm)
-                    _step_with_warmup(optimizer, rec["steps"], cfg.warmup_steps)
-                    if cfg.scheduler == "onecycle":
-                        scheduler.step()
-                    self.position.global_step += 1
-                    rec["steps"] += 1
-                    rec["items"] += n
-                    if n:
-                        running = (running[0] + float(logs["loss"]) * n, running[1] + n)
-                    if n and self.position.global_step % conf.train.log_every_n_steps == 0:
-                        for k, v in logs.items():
-                            writer.scalar(f"train/{stage.name}/{k}", float(v), self.position.global_step)
-                        writer.scalar(
-                            f"train/{stage.name}/lr", optimizer.param_groups[0]["lr"], self.position.global_step
-                        )
-                    if bar is not None and n:
-                        bar.set_postfix(loss=f"{float(logs['loss']):.4g}", refresh=False)
-                self.position.batch = bi + 1
-                if bar is not None:
-                    bar.update(1)
-                rec["skipped_items"] = stage.skipped_items
-                stop = max_steps is not None and self.position.global_step >= max_steps
-                if stop or (every and self.position.global_step // every > (self.position.global_step - 1) // every):
-                    rec["seconds"] += time.perf_counter() - t0
-                    t0 = time.perf_counter()
-                    self.save_checkpoint(stage, optimizer, scheduler, running)
-                if stop:
-                    if bar is not None:
-                        bar.close()
-                    if dist.is_main:
-                        print(f"stopped at max_steps={max_steps} (stage {stage.name}, epoch {epoch + 1}, batch "
-                              f"{bi + 1}); continue with resume=true")  # fmt: skip
-                    return False
+    def _distributed(self, module: nn.Module) -> nn.Module:
+        """What the training step calls: ``module``, in ``DistributedDataParallel`` when distributed."""
+        if not self.dist.enabled:
+            return module
+        from torch.nn.parallel import DistributedDataParallel
+
+        return DistributedDataParallel(
+            module, device_ids=[self.device.index] if self.device.type == "cuda" else None,
+            find_unused_parameters=self.conf.train.find_unused_parameters,
+        )  # fmt: skip
+
+    def _resume_stage(self, run: _StageRun) -> None:
+        """Load the optimizer, scheduler and running loss of a checkpoint taken inside this stage
+        (the resume state is used once: later stages start afresh)."""
+        state, self.resume_state = self.resume_state, None
+        if state is None or state["position"]["stage"] != self.position.stage:
+            return
+        if state.get("optimizer") is not None:
+            run.optimizer.load_state_dict(state["optimizer"])
+        if run.scheduler is not None and state.get("scheduler") is not None:
+            run.scheduler.load_state_dict(state["scheduler"])
+        r = state.get("running", {})
+        run.running = (float(r.get("loss_sum", 0.0)), int(r.get("items", 0)))
+
+    def _train_epoch(self, run: _StageRun, epoch: int, writer: _Writer) -> bool:
+        """The image batches of ``epoch`` from the current position, checkpointing when due;
+        False when ``max_steps`` stopped the run."""
+        conf, stage = self.conf, run.stage
+        batches = self._batches(stage, run.stage_index, epoch)
+        start = self.position.batch
+        loader = _loader(self.train_set, batches[start:], conf, rt.derive_seed(conf.seed, run.stage_index, epoch, 2))
+        bar = progress(
+            enabled=conf.progress and self.dist.is_main,
+            total=len(batches),
+            initial=start,
+            desc=f"{stage.name} {epoch + 1}/{run.cfg.epochs}",
+            unit="batch",
+            leave=False,
+        )
+        run.clock = time.perf_counter()
+        run.epoch_start = (run.record["items"], run.record["steps"])
+        for bi, raw in enumerate(loader, start=start):
+            self._train_batch(run, epoch, bi, raw, writer, bar)
+            self.position.batch = bi + 1
             if bar is not None:
-                bar.close()
-            rec["seconds"] += time.perf_counter() - t0
-            loss_sum, items = rt.all_reduce_sum(dist, running)
-            train_loss = loss_sum / items if items else None
-            rec.update(epochs=epoch + 1, train_loss=train_loss)
-            if scheduler is not None and cfg.scheduler == "multistep":
-                scheduler.step()
-            writer.scalar(f"epoch/{stage.name}/train_loss", train_loss, self.position.global_step)
-            val_every = conf.train.val_every_n_epochs
-            if self.test_set is not None and val_every and (epoch + 1) % val_every == 0:
-                if dist.is_main:
-                    rec["val_loss"] = self.validate(stage, stage_index, epoch)
-                    writer.scalar(f"epoch/{stage.name}/val_loss", rec["val_loss"], self.position.global_step)
-                rt.barrier(dist)
+                bar.update(1)
+            run.record["skipped_items"] = stage.skipped_items
+            stop = conf.train.max_steps is not None and self.position.global_step >= conf.train.max_steps
+            if stop or self._checkpoint_due():
+                self._add_time(run)
+                self.save_checkpoint(stage, run.optimizer, run.scheduler, run.running)
+            if stop:
+                if bar is not None:
+                    bar.close()
+                if self.dist.is_main:
+                    print(f"stopped at max_steps={conf.train.max_steps} (stage {stage.name}, epoch {epoch + 1}, "
+                          f"batch {bi + 1}); continue with resume=true")  # fmt: skip
+                return False
+        if bar is not None:
+            bar.close()
+        return True
+
+    def _checkpoint_due(self) -> bool:
+        """The global step just crossed a multiple of ``checkpoint_every_n_steps``."""
+        every, step = self.conf.train.checkpoint_every_n_steps, self.position.global_step
+        return bool(every) and step // every > (step - 1) // every
+
+    def _train_batch(self, run: _StageRun, epoch: int, bi: int, raw: Any, writer: _Writer, bar: Any) -> None:
+        """Every optimizer step of image batch ``bi`` (one for most stages, one per crop chunk for
+        dwa), seeded by the run seed and the position only."""
+        seed, dist = self.conf.seed, self.dist
+        torch.manual_seed(rt.derive_seed(seed, run.stage_index, epoch, bi))
+        batch = move_to_device(raw, self.device)
+        aug = torch.Generator().manual_seed(rt.derive_seed(seed, run.stage_index, epoch, bi, 4))
+        batch = augment_batch(batch, self.conf.train.augment, aug)
+        gen = torch.Generator().manual_seed(rt.derive_seed(seed, run.stage_index, epoch, bi, 1))
+        # a stage whose step count depends on the batch (dwa) takes the maximum over ranks, so
+        # every rank joins every gradient all-reduce
+        n_steps = (
+            rt.all_reduce_max_int(dist, run.stage.n_steps(batch)) if dist.enabled and run.stage.variable_steps else None
+        )
+        for loss, logs, n in run.stage.losses(batch, run.forward, gen, n_steps=n_steps):
+            self._optimizer_step(run, loss)
+            self._record_step(run, logs, n, writer, bar)
+
+    def _optimizer_step(self, run: _StageRun, loss: torch.Tensor) -> None:
+        """Backward, clip, step (with warm-up, and the per-step scheduler), count the step."""
+        cfg = run.cfg
+        run.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip_norm is not None:
+            torch.nn.utils.clip_grad_norm_(run.module.parameters(), cfg.grad_clip_norm)
+        _step_with_warmup(run.optimizer, run.record["steps"], cfg.warmup_steps)
+        if cfg.scheduler == "onecycle":
+            run.scheduler.step()
+        self.position.global_step += 1
+        run.record["steps"] += 1
+
+    def _record_step(self, run: _StageRun, logs: dict[str, Any], n: int, writer: _Writer, bar: Any) -> None:
+        """Count a step's ``n`` items into the record and the running loss; log and show it."""
+        run.record["items"] += n
+        if not n:
+            return
+        run.running = (run.running[0] + float(logs["loss"]) * n, run.running[1] + n)
+        step = self.position.global_step
+        if step % self.conf.train.log_every_n_steps == 0:
+            for k, v in logs.items():
+                writer.scalar(f"train/{run.stage.name}/{k}", float(v), step)
+            writer.scalar(f"train/{run.stage.name}/lr", run.optimizer.param_groups[0]["lr"], step)
+        if bar is not None:
+            bar.set_postfix(loss=f"{float(logs['loss']):.4g}", refresh=False)
+
+    def _add_time(self, run: _StageRun) -> None:
+        now = time.perf_counter()
+        run.record["seconds"] += now - run.clock
+        run.clock = now
+
+    def _end_epoch(self, run: _StageRun, epoch: int, writer: _Writer) -> None:
+        """The epoch's train loss (over ranks), the per-epoch scheduler, the held-out loss when due,
+        the epoch line, and a checkpoint at the start of the next epoch."""
+        dist, stage, rec = self.dist, run.stage, run.record
+        self._add_time(run)
+        loss_sum, items = rt.all_reduce_sum(dist, run.running)
+        train_loss = loss_sum / items if items else None
+        rec.update(epochs=epoch + 1, train_loss=train_loss)
+        if run.scheduler is not None and run.cfg.scheduler == "multistep":
+            run.scheduler.step()
+        writer.scalar(f"epoch/{stage.name}/train_loss", train_loss, self.position.global_step)
+        val_every = self.conf.train.val_every_n_epochs
+        if self.test_set is not None and val_every and (epoch + 1) % val_every == 0:
             if dist.is_main:
-                done, steps = rec["items"] - items0, rec["steps"] - steps0
-                print(
-                    f"stage {stage.name} epoch {epoch + 1}/{cfg.epochs}: train loss {_f(train_loss)}, "
-                    f"val loss {_f(rec.get('val_loss'))}, {steps} steps, {done} {stage.unit}"
-                )
-            running = (0.0, 0)
-            self.position.epoch, self.position.batch = epoch + 1, 0
-            self.save_checkpoint(stage, optimizer, scheduler, running)
+                rec["val_loss"] = self.validate(stage, run.stage_index, epoch)
+                writer.scalar(f"epoch/{stage.name}/val_loss", rec["val_loss"], self.position.global_step)
+            rt.barrier(dist)
+        if dist.is_main:
+            items0, steps0 = run.epoch_start
+            done, steps = rec["items"] - items0, rec["steps"] - steps0
+            print(
+                f"stage {stage.name} epoch {epoch + 1}/{run.cfg.epochs}: train loss {_f(train_loss)}, "
+                f"val loss {_f(rec.get('val_loss'))}, {steps} steps, {done} {stage.unit}"
+            )
+        run.running = (0.0, 0)
+        self.position.epoch, self.position.batch = epoch + 1, 0
+        self.save_checkpoint(stage, run.optimizer, run.scheduler, run.running)
+
+    def _finish_stage(self, run: _StageRun) -> None:
+        """Mark the stage trained (with its throughput) and unfreeze the pipeline."""
+        rec = run.record
         rec["status"] = "trained"
         rec["items_per_s"] = rec["items"] / rec["seconds"] if rec["seconds"] > 0 else None
         for p in self.pipeline.parameters():
             p.requires_grad_(True)
         self.pipeline.eval()
-        return True
 
     def _batches(self, stage: Stage, stage_index: int, epoch: int) -> list[list[int]]:
         return rt.epoch_batches(
