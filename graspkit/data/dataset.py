@@ -23,7 +23,8 @@ import torch
 
 from graspkit.core.errors import ConfigError, GraspkitError, ShapeError
 from graspkit.core.representation import Representation
-from graspkit.data.format import _scan, load_scene
+from graspkit.data.format import load_scene
+from graspkit.data.format.paths import _scan
 from graspkit.data.heatmaps import DEFAULT_RADIUS, heatmap_shape, nearest_cells, render_heatmap_targets
 
 __all__ = [

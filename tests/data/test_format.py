@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import graspkit.data.format as fmt
+import graspkit.data.format.writer as writer
 from graspkit.core.errors import ConfigError, GraspkitError
 from graspkit.testing import synthetic_scene_data
 
@@ -270,7 +271,7 @@ class TestRoundTrip:
 # ------------------------------------------------------------------------------------------ atomicity
 def _failing_npz(monkeypatch, fail_at: int, exc: BaseException):
     calls = []
-    real = fmt.atomic_save_npz
+    real = writer.atomic_save_npz
 
     def flaky(path, **arrays):
         calls.append(path)
@@ -278,7 +279,7 @@ def _failing_npz(monkeypatch, fail_at: int, exc: BaseException):
             raise exc
         return real(path, **arrays)
 
-    monkeypatch.setattr(fmt, "atomic_save_npz", flaky)
+    monkeypatch.setattr(writer, "atomic_save_npz", flaky)
     return calls
 
 
@@ -293,7 +294,7 @@ class TestAtomicity:
 
     def test_crash_leaves_only_a_temporary(self, tmp_path, scene_data, monkeypatch):
         # a crash: the failure happens and nothing after it runs (no clean-up either)
-        monkeypatch.setattr(fmt, "_discard_temporary", lambda tmp: None)
+        monkeypatch.setattr(writer, "_discard_temporary", lambda tmp: None)
         _failing_npz(monkeypatch, 3, RuntimeError("killed"))
         with pytest.raises(RuntimeError, match="killed"):
             fmt.write_scene(tmp_path, 7, scene_data)
@@ -320,14 +321,15 @@ class TestAtomicity:
             """
             import os, pickle, sys
             import graspkit.data.format as fmt
+            import graspkit.data.format.writer as writer
             scene = pickle.loads(open(sys.argv[1], "rb").read())
-            real, calls = fmt.atomic_save_npz, []
+            real, calls = writer.atomic_save_npz, []
             def dying(path, **arrays):
                 calls.append(path)
                 if len(calls) == 2:
                     os._exit(17)
                 return real(path, **arrays)
-            fmt.atomic_save_npz = dying
+            writer.atomic_save_npz = dying
             fmt.write_scene(sys.argv[2], 3, scene)
             """
         )

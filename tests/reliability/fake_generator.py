@@ -17,7 +17,7 @@ import json
 import time
 from pathlib import Path
 
-import graspkit.data.format as fmt
+import graspkit.data.format.writer as writer
 import graspkit.data.generate as gen
 from graspkit.testing import synthetic_scene_data
 
@@ -34,7 +34,7 @@ def main() -> None:
 
     gen.generate_scene = lambda cfg, scene_id, stats=None: synthetic_scene_data(scene_id, n_views=1)
     if ns.ready_file:
-        real = fmt.atomic_save_npz
+        real = writer.atomic_save_npz
         state = {"held": False}
 
         def holding(path, **arrays):
@@ -47,7 +47,7 @@ def main() -> None:
                     time.sleep(0.02)
             return out
 
-        fmt.atomic_save_npz = holding
+        writer.atomic_save_npz = holding
     cfg = gen.GenerateConfig(output_dir=ns.output_dir, first_scene=ns.first, n_scenes=ns.n, progress=False)
     summary = gen.generate_dataset(cfg)
     if ns.summary:

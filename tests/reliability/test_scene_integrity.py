@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 import graspkit.data.format as fmt
+import graspkit.data.format.writer as writer
 import graspkit.data.generate as gen
 from graspkit.cli import main
 from graspkit.testing import synthetic_scene_data
@@ -162,7 +163,7 @@ def test_same_size_corruption_needs_verify(reference, tmp_path, fast_generator):
 def test_replace_swaps_in_the_new_scene(reference, tmp_path, monkeypatch, exchange):
     root = _copy(reference, tmp_path)
     if not exchange:
-        monkeypatch.setattr(fmt, "_exchange", lambda a, b: False)
+        monkeypatch.setattr(writer, "_exchange", lambda a, b: False)
     scene = fmt.scene_path(root, 0)
     (scene / "grasps.npz").unlink()
     fmt.write_scene(root, 0, synthetic_scene_data(0, n_views=2), replace=True)
@@ -174,7 +175,7 @@ def test_a_failed_repair_leaves_the_old_scene_and_no_temporary(reference, tmp_pa
     root = _copy(reference, tmp_path)
     scene = fmt.scene_path(root, 0)
     before = sorted(p.relative_to(scene).as_posix() for p in scene.rglob("*"))
-    monkeypatch.setattr(fmt, "atomic_save_npz", lambda *a, **k: (_ for _ in ()).throw(OSError("disk full")))
+    monkeypatch.setattr(writer, "atomic_save_npz", lambda *a, **k: (_ for _ in ()).throw(OSError("disk full")))
     with pytest.raises(OSError, match="disk full"):
         fmt.write_scene(root, 0, synthetic_scene_data(0, n_views=2), replace=True)
     assert sorted(p.relative_to(scene).as_posix() for p in scene.rglob("*")) == before
