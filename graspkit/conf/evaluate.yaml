@@ -1,4 +1,4 @@
-# graspkit evaluate: MonoGraspNet's experimental protocols in simulation (graspkit/eval/protocols.py).
+# graspkit evaluate: MonoGraspNet's experimental protocols in simulation (graspkit/eval/protocols/).
 #   graspkit evaluate method=oracle                               # sanity upper bound, no model needed
 #   graspkit evaluate method=depth_sensor protocol=single         # the Contact-GraspNet-role baseline
 #   graspkit evaluate -m method=monograsp,monograsp_no_normals,depth_sensor,depth_mono \

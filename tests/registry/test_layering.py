@@ -47,6 +47,13 @@ PACKAGE_LAYERS: dict[str, tuple[tuple[str, ...], ...]] = {
         ("validation", "paths"),
         ("writer", "reader"),
     ),
+    "eval.protocols": (
+        ("config",),
+        ("scenes",),
+        ("trials",),
+        ("single", "clutter", "summary"),
+        ("app",),
+    ),
 }
 """Bottom to top, the modules of a subpackage split by concern (as pluggy's ``_hooks``,
 ``_manager``, ``_callers``); its ``__init__`` re-exports them and sits on top, so no module of the

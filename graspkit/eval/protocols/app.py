@@ -1,0 +1,124 @@
+"""The ``graspkit evaluate`` app: run the configured protocols with a method and write
+``results.json`` and the report (:func:`run_evaluation`), the Hydra task (:func:`evaluate_task`)
+and its objective, and ``python -m graspkit.eval.protocols`` (:func:`main`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig
+
+from graspkit.eval.protocols.clutter import run_clutter_protocol
+from graspkit.eval.protocols.config import EvaluateConfig
+from graspkit.eval.protocols.scenes import SceneSetup
+from graspkit.eval.protocols.single import run_single_protocol
+from graspkit.eval.protocols.summary import summarize
+
+
+def run_evaluation(
+    conf: EvaluateConfig, method: Any, output_dir: str | Path | None = None, overrides: Sequence[str] = ()
+) -> dict[str, Any]:
+    """Run the configured protocols with ``method``; write ``results.json`` (summary under
+    ``metrics``, every record, the config and the method) and the report files
+    (:func:`graspkit.eval.report.write_report`) into ``output_dir`` when given."""
+    from graspkit import __version__
+
+    setup = SceneSetup.from_config(conf)
+    t0 = time.perf_counter()
+    single = run_single_protocol(conf, method, setup, conf.progress) if conf.protocol in ("single", "both") else []
+    t1 = time.perf_counter()
+    clutter = run_clutter_protocol(conf, method, setup, conf.progress) if conf.protocol in ("clutter", "both") else []
+    t2 = time.perf_counter()
+    results = {
+        "format": "graspkit-evaluate",
+        "version": 1,
+        "graspkit_version": __version__,
+        "method": method.describe(),
+        "overrides": list(overrides),
+        "config": conf.model_dump(mode="json"),
+        "seconds": {"single": t1 - t0, "clutter": t2 - t1},
+        "metrics": summarize(single, clutter),
+        "single": single,
+        "clutter": clutter,
+    }
+    if output_dir is not None:
+        from graspkit.eval.report import write_report
+        from graspkit.io import atomic_write_json
+
+        out = Path(output_dir)
+        atomic_write_json(out / "results.json", _jsonable(results))
+        write_report(results, out)
+    return results
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    return x
+
+
+def objective(metrics: Mapping[str, Any]) -> float:
+    """The number the app returns (for sweepers): the overall single-object success rate, else the
+    clutter completion rate, else ``nan``."""
+    s = metrics["single"]["groups"].get("overall", {}).get("rate")
+    if s is not None:
+        return float(s)
+    c = metrics["clutter"]["groups"].get("overall", {}).get("completion_rate")
+    return float(c) if c is not None else float("nan")
+
+
+def evaluate_task(cfg: DictConfig | Mapping[str, Any]) -> float:
+    """The ``graspkit evaluate`` Hydra task: validate (:class:`EvaluateConfig`), build the method,
+    run the protocols, write ``results.json`` / ``results.md`` / ``results.csv`` / ``results.png``
+    to ``output_dir`` (default the Hydra job directory), print the table.
+
+    Returns:
+        :func:`objective` of the metrics.
+
+    Raises:
+        ConfigError: an invalid config (every problem with its key path), a learned method
+            without a model (naming the command that makes one), or no output directory.
+        FrameError: a grasp not in the base frame (see ``Raises`` of :func:`execute_grasps`).
+    """
+    from graspkit.config import validate_config
+    from graspkit.config.hydra import hydra_overrides, job_output_dir
+    from graspkit.eval.methods import build_method
+    from graspkit.eval.report import format_results_markdown
+
+    conf = validate_config(EvaluateConfig, cfg)
+    out = job_output_dir(conf.output_dir, "output_dir")
+    if conf.threads is not None:
+        import torch
+
+        torch.set_num_threads(conf.threads)
+    method = build_method(conf.method.name, conf.method.options, conf.models)
+    results = run_evaluation(conf, method, out, overrides=hydra_overrides())
+    print(format_results_markdown(results))
+    print(f"\nwrote {out / 'results.json'} (+ results.md, results.csv, results.png)")
+    return objective(results["metrics"])
+
+
+def main(args: list[str] | None = None) -> Any:
+    """``python -m graspkit.eval.protocols [overrides] [-m]``: :func:`evaluate_task` under
+    ``hydra.main`` with ``conf/evaluate.yaml``."""
+    import sys
+
+    from graspkit.config.hydra import run_hydra_app
+
+    return run_hydra_app("evaluate", evaluate_task, sys.argv[1:] if args is None else args)
