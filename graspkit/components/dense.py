@@ -22,6 +22,15 @@ ground-truth keypoints. Each term is an L1 error in units of a tolerance (``tole
 0.02 in log depth, about 1 cm at 0.5 m; 0.01 m of width; 0.1 rad of angle or of a unit vector's
 chord), so a term of 1 means "off by one tolerance on average".
 
+**Fields near the contacts** (``near_radius > 0``): a detector rarely fires exactly on a labelled
+contact, and a map supervised only there is undefined a few pixels away (a detection 6 px off a
+contact got a 7 mm width). So every object cell (``instance > 0`` where the batch has instance
+masks) within ``near_radius`` px of a ground-truth keypoint of its image also takes the non-depth
+fields of its *nearest* keypoint as targets: the grasp moved along the surface by a few
+millimetres, with the same closing axis, width and angle. Each such field gets a term
+``near_<name>``, the cell-mean of the same tolerance-scaled error, weighted ``near_weight`` times
+the field's own weight. Depth is not among them: it is supervised on every pixel already.
+
 Output parameterisation by field (the role-based :func:`~graspkit.components.heads.default_activation`):
 ``"depth"`` as above; ``"width"`` ``sigmoid(x) * max_width``; ``"angle"`` ``sigmoid(x) * pi``;
 ``"unit"`` ``x / |x|`` over the field's components; ``"identity"`` as is.
@@ -100,6 +109,10 @@ class DenseFieldHead(nn.Module):
     """
 
     input_kind: ClassVar[str] = "image"
+    loss_options: ClassVar[tuple[str, ...]] = (
+        "table_weight", "tolerances", "loss_weights", "near_radius", "near_weight", "max_plane_depth",
+    )  # fmt: skip
+    """Factory options that shape only the loss, not the weights (``train.init`` may change them)."""
 
     def __init__(
         self,
@@ -118,6 +131,8 @@ class DenseFieldHead(nn.Module):
         loss_weights: Mapping[str, float] | None = None,
         activations: Mapping[str, str] | None = None,
         max_plane_depth: float = 5.0,
+        near_radius: float = 0.0,
+        near_weight: float = 1.0,
         backbone_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -131,6 +146,10 @@ class DenseFieldHead(nn.Module):
             raise FieldError(f"tolerances: need positive values for kinds {list(DEFAULT_TOLERANCES)}, got {bad}")
         self.tolerances = {k: float(v) for k, v in tol.items()}
         self.loss_weights = _check_weights(loss_weights, [*names, "dense_depth"], "loss_weights")
+        if not all(math.isfinite(v) and v >= 0 for v in (near_radius, near_weight)):
+            raise FieldError(f"near_radius (px), near_weight: must be finite, >= 0; got {near_radius}, {near_weight}")
+        self.near_radius = float(near_radius)
+        self.near_weight = float(near_weight)
         self.fields = fields
         self.max_width = float(max_width)
         self.in_chans = in_chans
@@ -214,16 +233,26 @@ class DenseFieldHead(nn.Module):
         return x
 
     def at_pixels(
-        self, out: Mapping[str, Tensor], keypoints: Tensor, batch_index: Tensor, plane_at_keypoints: Tensor
+        self,
+        out: Mapping[str, Tensor],
+        keypoints: Tensor,
+        batch_index: Tensor,
+        plane_at_keypoints: Tensor,
+        fields: Sequence[str] | None = None,
     ) -> dict[str, Tensor]:
         """The fields at ``keypoints (K, 2)`` px of images ``batch_index (K,)``: ``{name: (K, *shape)}``
-        in the fields' units (depth ``= plane_at_keypoints * exp(log ratio)``, m); differentiable."""
+        in the fields' units (depth ``= plane_at_keypoints * exp(log ratio)``, m); differentiable.
+        ``fields``: the names to read (default every regressed field; ``out`` needs only those)."""
         check_shape(keypoints, (2,), "keypoints", batch_ndim=1)
+        wanted = [f for f in self.fields if fields is None or f.name in fields]
+        unknown = sorted(set(fields or ()) - {f.name for f in self.fields})
+        if unknown:
+            raise FieldError(f"at_pixels: {unknown} are not fields of this head ({list(self.field_names)})")
         cells = keypoints.to(next(iter(out.values())).dtype) / self.stride
         if keypoints.shape[0] == 0:
-            return {f.name: cells.new_zeros((0, *f.shape)) for f in self.fields}
+            return {f.name: cells.new_zeros((0, *f.shape)) for f in wanted}
         result: dict[str, Tensor] = {}
-        for f in self.fields:
+        for f in wanted:
             m = out[f.name]
             flat = m.reshape(m.shape[0], -1, *m.shape[-2:])
             v = sample_at_pixels(flat, cells, batch_index).reshape(-1, *f.shape)
@@ -274,6 +303,49 @@ class DenseFieldHead(nn.Module):
                 e = (p - t).abs().reshape(p.shape[0], max(1, math.prod(f.shape))).mean(dim=-1)
             e = e / self.tolerances[kind]
             terms[f.name] = e.mean() if e.numel() else ref.sum() * 0.0
+        if self.near_radius > 0:
+            terms.update(self.near_terms(out, batch, keypoints, batch_index, targets))
+        return terms
+
+    def near_terms(
+        self,
+        out: Mapping[str, Tensor],
+        batch: Mapping[str, Any],
+        keypoints: Tensor,
+        batch_index: Tensor,
+        targets: Mapping[str, Tensor],
+    ) -> dict[str, Tensor]:
+        """``{"near_<name>": ()}`` for every non-depth field: the tolerance-scaled error of the map at
+        every object cell within ``near_radius`` px of a ground-truth keypoint of its image, against
+        that nearest keypoint's fields (module docstring); ``0`` when no cell qualifies."""
+        ref = next(iter(out.values()))
+        B, (h, w), s = ref.shape[0], ref.shape[-2:], self.stride
+        names = [f for f in self.fields if self.activations[f.name] != "depth"]
+        if not names:
+            return {}
+        vs, us = torch.meshgrid(torch.arange(h, device=ref.device, dtype=ref.dtype) * s,
+                                torch.arange(w, device=ref.device, dtype=ref.dtype) * s, indexing="ij")  # fmt: skip
+        cells = torch.stack([us.reshape(-1), vs.reshape(-1)], dim=-1)  # (hw, 2) px
+        kp = keypoints.to(ref.dtype)
+        dist = torch.cdist(cells[None].expand(B, -1, -1), kp[None].expand(B, -1, -1)) if len(kp) else None
+        if dist is None:
+            return {f"near_{f.name}": ref.sum() * 0.0 for f in names}
+        other = batch_index.to(ref.device)[None, :] != torch.arange(B, device=ref.device)[:, None]  # (B, K)
+        dist = dist.masked_fill(other[:, None, :], float("inf"))
+        nearest_d, nearest = dist.min(dim=-1)  # (B, hw)
+        use = nearest_d <= self.near_radius
+        if "instance" in batch:
+            inst = torch.as_tensor(batch["instance"]).to(ref.device)[:, ::s, ::s].reshape(B, -1)
+            use &= inst > 0
+        terms: dict[str, Tensor] = {}
+        n_use = use.sum()
+        for f in names:
+            kind = self.activations[f.name]
+            m = out[f.name].reshape(B, -1, h * w).transpose(1, 2)[use]  # (n, C)
+            t = targets[f.name].to(ref.dtype).reshape(len(kp), -1)[nearest[use]]
+            e = torch.linalg.vector_norm(m - t, dim=-1) if kind == "unit" else (m - t).abs().mean(dim=-1)
+            e = e / self.tolerances[kind]
+            terms[f"near_{f.name}"] = e.sum() / n_use.clamp(min=1) if e.numel() else ref.sum() * 0.0
         return terms
 
     def loss(
@@ -292,10 +364,14 @@ class DenseFieldHead(nn.Module):
         )
 
     def loss_from_terms(self, terms: Mapping[str, Tensor]) -> Tensor:
-        """``sum_t loss_weights[t] * terms[t]``."""
+        """``sum_t loss_weights[t] * terms[t]`` (a ``near_<name>`` term: ``near_weight *
+        loss_weights[name]``)."""
         total: Tensor | None = None
         for name, term in terms.items():
-            part = self.loss_weights[name] * term
+            if name.startswith("near_") and name not in self.loss_weights:
+                part = self.near_weight * self.loss_weights[name[len("near_") :]] * term
+            else:
+                part = self.loss_weights[name] * term
             total = part if total is None else total + part
         if total is None:
             raise FieldError("loss: no terms")

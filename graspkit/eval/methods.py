@@ -414,7 +414,7 @@ def load_monograsp_method(
         ladder: one rung of the diagnosis ladder (:func:`ladder_overrides`): ``ground_truth``,
             ``learned`` or the one stage that stays learned; excludes the three options above.
         collision_check: grasp selection against the table plane and the predicted contacts
-            (:mod:`graspkit.pipeline.selection`: ``none``, ``table``, ``cloud``, ``table+cloud``);
+            (:mod:`graspkit.pipeline.selection`: ``none`` or ``table``, ``cloud``, ``depth`` joined by ``+``);
             ``None`` keeps the checkpoint's setting. Named in the column (``collision_check=table``).
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.
@@ -490,6 +490,9 @@ def load_monograsp_method(
                 oracle_fields=oracle_fields,
                 oracle_radius=oracle_radius,
                 collision_check=pipeline.collision_check if collision_check is None else collision_check,
+                surface_stride=pipeline.surface_stride,
+                min_height=pipeline.min_height,
+                min_support=pipeline.min_support,
             ).eval()
         except ConfigError as exc:
             raise ConfigError(

@@ -410,6 +410,13 @@ INIT_SLOTS: tuple[str, ...] = ("detector", "normal_source", "head")
 """Pipeline slots whose weights :func:`load_component_weights` can take from another checkpoint."""
 
 
+def _without_options(slot_config: Any, names: tuple[str, ...]) -> Any:
+    """A slot config ``{"name", "options"}`` without the options ``names`` (as is otherwise)."""
+    if not isinstance(slot_config, Mapping) or not isinstance(slot_config.get("options"), Mapping):
+        return slot_config
+    return {**slot_config, "options": {k: v for k, v in slot_config["options"].items() if k not in names}}
+
+
 def load_component_weights(
     pipeline: Any, slot: str, checkpoint_dir: str | os.PathLike, expected: Mapping[str, Any] | None = None
 ) -> Path:
@@ -418,7 +425,9 @@ def load_component_weights(
 
     The saved pipeline must have built that slot from the same registered component with the same
     options (``expected``: this pipeline's slot config as saved, ``{"name": ..., "options": ...}``;
-    compared with the saved config's when given), and every weight must fit (strict).
+    compared with the saved config's when given), and every weight must fit (strict). Options the
+    component declares in ``loss_options`` (those that shape only its training loss, e.g. the dense
+    head's ``near_radius``) may differ: fine-tuning with another loss starts from the same weights.
 
     Returns:
         the model directory the weights came from.
@@ -432,7 +441,8 @@ def load_component_weights(
     doc = read_config(directory)
     saved = (doc.get("pipeline") or {}).get(slot)
     mine = None if expected is None else dict(expected)
-    if mine is not None and saved != mine:
+    loss_only = tuple(getattr(getattr(pipeline, slot, None), "loss_options", ()))
+    if mine is not None and _without_options(saved, loss_only) != _without_options(mine, loss_only):
         raise CheckpointConfigError(
             f"init.{slot}={checkpoint_dir}: its {slot} is {saved}, this pipeline's is {mine}; weights of another "
             "component or other options do not transfer"

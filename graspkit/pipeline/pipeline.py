@@ -42,7 +42,14 @@ from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawG
 from graspkit.core.errors import ConfigError, FieldError, format_indices
 from graspkit.core.interfaces import Detector, GeometryHead, NormalSource, fields_for_roles, provided_roles
 from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
-from graspkit.pipeline.selection import COLLISION_CHECKS, CollisionCheck, cloud_collision_mask, table_collision_mask
+from graspkit.pipeline.selection import (
+    COLLISION_CHECKS,
+    CollisionCheck,
+    closing_region_counts,
+    cloud_collision_mask,
+    surface_points,
+    table_collision_mask,
+)
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
@@ -73,6 +80,9 @@ class PipelineConfig(BaseModel):
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
     collision_check: CollisionCheck = "none"
+    surface_stride: PositiveInt = 4
+    min_height: float = Field(0.005, ge=0.0)
+    min_support: int = Field(1, ge=0)
 
     def model_post_init(self, _: Any) -> None:
         for slot in ("representation", "detector", "normal_source", "head", "backbone"):
@@ -118,6 +128,9 @@ class GraspPipeline(nn.Module):
         collision_check: str = "none",
         pregrasp_offset: float = 0.05,
         table_height: float = 0.0,
+        surface_stride: int = 4,
+        min_height: float = 0.005,
+        min_support: int = 1,
     ) -> None:
         super().__init__()
         self.representation = representation
@@ -163,9 +176,24 @@ class GraspPipeline(nn.Module):
             raise ConfigError(f"collision_check: {collision_check!r} is not one of {list(COLLISION_CHECKS)}")
         if pregrasp_offset < 0:
             raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
+        if "depth" in collision_check and not (
+            getattr(head, "input_kind", "crops") == "image" and getattr(head, "depth_fields", ())
+        ):
+            raise ConfigError(
+                f"collision_check={collision_check!r}: the depth check needs a head that predicts a dense depth "
+                f"map (head=dense with a depth field); {type(head).__name__} does not"
+            )
+        if int(surface_stride) < 1 or min_height < 0 or int(min_support) < 0:
+            raise ConfigError(
+                f"surface_stride >= 1 px, min_height >= 0 m and min_support >= 0 points: got {surface_stride}, "
+                f"{min_height}, {min_support}"
+            )
         self.collision_check = collision_check
         self.pregrasp_offset = float(pregrasp_offset)
         self.table_height = float(table_height)
+        self.surface_stride = int(surface_stride)
+        self.min_height = float(min_height)
+        self.min_support = int(min_support)
 
     # ------------------------------------------------------------------ composition
     @classmethod
@@ -209,6 +237,9 @@ class GraspPipeline(nn.Module):
             score_threshold=cfg.score_threshold,
             gripper=gripper,
             collision_check=cfg.collision_check,
+            surface_stride=cfg.surface_stride,
+            min_height=cfg.min_height,
+            min_support=cfg.min_support,
         )
 
     # ------------------------------------------------------------------ per-keypoint fields
@@ -218,10 +249,27 @@ class GraspPipeline(nn.Module):
             return {}
         return self.normal_source(batch)
 
+    def dense_maps(self, batch: Batch, normal_out: Mapping[str, Tensor] | None = None) -> dict[str, Tensor]:
+        """A dense head's field maps for the batch (:meth:`DenseFieldHead.forward`: RGB || normals
+        and the table-plane depth in, ``{name: (B, *shape, h, w)}`` out)."""
+        image = batch["image"]
+        normal_out = self.normal_maps(batch) if normal_out is None else normal_out
+        maps = [image]
+        if "normals" in normal_out:
+            maps.append(normal_out["normals"].to(image.dtype))
+        return self.head(torch.cat(maps, dim=1), self.plane_depth(batch))
+
     def keypoint_fields(
-        self, batch: Batch, keypoints: Tensor, batch_index: Tensor, normal_out: Mapping[str, Tensor] | None = None
+        self,
+        batch: Batch,
+        keypoints: Tensor,
+        batch_index: Tensor,
+        normal_out: Mapping[str, Tensor] | None = None,
+        dense_out: Mapping[str, Tensor] | None = None,
     ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
-        """Fields of the representation at ``keypoints (K, 2)`` px of images ``batch_index (K,)``.
+        """Fields of the representation at ``keypoints (K, 2)`` px of images ``batch_index (K,)``
+        (``dense_out``: a dense head's maps of this batch, :meth:`dense_maps`, computed here when
+        not given).
 
         Returns:
             ``(fields, head_outputs)``: every representation field ``(K, ...)`` and the head's
@@ -230,16 +278,15 @@ class GraspPipeline(nn.Module):
         """
         image = batch["image"]
         normal_out = self.normal_maps(batch) if normal_out is None else normal_out
-        maps = [image]
-        if "normals" in normal_out:
-            maps.append(normal_out["normals"].to(image.dtype))
-        stacked = torch.cat(maps, dim=1)
         if getattr(self.head, "input_kind", "crops") == "image":  # a dense head: one pass, read at keypoints
-            plane = self.plane_depth(batch)
-            maps_out = self.head(stacked, plane)
+            maps_out = self.dense_maps(batch, normal_out) if dense_out is None else dense_out
             at_kp = plane_depth_at_keypoints(batch, keypoints.to(image.dtype), batch_index, height=self.table_height)
             head_out = self.head.at_pixels(maps_out, keypoints.to(image.dtype), batch_index, at_kp)
         else:
+            maps = [image]
+            if "normals" in normal_out:
+                maps.append(normal_out["normals"].to(image.dtype))
+            stacked = torch.cat(maps, dim=1)
             crops = keypoint_crops(stacked, keypoints, batch_index, radius=self.crop.radius, out_size=self.crop.size,
                                    border=self.crop.border)  # fmt: skip
             head_out = self.head(crops)
@@ -283,7 +330,9 @@ class GraspPipeline(nn.Module):
             )
             all_kp = torch.cat(kps) if kps else image.new_zeros((0, 2))
             normal_out = self.normal_maps(batch)
-            fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out)
+            dense_out = self.dense_maps(batch, normal_out) if getattr(self.head, "input_kind", "") == "image" else None
+            fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out, dense_out)
+            surfaces = self.predicted_surfaces(batch, dense_out) if "depth" in self.collision_check else None
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
             has_truth = None
             if self.oracle_fields:  # the diagnosis ladder: these fields from ground truth
@@ -312,7 +361,7 @@ class GraspPipeline(nn.Module):
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
                 if self.collision_check != "none":  # reject grasps into the known / predicted geometry
-                    free, hits = self.collision_free(grasps, ctx)
+                    free, hits = self.collision_free(grasps, ctx, None if surfaces is None else surfaces[b])
                     dropped.update(hits)
                     keep[np.flatnonzero(keep)[~free]] = False
                     f_b = {k: v[free] for k, v in f_b.items()}
@@ -345,10 +394,41 @@ class GraspPipeline(nn.Module):
             ok &= sample_at_pixels(valid, keypoints, batch_index)[:, 0] >= 0.5
         return ok
 
-    def collision_free(self, grasps: GraspSet, ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
+    def predicted_surfaces(self, batch: Batch, dense_out: Mapping[str, Tensor] | None) -> list[np.ndarray]:
+        """Per image ``(M_b, 3)`` base-frame points of the dense head's predicted depth, sampled
+        every ``surface_stride`` px and kept ``min_height`` m above the table plane
+        (:func:`graspkit.pipeline.selection.surface_points`)."""
+        if dense_out is None:
+            raise ConfigError("collision_check=depth: the head gave no dense maps")
+        image = batch["image"]
+        B, _, H, W = image.shape
+        s = self.surface_stride
+        vs, us = torch.meshgrid(torch.arange(0, H, s, device=image.device), torch.arange(0, W, s, device=image.device),
+                                indexing="ij")  # fmt: skip
+        px = torch.stack([us.reshape(-1), vs.reshape(-1)], dim=-1).to(image.dtype)
+        n = px.shape[0]
+        idx = torch.arange(B, device=image.device).repeat_interleave(n)
+        all_px = px.repeat(B, 1)
+        at_px = plane_depth_at_keypoints(batch, all_px, idx, height=self.table_height)
+        name = self.head.depth_fields[0]
+        depth = self.head.at_pixels({name: dense_out[name]}, all_px, idx, at_px, fields=(name,))[name]
+        depth = depth.detach().reshape(B, n)
+        out = []
+        for b in range(B):
+            ctx = context_from_batch(batch, b, self.gripper)
+            out.append(surface_points(px.double().cpu().numpy(), depth[b].double().cpu().numpy(), ctx.intrinsics,
+                                      ctx.T_base_from_cam, platform_normal=np.asarray(ctx.platform_normal),
+                                      height=self.table_height, min_height=self.min_height))  # fmt: skip
+        return out
+
+    def collision_free(
+        self, grasps: GraspSet, ctx: CodecContext, surface: np.ndarray | None = None
+    ) -> tuple[np.ndarray, dict[str, int]]:
         """``(N,)`` bool: grasps (base frame) that pass ``collision_check``
         (:mod:`graspkit.pipeline.selection`), and the counts of the others by reason
-        (``table_collision`` first, then ``cloud_collision``)."""
+        (``table_collision`` first, then ``cloud_collision``, ``surface_collision`` and
+        ``no_support``); ``surface (M, 3)``: the predicted surface points (:meth:`predicted_surfaces`)
+        the ``depth`` check uses."""
         free = np.ones(len(grasps), dtype=bool)
         hits: dict[str, int] = {}
         if "table" in self.collision_check:
@@ -361,9 +441,19 @@ class GraspPipeline(nn.Module):
             n = len(grasps)
             own = np.zeros((n, 2 * n), dtype=bool)
             own[np.arange(n), 2 * np.arange(n)] = own[np.arange(n), 2 * np.arange(n) + 1] = True
-            bad = cloud_collision_mask(grasps, contacts.reshape(-1, 3), self.gripper, own=own) & free
+            bad = cloud_collision_mask(grasps, contacts.reshape(-1, 3), self.gripper, own=own,
+                                       sweep=self.pregrasp_offset) & free  # fmt: skip
             hits["cloud_collision"] = int(bad.sum())
             free &= ~bad
+        if "depth" in self.collision_check:
+            if surface is None:
+                raise ConfigError("collision_check=depth: no predicted surface points were given")
+            bad = cloud_collision_mask(grasps, surface, self.gripper, sweep=self.pregrasp_offset) & free
+            hits["surface_collision"] = int(bad.sum())
+            free &= ~bad
+            bare = (closing_region_counts(grasps, surface, self.gripper) < self.min_support) & free
+            hits["no_support"] = int(bare.sum())
+            free &= ~bare
         return free, hits
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:

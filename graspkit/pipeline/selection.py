@@ -11,8 +11,18 @@ its point cloud:
   extents ``e`` the lowest point's height is ``n . c - sum_i |n . R_i| e_i / 2``, and along the
   approach the centre moves linearly, so the two end poses decide (exact, no sampling).
 * **cloud**: no predicted contact point (``P1`` and ``P2`` of every detection of the image, the
-  pipeline's sparse point cloud of the object surfaces) may lie inside the open hand's boxes at the
-  grasp pose, apart from the grasp's own two contacts (which lie between the fingers by design).
+  pipeline's sparse point cloud of the object surfaces) may lie inside the open hand's boxes swept
+  from the grasp pose back to the pre-grasp pose, apart from the grasp's own two contacts (which
+  lie between the fingers by design).
+* **depth**: the predicted depth map of a dense head, back-projected (:func:`surface_points`) and
+  kept where it stands more than ``min_height`` above the plane, is the predicted surface of the
+  objects. No such point may lie inside the swept open hand, and at least ``min_support`` of them
+  must lie in the closing region between the open fingers at the grasp pose
+  (:func:`closing_region_counts`): a grasp with nothing predicted between its fingers closes on air.
+
+The open hand translates along its own approach axis ``z`` from the pre-grasp pose to the grasp
+pose, so every box sweeps exactly a box: the same ``x, y`` extents, ``z`` extent grown by
+``pregrasp_offset`` and centre moved ``pregrasp_offset / 2`` back along ``-z`` (exact, no sampling).
 
 :func:`table_plane_depth` gives the plane's camera ``z``-depth at pixels in closed form (the context
 a network can take as input): with ``r = K^-1 [u, v, 1]^T`` (``r_z = 1``) and the camera centre
@@ -31,11 +41,23 @@ from graspkit.core import CameraIntrinsics, GraspSet, ParallelJawGripper
 from graspkit.core.checks import check_shape
 from graspkit.core.errors import ConfigError, FrameError
 
-__all__ = ["COLLISION_CHECKS", "cloud_collision_mask", "table_collision_mask", "table_plane_depth"]
+__all__ = [
+    "COLLISION_CHECKS",
+    "closing_region_counts",
+    "cloud_collision_mask",
+    "surface_points",
+    "table_collision_mask",
+    "table_plane_depth",
+]
 
-CollisionCheck = Literal["none", "table", "cloud", "table+cloud"]
-COLLISION_CHECKS = ("none", "table", "cloud", "table+cloud")
-"""Values of the pipeline's ``collision_check`` option."""
+CollisionCheck = Literal[
+    "none", "table", "cloud", "depth", "table+cloud", "table+depth", "cloud+depth", "table+cloud+depth"
+]
+COLLISION_CHECKS = (
+    "none", "table", "cloud", "depth", "table+cloud", "table+depth", "cloud+depth", "table+cloud+depth",
+)  # fmt: skip
+"""Values of the pipeline's ``collision_check`` option: ``none`` or checks joined by ``+`` in the
+order ``table``, ``cloud``, ``depth`` (module docstring)."""
 
 
 def table_plane_depth(
@@ -112,19 +134,78 @@ def cloud_collision_mask(
     own: np.ndarray | None = None,
     opening: float | None = None,
     margin: float = 0.0,
+    sweep: float = 0.0,
 ) -> np.ndarray:
     """``(N,)`` bool: some point of ``points (M, 3)`` (base frame) lies inside an open-hand box of
-    grasp ``i`` grown by ``margin`` m; ``own (N, M)`` bool marks points grasp ``i`` ignores (its
-    own contacts)."""
+    grasp ``i`` grown by ``margin`` m and swept ``sweep`` m back along ``-approach`` (the pre-grasp
+    path, module docstring; ``0``: the grasp pose only); ``own (N, M)`` bool marks points grasp
+    ``i`` ignores (its own contacts)."""
     if grasps.frame != "base":
         raise FrameError(f"cloud_collision_mask: grasps must be in the base frame, got {grasps.frame!r}")
+    if sweep < 0:
+        raise ConfigError(f"sweep: must be >= 0 m, got {sweep}")
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if not len(grasps) or not len(pts):
         return np.zeros(len(grasps), dtype=bool)
     centres, R, half = _box_frames(grasps, gripper, gripper.max_width if opening is None else opening)
+    if sweep:  # a box translating along its own z sweeps a box: z grown by sweep, centre sweep/2 back
+        centres = centres - 0.5 * float(sweep) * R[:, None, :, 2]
+        half = half + np.array([0.0, 0.0, 0.5 * float(sweep)])
     # point in the box frame: R^T (p - c), |.| <= half + margin on every axis
     local = np.einsum("nji,nbmj->nbmi", R, pts[None, None, :, :] - centres[:, :, None, :])
     inside = (np.abs(local) <= half[None, :, None, :] + float(margin)).all(axis=-1).any(axis=1)  # (N, M)
     if own is not None:
         inside &= ~np.asarray(own, dtype=bool)
     return inside.any(axis=1)
+
+
+def closing_region_counts(
+    grasps: GraspSet, points: np.ndarray, gripper: ParallelJawGripper, *, opening: float | None = None
+) -> np.ndarray:
+    """``(N,)`` int: points of ``points (M, 3)`` (base frame) in the closing region of grasp ``i``
+    with the fingers at ``opening`` m (default fully open): in the gripper frame
+    ``|x| < opening / 2``, ``|y| <= finger_breadth / 2`` and
+    ``finger_base_depth <= z <= fingertip_depth`` -- what the closing fingers sweep."""
+    if grasps.frame != "base":
+        raise FrameError(f"closing_region_counts: grasps must be in the base frame, got {grasps.frame!r}")
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not len(grasps) or not len(pts):
+        return np.zeros(len(grasps), dtype=np.int64)
+    w = gripper.max_width if opening is None else float(opening)
+    poses = np.asarray(grasps.poses, dtype=np.float64)
+    local = np.einsum("nji,nmj->nmi", poses[:, :3, :3], pts[None, :, :] - poses[:, None, :3, 3])  # R^T (p - t)
+    inside = (
+        (np.abs(local[..., 0]) < w / 2.0)
+        & (np.abs(local[..., 1]) <= gripper.finger_breadth / 2.0)
+        & (local[..., 2] >= gripper.finger_base_depth)
+        & (local[..., 2] <= gripper.fingertip_depth)
+    )
+    return inside.sum(axis=1)
+
+
+def surface_points(
+    pixels: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_base_from_cam: np.ndarray,
+    *,
+    platform_normal: np.ndarray = (0.0, 0.0, 1.0),
+    height: float = 0.0,
+    min_height: float = 0.005,
+) -> np.ndarray:
+    """``(M', 3)`` base-frame points of a depth map sampled at ``pixels (M, 2)`` ``(u, v)`` with
+    z-depths ``depth (M,)`` m (camera frame, OpenCV), kept where the depth is finite and positive
+    and the point stands more than ``min_height`` m above the plane ``n . X = height``: the
+    predicted surface of the objects, without the table (which the ``table`` check handles exactly)."""
+    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    d = np.asarray(depth, dtype=np.float64).reshape(-1)
+    if px.shape[0] != d.shape[0]:
+        raise ConfigError(f"surface_points: {px.shape[0]} pixels but {d.shape[0]} depths")
+    T = np.asarray(T_base_from_cam, dtype=np.float64)
+    check_shape(T, (4, 4), "T_base_from_cam", batch_ndim=0)
+    ok = np.isfinite(d) & (d > 0)
+    cam = np.stack([(px[ok, 0] - intrinsics.cx) / intrinsics.fx, (px[ok, 1] - intrinsics.cy) / intrinsics.fy,
+                    np.ones(int(ok.sum()))], axis=-1) * d[ok, None]  # fmt: skip
+    base = cam @ T[:3, :3].T + T[:3, 3]
+    n = np.asarray(platform_normal, dtype=np.float64)
+    return base[base @ n - float(height) > float(min_height)]

@@ -213,3 +213,55 @@ def test_dense_depth_term_matches_a_per_image_reference():
                 den += w
     assert float(terms["dense_depth"]) == pytest.approx(num / den, rel=1e-4)
     assert {k: float(v) for k, v in terms.items() if k != "dense_depth"} == {"d": 0.0, "w": 0.0, "phi": 0.0, "n_x": 0.0}
+
+
+def test_near_terms_match_a_cell_by_cell_reference():
+    # every object cell within near_radius px of a keypoint of its own image takes that nearest
+    # keypoint's w / phi / n_x; a slow loop over cells and keypoints is the reference
+    head = _head(near_radius=9.0).eval()
+    _, _, plane = _plane(2, 64, 96)
+    g = torch.Generator().manual_seed(3)
+    out = {"d": torch.zeros(2, 16, 24), "w": torch.rand(2, 16, 24, generator=g) * 0.08,
+           "phi": torch.rand(2, 16, 24, generator=g) * math.pi,
+           "n_x": torch.nn.functional.normalize(torch.randn(2, 3, 16, 24, generator=g), dim=1)}  # fmt: skip
+    instance = torch.zeros(2, 64, 96, dtype=torch.long)
+    instance[0, 8:40, 16:60] = 1
+    instance[1, 20:64, 40:96] = 2
+    kp = torch.tensor([[30.0, 20.0], [44.0, 22.0], [60.0, 40.0], [70.0, 41.0]])
+    bidx = torch.tensor([0, 0, 1, 1])
+    targets = {"d": torch.ones(4), "w": torch.tensor([0.01, 0.02, 0.03, 0.04]),
+               "phi": torch.tensor([0.3, 0.6, 0.9, 1.2]),
+               "n_x": torch.nn.functional.normalize(torch.randn(4, 3, generator=g), dim=-1)}  # fmt: skip
+    terms = head.near_terms(out, {"instance": instance}, kp, bidx, targets)
+    sums = {"w": 0.0, "phi": 0.0, "n_x": 0.0}
+    n = 0
+    for b in range(2):
+        for i in range(16):
+            for j in range(24):
+                if instance[b, 4 * i, 4 * j] <= 0:
+                    continue
+                best = None
+                for k in range(4):
+                    if int(bidx[k]) != b:
+                        continue
+                    dist = math.hypot(4 * j - float(kp[k, 0]), 4 * i - float(kp[k, 1]))
+                    if dist <= 9.0 and (best is None or dist < best[0]):
+                        best = (dist, k)
+                if best is None:
+                    continue
+                k = best[1]
+                n += 1
+                sums["w"] += abs(float(out["w"][b, i, j] - targets["w"][k])) / 0.01
+                sums["phi"] += abs(float(out["phi"][b, i, j] - targets["phi"][k])) / 0.1
+                sums["n_x"] += float(torch.linalg.vector_norm(out["n_x"][b, :, i, j] - targets["n_x"][k])) / 0.1
+    assert n > 10
+    assert set(terms) == {"near_w", "near_phi", "near_n_x"}
+    for name, total in sums.items():
+        assert float(terms[f"near_{name}"]) == pytest.approx(total / n, rel=1e-5)
+    # the near terms are weighted near_weight x the field's weight in the total
+    head.near_weight = 0.5
+    assert float(head.loss_from_terms({"near_w": torch.tensor(2.0), "w": torch.tensor(1.0)})) == pytest.approx(2.0)
+    # off by default: no near terms, and no cell within the radius gives zeros
+    assert "near_w" not in _head().loss_terms(out, {}, plane, kp, bidx, targets, torch.ones(4))
+    far = head.near_terms(out, {"instance": instance}, kp + 500.0, bidx, targets)
+    assert {k: float(v) for k, v in far.items()} == {"near_w": 0.0, "near_phi": 0.0, "near_n_x": 0.0}

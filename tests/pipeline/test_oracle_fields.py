@@ -157,3 +157,45 @@ def test_collision_check_drops_and_counts_grasps_into_the_table():
     assert not table_collision_mask(pred.grasps[0], G).any()
     with pytest.raises(ConfigError, match="collision_check"):
         _pipeline(collision_check="floor")
+
+
+def _dense_pipeline(**kw) -> GraspPipeline:
+    from graspkit.components.dense import DenseFieldHead
+    from graspkit.registry import get_registry
+
+    torch.manual_seed(0)
+    rep = graspkit.get_representation("monograsp")
+    reg = get_registry()
+    detector, normals = reg.create("detector", "oracle"), reg.create("normal_source", "none")
+    fields = [f for f in rep.fields if f.name != "p"]
+    head = DenseFieldHead(fields, max_width=0.08, backbone="test_resnet", neck_channels=8, head_channels=8)
+    return GraspPipeline(rep, detector, normals, head, **kw).eval()
+
+
+def test_depth_check_needs_a_dense_head_and_rejects_what_the_predicted_surface_refuses():
+    from graspkit.pipeline.selection import closing_region_counts, cloud_collision_mask
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    with pytest.raises(ConfigError, match="dense depth map"):
+        _pipeline(collision_check="table+depth")
+    ctx = tabletop_context(width=96, height=64)
+    want = random_tabletop_grasps(16, np.random.default_rng(3), ctx)
+    batch = _labelled_batch(want, ctx)
+    full = ["n_x", "d", "w", "phi"]
+    base = _dense_pipeline(oracle_fields=full).predict(batch)
+    for min_support in (0, 1):
+        p = _dense_pipeline(oracle_fields=full, collision_check="depth", min_support=min_support)
+        pred = p.predict(batch)
+        surface = p.predicted_surfaces(batch, p.dense_maps(batch))[0]
+        assert len(surface) > 0  # the untrained head's depth (0.9 of the table's) stands above it
+        d = pred.dropped[0]
+        assert len(pred.grasps[0]) + d["surface_collision"] + d["no_support"] == len(base.grasps[0])
+        # what is kept is free of the predicted surface along the approach and (min_support) holds it
+        kept = pred.grasps[0]
+        assert not cloud_collision_mask(kept, surface, p.gripper, sweep=p.pregrasp_offset).any()
+        assert (closing_region_counts(kept, surface, p.gripper) >= min_support).all()
+        all_g = base.grasps[0]
+        hits = cloud_collision_mask(all_g, surface, p.gripper, sweep=p.pregrasp_offset)
+        assert d["surface_collision"] == int(hits.sum())
+        if min_support == 0:
+            assert d["no_support"] == 0

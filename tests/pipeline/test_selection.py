@@ -14,7 +14,13 @@ from hypothesis import strategies as st
 from graspkit.core import GraspSet, ParallelJawGripper, se3
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import ConfigError, FrameError
-from graspkit.pipeline.selection import cloud_collision_mask, table_collision_mask, table_plane_depth
+from graspkit.pipeline.selection import (
+    closing_region_counts,
+    cloud_collision_mask,
+    surface_points,
+    table_collision_mask,
+    table_plane_depth,
+)
 from graspkit.testing import random_tabletop_grasps, tabletop_context
 
 G = ParallelJawGripper.panda()
@@ -115,3 +121,59 @@ def test_cloud_collision_matches_a_per_point_reference(seed):
             hit |= bool((np.abs(local - np.asarray(box.center)) <= np.asarray(box.extents) / 2).all(axis=1).any())
         want.append(hit)
     np.testing.assert_array_equal(got, want)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.08))
+def test_swept_cloud_collision_is_the_union_over_the_approach(seed, sweep):
+    # the box swept back along -approach by `sweep` holds exactly the points some intermediate pose's
+    # box holds: compare with a dense sampling of the path (points near the sweep's ends excluded)
+    rng = np.random.default_rng(seed)
+    g = random_tabletop_grasps(6, rng, tabletop_context())
+    pts = rng.uniform([-0.2, -0.2, 0.0], [0.2, 0.2, 0.35], size=(400, 3))
+    got = cloud_collision_mask(g, pts, G, sweep=sweep)
+    want = np.zeros(len(g), dtype=bool)
+    for t in np.linspace(0.0, sweep, 161):
+        back = np.asarray(g.poses).copy()
+        back[:, :3, 3] -= t * back[:, :3, 2]
+        want |= cloud_collision_mask(GraspSet(back, g.widths, "base"), pts, G)
+    # sampling can only miss hits (a point that lies inside only between two samples)
+    assert not (want & ~got).any()
+    assert (got & ~want).sum() <= 1
+    assert (cloud_collision_mask(g, pts, G, sweep=sweep) >= cloud_collision_mask(g, pts, G)).all()
+    with pytest.raises(ConfigError, match="sweep"):
+        cloud_collision_mask(g, pts, G, sweep=-0.01)
+
+
+def test_closing_region_and_sweep_by_hand():
+    R = np.diag([1.0, -1.0, -1.0])  # top-down, hand base at z = 0.2: fingers span z in [0.0878, 0.1416]
+    g = GraspSet(se3.pose_from_rotmat_translation(R, np.array([0.0, 0.0, 0.2]))[None], np.array([0.04]), "base")
+    zc = 0.2 - G.contact_depth
+    pts = np.array([
+        [0.0, 0.0, zc],  # between the fingers
+        [0.039, 0.0, zc],  # between, near finger 2's inner face (|x| < 0.04)
+        [0.0, 0.011, zc],  # beside the fingers (|y| > 0.01)
+        [0.0, 0.0, 0.2 - G.fingertip_depth - 0.001],  # just beyond the fingertips
+    ])  # fmt: skip
+    assert closing_region_counts(g, pts, G).tolist() == [2]
+    assert closing_region_counts(g, pts[:1], G, opening=0.0).tolist() == [0]
+    # a point 3 cm above the palm's top: free at the grasp pose, hit by the palm on the way down
+    above = np.array([[0.0, 0.0, 0.2 + 0.03]])
+    assert cloud_collision_mask(g, above, G).tolist() == [False]
+    assert cloud_collision_mask(g, above, G, sweep=0.05).tolist() == [True]
+    assert cloud_collision_mask(g, above, G, sweep=0.02).tolist() == [False]
+
+
+def test_surface_points_by_hand():
+    # a camera 1 m above the table looking straight down (OpenCV: x right, y down, z forward)
+    cam = CameraIntrinsics(fx=100.0, fy=100.0, cx=50.0, cy=40.0, width=100, height=80)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = [0.0, 0.0, 1.0]
+    px = np.array([[50.0, 40.0], [60.0, 40.0], [50.0, 30.0], [0.0, 0.0], [10.0, 10.0]])
+    depth = np.array([0.9, 0.8, 1.0, np.nan, 0.996])  # 10 cm, 20 cm, table, no depth, 4 mm up
+    pts = surface_points(px, depth, cam, T, min_height=0.005)
+    np.testing.assert_allclose(pts, [[0.0, 0.0, 0.1], [0.08, 0.0, 0.2]], atol=1e-12)
+    assert len(surface_points(px, depth, cam, T, min_height=0.0)) == 3
+    with pytest.raises(ConfigError, match="pixels"):
+        surface_points(px, depth[:2], cam, T)

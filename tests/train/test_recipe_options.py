@@ -55,6 +55,18 @@ def test_init_copies_one_component_and_checks_it_is_the_same(dense_run, tiny_con
         load_component_weights(pipe, "detector", out, expected=expected)
     with pytest.raises(CheckpointConfigError, match="not one of"):
         load_component_weights(pipe, "backbone", out)
+    # options that shape only the loss (the head's loss_options, e.g. near_radius) may differ
+    tuned = tiny_config(None, "head=dense", "normal_source=none", "head.options.near_radius=6.0")
+    pipe = GraspPipeline.from_config(tuned.pipeline_config())
+    assert pipe.head.near_radius == 6.0
+    head_cfg = tuned.pipeline_config().model_dump(mode="json")["head"]
+    load_component_weights(pipe, "head", out, expected=head_cfg)
+    saved = load_file(str(out / "model" / "weights.safetensors"))
+    assert all(torch.equal(v, saved[f"head.{k}"]) for k, v in pipe.head.state_dict().items())
+    widened = tiny_config(None, "head=dense", "normal_source=none", "head.options.head_channels=4")
+    with pytest.raises(CheckpointConfigError, match="do not transfer"):
+        load_component_weights(GraspPipeline.from_config(widened.pipeline_config()), "head", out,
+                               expected=widened.pipeline_config().model_dump(mode="json")["head"])  # fmt: skip
 
 
 def test_augmentation_is_seeded_photometric_and_off_by_default():
