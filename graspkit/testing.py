@@ -163,6 +163,65 @@ def assert_codec_paths_agree(rep: Any, grasps: GraspSet, context: CodecContext, 
         np.testing.assert_allclose(enc_whole[k].detach().numpy(), fields[k], rtol=0, atol=atol, err_msg=f"whole {k}")
 
 
+def assert_codec_out_buffers(rep: Any, grasps: GraspSet, context: CodecContext) -> None:
+    """Assert that a fused codec's ``out=`` buffers give the default path's results, in the
+    caller's arrays, and that bad buffers are refused with typed errors.
+
+    Checks, numpy and torch CPU (float64), validated and trusted: ``decode(fields, out=(poses,
+    contacts))`` returns a set holding those very arrays, equal to ``decode(fields)``;
+    ``encode(grasps, out={...})`` fills the given arrays with ``encode(grasps)``'s fields; a
+    buffer of the wrong shape is a ``ShapeError``, of the wrong dtype, backend or arity an
+    ``InputTypeError``.
+
+    Args:
+        rep: a codec whose ``encode`` / ``decode`` take ``validate=`` and ``out=``.
+        grasps: float64 numpy grasps that ``rep`` can encode.
+        context: the codec context.
+    """
+    import pytest
+    import torch
+
+    from graspkit.core.errors import InputTypeError, ShapeError
+
+    n = len(grasps)
+    for backend in ("numpy", "torch"):
+        g = grasps if backend == "numpy" else grasps.torch()
+        xp_empty = np.empty if backend == "numpy" else (lambda s: torch.empty(s, dtype=torch.float64))
+        for validate in (True, False):
+            fields = rep.encode(g, context, validate=validate)
+            bufs = {k: xp_empty(tuple(v.shape)) for k, v in fields.items()}
+            got = rep.encode(g, context, validate=validate, out=bufs)
+            for k, v in fields.items():
+                assert got[k] is bufs[k], f"{backend} encode {k}: not the out= buffer"
+                np.testing.assert_array_equal(np.asarray(got[k]), np.asarray(v), err_msg=f"{backend} encode {k}")
+            want = rep.decode(fields, context, validate=validate)
+            poses, contacts = xp_empty((n, 4, 4)), xp_empty((n, 2, 3))
+            back = rep.decode(fields, context, validate=validate, out=(poses, contacts))
+            assert back.poses is poses and back.contacts is contacts, f"{backend} decode: not the out= buffers"
+            for attr in ("poses", "widths", "contacts"):
+                np.testing.assert_array_equal(
+                    np.asarray(getattr(back, attr)), np.asarray(getattr(want, attr)), err_msg=f"{backend} {attr}"
+                )
+        fields = rep.encode(g, context)
+        with pytest.raises(ShapeError, match=r"out\[0\] \(poses\)"):
+            rep.decode(fields, context, out=(xp_empty((n + 1, 4, 4)), xp_empty((n, 2, 3))))
+        with pytest.raises(InputTypeError, match="dtype"):
+            wrong = np.empty((n, 2, 3), np.float32) if backend == "numpy" else torch.empty((n, 2, 3))
+            rep.decode(fields, context, out=(xp_empty((n, 4, 4)), wrong))
+        with pytest.raises(InputTypeError, match="expected a tuple of 2"):
+            rep.decode(fields, context, out=(xp_empty((n, 4, 4)),))
+        other = torch.empty((n, 4, 4), dtype=torch.float64) if backend == "numpy" else np.empty((n, 4, 4))
+        with pytest.raises(InputTypeError, match="like the inputs"):
+            rep.decode(fields, context, out=(other, xp_empty((n, 2, 3))))
+        bufs = {k: xp_empty(tuple(v.shape)) for k, v in fields.items()}
+        name = next(iter(bufs))
+        with pytest.raises(InputTypeError, match="exactly the fields"):
+            rep.encode(g, context, out={k: v for k, v in bufs.items() if k != name})
+        bufs[name] = xp_empty((n + 2, *tuple(fields[name].shape[1:])))
+        with pytest.raises(ShapeError, match=name):
+            rep.encode(g, context, out=bufs)
+
+
 def _box_object(name: str, material: str, split: str, extents, xy, yaw: float) -> fmt.PlacedObject:
     """A box standing on the table (object frame at its bottom-face centre), rotated by ``yaw``."""
     import trimesh

@@ -14,8 +14,10 @@ one kernel in one of three ways:
 * **whole** (torch with autograd, or on a GPU): on the full columns, the results stacked into
   new tensors, so the graph is the plain differentiable expression.
 * **compiled** (torch, ``compile=True``): the *whole* form through ``torch.compile`` (inductor),
-  which fuses the kernel into one loop (C++/OpenMP on CPU, Triton on GPU). The first call per
-  process compiles (tens of seconds); shapes are dynamic, so later batch sizes reuse it.
+  which fuses the kernel into one loop (C++/OpenMP on CPU, Triton on GPU); on a CPU without
+  autograd, on blocks of :data:`COMPILED_BLOCK` rows whose outputs the loop writes in place
+  (:class:`CompiledKernel`). The first call per process compiles (tens of seconds); shapes are
+  dynamic, so later batch sizes reuse it.
 
 All three evaluate the same expressions in the same order, so blocked and whole results are
 identical (IEEE ``+ - * / sqrt`` are exactly rounded; the transcendental functions are the
@@ -23,26 +25,42 @@ backend's own); compiled code may contract multiply-adds (differences of a few u
 
 An output is described by :class:`Out`: its per-grasp shape, which kernel result fills which
 entry, and constant entries (the ``[0, 0, 0, 1]`` bottom row of a pose).
+
+Outputs and memory: each output byte is written once, into a caller's buffer (``out=``, checked
+by :func:`check_out`) or into a fresh array. Fresh memory costs page faults, and these dominate
+a decode on a virtual machine (``benchmarks/codec_throughput.py``: filling a fresh 128 B/grasp
+array costs 3x filling a reused one), so callers that decode batch after batch pass ``out=``.
+A fresh torch CPU output is allocated by numpy and shared (``torch.from_numpy``): numpy asks
+the kernel for transparent huge pages on large arrays (``madvise``), which makes the faults
+about 4x cheaper than ``torch.empty``'s 4 KB ones on these machines; such a tensor is an
+ordinary CPU tensor except that its storage cannot be resized in place (``resize_``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from graspkit.core.arrays import Array, is_torch
+from graspkit.core.errors import InputTypeError, ShapeError
 
-BLOCK = 4096
-"""Rows per block of the blocked evaluation on numpy: ~40 live float64 temporaries of 32 KB stay
-in a 1-2 MB L2 cache while one ufunc call still covers thousands of elements
-(``benchmarks/codec_throughput.py --block`` measures other values)."""
+BLOCK = 8192
+"""Rows per block of the blocked evaluation on numpy: the live float64 temporaries of 64 KB stay
+in the 1-2 MB L2 plus the shared L3 while one ufunc call covers enough elements that its fixed
+cost (about a microsecond) is small (``benchmarks/codec_throughput.py --block`` measures other
+values; 8192 beat 4096 by 10-20 % on the 2-core AMD EPYC VM)."""
 TORCH_BLOCK = 16384
 """Rows per block on torch CPU without autograd (a torch op costs a few microseconds more than a
 numpy ufunc call, so larger blocks pay)."""
+COMPILED_BLOCK = 65536
+"""Rows per call of a compiled kernel on CPU without autograd: the compiled loop writes each
+block's outputs in place, so they are stored while the block's inputs are still in cache (one
+whole-array call was 2x slower: the constant entries of a pose become extra passes over the
+whole output)."""
 
 
 class Ops:
@@ -139,8 +157,9 @@ def evaluate(
     inputs: Sequence[Array],
     outs: Sequence[Out],
     *,
-    compiled: Callable[..., Sequence[Array]] | None = None,
+    compiled: CompiledKernel | None = None,
     block: int | None = None,
+    out: Sequence[Array | None] | None = None,
 ) -> list[Array]:
     """Run ``kernel(ops, consts, *inputs)`` over all grasps and return its outputs as arrays.
 
@@ -150,25 +169,98 @@ def evaluate(
         consts: the kernel's constants ``c`` (Python floats).
         inputs: 1-D ``(N,)`` columns (views are fine), one backend, dtype and device.
         outs: the outputs (see :class:`Out`).
-        compiled: for torch inputs, a ``torch.compile``-d :func:`whole` of this kernel (from
-            :func:`compiled_whole`) to use instead of the eager evaluation.
+        compiled: for torch inputs, the :class:`CompiledKernel` of this kernel (from
+            :func:`compiled_whole`) to use instead of the eager evaluation: its whole form under
+            autograd or on a GPU, else :meth:`CompiledKernel.into` on blocks of
+            :data:`COMPILED_BLOCK` rows.
         block: rows per block of the blocked evaluation (default :data:`BLOCK` for numpy,
             :data:`TORCH_BLOCK` for torch).
+        out: per output, a caller's buffer to write it into (``None``: a fresh array), already
+            checked with :func:`check_out`; it must not overlap the inputs.
     Returns:
-        One ``(N, *out.shape)`` array per output, fresh, in the inputs' backend and dtype.
+        One ``(N, *out.shape)`` array per output in the inputs' backend and dtype: the caller's
+        buffer where one was given, else fresh.
     """
     first = inputs[0]
+    n = int(first.shape[0])
+    buffers = list(out) if out is not None else [None] * len(outs)
     if is_torch(first):
         import torch
 
-        if compiled is not None:
-            c = torch.tensor([float(v) for v in consts], dtype=first.dtype, device=first.device)
-            return list(compiled(c, *inputs))
         grad = torch.is_grad_enabled() and any(x.requires_grad for x in inputs)
         if grad or first.device.type != "cpu":
-            return whole(kernel, outs, consts, *inputs)
-        return _blocked(kernel, consts, inputs, outs, block or TORCH_BLOCK)
-    return _blocked(kernel, consts, inputs, outs, block or BLOCK)
+            if compiled is not None:
+                c = torch.tensor([float(v) for v in consts], dtype=first.dtype, device=first.device)
+                results = list(compiled(c, *inputs))
+            else:
+                results = whole(kernel, outs, consts, *inputs)
+            return [r if b is None else b.copy_(r) for r, b in zip(results, buffers, strict=True)]
+        arrays = [b if b is not None else _empty(first, (n, *o.shape)) for b, o in zip(buffers, outs, strict=True)]
+        if compiled is not None:
+            c = torch.tensor([float(v) for v in consts], dtype=first.dtype)
+            for rows in _row_blocks(n, block or COMPILED_BLOCK):
+                compiled.into(c, [a[rows] for a in arrays], [x[rows] for x in inputs])
+            return arrays
+        return _blocked(kernel, consts, inputs, outs, block or TORCH_BLOCK, arrays)
+    arrays = [b if b is not None else _empty(first, (n, *o.shape)) for b, o in zip(buffers, outs, strict=True)]
+    return _blocked(kernel, consts, inputs, outs, block or BLOCK, arrays)
+
+
+def check_out(buffer: Any, shape: tuple[int, ...], like: Array, name: str) -> Array:
+    """Require ``buffer`` to be a writable array for an output of ``shape`` in ``like``'s backend,
+    dtype and device (the one-line check every ``out=`` argument goes through).
+
+    Args:
+        buffer: the caller's array.
+        shape: the full expected shape, e.g. ``(N, 4, 4)``.
+        like: an input of the operation (backend, dtype and device to match).
+        name: the argument, for the message (``"monograsp.decode: out[0] (poses)"``).
+    Returns:
+        ``buffer``.
+    Raises:
+        InputTypeError: another backend, dtype or device, a read-only numpy array, or a torch
+            tensor that requires grad.
+        ShapeError: another shape.
+    """
+    if is_torch(like) != is_torch(buffer) or not hasattr(buffer, "shape"):
+        want = "a torch tensor" if is_torch(like) else "a numpy array"
+        raise InputTypeError(f"{name}: expected {want} like the inputs, got {type(buffer).__name__}")
+    if tuple(buffer.shape) != tuple(shape):
+        raise ShapeError(f"{name}: expected shape {tuple(shape)}, got {tuple(buffer.shape)}")
+    if buffer.dtype != like.dtype:
+        raise InputTypeError(f"{name}: expected dtype {like.dtype} (the inputs'), got {buffer.dtype}")
+    if is_torch(like):
+        if buffer.device != like.device:
+            raise InputTypeError(f"{name}: expected device {like.device} (the inputs'), got {buffer.device}")
+        if buffer.requires_grad:
+            raise InputTypeError(f"{name}: an out= tensor must not require grad (it is written in place)")
+    elif not buffer.flags.writeable:
+        raise InputTypeError(f"{name}: the array is read-only")
+    return buffer
+
+
+def check_out_fields(out: Any, shapes: Mapping[str, tuple[int, ...]], like: Array, who: str) -> list:
+    """:func:`check_out` for an encoder's ``out=``: a mapping with exactly the field names of
+    ``shapes`` (``None``: none given). Returns the buffers in the order of ``shapes``."""
+    if out is None:
+        return [None] * len(shapes)
+    if not isinstance(out, Mapping) or sorted(out) != sorted(shapes):
+        got = sorted(out) if isinstance(out, Mapping) else type(out).__name__
+        raise InputTypeError(f"{who}: out: expected a mapping with exactly the fields {list(shapes)}, got {got}")
+    return [check_out(out[k], shape, like, f"{who}: out[{k!r}]") for k, shape in shapes.items()]
+
+
+def check_outs(outs: Any, names: Sequence[str], shapes: Sequence[tuple[int, ...]], like: Array, who: str) -> list:
+    """:func:`check_out` for a tuple of buffers ``outs`` (``None``: none given), one per name."""
+    if outs is None:
+        return [None] * len(names)
+    if not isinstance(outs, tuple | list) or len(outs) != len(names):
+        got = f"{len(outs)} items" if isinstance(outs, tuple | list) else type(outs).__name__
+        raise InputTypeError(f"{who}: out: expected a tuple of {len(names)} arrays ({', '.join(names)}), got {got}")
+    return [
+        check_out(b, shape, like, f"{who}: out[{i}] ({nm})")
+        for i, (b, nm, shape) in enumerate(zip(outs, names, shapes, strict=True))
+    ]
 
 
 def whole(kernel: Kernel, outs: Sequence[Out], consts: Any, *inputs: Array) -> list[Array]:
@@ -206,17 +298,47 @@ def _whole(kernel: Kernel, plan, ops: Ops, consts: Any, inputs: Sequence[Array])
     return arrays
 
 
-def compiled_whole(kernel: Kernel, outs: Sequence[Out]) -> Callable[..., Sequence[Array]]:
-    """``torch.compile`` (inductor, dynamic shapes) of :func:`whole` for this kernel; call it as
-    ``fn(c, *inputs)`` with ``c`` a 1-D tensor of the constants (as :func:`evaluate` does)."""
-    torch = _torch()
-    plan = _plan(outs)
-    ops = ops_for(torch.zeros(()))
+class CompiledKernel:
+    """``torch.compile`` (inductor, dynamic shapes) forms of one kernel, each compiled on first use.
 
-    def fn(consts, *inputs):
-        return _whole(kernel, plan, ops, consts, inputs)
+    Calling it, ``fn(c, *inputs)`` (``c`` a 1-D tensor of the constants), is :func:`whole`
+    compiled: fresh, differentiable outputs (autograd, GPU). :meth:`into` writes the outputs into
+    given tensors instead (CPU without autograd, one block at a time, see :func:`evaluate`).
+    """
 
-    return torch.compile(fn, dynamic=True)
+    def __init__(self, kernel: Kernel, outs: Sequence[Out]) -> None:
+        self.kernel, self.plan = kernel, _plan(outs)
+        self._whole: Callable[..., Sequence[Array]] | None = None
+        self._into: Callable[..., None] | None = None
+
+    def __call__(self, consts: Any, *inputs: Array) -> Sequence[Array]:
+        if self._whole is None:
+            kernel, plan, ops = self.kernel, self.plan, ops_for(_torch().zeros(()))
+
+            def fn(consts, *inputs):
+                return _whole(kernel, plan, ops, consts, inputs)
+
+            self._whole = _torch().compile(fn, dynamic=True)
+        return self._whole(consts, *inputs)
+
+    def into(self, consts: Any, arrays: Sequence[Array], inputs: Sequence[Array]) -> None:
+        """Write the kernel's outputs on ``inputs`` into ``arrays`` (no autograd)."""
+        if self._into is None:
+            kernel, plan, ops = self.kernel, self.plan, ops_for(_torch().zeros(()))
+
+            def fn(consts, arrays, inputs):
+                for a, r in zip(arrays, _whole(kernel, plan, ops, consts, inputs), strict=True):
+                    a.copy_(r)
+
+            self._into = _torch().compile(fn, dynamic=True)
+        with _torch().no_grad():
+            self._into(consts, list(arrays), list(inputs))
+
+
+def compiled_whole(kernel: Kernel, outs: Sequence[Out]) -> CompiledKernel:
+    """The :class:`CompiledKernel` of ``kernel`` with outputs ``outs`` (compiled lazily; pass it to
+    :func:`evaluate` as ``compiled=``)."""
+    return CompiledKernel(kernel, outs)
 
 
 def _torch() -> Any:
@@ -225,13 +347,21 @@ def _torch() -> Any:
     return torch
 
 
+def _row_blocks(n: int, block: int):
+    return (slice(a, min(a + block, n)) for a in range(0, n, block))
+
+
 def _blocked(
-    kernel: Kernel, consts: Sequence[float], inputs: Sequence[Array], outs: Sequence[Out], block: int
+    kernel: Kernel,
+    consts: Sequence[float],
+    inputs: Sequence[Array],
+    outs: Sequence[Out],
+    block: int,
+    arrays: list[Array],
 ) -> list[Array]:
     first = inputs[0]
     ops = ops_for(first)
     n = int(first.shape[0])
-    arrays = [_empty(first, (n, *o.shape)) for o in outs]
     targets = []  # (array, item index, kernel result position)
     pos = 0
     for arr, out in zip(arrays, outs, strict=True):
@@ -239,9 +369,7 @@ def _blocked(
             targets.append((arr, idx, pos))
             pos += 1
     with np.errstate(divide="ignore", invalid="ignore"):  # guarded by the codec's checks
-        for a in range(0, n, block):
-            b = min(a + block, n)
-            rows = slice(a, b)
+        for rows in _row_blocks(n, block):
             results = kernel(ops, consts, *(x[rows] for x in inputs))
             for arr, idx, k in targets:
                 arr[(rows, *idx)] = results[k]
@@ -255,5 +383,9 @@ def _empty(like: Array, shape: tuple[int, ...]) -> Array:
     if is_torch(like):
         import torch
 
+        np_dtype = {torch.float64: np.float64, torch.float32: np.float32}.get(like.dtype)
+        if like.device.type == "cpu" and np_dtype is not None:
+            # numpy's allocation (transparent huge pages): see the module docstring
+            return torch.from_numpy(np.empty(shape, dtype=np_dtype))
         return torch.empty(shape, dtype=like.dtype, device=like.device)
     return np.empty(shape, dtype=like.dtype)

@@ -259,8 +259,12 @@ class BaseRepresentation:
     def check_unit(self, v: Array, label: str, tol: float = 1e-3) -> None:
         """Require ``(N, 3)`` vectors of unit length within ``tol`` (a relative tolerance that
         admits float32 network output after normalisation)."""
-        norms = se3.vector_norm(v)
-        xp = namespace(v)
+        self.check_unit_norms(se3.vector_norm(v), label, tol)
+
+    def check_unit_norms(self, norms: Array, label: str, tol: float = 1e-3) -> None:
+        """:meth:`check_unit` for norms ``(N,)`` the caller has computed already (a fused decode
+        kernel computes them anyway); the same error."""
+        xp = namespace(norms)
         bad = xp.abs(norms - 1.0) > tol
         if bool(xp.any(bad)):
             from graspkit.core.arrays import to_numpy

@@ -6,8 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from graspkit.core import fused
+from graspkit.core.errors import InputTypeError, ShapeError
 from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, evaluate, vector
 
 
@@ -75,3 +78,85 @@ def test_outputs_are_fresh_arrays():
     (v,) = evaluate(lambda o, c, a, b: (a, b), (), columns(ab), (vector(2),))
     v[:] = 7.0
     assert np.all(ab == 1.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(1, 40), block=st.integers(1, 16), torch_backend=st.booleans(), seed=st.integers(0, 2**31))
+def test_out_buffers_equal_fresh_outputs(n, block, torch_backend, seed):
+    """Writing into caller buffers (``out=``) gives exactly the fresh arrays, for any block size."""
+    ab = np.random.default_rng(seed).normal(size=(n, 2))
+    if torch_backend:
+        ab = torch.as_tensor(ab)
+    c = (0.5, -2.0)
+    outs = (POSE, CONTACTS, SCALAR)
+    fresh = evaluate(toy_kernel, c, columns(ab), outs, block=block)
+    empty = (lambda s: torch.empty(s, dtype=torch.float64)) if torch_backend else np.empty
+    buffers = [empty((n, 4, 4)), None, empty((n,))]
+    got = evaluate(toy_kernel, c, columns(ab), outs, block=block, out=buffers)
+    assert got[0] is buffers[0] and got[2] is buffers[2]
+    for x, y in zip(got, fresh, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_out_buffers_under_autograd_hold_the_differentiable_result():
+    leaf = torch.tensor(np.random.default_rng(2).normal(size=(6, 2)), requires_grad=True)
+    buf = torch.empty(6, dtype=torch.float64)
+    _, _, s = evaluate(toy_kernel, (0.5, -2.0), columns(leaf), (POSE, CONTACTS, SCALAR), out=[None, None, buf])
+    assert s is buf and s.requires_grad
+    s.sum().backward()
+    torch.testing.assert_close(leaf.grad, leaf.detach() / torch.linalg.vector_norm(leaf.detach(), dim=1, keepdim=True))
+
+
+def test_fresh_torch_cpu_outputs_are_ordinary_tensors():
+    """Fresh torch CPU outputs come from numpy's allocator (huge pages) but behave as tensors."""
+    ab = torch.tensor(np.random.default_rng(3).normal(size=(5, 2)))
+    P, C = evaluate(toy_kernel, (0.5, -2.0), columns(ab), (POSE, CONTACTS))
+    assert isinstance(P, torch.Tensor) and P.dtype == torch.float64 and P.is_contiguous()
+    eP, eC, _ = expected(ab[:, 0].numpy(), ab[:, 1].numpy(), (0.5, -2.0))
+    np.testing.assert_allclose(P.numpy(), eP, rtol=0, atol=1e-15)  # torch's sin and cos, not numpy's
+    np.testing.assert_array_equal(C.numpy(), eC)
+    torch.testing.assert_close(P @ P, torch.as_tensor(eP @ eP))
+    f32 = evaluate(toy_kernel, (0.5, -2.0), columns(ab.float()), (POSE,))[0]
+    assert f32.dtype == torch.float32
+
+
+def test_check_out_refuses_bad_buffers_with_typed_errors():
+    like = np.zeros((3, 2))
+    assert fused.check_out(np.empty((3, 4, 4)), (3, 4, 4), like, "x") is not None
+    with pytest.raises(ShapeError, match=r"x: expected shape \(3, 4, 4\), got \(4, 4, 4\)"):
+        fused.check_out(np.empty((4, 4, 4)), (3, 4, 4), like, "x")
+    with pytest.raises(InputTypeError, match="dtype float64"):
+        fused.check_out(np.empty((3, 4, 4), np.float32), (3, 4, 4), like, "x")
+    with pytest.raises(InputTypeError, match="a numpy array"):
+        fused.check_out(torch.empty((3, 4, 4), dtype=torch.float64), (3, 4, 4), like, "x")
+    with pytest.raises(InputTypeError, match="a numpy array"):
+        fused.check_out([[0.0]], (3, 4, 4), like, "x")
+    ro = np.empty((3, 4, 4))
+    ro.flags.writeable = False
+    with pytest.raises(InputTypeError, match="read-only"):
+        fused.check_out(ro, (3, 4, 4), like, "x")
+    tlike = torch.zeros((3, 2), dtype=torch.float64)
+    with pytest.raises(InputTypeError, match="a torch tensor"):
+        fused.check_out(np.empty((3, 4, 4)), (3, 4, 4), tlike, "x")
+    with pytest.raises(InputTypeError, match="require grad"):
+        fused.check_out(torch.empty((3, 4, 4), dtype=torch.float64, requires_grad=True), (3, 4, 4), tlike, "x")
+    with pytest.raises(InputTypeError, match="expected a tuple of 2"):
+        fused.check_outs(np.empty((3, 4, 4)), ("poses", "contacts"), ((3, 4, 4), (3, 2, 3)), like, "who")
+    with pytest.raises(InputTypeError, match="exactly the fields"):
+        fused.check_out_fields({"a": np.empty(3)}, {"a": (3,), "b": (3,)}, like, "who")
+
+
+@pytest.mark.slow
+def test_compiled_blocks_write_in_place(monkeypatch):
+    """The compiled kernel on CPU without autograd writes blocks into the outputs (here four
+    blocks and a partial one, into a caller's buffer): the eager results to rounding."""
+    monkeypatch.setattr(fused, "COMPILED_BLOCK", 4)
+    ab = torch.tensor(np.random.default_rng(4).normal(size=(18, 2)))
+    outs = (POSE, CONTACTS, SCALAR)
+    compiled = fused.compiled_whole(toy_kernel, outs)
+    buf = torch.empty((18, 4, 4), dtype=torch.float64)
+    got = evaluate(toy_kernel, (0.5, -2.0), columns(ab), outs, compiled=compiled, out=[buf, None, None])
+    want = evaluate(toy_kernel, (0.5, -2.0), columns(ab), outs)
+    assert got[0] is buf
+    for x, y in zip(got, want, strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=1e-12)

@@ -24,7 +24,18 @@ from graspkit.core.errors import (
     WidthError,
     format_indices,
 )
-from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.fused import (
+    CONTACTS,
+    POSE,
+    SCALAR,
+    Out,
+    check_out_fields,
+    check_outs,
+    columns,
+    compiled_whole,
+    evaluate,
+    vector,
+)
 from graspkit.core.grasps import GraspSet
 from graspkit.core.gripper import ParallelJawGripper
 from graspkit.core.representation import BaseRepresentation, CodecContext, Fields, FieldSpec
@@ -134,7 +145,9 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         self._compiled_kernels: dict = {}
 
     # ------------------------------------------------------------------ decode
-    def decode(self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True) -> GraspSet:
+    def decode(
+        self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True, out: tuple | None = None
+    ) -> GraspSet:
         """Fields -> grasps in the camera frame (see the class docstring for the formula).
 
         Args:
@@ -146,6 +159,8 @@ class ContactGraspNetRepresentation(BaseRepresentation):
                 fields, ``(N, ...)`` arrays of one backend and float dtype, finite, unit
                 directions not parallel, widths in range): no check runs, and the result is
                 identical to the validated path's.
+            out: ``(poses (N, 4, 4), contacts (N, 2, 3))`` buffers of the fields' backend, dtype
+                and device to decode into (``None``: fresh arrays); the returned set holds them.
 
         Returns:
             GraspSet in frame ``"camera"`` with ``gripper=context.gripper`` and contacts
@@ -157,20 +172,22 @@ class ContactGraspNetRepresentation(BaseRepresentation):
             ShapeError, NonFiniteError: bad shapes, NaN or inf (also in the decoded contacts).
             DegenerateGraspError: ``n_z`` (near) parallel to ``n_x``.
             WidthError: ``w`` negative or above ``context.gripper.max_width``.
+            InputTypeError, ShapeError: an ``out`` buffer of another backend, dtype, device or shape.
         """
-        if validate:
-            f, _ = self.check_fields(fields)
-            self.check_unit(f["n_x"], "n_x", tol=self.unit_tol)
-            self.check_unit(f["n_z"], "n_z", tol=self.unit_tol)
-            _check_widths(f["w"], context.gripper, f"{self.name}.w")
-        else:
-            f = fields
+        f = self.check_fields(fields)[0] if validate else fields
         P1, w = f["P1"], f["w"]
+        n = int(P1.shape[0])
+        buffers = check_outs(out, ("poses", "contacts"), ((n, 4, 4), (n, 2, 3)), P1, f"{self.name}.decode")
         inputs = (*columns(P1), *columns(f["n_x"]), *columns(f["n_z"]), w)
-        outs = (POSE, CONTACTS, SCALAR) if validate else (POSE, CONTACTS)
+        # validated: also sin(angle(n_x, n_z)), |n_x| and |n_z| (the kernel's own norms)
+        outs = (POSE, CONTACTS, SCALAR, SCALAR, SCALAR) if validate else (POSE, CONTACTS)
+        buffers += [None] * (len(outs) - 2)
         compiled = self._compiled("decode", _decode_kernel, outs)
-        res = evaluate(_decode_kernel, (context.gripper.contact_depth,), inputs, outs, compiled=compiled)
+        res = evaluate(_decode_kernel, (context.gripper.contact_depth,), inputs, outs, compiled=compiled, out=buffers)
         if validate:
+            self.check_unit_norms(res[3], "n_x", tol=self.unit_tol)
+            self.check_unit_norms(res[4], "n_z", tol=self.unit_tol)
+            _check_widths(w, context.gripper, f"{self.name}.w")
             parallel = to_numpy(res[2] < self.min_sin_angle)
             if parallel.any():
                 raise DegenerateGraspError(
@@ -183,7 +200,9 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         )
 
     # ------------------------------------------------------------------ encode
-    def encode(self, grasps: GraspSet, context: CodecContext, *, validate: bool = True) -> Fields:
+    def encode(
+        self, grasps: GraspSet, context: CodecContext, *, validate: bool = True, out: Mapping | None = None
+    ) -> Fields:
         """Grasps (camera or base frame) -> fields in the camera frame.
 
         Args:
@@ -192,16 +211,19 @@ class ContactGraspNetRepresentation(BaseRepresentation):
             context: supplies ``gripper`` and, for base-frame grasps, ``T_base_from_cam``.
             validate: ``False`` skips the gripper and width checks (trusted path); the fields
                 are identical to the validated path's.
+            out: buffers to encode into, ``{name: (N, *shape)}`` for exactly the four fields, in
+                the grasps' backend, dtype and device (``None``: fresh arrays).
 
         Returns:
             ``{"P1": (N, 3), "n_x": (N, 3), "n_z": (N, 3), "w": (N,)}`` in the grasps' backend and
-            dtype (fresh arrays, not views of ``grasps``).
+            dtype (fresh arrays or the ``out`` buffers, not views of ``grasps``).
 
         Raises:
             ContextError: base-frame grasps without ``T_base_from_cam``, or ``grasps.gripper``
                 differs from ``context.gripper``.
             FrameError: grasps in a frame other than ``"camera"`` / ``"base"``.
             WidthError: a width above ``context.gripper.max_width``.
+            InputTypeError, ShapeError: ``out`` of other fields, backend, dtype, device or shape.
         """
         gripper = context.gripper
         if validate:
@@ -216,8 +238,12 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         P = grasps.poses
         inputs = (*(P[:, r, c] for c in (0, 2, 3) for r in range(3)), grasps.widths)
         outs = (vector(3), vector(3), vector(3), SCALAR)
+        n = int(P.shape[0])
+        names = ("P1", "n_x", "n_z", "w")
+        shapes = {spec.name: (n, *spec.shape) for spec in self.fields}
+        given = dict(zip(shapes, check_out_fields(out, shapes, P, f"{self.name}.encode"), strict=True))
         compiled = self._compiled("encode", _encode_kernel, outs)
-        res = evaluate(_encode_kernel, consts, inputs, outs, compiled=compiled)
+        res = evaluate(_encode_kernel, consts, inputs, outs, compiled=compiled, out=[given[k] for k in names])
         return {"P1": res[0], "n_x": res[1], "n_z": res[2], "w": res[3]}
 
     def _compiled(self, op: str, kernel, outs: tuple[Out, ...]):
@@ -232,10 +258,13 @@ class ContactGraspNetRepresentation(BaseRepresentation):
 
 def _decode_kernel(o, c, p0, p1, p2, b0, b1, b2, a0, a1, a2, w):
     """``build_6d_grasp`` on component columns; ``c = (contact_depth,)``. Returns the pose
-    entries, the contacts ``P1, P2`` and ``sin(angle(n_x, n_z))``."""
-    ib = 1.0 / o.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    entries, the contacts ``P1, P2``, ``sin(angle(n_x, n_z))`` and the norms of the fields
+    ``n_x``, ``n_z`` as given."""
+    nb = o.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    ib = 1.0 / nb
     b0, b1, b2 = b0 * ib, b1 * ib, b2 * ib
-    ia = 1.0 / o.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    na = o.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    ia = 1.0 / na
     a0, a1, a2 = a0 * ia, a1 * ia, a2 * ia
     ab = a0 * b0 + a1 * b1 + a2 * b2
     a0, a1, a2 = a0 - ab * b0, a1 - ab * b1, a2 - ab * b2
@@ -246,7 +275,7 @@ def _decode_kernel(o, c, p0, p1, p2, b0, b1, b2, a0, a1, a2, w):
     d, h = c[0], w * 0.5
     t0, t1, t2 = p0 + h * b0 - d * a0, p1 + h * b1 - d * a1, p2 + h * b2 - d * a2
     q0, q1, q2 = p0 + w * b0, p1 + w * b1, p2 + w * b2
-    return (b0, b1, b2, y0, y1, y2, a0, a1, a2, t0, t1, t2, p0, p1, p2, q0, q1, q2, sin_ab)
+    return (b0, b1, b2, y0, y1, y2, a0, a1, a2, t0, t1, t2, p0, p1, p2, q0, q1, q2, sin_ab, nb, na)
 
 
 def _encode_kernel(o, c, x0, x1, x2, z0, z1, z2, t0, t1, t2, w):

@@ -9,7 +9,12 @@ import pytest
 from graspkit.core import fused
 from graspkit.core.errors import DegenerateGraspError
 from graspkit.core.grasps import grasp_pose_errors
-from graspkit.testing import assert_codec_paths_agree, random_tabletop_grasps, tabletop_context
+from graspkit.testing import (
+    assert_codec_out_buffers,
+    assert_codec_paths_agree,
+    random_tabletop_grasps,
+    tabletop_context,
+)
 from graspkit_contact_graspnet import ContactGraspNetRepresentation
 from graspkit_contact_graspnet.reference import decode_reference, encode_reference
 
@@ -63,3 +68,12 @@ def test_compiled_kernel_matches_eager():
         got, want = rep.decode(f, CTX, validate=False), REP.decode(f, CTX, validate=False)
         np.testing.assert_allclose(got.poses.numpy(), want.poses.numpy(), rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.contacts.numpy(), want.contacts.numpy(), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 9, 23])
+def test_out_buffers_match_the_default_path(monkeypatch, n):
+    """``out=`` (decode: poses and contacts; encode: the fields) fills the caller's arrays with
+    exactly the default path's results, across blocks; bad buffers are typed errors."""
+    monkeypatch.setattr(fused, "BLOCK", 4)
+    monkeypatch.setattr(fused, "TORCH_BLOCK", 5)
+    assert_codec_out_buffers(REP, random_tabletop_grasps(n, np.random.default_rng(n), CTX, frame="camera"), CTX)

@@ -22,7 +22,18 @@ from graspkit.core.errors import (
     UnrepresentableGraspError,
     format_indices,
 )
-from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.fused import (
+    CONTACTS,
+    POSE,
+    SCALAR,
+    Out,
+    check_out_fields,
+    check_outs,
+    columns,
+    compiled_whole,
+    evaluate,
+    vector,
+)
 from graspkit.core.grasps import GraspSet
 from graspkit.core.representation import BaseRepresentation, CodecContext, Fields, FieldSpec
 
@@ -279,7 +290,9 @@ class L2GRepresentation(BaseRepresentation):
         self._compiled_kernels: dict = {}
 
     # ------------------------------------------------------------------ decode
-    def decode(self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True) -> GraspSet:
+    def decode(
+        self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True, out: tuple | None = None
+    ) -> GraspSet:
         """L2G fields -> GraspSet in the ``"base"`` frame (see the class docstring).
 
         Args:
@@ -291,6 +304,8 @@ class L2GRepresentation(BaseRepresentation):
                 fields, ``(N, ...)`` arrays of one backend and float dtype, finite, no
                 degenerate grasp, widths in range, ``phi`` in ``[0, pi]`` or the clamp policy):
                 no check runs, and the result is identical to the validated path's.
+            out: ``(poses (N, 4, 4), contacts (N, 2, 3))`` buffers of the fields' backend, dtype
+                and device to decode into (``None``: fresh arrays); the returned set holds them.
         Returns:
             GraspSet (``frame="base"``, ``gripper=context.gripper``, ``contacts=[P1, P2]``)
             in the fields' backend and dtype; its rotations are orthonormal by construction
@@ -301,6 +316,7 @@ class L2GRepresentation(BaseRepresentation):
             InfeasibleAngleError: ``phi`` outside ``[0, pi]`` with ``angle_policy="raise"``.
             DegenerateGraspError: zero width or contact axis parallel to the platform normal.
             WidthError: width above the gripper's maximum.
+            InputTypeError, ShapeError: an ``out`` buffer of another backend, dtype, device or shape.
         """
         if validate:
             f, _ = self.check_fields(fields)
@@ -319,8 +335,11 @@ class L2GRepresentation(BaseRepresentation):
         consts = (*context.platform_normal_in("base", self.name).tolist(), context.gripper.contact_depth)
         inputs = (*columns(P1), *columns(f["P2"]), f["phi"])
         outs = (POSE, CONTACTS, SCALAR, SCALAR) if validate else (POSE, CONTACTS, SCALAR)
+        n = int(P1.shape[0])
+        buffers = check_outs(out, ("poses", "contacts"), ((n, 4, 4), (n, 2, 3)), P1, f"{self.name}.decode")
+        buffers += [None] * (len(outs) - 2)
         compiled = self._compiled("decode", _decode_kernel, outs)
-        res = evaluate(_decode_kernel, consts, inputs, outs, compiled=compiled)
+        res = evaluate(_decode_kernel, consts, inputs, outs, compiled=compiled, out=buffers)
         width = res[2]
         if validate:
             tol = default_atol(P1)
@@ -333,7 +352,9 @@ class L2GRepresentation(BaseRepresentation):
         )
 
     # ------------------------------------------------------------------ encode
-    def encode(self, grasps: GraspSet, context: CodecContext, *, validate: bool = True) -> Fields:
+    def encode(
+        self, grasps: GraspSet, context: CodecContext, *, validate: bool = True, out: Mapping | None = None
+    ) -> Fields:
         """GraspSet -> L2G fields (see the class docstring).
 
         Args:
@@ -343,14 +364,18 @@ class L2GRepresentation(BaseRepresentation):
             validate: ``False`` skips the representability checks (the caller vouches that
                 every grasp is representable, e.g. after :meth:`representable_mask`); the fields
                 are identical to the validated path's.
+            out: buffers to encode into, ``{name: (N, *shape)}`` for exactly the three fields, in
+                the grasps' backend, dtype and device (``None``: fresh arrays).
         Returns:
-            ``{"P1": (N, 3), "P2": (N, 3), "phi": (N,)}`` in the grasps' backend and dtype, base frame.
+            ``{"P1": (N, 3), "P2": (N, 3), "phi": (N,)}`` in the grasps' backend and dtype, base
+            frame (fresh arrays or the ``out`` buffers).
         Raises:
             UnrepresentableGraspError: approach pointing away from the platform, zero width or
                 closing axis parallel to the platform normal (indices named).
             ContextError, FrameError: the grasps cannot be expressed in the base frame.
+            InputTypeError, ShapeError: ``out`` of other fields, backend, dtype, device or shape.
         """
-        res = self._encode_parts(grasps, context, checks=validate)
+        res = self._encode_parts(grasps, context, checks=validate, out=out)
         if validate:
             zero, parallel, upward = self._encode_problems(res, res[0])
             self._raise_degenerate(zero, parallel, UnrepresentableGraspError, "encode", default_atol(res[0]), upward)
@@ -374,15 +399,23 @@ class L2GRepresentation(BaseRepresentation):
             self._compiled_kernels[key] = compiled_whole(kernel, outs)
         return self._compiled_kernels[key]
 
-    def _encode_parts(self, grasps: GraspSet, context: CodecContext, *, checks: bool) -> list[Array]:
-        """``[P1, P2, phi]`` and, with ``checks``, ``[width, tilt, sin(phi)]`` per grasp."""
+    def _encode_parts(
+        self, grasps: GraspSet, context: CodecContext, *, checks: bool, out: Mapping | None = None
+    ) -> list[Array]:
+        """``[P1, P2, phi]`` (into ``out``'s buffers if given) and, with ``checks``,
+        ``[width, tilt, sin(phi)]`` per grasp."""
         T = context.T_between("base", grasps.frame, self.name)
         up = context.platform_normal_in("base", self.name)
         consts = (*T[:3, :3].reshape(-1).tolist(), *T[:3, 3].tolist(), *up.tolist(), context.gripper.contact_depth)
         P = grasps.poses
         inputs = (*(P[:, r, c] for c in (0, 2, 3) for r in range(3)), grasps.widths)
         outs = (vector(3), vector(3), SCALAR, *((SCALAR, SCALAR, SCALAR) if checks else ()))
-        return evaluate(_encode_kernel, consts, inputs, outs, compiled=self._compiled("encode", _encode_kernel, outs))
+        n = int(P.shape[0])
+        shapes = {spec.name: (n, *spec.shape) for spec in self.fields}
+        given = dict(zip(shapes, check_out_fields(out, shapes, P, f"{self.name}.encode"), strict=True))
+        buffers = [given["P1"], given["P2"], given["phi"]] + [None] * (len(outs) - 3)
+        compiled = self._compiled("encode", _encode_kernel, outs)
+        return evaluate(_encode_kernel, consts, inputs, outs, compiled=compiled, out=buffers)
 
     @staticmethod
     def _encode_problems(res: list[Array], like: Array) -> tuple[Array, Array, Array]:

@@ -9,7 +9,12 @@ import pytest
 from graspkit.core import fused, se3
 from graspkit.core.errors import DegenerateGraspError
 from graspkit.core.grasps import grasp_pose_errors
-from graspkit.testing import assert_codec_paths_agree, random_tabletop_grasps, tabletop_context
+from graspkit.testing import (
+    assert_codec_out_buffers,
+    assert_codec_paths_agree,
+    random_tabletop_grasps,
+    tabletop_context,
+)
 from graspkit_l2g import L2GRepresentation, l2g_axes
 from graspkit_l2g.reference import decode_reference, encode_reference
 
@@ -65,3 +70,12 @@ def test_float32_fields_decode_in_float32():
     out = REP.decode(f32, CTX, validate=False)
     assert out.poses.dtype == np.float32 and out.contacts.dtype == np.float32 and out.widths.dtype == np.float32
     np.testing.assert_allclose(out.poses, g.poses, atol=1e-4)
+
+
+@pytest.mark.parametrize("n", [1, 9, 23])
+def test_out_buffers_match_the_default_path(monkeypatch, n):
+    """``out=`` (decode: poses and contacts; encode: the fields) fills the caller's arrays with
+    exactly the default path's results, across blocks; bad buffers are typed errors."""
+    monkeypatch.setattr(fused, "BLOCK", 4)
+    monkeypatch.setattr(fused, "TORCH_BLOCK", 5)
+    assert_codec_out_buffers(REP, random_tabletop_grasps(n, np.random.default_rng(n), CTX, frame="base"), CTX)

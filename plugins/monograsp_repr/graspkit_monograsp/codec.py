@@ -22,7 +22,18 @@ from graspkit.core.errors import (
     UnrepresentableGraspError,
     format_indices,
 )
-from graspkit.core.fused import CONTACTS, POSE, SCALAR, Out, columns, compiled_whole, evaluate, vector
+from graspkit.core.fused import (
+    CONTACTS,
+    POSE,
+    SCALAR,
+    Out,
+    check_out_fields,
+    check_outs,
+    columns,
+    compiled_whole,
+    evaluate,
+    vector,
+)
 from graspkit.core.grasps import GraspSet
 from graspkit.core.representation import BaseRepresentation, CodecContext, Fields, FieldSpec
 
@@ -171,7 +182,9 @@ class MonoGraspRepresentation(BaseRepresentation):
         self._compiled_kernels: dict = {}
 
     # ------------------------------------------------------------------ decode
-    def decode(self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True) -> GraspSet:
+    def decode(
+        self, fields: Mapping[str, Array], context: CodecContext, *, validate: bool = True, out: tuple | None = None
+    ) -> GraspSet:
         """Recover base-frame grasps from MonoGraspNet fields (see the class docstring).
 
         Args:
@@ -185,6 +198,9 @@ class MonoGraspRepresentation(BaseRepresentation):
                 fields, ``(N, ...)`` arrays of one backend and float dtype, finite, unit ``n_x``,
                 ``d > 0``, widths in range, no degenerate grasp, feasible ``phi`` or the clamp
                 policy): no check runs, and the result is identical to the validated path's.
+            out: ``(poses (N, 4, 4), contacts (N, 2, 3))`` buffers of the fields' backend, dtype
+                and device to decode into (``None``: fresh arrays); the returned set holds them.
+                Reusing buffers batch after batch saves the page faults of fresh memory.
 
         Returns:
             ``GraspSet`` in the ``"base"`` frame with ``contacts = [P1*, P2*]`` and
@@ -198,15 +214,21 @@ class MonoGraspRepresentation(BaseRepresentation):
             DegenerateGraspError: ``n_x`` (base) within ``min_sin`` of parallel to ``n``.
             InfeasibleAngleError: ``angle_policy == "raise"`` and ``phi`` infeasible.
             WidthError: ``w < 0`` or ``w > gripper.max_width``.
+            InputTypeError, ShapeError: an ``out`` buffer of another backend, dtype, device or shape.
         """
-        f = self._checked_fields(fields, context) if validate else fields
+        f = self.check_fields(fields)[0] if validate else fields
         intrinsics = context.require_intrinsics(_WHO)
         n_x = f["n_x"]
+        n = int(n_x.shape[0])
+        buffers = check_outs(out, ("poses", "contacts"), ((n, 4, 4), (n, 2, 3)), n_x, f"{_WHO}.decode")
         consts = _decode_constants(context, intrinsics, eps_for(n_x))
         inputs = (*columns(n_x), *columns(f["p"]), f["d"], f["w"], f["phi"])
-        outs = (POSE, CONTACTS, SCALAR) if validate else (POSE, CONTACTS)
-        res = evaluate(_decode_kernel, consts, inputs, outs, compiled=self._compiled("decode", outs))
+        # validated: also s = |n_x x n| and |n_x| (the kernel's own norm: no separate pass)
+        outs = (POSE, CONTACTS, SCALAR, SCALAR) if validate else (POSE, CONTACTS)
+        buffers += [None] * (len(outs) - 2)
+        res = evaluate(_decode_kernel, consts, inputs, outs, compiled=self._compiled("decode", outs), out=buffers)
         if validate:
+            self._check_decoded_fields(f, res[3], context)
             s = res[2]
             self._raise_degenerate(s)
             if context.angle_policy == "raise":
@@ -235,7 +257,9 @@ class MonoGraspRepresentation(BaseRepresentation):
         return lo, math.pi - lo
 
     # ------------------------------------------------------------------ encode
-    def encode(self, grasps: GraspSet, context: CodecContext, *, validate: bool = True) -> Fields:
+    def encode(
+        self, grasps: GraspSet, context: CodecContext, *, validate: bool = True, out: Mapping | None = None
+    ) -> Fields:
         """MonoGraspNet fields of ``grasps`` (frame ``"camera"`` or ``"base"``).
 
         Args:
@@ -245,17 +269,20 @@ class MonoGraspRepresentation(BaseRepresentation):
             validate: ``False`` skips the representability checks below (the caller vouches
                 that every grasp is representable, e.g. after :meth:`representable_mask`); the
                 fields are identical to the validated path's.
+            out: buffers to encode into, ``{name: (N, *shape)}`` for exactly the five fields, in
+                the grasps' backend, dtype and device (``None``: fresh arrays).
 
         Returns:
-            ``{"n_x": (N, 3), "p": (N, 2), "d": (N,), "w": (N,), "phi": (N,)}`` (new arrays, no
-            views of ``grasps``).
+            ``{"n_x": (N, 3), "p": (N, 2), "d": (N,), "w": (N,), "phi": (N,)}`` (new arrays, or
+            the ``out`` buffers; no views of ``grasps``).
 
         Raises:
             UnrepresentableGraspError: naming the indices of grasps that approach upwards or
                 horizontally, have a degenerate closing axis, or whose ``P1`` is behind the camera.
             ContextError, FrameError: missing intrinsics / ``T_base_from_cam``, unknown frame.
+            InputTypeError, ShapeError: ``out`` of other fields, backend, dtype, device or shape.
         """
-        res = self._encode_parts(grasps, context, checks=validate)
+        res = self._encode_parts(grasps, context, checks=validate, out=out)
         if validate:
             up, degenerate, behind = (to_numpy(m) for m in self._unrepresentable(res))
             problems = [
@@ -285,10 +312,10 @@ class MonoGraspRepresentation(BaseRepresentation):
             self._compiled_kernels[key] = compiled_whole(kernel, outs)
         return self._compiled_kernels[key]
 
-    def _checked_fields(self, fields: Mapping[str, Array], context: CodecContext) -> Fields:
-        """Validated fields: declared names and shapes, finite, unit ``n_x``, ``d > 0``, widths."""
-        f, _ = self.check_fields(fields)
-        self.check_unit(f["n_x"], "n_x")
+    def _check_decoded_fields(self, f: Fields, n_x_norm: Array, context: CodecContext) -> None:
+        """The field checks besides :meth:`check_fields`: unit ``n_x`` (from its norms
+        ``n_x_norm``, computed by the decode kernel), ``d > 0``, widths."""
+        self.check_unit_norms(n_x_norm, "n_x")
         xp = namespace(f["n_x"])
         bad_d = f["d"] <= 0.0
         if bool(xp.any(bad_d)):
@@ -297,7 +324,6 @@ class MonoGraspRepresentation(BaseRepresentation):
             )
         g = context.gripper
         check_widths(f["w"], "widths", max_width=g.max_width, gripper_name=g.name)
-        return f
 
     def _plane_sine(self, fields: Mapping[str, Array], context: CodecContext) -> Array:
         """``s = |n_x x n|`` ``(N,)`` per grasp (``n_x`` in the base frame), fields validated."""
@@ -331,9 +357,11 @@ class MonoGraspRepresentation(BaseRepresentation):
                 f"{format_indices(infeasible)}; feasible range is [acos s, pi - acos s] (see phi_range())"
             )
 
-    def _encode_parts(self, grasps: GraspSet, context: CodecContext, *, checks: bool) -> list[Array]:
-        """Fields ``[n_x, p, d, w, phi]`` of ``grasps`` and, with ``checks``, the per-grasp
-        ``[a . n, |x x n|]`` used by the representability tests."""
+    def _encode_parts(
+        self, grasps: GraspSet, context: CodecContext, *, checks: bool, out: Mapping | None = None
+    ) -> list[Array]:
+        """Fields ``[n_x, p, d, w, phi]`` of ``grasps`` (into ``out``'s buffers if given) and,
+        with ``checks``, the per-grasp ``[a . n, |x x n|]`` used by the representability tests."""
         if not isinstance(grasps, GraspSet):
             raise FieldError(f"{_WHO}: encode expects a GraspSet, got {type(grasps).__name__}")
         intrinsics = context.require_intrinsics(_WHO)
@@ -353,7 +381,11 @@ class MonoGraspRepresentation(BaseRepresentation):
         P = grasps.poses
         inputs = (*(P[:, r, c] for c in range(4) for r in range(3)), grasps.widths)
         outs = (vector(3), vector(2), SCALAR, SCALAR, SCALAR, *((SCALAR, SCALAR) if checks else ()))
-        return evaluate(_encode_kernel, consts, inputs, outs, compiled=self._compiled("encode", outs))
+        n = int(P.shape[0])
+        shapes = {spec.name: (n, *spec.shape) for spec in self.fields}
+        buffers = check_out_fields(out, shapes, P, f"{_WHO}.encode")
+        buffers = [buffers[list(shapes).index(k)] for k in ("n_x", "p", "d", "w", "phi")] + [None] * (len(outs) - 5)
+        return evaluate(_encode_kernel, consts, inputs, outs, compiled=self._compiled("encode", outs), out=buffers)
 
     def _unrepresentable(self, res: list[Array]):
         """``(N,)`` bool masks in the grasps' backend: (approach not towards the platform,
@@ -395,10 +427,11 @@ def _decode_constants(context: CodecContext, intrinsics, eps: float) -> tuple[fl
 def _decode_kernel(o, c, nx0, nx1, nx2, pu, pv, d, w, phi):
     """Per-grasp decoding (class docstring, steps 1-4) on component columns.
 
-    Returns the pose entries (``x, y, z`` columns and ``t``), the contacts ``P1*, P2*`` and
-    ``s = |n_x x n|``; ``c`` from :func:`_decode_constants`.
+    Returns the pose entries (``x, y, z`` columns and ``t``), the contacts ``P1*, P2*``,
+    ``s = |n_x x n|`` and ``|n_x|`` (the field as given); ``c`` from :func:`_decode_constants`.
     """
-    inv = 1.0 / o.sqrt(nx0 * nx0 + nx1 * nx1 + nx2 * nx2)
+    nrm = o.sqrt(nx0 * nx0 + nx1 * nx1 + nx2 * nx2)
+    inv = 1.0 / nrm
     a0, a1, a2 = nx0 * inv, nx1 * inv, nx2 * inv
     # closing axis n_x in the base frame
     x0 = c[0] * a0 + c[1] * a1 + c[2] * a2
@@ -427,7 +460,7 @@ def _decode_kernel(o, c, nx0, nx1, nx2, pu, pv, d, w, phi):
     t0 = (p0 + r0) * 0.5 - cd * z0
     t1 = (p1 + r1) * 0.5 - cd * z1
     t2 = (p2 + r2) * 0.5 - cd * z2
-    return (x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, p0, p1, p2, r0, r1, r2, s)
+    return (x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, p0, p1, p2, r0, r1, r2, s, nrm)
 
 
 def _encode_kernel(o, c, x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, w):

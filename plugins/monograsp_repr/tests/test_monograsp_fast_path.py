@@ -11,7 +11,12 @@ import pytest
 from graspkit.core import fused
 from graspkit.core.errors import DegenerateGraspError, FieldError
 from graspkit.core.grasps import grasp_pose_errors
-from graspkit.testing import assert_codec_paths_agree, random_tabletop_grasps, tabletop_context
+from graspkit.testing import (
+    assert_codec_out_buffers,
+    assert_codec_paths_agree,
+    random_tabletop_grasps,
+    tabletop_context,
+)
 from graspkit_monograsp import MonoGraspRepresentation
 from graspkit_monograsp.reference import decode_reference, encode_reference
 
@@ -70,3 +75,12 @@ def test_trusted_path_skips_checks_validated_path_keeps_them():
     f["n_x"][0] = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # closing axis along the platform normal
     with pytest.raises(DegenerateGraspError, match=r"at indices \[0\]"):
         REP.decode(f, CTX)
+
+
+@pytest.mark.parametrize("n", [1, 9, 23])
+def test_out_buffers_match_the_default_path(monkeypatch, n):
+    """``out=`` (decode: poses and contacts; encode: the fields) fills the caller's arrays with
+    exactly the default path's results, across blocks; bad buffers are typed errors."""
+    monkeypatch.setattr(fused, "BLOCK", 4)
+    monkeypatch.setattr(fused, "TORCH_BLOCK", 5)
+    assert_codec_out_buffers(REP, random_tabletop_grasps(n, np.random.default_rng(n), CTX, frame="base"), CTX)
