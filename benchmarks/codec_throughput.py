@@ -7,7 +7,8 @@
 For each codec and operation it prints grasps/s (best of ``--repeat``) of:
 
 * ``numpy`` and ``torch`` (CPU eager), each validated (the default) and trusted
-  (``validate=False``);
+  (``validate=False``), with fresh outputs and with caller buffers (``out=``, allocated and
+  written once before the timing, as a caller decoding batch after batch would);
 * ``torch compiled``: ``compile=True`` (``torch.compile``, inductor), trusted; the first call's
   compile time is printed below the table (``--compile none`` skips it, ``all`` also compiles
   encode and the autograd decode);
@@ -146,15 +147,28 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
     best_numpy: dict[str, tuple[float, int]] = {}
     for op in ("encode", "decode"):
 
-        def call(backend: str, validate: bool, rep=rep, op=op):
+        def call(backend: str, validate: bool, rep=rep, op=op, out=None):
             if op == "encode":
-                return lambda: rep.encode(sets[backend], ctx, validate=validate)
-            return lambda: rep.decode(fields[backend], ctx, validate=validate)
+                return lambda: rep.encode(sets[backend], ctx, validate=validate, out=out)
+            return lambda: rep.decode(fields[backend], ctx, validate=validate, out=out)
+
+        def buffers(backend: str, op=op):
+            """Caller buffers for ``out=``, written once beforehand (no page faults in the timing)."""
+            if op == "encode":
+                out = {k: np.ones(v.shape) for k, v in fields["numpy"].items()}
+            else:
+                out = (np.ones((n, 4, 4)), np.ones((n, 2, 3)))
+            if backend == "torch" and op == "encode":
+                return {k: torch.from_numpy(v) for k, v in out.items()}
+            return tuple(map(torch.from_numpy, out)) if backend == "torch" else out
 
         row(op, "numpy validated", call("numpy", True))
         row(op, "numpy trusted", call("numpy", False))
+        row(op, "numpy validated, out=", call("numpy", True, out=buffers("numpy")))
+        row(op, "numpy trusted, out=", call("numpy", False, out=buffers("numpy")))
         row(op, "torch validated", call("torch", True))
         row(op, "torch trusted", call("torch", False))
+        row(op, "torch trusted, out=", call("torch", False, out=buffers("torch")))
         if args.compile == "all" or (args.compile == "decode" and op == "decode"):
             crep = type(rep)(compile=True)
             t0 = time.perf_counter()
@@ -168,6 +182,13 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
                 row(op, "torch compiled trusted", lambda crep=crep: crep.encode(sets["torch"], ctx, validate=False))
             else:
                 row(op, "torch compiled trusted", lambda crep=crep: crep.decode(fields["torch"], ctx, validate=False))
+                row(op, "torch compiled validated", lambda crep=crep: crep.decode(fields["torch"], ctx))
+                bufs = buffers("torch")
+                row(
+                    op,
+                    "torch compiled trusted, out=",
+                    lambda crep=crep, bufs=bufs: crep.decode(fields["torch"], ctx, validate=False, out=bufs),
+                )
         if op == "decode":
             out_shapes = [(n, *a.shape[1:]) for a in (back.poses, back.contacts)]
             row(op, "floor: allocate + fill the outputs, no arithmetic", lambda s=out_shapes: fill_outputs(s))
