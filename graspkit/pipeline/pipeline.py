@@ -43,10 +43,9 @@ from graspkit.core.errors import ConfigError, FieldError, format_indices
 from graspkit.core.interfaces import Detector, GeometryHead, NormalSource, fields_for_roles, provided_roles
 from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
 from graspkit.pipeline.selection import (
-    COLLISION_CHECKS,
-    CollisionCheck,
     closing_region_counts,
     cloud_collision_mask,
+    parse_collision_check,
     surface_points,
     table_collision_mask,
 )
@@ -79,7 +78,7 @@ class PipelineConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
-    collision_check: CollisionCheck = "none"
+    collision_check: str = "none"
     surface_stride: PositiveInt = 4
     min_height: float = Field(0.005, ge=0.0)
     min_support: int = Field(1, ge=0)
@@ -172,11 +171,15 @@ class GraspPipeline(nn.Module):
             raise ConfigError(f"oracle_radius: must be >= 0 px, got {oracle_radius}")
         self.oracle_fields = tuple(dict.fromkeys(oracle_fields))
         self.oracle_radius = float(oracle_radius)
-        if collision_check not in COLLISION_CHECKS:
-            raise ConfigError(f"collision_check: {collision_check!r} is not one of {list(COLLISION_CHECKS)}")
+        self.checks = parse_collision_check(collision_check)
+        if "height" in self.checks and not {"keypoint", "depth"} <= set(roles):
+            raise ConfigError(
+                f"collision_check={collision_check!r}: the height check needs the representation's keypoint and "
+                f"depth fields (roles), {representation.name!r} has {sorted(roles)}"
+            )
         if pregrasp_offset < 0:
             raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
-        if "depth" in collision_check and not (
+        if "depth" in self.checks and not (
             getattr(head, "input_kind", "crops") == "image" and getattr(head, "depth_fields", ())
         ):
             raise ConfigError(
@@ -332,7 +335,7 @@ class GraspPipeline(nn.Module):
             normal_out = self.normal_maps(batch)
             dense_out = self.dense_maps(batch, normal_out) if getattr(self.head, "input_kind", "") == "image" else None
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out, dense_out)
-            surfaces = self.predicted_surfaces(batch, dense_out) if "depth" in self.collision_check else None
+            surfaces = self.predicted_surfaces(batch, dense_out) if "depth" in self.checks else None
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
             has_truth = None
             if self.oracle_fields:  # the diagnosis ladder: these fields from ground truth
@@ -361,7 +364,7 @@ class GraspPipeline(nn.Module):
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
                 if self.collision_check != "none":  # reject grasps into the known / predicted geometry
-                    free, hits = self.collision_free(grasps, ctx, None if surfaces is None else surfaces[b])
+                    free, hits = self.collision_free(grasps, ctx, None if surfaces is None else surfaces[b], f_b)
                     dropped.update(hits)
                     keep[np.flatnonzero(keep)[~free]] = False
                     f_b = {k: v[free] for k, v in f_b.items()}
@@ -422,21 +425,26 @@ class GraspPipeline(nn.Module):
         return out
 
     def collision_free(
-        self, grasps: GraspSet, ctx: CodecContext, surface: np.ndarray | None = None
+        self,
+        grasps: GraspSet,
+        ctx: CodecContext,
+        surface: np.ndarray | None = None,
+        fields: Mapping[str, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, dict[str, int]]:
         """``(N,)`` bool: grasps (base frame) that pass ``collision_check``
         (:mod:`graspkit.pipeline.selection`), and the counts of the others by reason
-        (``table_collision`` first, then ``cloud_collision``, ``surface_collision`` and
-        ``no_support``); ``surface (M, 3)``: the predicted surface points (:meth:`predicted_surfaces`)
-        the ``depth`` check uses."""
+        (``table_collision`` first, then ``cloud_collision``, ``on_table``, ``surface_collision``
+        and ``no_support``); ``surface (M, 3)``: the predicted surface points
+        (:meth:`predicted_surfaces`) the ``depth`` check uses; ``fields``: the decoded fields
+        ``(N, ...)`` of the grasps, whose keypoint and depth the ``height`` check uses."""
         free = np.ones(len(grasps), dtype=bool)
         hits: dict[str, int] = {}
-        if "table" in self.collision_check:
+        if "table" in self.checks:
             bad = table_collision_mask(grasps, self.gripper, platform_normal=np.asarray(ctx.platform_normal),
                                        height=self.table_height, pregrasp_offset=self.pregrasp_offset)  # fmt: skip
             hits["table_collision"] = int(bad.sum())
             free &= ~bad
-        if "cloud" in self.collision_check and len(grasps):
+        if "cloud" in self.checks and len(grasps):
             contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points())
             n = len(grasps)
             own = np.zeros((n, 2 * n), dtype=bool)
@@ -445,7 +453,13 @@ class GraspPipeline(nn.Module):
                                        sweep=self.pregrasp_offset) & free  # fmt: skip
             hits["cloud_collision"] = int(bad.sum())
             free &= ~bad
-        if "depth" in self.collision_check:
+        if "height" in self.checks and len(grasps):
+            if fields is None:
+                raise ConfigError("collision_check=height: the grasps' decoded fields were not given")
+            low = (self.keypoint_heights(fields, ctx) <= self.min_height) & free
+            hits["on_table"] = int(low.sum())
+            free &= ~low
+        if "depth" in self.checks:
             if surface is None:
                 raise ConfigError("collision_check=depth: no predicted surface points were given")
             bad = cloud_collision_mask(grasps, surface, self.gripper, sweep=self.pregrasp_offset) & free
@@ -455,6 +469,17 @@ class GraspPipeline(nn.Module):
             hits["no_support"] = int(bare.sum())
             free &= ~bare
         return free, hits
+
+    def keypoint_heights(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> np.ndarray:
+        """``(N,)`` m above the table plane of each detection's surface point: its keypoint ``(u, v)``
+        back-projected at its depth (fields of roles ``keypoint`` and ``depth``), in the base frame."""
+        roles = fields_for_roles(self.representation, ["keypoint", "depth"])
+        uv = np.asarray(fields[roles["keypoint"]], dtype=np.float64).reshape(-1, 2)
+        d = np.asarray(fields[roles["depth"]], dtype=np.float64).reshape(-1)
+        cam = ctx.intrinsics.unproject(uv, d)
+        T = np.asarray(ctx.T_base_from_cam, dtype=np.float64)
+        base = cam @ T[:3, :3].T + T[:3, 3]
+        return base @ np.asarray(ctx.platform_normal, dtype=np.float64) - self.table_height
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
         """Which predictions the representation can decode, and counts of the others by reason."""

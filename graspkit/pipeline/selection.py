@@ -14,6 +14,9 @@ its point cloud:
   pipeline's sparse point cloud of the object surfaces) may lie inside the open hand's boxes swept
   from the grasp pose back to the pre-grasp pose, apart from the grasp's own two contacts (which
   lie between the fingers by design).
+* **height**: the detection's own surface point (its keypoint back-projected at its predicted
+  depth, the fields of roles ``keypoint`` and ``depth``) must stand more than ``min_height`` above
+  the plane: a detection on the bare table is no grasp.
 * **depth**: the predicted depth map of a dense head, back-projected (:func:`surface_points`) and
   kept where it stands more than ``min_height`` above the plane, is the predicted surface of the
   objects. No such point may lie inside the swept open hand, and at least ``min_support`` of them
@@ -33,7 +36,7 @@ in front of the camera.
 
 from __future__ import annotations
 
-from typing import Literal
+import itertools
 
 import numpy as np
 
@@ -42,22 +45,35 @@ from graspkit.core.checks import check_shape
 from graspkit.core.errors import ConfigError, FrameError
 
 __all__ = [
+    "CHECK_NAMES",
     "COLLISION_CHECKS",
     "closing_region_counts",
     "cloud_collision_mask",
+    "parse_collision_check",
     "surface_points",
     "table_collision_mask",
     "table_plane_depth",
 ]
 
-CollisionCheck = Literal[
-    "none", "table", "cloud", "depth", "table+cloud", "table+depth", "cloud+depth", "table+cloud+depth"
-]
-COLLISION_CHECKS = (
-    "none", "table", "cloud", "depth", "table+cloud", "table+depth", "cloud+depth", "table+cloud+depth",
-)  # fmt: skip
-"""Values of the pipeline's ``collision_check`` option: ``none`` or checks joined by ``+`` in the
-order ``table``, ``cloud``, ``depth`` (module docstring)."""
+CHECK_NAMES = ("table", "cloud", "height", "depth")
+"""The checks ``collision_check`` joins with ``+`` (module docstring), in this order."""
+COLLISION_CHECKS = ("none", *("+".join(c) for r in range(1, 5) for c in itertools.combinations(CHECK_NAMES, r)))
+"""Every value of the pipeline's ``collision_check`` option: ``none`` or checks joined by ``+`` in
+the order of :data:`CHECK_NAMES` (e.g. ``table+height``)."""
+
+
+def parse_collision_check(value: str) -> tuple[str, ...]:
+    """The checks named by a ``collision_check`` value (``()`` for ``none``).
+
+    Raises:
+        ConfigError: not ``none`` nor :data:`CHECK_NAMES` joined by ``+`` in that order.
+    """
+    if value not in COLLISION_CHECKS:
+        raise ConfigError(
+            f"collision_check: {value!r} is not 'none' nor checks of {list(CHECK_NAMES)} joined by '+' in that "
+            "order (e.g. 'table+height')"
+        )
+    return () if value == "none" else tuple(value.split("+"))
 
 
 def table_plane_depth(

@@ -11,6 +11,7 @@ import graspkit
 from graspkit.core.errors import ConfigError, FieldError
 from graspkit.pipeline import GraspPipeline, PipelineConfig
 from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
+from graspkit.pipeline.pipeline import context_from_batch
 
 
 def _label_batch(H=32, W=48):
@@ -199,3 +200,26 @@ def test_depth_check_needs_a_dense_head_and_rejects_what_the_predicted_surface_r
         assert d["surface_collision"] == int(hits.sum())
         if min_support == 0:
             assert d["no_support"] == 0
+
+
+def test_height_check_drops_detections_on_the_table_by_hand():
+    from graspkit.core import GraspSet
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    g = random_tabletop_grasps(12, np.random.default_rng(11), ctx)
+    want = GraspSet(np.array(g.poses), g.widths, "base", scores=g.scores, gripper=g.gripper)
+    p = _pipeline(oracle_fields=["n_x", "d", "w", "phi"], collision_check="height", min_height=0.03)
+    batch = _labelled_batch(want, ctx)
+    pred = p.predict(batch)
+    base = _pipeline(oracle_fields=["n_x", "d", "w", "phi"]).predict(batch)
+    # the reference: each decoded grasp's first contact P1 (the keypoint at its depth), its base z
+    heights = np.asarray(base.grasps[0].contacts)[:, 0, 2]
+    low = heights <= 0.03
+    assert 0 < low.sum() < len(low)
+    assert pred.dropped[0]["on_table"] == int(low.sum()) and len(pred.grasps[0]) == int((~low).sum())
+    fields = {k: v.numpy() for k, v in base.fields[0].items()}
+    np.testing.assert_allclose(p.keypoint_heights(fields, context_from_batch(batch, 0, p.gripper)), heights,
+                               atol=1e-9)  # fmt: skip
+    with pytest.raises(ConfigError, match="joined by"):
+        _pipeline(collision_check="height+table")

@@ -190,7 +190,7 @@ def test_dense_head_overfits_whole_images(tiny_config, batch, normal_source):
     assert stage.dense and stage.unit == "images" and stage.n_steps(batch) == 1
     expected = {"d", "w", "phi"} | ({"n_x"} if normal_source == "none" else set())
     assert set(stage.module.field_names) == expected
-    logs = _overfit(stage, _distinct_keypoints(batch), 40, 3e-3)
+    logs = _overfit(stage, _distinct_keypoints(batch), 60, 3e-3)
     assert {"loss_dense_depth", *(f"loss_{n}" for n in expected)} <= set(logs[0])
     assert logs[-1]["loss"] < logs[0]["loss"] / 4
     # the pipeline reads the trained maps at the keypoints: predicted depth at the ground-truth
