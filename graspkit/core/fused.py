@@ -13,15 +13,20 @@ one kernel in one of three ways:
   of memory traffic, and each output byte is written once.
 * **whole** (torch with autograd, or on a GPU): on the full columns, the results stacked into
   new tensors, so the graph is the plain differentiable expression.
+* **numba** (numpy float64, numba installed: the ``fast`` extra): the kernel compiled by numba
+  on one grasp's scalars inside one loop over the grasps that stores every result straight into
+  the outputs (:mod:`graspkit.core.numba_kernels`); chosen by :func:`kernel_backend`
+  (automatic from :data:`NUMBA_MIN_ROWS` grasps, by default).
 * **compiled** (torch, ``compile=True``): the *whole* form through ``torch.compile`` (inductor),
   which fuses the kernel into one loop (C++/OpenMP on CPU, Triton on GPU); on a CPU without
   autograd, on blocks of :data:`COMPILED_BLOCK` rows whose outputs the loop writes in place
   (:class:`CompiledKernel`). The first call per process compiles (tens of seconds); shapes are
   dynamic, so later batch sizes reuse it.
 
-All three evaluate the same expressions in the same order, so blocked and whole results are
-identical (IEEE ``+ - * / sqrt`` are exactly rounded; the transcendental functions are the
-backend's own); compiled code may contract multiply-adds (differences of a few ulp).
+All of them evaluate the same expressions in the same order, so blocked, whole and numba results
+are identical (IEEE ``+ - * / sqrt`` are exactly rounded, and numba runs with ``fastmath=False``:
+no contraction; the transcendental functions are the backend's own, numba's being libm's: an ulp
+apart at most); torch-compiled code may contract multiply-adds (differences of a few ulp).
 
 An output is described by :class:`Out`: its per-grasp shape, which kernel result fills which
 entry, and constant entries (the ``[0, 0, 0, 1]`` bottom row of a pose).
@@ -38,15 +43,19 @@ ordinary CPU tensor except that its storage cannot be resized in place (``resize
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
-from collections.abc import Callable, Mapping, Sequence
+import os
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from graspkit.core.arrays import Array, is_torch
-from graspkit.core.errors import InputTypeError, ShapeError
+from graspkit.core.errors import InputTypeError, MissingDependencyError, ShapeError
 
 BLOCK = 8192
 """Rows per block of the blocked evaluation on numpy: the live float64 temporaries of 64 KB stay
@@ -61,6 +70,44 @@ COMPILED_BLOCK = 65536
 block's outputs in place, so they are stored while the block's inputs are still in cache (one
 whole-array call was 2x slower: the constant entries of a pose become extra passes over the
 whole output)."""
+NUMBA_MIN_ROWS = 2048
+"""Batches from this many grasps use numba under the ``"auto"`` backend: smaller ones (most
+calls in tests and pipelines) never trigger a compilation, larger ones amortise it (a second per
+kernel and input layout, once per machine: the compiled loops are cached on disk)."""
+
+KERNEL_BACKENDS = ("auto", "numpy", "numba")
+_DEFAULT_KERNEL_BACKEND = os.environ.get("GRASPKIT_KERNELS", "auto")
+_KERNEL_BACKEND: contextvars.ContextVar[str] = contextvars.ContextVar(
+    "graspkit_kernel_backend", default=_DEFAULT_KERNEL_BACKEND
+)
+_NUMBA_FAILED: set = set()
+
+
+@contextlib.contextmanager
+def kernel_backend(name: str) -> Iterator[None]:
+    """Choose how numpy inputs are evaluated inside the ``with`` block (this thread/context).
+
+    Args:
+        name: ``"auto"`` (default; also ``$GRASPKIT_KERNELS``): numba for float64 batches of at
+            least :data:`NUMBA_MIN_ROWS` grasps when numba imports, else the blocked numpy form;
+            ``"numpy"``: always the blocked numpy form; ``"numba"``: numba for every float64
+            batch (other dtypes, and torch, are unaffected).
+    Raises:
+        ValueError: an unknown name.
+        MissingDependencyError: ``"numba"`` without numba installed.
+    """
+    if name not in KERNEL_BACKENDS:
+        raise ValueError(f"fused.kernel_backend: expected one of {KERNEL_BACKENDS}, got {name!r}")
+    if name == "numba":
+        from graspkit.core import numba_kernels
+
+        if not numba_kernels.available():
+            raise MissingDependencyError("fused.kernel_backend('numba') needs numba: pip install 'graspkit[fast]'")
+    token = _KERNEL_BACKEND.set(name)
+    try:
+        yield
+    finally:
+        _KERNEL_BACKEND.reset(token)
 
 
 class Ops:
@@ -203,7 +250,46 @@ def evaluate(
             return arrays
         return _blocked(kernel, consts, inputs, outs, block or TORCH_BLOCK, arrays)
     arrays = [b if b is not None else _empty(first, (n, *o.shape)) for b, o in zip(buffers, outs, strict=True)]
+    if block is None and _numba_wanted(kernel, inputs, n):
+        done = _numba(kernel, consts, inputs, outs, arrays)
+        if done is not None:
+            return done
     return _blocked(kernel, consts, inputs, outs, block or BLOCK, arrays)
+
+
+def _numba_wanted(kernel: Kernel, inputs: Sequence[Array], n: int) -> bool:
+    backend = _KERNEL_BACKEND.get()
+    if backend == "numpy" or kernel in _NUMBA_FAILED or any(x.dtype != np.float64 for x in inputs):
+        return False
+    if backend == "auto" and n < NUMBA_MIN_ROWS:
+        return False
+    from graspkit.core import numba_kernels
+
+    return numba_kernels.available()
+
+
+def _numba(kernel: Kernel, consts: Sequence[float], inputs: Sequence[Array], outs: Sequence[Out], arrays) -> Any:
+    """The numba evaluation into ``arrays``; ``None`` where the kernel does not compile under the
+    ``"auto"`` backend (warned once, then numpy for that kernel)."""
+    from graspkit.core import numba_kernels
+
+    c = tuple(float(v) for v in consts)
+    try:
+        loop = numba_kernels.driver(kernel, len(inputs), _plan(outs))
+        loop(c, *inputs, *arrays)
+    except Exception as exc:  # a kernel numba cannot compile: not an input error
+        if _KERNEL_BACKEND.get() == "numba" or not _is_numba_error(exc):
+            raise
+        _NUMBA_FAILED.add(kernel)
+        warnings.warn(f"fused: numba cannot compile {kernel.__qualname__} ({exc}); using numpy", stacklevel=3)
+        return None
+    return arrays
+
+
+def _is_numba_error(exc: Exception) -> bool:
+    import numba
+
+    return isinstance(exc, numba.core.errors.NumbaError | ValueError)
 
 
 def check_out(buffer: Any, shape: tuple[int, ...], like: Array, name: str) -> Array:

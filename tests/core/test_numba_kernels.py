@@ -1,0 +1,208 @@
+"""graspkit.core.numba_kernels: the numba loop of every codec's encode and decode kernel equals
+the blocked numpy evaluation (the path the per-grasp reference loops check), with and without
+``out=`` buffers, validated and trusted; bad inputs raise the same typed errors with the same
+messages; without numba everything stays on numpy."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import graspkit
+from graspkit.core import fused, numba_kernels
+from graspkit.core.errors import MissingDependencyError
+from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+pytestmark = pytest.mark.skipif(not numba_kernels.available(), reason="numba not installed (the fast extra)")
+
+CODECS = ("monograsp", "contact_graspnet", "l2g")
+CTX = tabletop_context()
+RTOL, ATOL = 1e-12, 1e-14
+"""numba runs the same IEEE operations in the same order (``fastmath=False``); only libm's
+``cos, sin, atan2`` may differ from numpy's, by an ulp (measured: at most 4.4e-16, in phi)."""
+
+
+def _on(backend: str, fn, *args, **kwargs):
+    with fused.kernel_backend(backend):
+        return fn(*args, **kwargs)
+
+
+def _outcome(backend: str, fn, *args, **kwargs):
+    """``("ok", result)`` or ``("raised", type, message)`` of ``fn`` under ``backend``."""
+    try:
+        return ("ok", _on(backend, fn, *args, **kwargs))
+    except Exception as exc:  # compared between backends, type and message
+        return ("raised", type(exc), str(exc))
+
+
+def _assert_fields_close(a, b) -> None:
+    assert sorted(a) == sorted(b)
+    for k in a:
+        np.testing.assert_allclose(b[k], a[k], rtol=RTOL, atol=ATOL, err_msg=k)
+
+
+def _assert_grasps_close(a, b) -> None:
+    np.testing.assert_allclose(b.poses, a.poses, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(b.contacts, a.contacts, rtol=RTOL, atol=ATOL)
+    np.testing.assert_array_equal(b.widths, a.widths)
+
+
+def _field_buffers(fields):
+    return {k: np.full_like(v, np.nan) for k, v in fields.items()}
+
+
+def _pose_buffers(n: int):
+    return (np.full((n, 4, 4), np.nan), np.full((n, 2, 3), np.nan))
+
+
+@pytest.mark.parametrize("name", CODECS)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), frame=st.sampled_from(["base", "camera"]))
+def test_numba_equals_numpy(name, seed, n, frame):
+    rep = graspkit.get_representation(name)
+    g = random_tabletop_grasps(n, np.random.default_rng(seed), CTX, frame=frame)
+    for validate in (True, False):
+        f_np = _on("numpy", rep.encode, g, CTX, validate=validate)
+        _assert_fields_close(f_np, _on("numba", rep.encode, g, CTX, validate=validate))
+        buffers = _field_buffers(f_np)
+        f_out = _on("numba", rep.encode, g, CTX, validate=validate, out=buffers)
+        assert all(f_out[k] is buffers[k] for k in buffers)
+        _assert_fields_close(f_np, f_out)
+
+        d_np = _on("numpy", rep.decode, f_np, CTX, validate=validate)
+        _assert_grasps_close(d_np, _on("numba", rep.decode, f_np, CTX, validate=validate))
+        poses, contacts = _pose_buffers(n)
+        d_out = _on("numba", rep.decode, f_np, CTX, validate=validate, out=(poses, contacts))
+        assert d_out.poses is poses and d_out.contacts is contacts
+        _assert_grasps_close(d_np, d_out)
+
+
+@pytest.mark.parametrize("name", CODECS)
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), data=st.data())
+def test_numba_equals_numpy_on_perturbed_fields(name, seed, data):
+    """Fields off the encoder's image (any angle, noisy directions, strided columns): the
+    clamp rules and norms of the kernels agree too."""
+    rep = graspkit.get_representation(name)
+    n = 16
+    fields = rep.encode(random_tabletop_grasps(n, np.random.default_rng(seed), CTX), CTX)
+    rng = np.random.default_rng(seed + 1)
+    noise = data.draw(st.floats(0.0, 1e-4))
+    for k, v in fields.items():
+        if k == "phi":
+            fields[k] = rng.uniform(-0.5, np.pi + 0.5, n)
+        elif v.ndim == 2:  # a strided copy: the kernels read every column of any layout
+            wide = np.zeros((n, 2 * v.shape[1]))
+            wide[:, ::2] = v + noise * rng.standard_normal(v.shape)
+            fields[k] = wide[:, ::2]
+    for validate in (True, False):
+        a = _outcome("numpy", rep.decode, fields, CTX, validate=validate)
+        b = _outcome("numba", rep.decode, fields, CTX, validate=validate)
+        assert a[0] == b[0], (a, b)
+        if a[0] == "ok":
+            _assert_grasps_close(a[1], b[1])
+        else:
+            assert a[1:] == b[1:]
+
+
+def _corruptions(name: str, fields):
+    """``(label, fields)`` pairs that the validated decoder refuses."""
+    out = []
+    for k in fields:
+        bad = {q: w.copy() for q, w in fields.items()}
+        bad[k].reshape(-1)[3] = np.nan
+        out.append((f"nan in {k}", bad))
+    unit = {"monograsp": ["n_x"], "contact_graspnet": ["n_x", "n_z"], "l2g": []}[name]
+    for k in unit:
+        bad = {q: w.copy() for q, w in fields.items()}
+        bad[k][5] *= 1.5
+        out.append((f"{k} not unit", bad))
+    if "w" in fields:
+        bad = {q: w.copy() for q, w in fields.items()}
+        bad["w"][2] = -0.01
+        out.append(("negative width", bad))
+    if name == "l2g":
+        bad = {q: w.copy() for q, w in fields.items()}
+        bad["P2"][4] = bad["P1"][4]
+        out.append(("zero width", bad))
+    if name == "monograsp":
+        bad = {q: w.copy() for q, w in fields.items()}
+        bad["d"][1] = -0.5
+        out.append(("behind the camera", bad))
+    return out
+
+
+@pytest.mark.parametrize("name", CODECS)
+@pytest.mark.parametrize("policy", ["clamp", "raise"])
+def test_bad_fields_raise_the_same_errors(name, policy):
+    rep = graspkit.get_representation(name)
+    ctx = replace(CTX, angle_policy=policy)
+    fields = rep.encode(random_tabletop_grasps(12, np.random.default_rng(3), ctx), ctx)
+    if policy == "raise" and "phi" in fields:
+        fields["phi"][7] = np.pi + 0.5
+    raised = 0
+    for label, bad in [("infeasible phi" if policy == "raise" else "as encoded", fields), *_corruptions(name, fields)]:
+        a, b = _outcome("numpy", rep.decode, bad, ctx), _outcome("numba", rep.decode, bad, ctx)
+        assert a[0] == b[0], label
+        if a[0] == "raised":
+            raised += 1
+            assert a[1:] == b[1:], label
+    assert raised >= 2
+
+
+@pytest.mark.parametrize("name", CODECS)
+def test_unrepresentable_grasps_raise_the_same_errors(name):
+    rep = graspkit.get_representation(name)
+    g = random_tabletop_grasps(10, np.random.default_rng(4), CTX)
+    poses = g.poses.copy()
+    poses[6, :3, :3] = poses[6, :3, :3] @ np.diag([1.0, -1.0, -1.0])  # approach turned upwards
+    g = replace(g, poses=poses, contacts=None)
+    a, b = _outcome("numpy", rep.encode, g, CTX), _outcome("numba", rep.encode, g, CTX)
+    assert a[0] == b[0]
+    if a[0] == "raised":
+        assert a[1:] == b[1:]
+    else:
+        _assert_fields_close(a[1], b[1])
+
+
+def test_auto_uses_numba_for_large_float64_batches_only(monkeypatch):
+    calls = []
+    real = numba_kernels.driver
+    monkeypatch.setattr(numba_kernels, "driver", lambda *a: calls.append(a) or real(*a))
+    rep = graspkit.get_representation("contact_graspnet")
+    g = random_tabletop_grasps(fused.NUMBA_MIN_ROWS, np.random.default_rng(0), CTX)
+    with fused.kernel_backend("auto"):
+        rep.encode(random_tabletop_grasps(8, np.random.default_rng(1), CTX), CTX)
+        assert not calls
+        f = rep.encode(g, CTX)
+        assert calls
+        calls.clear()
+        rep.decode({k: v.astype(np.float32) for k, v in f.items()}, CTX)  # float32 stays numpy
+        assert not calls
+
+
+def test_kernel_backend_without_numba(monkeypatch):
+    monkeypatch.setattr(numba_kernels, "numba", None)
+    with pytest.raises(MissingDependencyError, match="graspkit\\[fast\\]"), fused.kernel_backend("numba"):
+        pass
+    rep = graspkit.get_representation("monograsp")
+    g = random_tabletop_grasps(fused.NUMBA_MIN_ROWS, np.random.default_rng(0), CTX)
+    with fused.kernel_backend("auto"):  # numpy, silently
+        rep.decode(rep.encode(g, CTX), CTX)
+
+
+def test_unknown_kernel_backend():
+    with pytest.raises(ValueError, match="expected one of"), fused.kernel_backend("fortran"):
+        pass
+
+
+def test_loops_live_in_the_cache_dir():
+    rep = graspkit.get_representation("l2g")
+    g = random_tabletop_grasps(4, np.random.default_rng(0), CTX)
+    _on("numba", rep.encode, g, CTX)
+    files = list(numba_kernels.cache_dir().glob("loop_graspkit_l2g_codec__encode_kernel_*.py"))
+    assert files and "do not edit" in files[0].read_text()
