@@ -6,7 +6,9 @@
 
 For each codec and operation it prints grasps/s (best of ``--repeat``) of:
 
-* ``numpy`` and ``torch`` (CPU eager), each validated (the default) and trusted
+* ``numpy`` (the blocked numpy kernels, ``fused.kernel_backend("numpy")``), ``numba`` (the
+  numba loops, ``kernel_backend("numba")``; their first call's compile or cache-load time is
+  printed below the table) and ``torch`` (CPU eager), each validated (the default) and trusted
   (``validate=False``), with fresh outputs and with caller buffers (``out=``, allocated and
   written once before the timing, as a caller decoding batch after batch would);
 * ``torch compiled``: ``compile=True`` (``torch.compile``, inductor), trusted; the first call's
@@ -18,7 +20,7 @@ For each codec and operation it prints grasps/s (best of ``--repeat``) of:
 * ``floor``: allocating and filling arrays of the decoded poses' and contacts' shapes, no
   arithmetic: what returning fresh outputs costs by itself;
 * the per-grasp reference loop (timed on ``--n-ref`` grasps; its rate is extrapolated) and the
-  speed-up of the best numpy path over it.
+  speed-up of the best numpy or numba path over it.
 
 ``memcpy`` is a plain copy (``np.copyto`` into a preallocated buffer, or ``Tensor.copy_`` on the
 GPU) of as many bytes as the operation's inputs (the fields for decode, the grasps' poses and
@@ -45,7 +47,7 @@ import numpy as np
 import torch
 
 import graspkit
-from graspkit.core import fused
+from graspkit.core import fused, numba_kernels
 from graspkit.testing import random_tabletop_grasps, tabletop_context
 
 
@@ -140,17 +142,23 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
         r, r_cpu = n / wall, n / cpu
         cpu_frac = f"{100 * r_cpu / m_cpu:.1f} %" if mc.device == "cpu" else "-"
         rows.append([name, op, path, f"{r:.3g}", f"{m:.3g}", f"{100 * r / m:.1f} %", cpu_frac, ""])
-        if path.startswith("numpy") and r > best_numpy.get(op, (0.0, 0))[0]:
+        if path.startswith(("numpy", "numba")) and r > best_numpy.get(op, (0.0, 0))[0]:
             best_numpy[op] = (r, len(rows) - 1)
         return r
 
     best_numpy: dict[str, tuple[float, int]] = {}
     for op in ("encode", "decode"):
 
-        def call(backend: str, validate: bool, rep=rep, op=op, out=None):
-            if op == "encode":
-                return lambda: rep.encode(sets[backend], ctx, validate=validate, out=out)
-            return lambda: rep.decode(fields[backend], ctx, validate=validate, out=out)
+        def call(backend: str, validate: bool, rep=rep, op=op, out=None, kernels: str = "numpy"):
+            """``kernels``: :func:`fused.kernel_backend` for numpy inputs (``"numba"`` rows)."""
+
+            def run():
+                with fused.kernel_backend(kernels):
+                    if op == "encode":
+                        return rep.encode(sets[backend], ctx, validate=validate, out=out)
+                    return rep.decode(fields[backend], ctx, validate=validate, out=out)
+
+            return run
 
         def buffers(backend: str, op=op):
             """Caller buffers for ``out=``, written once beforehand (no page faults in the timing)."""
@@ -162,10 +170,29 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
                 return {k: torch.from_numpy(v) for k, v in out.items()}
             return tuple(map(torch.from_numpy, out)) if backend == "torch" else out
 
-        row(op, "numpy validated", call("numpy", True))
-        row(op, "numpy trusted", call("numpy", False))
-        row(op, "numpy validated, out=", call("numpy", True, out=buffers("numpy")))
-        row(op, "numpy trusted, out=", call("numpy", False, out=buffers("numpy")))
+        if "numpy" in args.paths:
+            row(op, "numpy validated", call("numpy", True))
+            row(op, "numpy trusted", call("numpy", False))
+            row(op, "numpy validated, out=", call("numpy", True, out=buffers("numpy")))
+            row(op, "numpy trusted, out=", call("numpy", False, out=buffers("numpy")))
+        if "numba" in args.paths and numba_kernels.available():
+            for validate in (True, False):  # the first call compiles or loads the disk cache
+                t0 = time.perf_counter()
+                with fused.kernel_backend("numba"):
+                    sub = grasps.subset(slice(0, 4))
+                    rep.encode(sub, ctx, validate=validate) if op == "encode" else rep.decode(
+                        rep.encode(sub, ctx), ctx, validate=validate
+                    )
+                notes.append(f"{name} {op} numba validate={validate}: first call {time.perf_counter() - t0:.2f} s")
+            row(op, "numba validated", call("numpy", True, kernels="numba"))
+            row(op, "numba trusted", call("numpy", False, kernels="numba"))
+            row(op, "numba validated, out=", call("numpy", True, out=buffers("numpy"), kernels="numba"))
+            row(op, "numba trusted, out=", call("numpy", False, out=buffers("numpy"), kernels="numba"))
+        if op == "decode":
+            out_shapes = [(n, *a.shape[1:]) for a in (back.poses, back.contacts)]
+            row(op, "floor: allocate + fill the outputs, no arithmetic", lambda s=out_shapes: fill_outputs(s))
+        if "torch" not in args.paths:
+            continue
         row(op, "torch validated", call("torch", True))
         row(op, "torch trusted", call("torch", False))
         row(op, "torch trusted, out=", call("torch", False, out=buffers("torch")))
@@ -190,8 +217,6 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
                     lambda crep=crep, bufs=bufs: crep.decode(fields["torch"], ctx, validate=False, out=bufs),
                 )
         if op == "decode":
-            out_shapes = [(n, *a.shape[1:]) for a in (back.poses, back.contacts)]
-            row(op, "floor: allocate + fill the outputs, no arithmetic", lambda s=out_shapes: fill_outputs(s))
             row(op, "torch autograd validated (fwd+bwd)", autograd_step(rep, fields["torch"], ctx, True))
             row(op, "torch autograd trusted (fwd+bwd)", autograd_step(rep, fields["torch"], ctx, False))
             if args.compile == "all":
@@ -216,7 +241,7 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
                 row(op, f"cuda autograd trusted ({card})", autograd_step(rep, fc, ctx, False), sync, cuda)
 
     ref = reference_module(rep)
-    if ref is not None:
+    if ref is not None and args.n_ref > 0:
         sub = grasps.subset(slice(0, args.n_ref))
         sub_fields = {k: v[: args.n_ref] for k, v in fields["numpy"].items()}
         for op, slow in (
@@ -225,8 +250,9 @@ def measure(name: str, ctx, grasps, args, memcpy: Memcpy, notes: list[str]) -> l
         ):
             r_ref = args.n_ref / best_time(slow, 1)[0]
             rows.append([name, op, f"reference loop ({args.n_ref} grasps)", f"{r_ref:.3g}", "", "", "", ""])
-            r_best, i_best = best_numpy[op]
-            rows[i_best][7] = f"{r_best / r_ref:.0f}x"
+            if op in best_numpy:
+                r_best, i_best = best_numpy[op]
+                rows[i_best][7] = f"{r_best / r_ref:.0f}x"
     return rows
 
 
@@ -239,6 +265,13 @@ def main() -> None:
     ap.add_argument("--compile", choices=("none", "decode", "all"), default="decode")
     ap.add_argument("--block", type=int, default=0, help="rows per block on numpy (0 = graspkit's default)")
     ap.add_argument("--codecs", nargs="*", default=None, help="codec names (default: every registered one)")
+    ap.add_argument(
+        "--paths",
+        nargs="*",
+        choices=("numpy", "numba", "torch"),
+        default=("numpy", "numba", "torch"),
+        help="which rows (torch: eager, compiled, autograd, cuda and the floor; default all)",
+    )
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -250,12 +283,13 @@ def main() -> None:
     print(
         f"{args.n} grasps, float64, numpy block {fused.BLOCK}, torch block {fused.TORCH_BLOCK}, torch threads "
         f"{torch.get_num_threads()}, numpy {np.__version__}, torch {torch.__version__}, "
+        f"numba {numba_kernels.numba.__version__ if numba_kernels.available() else 'absent'}, "
         f"load average {os.getloadavg()[0]:.1f} at start"
     )
     print()
     print(
         "| codec | op | path | grasps/s | memcpy of the inputs (grasps/s) | % memcpy | % memcpy, CPU time "
-        "| numpy / reference |"
+        "| best numpy/numba / reference |"
     )
     print("|---|---|---|---|---|---|---|---|")
     memcpy = Memcpy(args.repeat)
