@@ -16,7 +16,8 @@ one kernel in one of three ways:
 * **numba** (numpy float64, numba installed: the ``fast`` extra): the kernel compiled by numba
   on one grasp's scalars inside one loop over the grasps that stores every result straight into
   the outputs (:mod:`graspkit.core.numba_kernels`); chosen by :func:`kernel_backend`
-  (automatic from :data:`NUMBA_MIN_ROWS` grasps, by default).
+  (automatic from :data:`NUMBA_MIN_ROWS` grasps, by default); validated decoders fuse their
+  checks into the same loop (:func:`evaluate_checked`).
 * **compiled** (torch, ``compile=True``): the *whole* form through ``torch.compile`` (inductor),
   which fuses the kernel into one loop (C++/OpenMP on CPU, Triton on GPU); on a CPU without
   autograd, on blocks of :data:`COMPILED_BLOCK` rows whose outputs the loop writes in place
@@ -255,6 +256,52 @@ def evaluate(
         if done is not None:
             return done
     return _blocked(kernel, consts, inputs, outs, block or BLOCK, arrays)
+
+
+def evaluate_checked(
+    kernel: Kernel,
+    consts: Sequence[float],
+    inputs: Sequence[Array],
+    outs: Sequence[Out],
+    flags: Callable[..., bool],
+    flag_consts: Sequence[float],
+    *,
+    out: Sequence[Array | None] | None = None,
+) -> list[Array] | None:
+    """:func:`evaluate` on numba with a codec's validation fused into the same loop, else ``None``.
+
+    ``flags(o, k, x, r)`` (module level, numba-compilable like a kernel) tells, from one grasp's
+    inputs ``x``, kernel results ``r`` (tuples; results beyond ``outs`` are computed for it and not
+    stored) and constants ``k = flag_consts``, whether the codec's checks *may* refuse the grasp;
+    it must be conservative (``True`` for anything a check raises on, NaN included). A validated
+    decoder calls this first and, on ``None``, runs its own checked evaluation, which then
+    raises the typed error (or, for a grasp flagged conservatively, returns the same result):
+    every error keeps the one message of the numpy path.
+
+    Returns:
+        The outputs (as :func:`evaluate`) when the numba backend applies (:func:`kernel_backend`)
+        and no grasp is flagged; ``None`` otherwise (torch, float32, numba absent or not chosen,
+        a flagged grasp).
+    """
+    first = inputs[0]
+    n = int(first.shape[0])
+    if is_torch(first) or not _numba_wanted(kernel, inputs, n):
+        return None
+    from graspkit.core import numba_kernels
+
+    buffers = list(out) if out is not None else [None] * len(outs)
+    arrays = [b if b is not None else _empty(first, (n, *o.shape)) for b, o in zip(buffers, outs, strict=True)]
+    c, k = tuple(float(v) for v in consts), tuple(float(v) for v in flag_consts)
+    try:
+        loop = numba_kernels.driver(kernel, len(inputs), _plan(outs), flags)
+        bad = loop(c, k, *inputs, *arrays)
+    except Exception as exc:  # see _numba
+        if _KERNEL_BACKEND.get() == "numba" or not _is_numba_error(exc):
+            raise
+        _NUMBA_FAILED.add(kernel)
+        warnings.warn(f"fused: numba cannot compile {kernel.__qualname__} ({exc}); using numpy", stacklevel=2)
+        return None
+    return None if bad else arrays
 
 
 def _numba_wanted(kernel: Kernel, inputs: Sequence[Array], n: int) -> bool:

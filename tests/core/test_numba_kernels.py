@@ -206,3 +206,29 @@ def test_loops_live_in_the_cache_dir():
     _on("numba", rep.encode, g, CTX)
     files = list(numba_kernels.cache_dir().glob("loop_graspkit_l2g_codec__encode_kernel_*.py"))
     assert files and "do not edit" in files[0].read_text()
+
+
+@pytest.mark.parametrize("name", CODECS)
+def test_validated_decode_fuses_its_checks(monkeypatch, name):
+    """Valid fields: the validated numba decode returns from the fused loop (the codec's checked
+    evaluation never runs); a flagged grasp falls back to it and raises its error."""
+    import importlib
+
+    rep = graspkit.get_representation(name)
+    codec = importlib.import_module(type(rep).__module__)
+    calls = []
+    real = codec.evaluate
+    monkeypatch.setattr(codec, "evaluate", lambda *a, **kw: calls.append(a[0]) or real(*a, **kw))
+    fields = rep.encode(random_tabletop_grasps(9, np.random.default_rng(8), CTX), CTX)
+    calls.clear()
+    back = _on("numba", rep.decode, fields, CTX)
+    assert not calls
+    _assert_grasps_close(_on("numpy", rep.decode, fields, CTX), back)
+    bad = {k: v.copy() for k, v in fields.items()}
+    if name == "l2g":
+        bad["P2"][4] = bad["P1"][4]
+    else:
+        bad["w"][4] = -0.01
+    a, b = _outcome("numpy", rep.decode, bad, CTX), _outcome("numba", rep.decode, bad, CTX)
+    assert a[0] == b[0] == "raised" and a[1:] == b[1:]
+    assert codec._decode_kernel in calls

@@ -34,6 +34,7 @@ from graspkit.core.fused import (
     columns,
     compiled_whole,
     evaluate,
+    evaluate_checked,
     vector,
 )
 from graspkit.core.grasps import GraspSet
@@ -179,6 +180,14 @@ class ContactGraspNetRepresentation(BaseRepresentation):
         n = int(P1.shape[0])
         buffers = check_outs(out, ("poses", "contacts"), ((n, 4, 4), (n, 2, 3)), P1, f"{self.name}.decode")
         inputs = (*columns(P1), *columns(f["n_x"]), *columns(f["n_z"]), w)
+        if validate:  # numba: the checks below fused into the decode loop (None: not taken, or flagged)
+            g = context.gripper
+            flag_consts = (self.unit_tol, g.max_width * (1 + 1e-6), self.min_sin_angle)
+            done = evaluate_checked(
+                _decode_kernel, (g.contact_depth,), inputs, (POSE, CONTACTS), _decode_flags, flag_consts, out=buffers
+            )
+            if done is not None:
+                return GraspSet(poses=done[0], widths=w, frame="camera", contacts=done[1], gripper=g, validate=False)
         # validated: also sin(angle(n_x, n_z)), |n_x| and |n_z| (the kernel's own norms)
         outs = (POSE, CONTACTS, SCALAR, SCALAR, SCALAR) if validate else (POSE, CONTACTS)
         buffers += [None] * (len(outs) - 2)
@@ -276,6 +285,17 @@ def _decode_kernel(o, c, p0, p1, p2, b0, b1, b2, a0, a1, a2, w):
     t0, t1, t2 = p0 + h * b0 - d * a0, p1 + h * b1 - d * a1, p2 + h * b2 - d * a2
     q0, q1, q2 = p0 + w * b0, p1 + w * b1, p2 + w * b2
     return (b0, b1, b2, y0, y1, y2, a0, a1, a2, t0, t1, t2, p0, p1, p2, q0, q1, q2, sin_ab, nb, na)
+
+
+def _decode_flags(o, k, x, r):
+    """:func:`_decode_kernel`'s grasp may fail a check of the validated :meth:`decode` (NaN counts as
+    failing): ``k`` = unit tolerance, largest width, ``min_sin_angle``; ``x`` the inputs, ``r``
+    the results (``r[18]`` sin of the angle, ``r[19]``, ``r[20]`` the norms, ``r[12:18]`` contacts)."""
+    w = x[9]
+    ok = abs(r[19] - 1.0) <= k[0] and abs(r[20] - 1.0) <= k[0] and w >= 0.0 and w <= k[1] and r[18] >= k[2]
+    # finite: v - v is 0 for finite v, NaN for inf and NaN
+    contacts = r[12] - r[12] + r[13] - r[13] + r[14] - r[14] + r[15] - r[15] + r[16] - r[16] + r[17] - r[17]
+    return not (ok and contacts == 0.0)
 
 
 def _encode_kernel(o, c, x0, x1, x2, z0, z1, z2, t0, t1, t2, w):

@@ -32,6 +32,7 @@ from graspkit.core.fused import (
     columns,
     compiled_whole,
     evaluate,
+    evaluate_checked,
     vector,
 )
 from graspkit.core.grasps import GraspSet
@@ -142,6 +143,16 @@ def _decode_kernel(o, c, p0, p1, p2, q0, q1, q2, phi):
     cd = c[3]
     t0, t1, t2 = (p0 + q0) * 0.5 - cd * a0, (p1 + q1) * 0.5 - cd * a1, (p2 + q2) * 0.5 - cd * a2
     return (b0, b1, b2, y0, y1, y2, a0, a1, a2, t0, t1, t2, p0, p1, p2, q0, q1, q2, width, tilt)
+
+
+def _decode_flags(o, k, x, r):
+    """:func:`_decode_kernel`'s grasp may fail a check of the validated :meth:`decode` (NaN counts as
+    failing): ``k`` = degeneracy tolerance, largest width; ``r`` the results (``r[18]`` width,
+    ``r[19]`` tilt, ``r[9:12]`` the hand-base origin)."""
+    width, tilt = r[18], r[19]
+    ok = width > k[0] and tilt > k[0] and width >= 0.0 and width <= k[1]
+    origin = r[9] - r[9] + r[10] - r[10] + r[11] - r[11]  # 0 when finite, NaN for inf and NaN
+    return not (ok and origin == 0.0)
 
 
 def _encode_kernel(o, c, x0, x1, x2, z0, z1, z2, t0, t1, t2, w):
@@ -337,6 +348,16 @@ class L2GRepresentation(BaseRepresentation):
         outs = (POSE, CONTACTS, SCALAR, SCALAR) if validate else (POSE, CONTACTS, SCALAR)
         n = int(P1.shape[0])
         buffers = check_outs(out, ("poses", "contacts"), ((n, 4, 4), (n, 2, 3)), P1, f"{self.name}.decode")
+        if validate:  # numba: the checks below fused into the decode loop (None: not taken, or flagged)
+            g = context.gripper
+            flag_consts = (default_atol(P1), g.max_width * (1 + 1e-6))
+            fused_outs = (POSE, CONTACTS, SCALAR)
+            done = evaluate_checked(
+                _decode_kernel, consts, inputs, fused_outs, _decode_flags, flag_consts, out=[*buffers, None]
+            )
+            if done is not None:
+                poses, contacts, width = done
+                return GraspSet(poses=poses, widths=width, frame="base", contacts=contacts, gripper=g, validate=False)
         buffers += [None] * (len(outs) - 2)
         compiled = self._compiled("decode", _decode_kernel, outs)
         res = evaluate(_decode_kernel, consts, inputs, outs, compiled=compiled, out=buffers)

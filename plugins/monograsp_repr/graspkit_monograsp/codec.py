@@ -32,6 +32,7 @@ from graspkit.core.fused import (
     columns,
     compiled_whole,
     evaluate,
+    evaluate_checked,
     vector,
 )
 from graspkit.core.grasps import GraspSet
@@ -223,6 +224,16 @@ class MonoGraspRepresentation(BaseRepresentation):
         buffers = check_outs(out, ("poses", "contacts"), ((n, 4, 4), (n, 2, 3)), n_x, f"{_WHO}.decode")
         consts = _decode_constants(context, intrinsics, eps_for(n_x))
         inputs = (*columns(n_x), *columns(f["p"]), f["d"], f["w"], f["phi"])
+        if validate and context.angle_policy != "raise":
+            # numba: the checks below fused into the decode loop (None: not taken, or flagged)
+            g = context.gripper
+            flag_consts = (1e-3, g.max_width * (1 + 1e-6), self.min_sin)  # check_unit_norms' default tol
+            done = evaluate_checked(
+                _decode_kernel, consts, inputs, (POSE, CONTACTS), _decode_flags, flag_consts, out=buffers
+            )
+            if done is not None:
+                poses, contacts = done
+                return GraspSet(poses=poses, widths=f["w"], frame="base", contacts=contacts, gripper=g, validate=False)
         # validated: also s = |n_x x n| and |n_x| (the kernel's own norm: no separate pass)
         outs = (POSE, CONTACTS, SCALAR, SCALAR) if validate else (POSE, CONTACTS)
         buffers += [None] * (len(outs) - 2)
@@ -461,6 +472,18 @@ def _decode_kernel(o, c, nx0, nx1, nx2, pu, pv, d, w, phi):
     t1 = (p1 + r1) * 0.5 - cd * z1
     t2 = (p2 + r2) * 0.5 - cd * z2
     return (x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, p0, p1, p2, r0, r1, r2, s, nrm)
+
+
+def _decode_flags(o, k, x, r):
+    """:func:`_decode_kernel`'s grasp may fail a check of the validated :meth:`decode` under the
+    clamp policy (NaN counts as failing): ``k`` = unit tolerance, largest width, ``min_sin``;
+    ``x`` the inputs (``x[5]`` = d, ``x[6]`` = w), ``r`` the results (``r[18]`` = s, ``r[19]`` =
+    ``|n_x|``, ``r[12:18]`` the contacts)."""
+    d, w = x[5], x[6]
+    ok = abs(r[19] - 1.0) <= k[0] and d > 0.0 and w >= 0.0 and w <= k[1] and r[18] >= k[2]
+    # finite: v - v is 0 for finite v, NaN for inf and NaN
+    contacts = r[12] - r[12] + r[13] - r[13] + r[14] - r[14] + r[15] - r[15] + r[16] - r[16] + r[17] - r[17]
+    return not (ok and contacts == 0.0)
 
 
 def _encode_kernel(o, c, x0, x1, x2, y0, y1, y2, z0, z1, z2, t0, t1, t2, w):
