@@ -3,7 +3,10 @@
 Stages (milliseconds, for the whole batch):
     * ``detector``: ``pipeline.detector.detect`` (heatmap network + NMS/top-k, or the oracle);
     * ``normal_source``: ``pipeline.normal_maps`` (the normal network, depth normals, ...);
-    * ``crops_head``: ``pipeline.keypoint_fields`` (RoI crops of RGB || normals + the head);
+    * ``crops_head``: ``pipeline.keypoint_fields`` (RoI crops of RGB || normals + the head) and
+      ``pipeline.dense_maps`` (a dense head's one pass over the image, which ``predict`` runs
+      before reading the maps at the keypoints); a call nested in another of the same stage
+      counts once;
     * ``decode``: the rest of ``predict`` (representation decode, feasibility masks, moving the
       fields to the host): ``total - detector - normal_source - crops_head``;
     * ``total``: the whole ``predict`` call.
@@ -46,10 +49,14 @@ def timed_predict(pipeline: Any, batch: Mapping[str, Any]) -> tuple[Any, dict[st
     """
     device = batch["image"].device
     spent = {"detector": 0.0, "normal_source": 0.0, "crops_head": 0.0}
+    active: set[str] = set()
 
     def wrap(stage: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(fn)
         def timed(*args: Any, **kwargs: Any) -> Any:
+            if stage in active:  # nested in a timed call of the same stage: counted there
+                return fn(*args, **kwargs)
+            active.add(stage)
             _sync(device)
             t0 = time.perf_counter()
             try:
@@ -57,6 +64,7 @@ def timed_predict(pipeline: Any, batch: Mapping[str, Any]) -> tuple[Any, dict[st
             finally:
                 _sync(device)
                 spent[stage] += time.perf_counter() - t0
+                active.discard(stage)
 
         return timed
 
@@ -64,6 +72,7 @@ def timed_predict(pipeline: Any, batch: Mapping[str, Any]) -> tuple[Any, dict[st
         (pipeline.detector, "detect", "detector"),
         (pipeline, "normal_maps", "normal_source"),
         (pipeline, "keypoint_fields", "crops_head"),
+        (pipeline, "dense_maps", "crops_head"),
     ]
     installed: list[tuple[Any, str, Any]] = []
     try:

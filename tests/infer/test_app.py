@@ -271,3 +271,32 @@ def test_checkpoint_pipeline_gives_the_saved_pipelines_grasps(scene_dir, oracle_
     assert n == len(ref.grasps) == len(got)
     np.testing.assert_allclose(got.poses, ref.grasps.poses, atol=1e-6)
     np.testing.assert_allclose(got.widths, ref.grasps.widths, atol=1e-7)
+
+
+def test_timed_predict_counts_a_dense_head_pass_once_in_crops_head(scene_dir):
+    # the dense head's one pass over the image runs in pipeline.dense_maps, before the maps are
+    # read at the keypoints: it belongs to crops_head, not to decode, and is counted once
+    import time
+
+    import graspkit
+    from graspkit.components.dense import DenseFieldHead
+    from graspkit.pipeline import GraspPipeline
+    from graspkit.registry import get_registry
+
+    rep = graspkit.get_representation("monograsp")
+    reg = get_registry()
+    head = DenseFieldHead([f for f in rep.fields if f.name != "p"], max_width=0.08, backbone="test_resnet",
+                          neck_channels=8, head_channels=8)  # fmt: skip
+    forward = head.forward
+
+    def slow_forward(*args, **kwargs):
+        time.sleep(0.4)
+        return forward(*args, **kwargs)
+
+    head.forward = slow_forward
+    p = GraspPipeline(rep, reg.create("detector", "oracle"), reg.create("normal_source", "none"), head).eval()
+    batch = make_batch([load_scene_input(scene_dir, 0)], {"keypoints": "detector"})
+    _, ms = timed_predict(p, batch)
+    assert 400.0 <= ms["crops_head"] < 800.0  # one pass (nested calls would count it twice)
+    assert ms["decode"] < ms["crops_head"]
+    assert "dense_maps" not in vars(p)
