@@ -334,9 +334,11 @@ def _numba(kernel: Kernel, consts: Sequence[float], inputs: Sequence[Array], out
 
 
 def _is_numba_error(exc: Exception) -> bool:
+    """A failure of compiling (a construct numba rejects, a kernel that is not module-level) or of
+    writing the loop's file (a read-only cache directory)."""
     import numba
 
-    return isinstance(exc, numba.core.errors.NumbaError | ValueError)
+    return isinstance(exc, numba.core.errors.NumbaError | ValueError | OSError)
 
 
 def check_out(buffer: Any, shape: tuple[int, ...], like: Array, name: str) -> Array:

@@ -107,6 +107,10 @@ class ContactGraspNetRepresentation(BaseRepresentation):
 
     Evaluation: one fused kernel per operation (:mod:`graspkit.core.fused`), cache-blocked on
     numpy and on torch without autograd, whole and differentiable under autograd or on a GPU;
+    numpy float64 batches of :data:`~graspkit.core.fused.NUMBA_MIN_ROWS` grasps or more run as
+    one numba loop when numba is installed (the ``fast`` extra;
+    :func:`graspkit.core.fused.kernel_backend` chooses), the validated decode with its checks
+    fused into the loop (same errors, same messages);
     ``validate=False`` skips every check (the trusted path).
 
     Example:
