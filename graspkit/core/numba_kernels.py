@@ -4,8 +4,9 @@ A kernel of :mod:`graspkit.core.fused` is plain arithmetic on its columns plus t
 functions of :class:`~graspkit.core.fused.Ops`, so the same Python function, called on one
 grasp's scalars, is also a scalar kernel. :func:`driver` compiles it with numba (nopython,
 ``fastmath=False``: no reassociation and no multiply-add contraction, so ``+ - * / sqrt`` are
-exactly the IEEE operations numpy performs, in the same order; ``cos, sin, atan2`` are libm's,
-which may differ from numpy's by an ulp) and wraps it in a generated loop that reads grasp
+exactly the IEEE operations numpy performs, in the same order; ``error_model="numpy"``: a
+division by zero is ``inf``/``NaN`` as in numpy, not an exception; ``cos, sin, atan2`` are
+libm's, which may differ from numpy's by an ulp) and wraps it in a generated loop that reads grasp
 ``i``'s inputs and stores each result straight into the outputs' entries, constants included
 (the ``[0, 0, 0, 1]`` row of a pose): each output byte is written once, nothing else is
 allocated.
@@ -16,9 +17,9 @@ The loop is serial (``parallel=False``): the codecs' figure of merit is one core
 Compiled code is cached on disk (``cache=True``). numba caches only functions whose source is a
 file, so the generated loop is written to ``$GRASPKIT_NUMBA_CACHE`` (default
 ``~/.cache/graspkit/numba``) under a name that hashes the kernel's bytecode and constants (and
-those of the helpers it calls), the output plan and the numba version: an edited kernel is a new
-file, never a stale cache entry. The first call of a kernel for an input layout compiles (about a
-second); later processes load the cache.
+those of the helpers it calls), the output plan, this module and the numba version: an edited
+kernel is a new file, never a stale cache entry. The first call of a kernel for an input layout
+compiles (0.5-1 s); later processes load the cache (10 ms).
 
 numba is optional (the ``fast`` extra); without it :func:`available` is ``False`` and
 :mod:`graspkit.core.fused` evaluates on numpy.
@@ -208,6 +209,7 @@ def _build(kernel: Callable, n_inputs: int, plan, flags: Callable | None) -> Any
     flags_ref = _importable(flags) if flags is not None else None
     source = _source(module, name, n_inputs, plan, flags_ref)
     h = hashlib.sha256(f"{numba.__version__}|{source}".encode())
+    h.update(Path(__file__).read_bytes())  # the ScalarOps overloads are compiled into every loop
     for root in (kernel, flags) if flags is not None else (kernel,):
         for f in (root, *sorted(_helpers(root).values(), key=lambda f: f.__qualname__)):
             _code_digest(f.__code__, h)
