@@ -48,6 +48,8 @@ clutter:                    # completion rate = removed / initial objects, VGN/G
   select: nearest           # the paper executes the grasp nearest the camera
   max_consecutive_failures: 2
   resettle_time: 2.0        # s the remaining objects get to come to rest after an attempt
+  require_graspable: true   # drop the pile again while an object has no reachable grasp (oracle test)
+  max_placements: 10        #   at most this many settlings; the last is kept, its ungraspable objects recorded
 
 analytic:                   # quality_score of every executed grasp, stored next to the physics outcome
   enabled: true

@@ -661,6 +661,35 @@ class OracleMethod:
         """Scored reachable antipodal grasps of ``objects`` (PlacedObject-like: ``.mesh``,
         ``.T_world_from_obj``) among ``obstacles``, base frame, best first; ``parts`` (convex parts
         per object, object frame) replace the meshes in the approach check."""
+        s, g = self.settings, self.gripper
+        grasps, index = self.reachable_grasps(objects, obstacles, seed, parts)
+        if not len(grasps):
+            return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0), contacts=np.zeros((0, 2, 3)),
+                            gripper=g)  # fmt: skip
+        com = np.stack([se3.transform_points(o.T_world_from_obj, np.asarray(o.mesh.center_mass)) for o in objects])
+        radius = np.array([float(np.linalg.norm(o.mesh.extents)) / 2.0 for o in objects])
+        d = np.linalg.norm(grasps.centers(g) - com[index], axis=-1)
+        top_down = (1.0 - grasps.approach @ platform_normal) / 2.0
+        scores = 0.5 * top_down + 0.5 * np.clip(1.0 - d / radius[index], 0.0, 1.0)
+        ranked = sort_best_first(grasps.with_scores(scores), f"method {self.name!r}")
+        if s.verify:
+            order = np.argsort(-scores, kind="stable")  # the order of `ranked`
+            shaken, lifted = self._held(objects, ranked, index[order], parts, seed)
+            # shake-robust grasps first: scores mapped to [0.5, 1] and [0, 0.5), order kept within each
+            s_kept = np.concatenate([0.5 + 0.5 * np.asarray(ranked.scores)[shaken],
+                                     0.5 * np.asarray(ranked.scores)[lifted] * (1 - 1e-9)])  # fmt: skip
+            ranked = ranked.subset(np.concatenate([shaken, lifted])).with_scores(s_kept)
+        return ranked.subset(slice(0, s.max_grasps))
+
+    def reachable_grasps(
+        self,
+        objects: Sequence[Any],
+        obstacles: Sequence[tuple[Any, np.ndarray]],
+        seed: int,
+        parts: Sequence[Sequence[Any]] | None = None,
+    ) -> tuple[GraspSet, np.ndarray]:
+        """The antipodal grasps of ``objects`` that are clear of the scene and reachable along the
+        trial's approach (class docstring), unscored, and the index ``(N,)`` of each one's object."""
         from graspkit.data.generate import GraspLabelConfig, scene_grasps
         from graspkit.data.labels import collision_free_mask
 
@@ -688,23 +717,7 @@ class OracleMethod:
                 moved = GraspSet(se3.pose_compose(grasps.poses, T_back), grasps.widths, "base")
                 ok[ok] &= collision_free_mask(moved.subset(np.flatnonzero(ok)), scene, g, opening=opening)
             grasps, index = grasps.subset(np.flatnonzero(ok)), index[ok]
-        if not len(grasps):
-            return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0), contacts=np.zeros((0, 2, 3)),
-                            gripper=g)  # fmt: skip
-        com = np.stack([se3.transform_points(o.T_world_from_obj, np.asarray(o.mesh.center_mass)) for o in objects])
-        radius = np.array([float(np.linalg.norm(o.mesh.extents)) / 2.0 for o in objects])
-        d = np.linalg.norm(grasps.centers(g) - com[index], axis=-1)
-        top_down = (1.0 - grasps.approach @ platform_normal) / 2.0
-        scores = 0.5 * top_down + 0.5 * np.clip(1.0 - d / radius[index], 0.0, 1.0)
-        ranked = sort_best_first(grasps.with_scores(scores), f"method {self.name!r}")
-        if s.verify:
-            order = np.argsort(-scores, kind="stable")  # the order of `ranked`
-            shaken, lifted = self._held(objects, ranked, index[order], parts, seed)
-            # shake-robust grasps first: scores mapped to [0.5, 1] and [0, 0.5), order kept within each
-            s_kept = np.concatenate([0.5 + 0.5 * np.asarray(ranked.scores)[shaken],
-                                     0.5 * np.asarray(ranked.scores)[lifted] * (1 - 1e-9)])  # fmt: skip
-            ranked = ranked.subset(np.concatenate([shaken, lifted])).with_scores(s_kept)
-        return ranked.subset(slice(0, s.max_grasps))
+        return grasps, index
 
     def _held(
         self, objects: Sequence[Any], ranked: GraspSet, index: np.ndarray, parts: Any, seed: int

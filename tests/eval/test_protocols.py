@@ -328,3 +328,44 @@ def test_wilson_interval_by_hand():
     lo, hi = wilson_interval(15, 15)  # all successes: [n / (n + z^2), 1]
     assert lo == pytest.approx(15 / (15 + 1.959963984540054**2), rel=1e-12) and hi == 1.0
     assert wilson_interval(0, 10)[0] == 0.0
+
+
+def _slab(name="slab_test", at=(0.15, 0.0)) -> PlacedObject:
+    """A 12 x 12 x 2.5 cm slab lying flat: wider than the 8 cm opening both ways, too thin to pinch
+    from the side (the fingertips reach 8.8 mm below the contact line), so no reachable grasp."""
+    mesh = trimesh.creation.box((0.12, 0.12, 0.025))
+    mesh.apply_translation((0.0, 0.0, 0.0125))
+    model = ObjectModel(name=name, family="box", material="normal", split="familiar", mesh=mesh, params={},
+                        color=(0.6, 0.3, 0.2))  # fmt: skip
+    T = np.eye(4)
+    T[:2, 3] = at
+    return PlacedObject(model, T)
+
+
+def test_clutter_piles_are_dropped_again_until_every_object_is_graspable(setup, monkeypatch):
+    from graspkit.data import generate
+    from graspkit.eval.protocols.clutter import place_graspable
+
+    piles = iter([[_box(name="a"), _slab()], [_box(name="a"), _slab()], [_box(name="a")]])
+    calls = []
+
+    def fake_settle(gen, models, rng):
+        calls.append(1)
+        return next(piles)
+
+    monkeypatch.setattr(generate, "settle_scene_objects", fake_settle)
+    cc = _conf().clutter
+    placed, rejected = place_graspable(setup, None, [], np.random.default_rng(0), cc, np.random.default_rng(1))
+    assert [o.name for o in placed] == ["a"] and rejected == [["slab_test"], ["slab_test"]] and len(calls) == 3
+    # at most max_placements settlings: the last is kept with its ungraspable objects recorded
+    piles = iter([[_slab()]] * 5)
+    calls.clear()
+    two = cc.model_copy(update={"max_placements": 2})
+    placed, rejected = place_graspable(setup, None, [], np.random.default_rng(0), two, np.random.default_rng(1))
+    assert len(calls) == 2 and rejected == [["slab_test"], ["slab_test"]] and placed[0].name == "slab_test"
+    # off: the first settling, unchecked
+    piles = iter([[_slab()]])
+    calls.clear()
+    off = cc.model_copy(update={"require_graspable": False})
+    placed, rejected = place_graspable(setup, None, [], np.random.default_rng(0), off, np.random.default_rng(1))
+    assert len(calls) == 1 and rejected == [] and placed[0].name == "slab_test"

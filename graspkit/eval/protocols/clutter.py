@@ -81,12 +81,48 @@ def run_clutter_round(
             "fell_off": fell, "successes": removed, "n_attempts": n_attempts}  # fmt: skip
 
 
+def place_graspable(
+    setup: SceneSetup,
+    gen: Any,
+    models: Sequence[Any],
+    rng: np.random.Generator,
+    cc: Any,
+    check_rng: np.random.Generator,
+) -> tuple[list[Any], list[list[str]]]:
+    """Settle ``models`` (drawing from ``rng``) until every object has a reachable antipodal grasp
+    (``cc.require_graspable``, at most ``cc.max_placements`` settlings; :class:`ClutterConfig`).
+
+    Returns:
+        ``(placed, rejected)``: the kept placement and, per rejected settling, the names of its
+        objects without a reachable grasp -- the last entry also describes the kept placement when
+        all ``max_placements`` failed (then ``len(rejected) == max_placements``).
+    """
+    from graspkit.data.generate import settle_scene_objects
+    from graspkit.eval.methods import OracleMethod
+
+    placed = settle_scene_objects(gen, models, rng)
+    if not cc.require_graspable:
+        return placed, []
+    oracle = OracleMethod()
+    table = [(setup.table_mesh, np.eye(4))]
+    rejected: list[list[str]] = []
+    while True:
+        _, index = oracle.reachable_grasps(placed, table, _seed_int(check_rng), [setup.parts(p) for p in placed])
+        missing = [o.name for i, o in enumerate(placed) if not np.any(index == i)]
+        if not missing:
+            return placed, rejected
+        rejected.append(missing)
+        if len(rejected) >= cc.max_placements:
+            return placed, rejected
+        placed = settle_scene_objects(gen, models, rng)
+
+
 def run_clutter_protocol(
     conf: EvaluateConfig, method: Any, setup: SceneSetup | None = None, progress: bool = False
 ) -> list[dict[str, Any]]:
     """Run ``trials`` clutter rounds on each of ``scenes_per_size`` scenes per size; one record per
     round with the scene's exact config."""
-    from graspkit.data.generate import choose_objects, settle_scene_objects
+    from graspkit.data.generate import choose_objects
     from graspkit.render import style_names
 
     setup = setup or SceneSetup.from_config(conf)
@@ -97,7 +133,8 @@ def run_clutter_protocol(
         gen = conf.generate_config(cc.placement, clutter_size=n, min_challenging=cc.min_challenging)
         models = choose_objects(gen, cell_rng(conf.seed, "clutter", n, s, "objects"), "clutter")
         rng = cell_rng(conf.seed, "clutter", n, s, t)
-        placed = settle_scene_objects(gen, models, rng)
+        check_rng = cell_rng(conf.seed, "clutter", n, s, t, "check")
+        placed, rejected = place_graspable(setup, gen, models, rng, cc, check_rng)
         cam = _camera(setup, placed, rng)
         style = str(rng.choice(style_names(cc.style_split)))
         round_seed = _seed_int(rng)
@@ -105,6 +142,8 @@ def run_clutter_protocol(
         out.update({
             "size": n, "scene": s, "round": t,
             "objects": [{"name": o.name, "family": o.model.family, "material": o.material} for o in placed],
+            "placements": min(len(rejected) + 1, cc.max_placements) if cc.require_graspable else 1,
+            "ungraspable_placements": rejected,
             "cell": {"style": style, "style_split": cc.style_split, "object_split": cc.object_split,
                      "placement": cc.placement, "select": cc.select, "round_seed": round_seed,
                      "T_base_from_cam": cam.tolist(),

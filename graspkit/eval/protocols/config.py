@@ -62,7 +62,12 @@ class SingleConfig(BaseModel):
 
 class ClutterConfig(BaseModel):
     """Clutter-removal protocol (module docstring); ``resettle_time`` = simulated seconds the
-    remaining objects get to come to rest after each attempt."""
+    remaining objects get to come to rest after each attempt; ``require_graspable``: a settled
+    pile in which some object has no reachable antipodal grasp for the gripper (an upside-down
+    bowl, a spoon on its back, a box on its largest face wider than the opening: the oracle's
+    reachability test, :meth:`graspkit.eval.methods.OracleMethod.reachable_grasps`) is dropped
+    again, at most ``max_placements`` settlings in all; the last one is kept and its ungraspable
+    objects recorded."""
 
     model_config = ConfigDict(extra="forbid")
     sizes: list[PositiveInt] = Field(default_factory=lambda: [4, 5])
@@ -75,6 +80,8 @@ class ClutterConfig(BaseModel):
     select: Literal["nearest", "top"] = "nearest"
     max_consecutive_failures: PositiveInt = 2
     resettle_time: float = Field(2.0, gt=0.0)
+    require_graspable: bool = True
+    max_placements: PositiveInt = 10
 
     @model_validator(mode="after")
     def _check(self) -> ClutterConfig:
