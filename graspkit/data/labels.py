@@ -1,7 +1,7 @@
 """MonoGraspNet-style grasp labels: antipodal sampling on object meshes, scene placement,
 collision checks against the background and visible-keypoint ground truth.
 
-Pipeline (Zhai et al., MonoGraspNet, "Labels"; see ``/work/shared/REFERENCES.md``):
+Pipeline (Zhai et al., "MonoGraspNet: 6-DoF Grasping with a Single RGB Image", ICRA 2023, "Labels"):
 
 1. :func:`sample_antipodal_grasps` — antipodal grasps on one object mesh, in the *object* frame
    (with ``up``, only approaches that do not come up through the table);

@@ -2,7 +2,7 @@
 
 Source: Zhai et al., "MonoGraspNet: 6-DoF Grasping with a Single RGB Image" (ICRA 2023),
 Sec. III (grasp representation and pose recovery). No official code is public; this module is
-written from the paper's equations (see ``/work/shared/REFERENCES.md``) and checked against the
+written from the paper's equations in Sec. III and checked against the
 slow per-grasp transcription in :mod:`graspkit_monograsp.reference`.
 """
 
