@@ -1,6 +1,6 @@
 """Synthetic MonoGraspNet-style scenes: objects -> physics settling -> grasp labels -> renders.
 
-One scene, following the paper's labelling procedure (``shared/REFERENCES.md``, "Labels"):
+One scene, following the labelling procedure of the MonoGraspNet paper (Zhai et al., ICRA 2023, "Labels"):
 
 1. objects from the parametric library (:mod:`graspkit.data.objects`) of the configured split;
    a clutter scene of 4-5 objects holds at least ``min_challenging`` photometrically

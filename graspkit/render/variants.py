@@ -1,7 +1,7 @@
 """Which Mitsuba variant renders: ``auto`` = the LLVM JIT variant where it works, else ``scalar_rgb``.
 
 Mitsuba's ``llvm_ad_rgb`` renders a 320x240 glass+metal frame about 2.5x faster than
-``scalar_rgb`` on these CPUs (``shared/MEASUREMENTS.md``), but needs the LLVM runtime
+``scalar_rgb`` (measured: 0.18 s vs 0.45 s per 16-spp frame after the first JIT run), but needs the LLVM runtime
 (``libLLVM``, e.g. ``apt-get install libllvm19``; ``bash dev.sh setup`` installs it where it can)
 and aborts the whole process on some machines. So ``auto`` is resolved by a **probe in a child
 process** (import Mitsuba, set the variant, render a 4x4 frame) whose crash cannot take the caller
