@@ -762,8 +762,15 @@ def _build_kettle(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, 
 
 
 def _build_box(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
-    """Box (tea, cereal, pill box): an axis-aligned cuboid."""
-    p = {"length": _u(rng, 0.040, 0.200), "depth": _u(rng, 0.030, 0.080), "height": _u(rng, 0.040, 0.220)}
+    """Box (tea, spice, pill box): an axis-aligned cuboid with two sides of at most 65 mm.
+
+    Two sides within the Panda's 80 mm opening (less the labels' 10 mm opening margin and 5 mm
+    of slack) make the box graspable from above in every resting pose: whichever face it lies on,
+    one horizontal side fits between the fingers. With one side up to 200 mm as well (a cereal
+    box), a box dropped in clutter mostly came to rest on a face wider than the opening both ways,
+    and no grasp could reach it (measured: ungraspable in 5-8 of 10 drops).
+    """
+    p = {"length": _u(rng, 0.040, 0.065), "depth": _u(rng, 0.030, 0.065), "height": _u(rng, 0.040, 0.220)}
     box = trimesh.creation.box(extents=(p["length"], p["depth"], p["height"]))
     return _orient_outward(box, "box"), p
 
@@ -934,7 +941,7 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
                 (0.043, 0.077),
                 (0.118, 0.192),
             ),
-            _spec("box", "familiar", {"normal": 1.0}, _build_box, (0.038, 0.222), (0.038, 0.202)),
+            _spec("box", "familiar", {"normal": 1.0}, _build_box, (0.038, 0.222), (0.038, 0.067)),
             _spec(
                 "spoon", "familiar", {"reflective": 0.75, "normal": 0.25}, _build_spoon, (0.02, 0.03), (0.138, 0.195)
             ),

@@ -213,6 +213,17 @@ def test_tube_flattens_to_a_crimp(seed: int) -> None:
     assert np.ptp(crimp[:, 1]) == pytest.approx(math.pi * p["radius"] * p["crimp_spread"], rel=1e-6)
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_a_box_fits_the_gripper_on_every_face(seed: int) -> None:
+    # two sides within 65 mm: whichever face it rests on, one horizontal side fits the 80 mm opening
+    # (less the labels' 10 mm margin) and the vertical side is above the fingertips' 8.8 mm reach
+    sides = np.sort(built("box", seed).mesh.extents)
+    assert sides[1] <= 0.065 + 1e-9 and sides[0] >= 0.030 - 1e-9
+    for face in range(3):  # resting on the face normal to side `face`
+        horizontal = np.delete(sides, face)
+        assert horizontal.min() <= 0.065 + 1e-9 and sides[face] > 0.0088
+
+
 # --------------------------------------------------------------------------- determinism and materials
 
 
