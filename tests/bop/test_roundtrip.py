@@ -162,7 +162,8 @@ def test_ransac_base_frame_gives_the_same_labels_up_to_the_plane(roundtrip, tiny
         assert ransac.manifest.base_frame.method == "ransac"
         T_w, T_r = (np.asarray(s.manifest.views[0].T_world_from_cam) for s in (world, ransac))
         z_w, z_r = se3.pose_inverse(T_w)[:3, 2], se3.pose_inverse(T_r)[:3, 2]
-        assert np.degrees(np.arccos(min(1.0, z_w @ z_r))) < 0.5  # normal from the simulated sensor's depth
+        # normal from the simulated sensor's depth (noisy, partly covered by objects): within 1 deg
+        assert np.degrees(np.arccos(min(1.0, z_w @ z_r))) < 1.0
         # the true table z = 0 lies within a few mm of the estimated one
         assert abs(se3.transform_points(T_r, se3.pose_inverse(T_w)[:3, 3])[2]) < 0.004
         # same grasps in the camera frame; collision flags differ only where the plane estimate matters

@@ -134,7 +134,13 @@ def test_keypoints_without_a_normal_are_dropped_and_counted(batch):
     normals = batch["normals"].clone()
     valid = batch["normal_valid"].clone()
     kp0 = batch["keypoints"][0][batch["keypoint_mask"][0]]
-    hit = kp0[:3].round().long()
+    # three keypoints more than 3 px (Chebyshev) from every other one, so that blanking a 3x3
+    # window around each (and the bilinear sample next to it) removes exactly those three
+    cheb = (kp0[:, None, :] - kp0[None, :, :]).abs().amax(dim=-1)
+    cheb.fill_diagonal_(float("inf"))
+    lonely = torch.nonzero(cheb.amin(dim=1) > 3.0).flatten()[:3]
+    assert len(lonely) == 3
+    hit = kp0[lonely].round().long()
     for u, v in hit.tolist():  # blank a 3x3 window around three keypoints of image 0
         normals[0, :, max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] = 0.0
         valid[0, ..., max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] = False
@@ -147,5 +153,5 @@ def test_keypoints_without_a_normal_are_dropped_and_counted(batch):
     assert len(pred.grasps[0]) + sum(pred.dropped[0].values()) == n0
     assert pred.dropped[1]["no_normal"] == 0 and len(pred.grasps[1]) == len(full.grasps[1])
     kept = pred.keypoints[0].numpy()
-    for u, v in kp0[:3].numpy():
+    for u, v in kp0[lonely].numpy():
         assert not np.any(np.all(np.isclose(kept, [u, v]), axis=1))
