@@ -38,7 +38,7 @@ from graspkit.components.crops import keypoint_crops, sample_at_pixels
 from graspkit.components.dense import plane_depth_at_keypoints
 from graspkit.components.plane import plane_depth_map
 from graspkit.config.schema import ComponentConfig
-from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation
+from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation, se3
 from graspkit.core.errors import ConfigError, FieldError, format_indices
 from graspkit.core.interfaces import Detector, GeometryHead, NormalSource, fields_for_roles, provided_roles
 from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
@@ -179,9 +179,7 @@ class GraspPipeline(nn.Module):
             )
         if pregrasp_offset < 0:
             raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
-        if "depth" in self.checks and not (
-            getattr(head, "input_kind", "crops") == "image" and getattr(head, "depth_fields", ())
-        ):
+        if "depth" in self.checks and not (self.dense_head and getattr(head, "depth_fields", ())):
             raise ConfigError(
                 f"collision_check={collision_check!r}: the depth check needs a head that predicts a dense depth "
                 f"map (head=dense with a depth field); {type(head).__name__} does not"
@@ -252,15 +250,23 @@ class GraspPipeline(nn.Module):
             return {}
         return self.normal_source(batch)
 
+    @property
+    def dense_head(self) -> bool:
+        """The head reads whole images (``input_kind == "image"``, e.g. the dense head), not crops."""
+        return getattr(self.head, "input_kind", "crops") == "image"
+
+    @staticmethod
+    def head_input(image: Tensor, normal_out: Mapping[str, Tensor]) -> Tensor:
+        """``(B, 3 + c, H, W)``: the image and the normal source's channels, what the head reads."""
+        if "normals" not in normal_out:
+            return image
+        return torch.cat([image, normal_out["normals"].to(image.dtype)], dim=1)
+
     def dense_maps(self, batch: Batch, normal_out: Mapping[str, Tensor] | None = None) -> dict[str, Tensor]:
         """A dense head's field maps for the batch (:meth:`DenseFieldHead.forward`: RGB || normals
         and the table-plane depth in, ``{name: (B, *shape, h, w)}`` out)."""
-        image = batch["image"]
         normal_out = self.normal_maps(batch) if normal_out is None else normal_out
-        maps = [image]
-        if "normals" in normal_out:
-            maps.append(normal_out["normals"].to(image.dtype))
-        return self.head(torch.cat(maps, dim=1), self.plane_depth(batch))
+        return self.head(self.head_input(batch["image"], normal_out), self.plane_depth(batch))
 
     def keypoint_fields(
         self,
@@ -281,17 +287,13 @@ class GraspPipeline(nn.Module):
         """
         image = batch["image"]
         normal_out = self.normal_maps(batch) if normal_out is None else normal_out
-        if getattr(self.head, "input_kind", "crops") == "image":  # a dense head: one pass, read at keypoints
+        if self.dense_head:  # one pass over the image, read at the keypoints
             maps_out = self.dense_maps(batch, normal_out) if dense_out is None else dense_out
             at_kp = plane_depth_at_keypoints(batch, keypoints.to(image.dtype), batch_index, height=self.table_height)
             head_out = self.head.at_pixels(maps_out, keypoints.to(image.dtype), batch_index, at_kp)
         else:
-            maps = [image]
-            if "normals" in normal_out:
-                maps.append(normal_out["normals"].to(image.dtype))
-            stacked = torch.cat(maps, dim=1)
-            crops = keypoint_crops(stacked, keypoints, batch_index, radius=self.crop.radius, out_size=self.crop.size,
-                                   border=self.crop.border)  # fmt: skip
+            crops = keypoint_crops(self.head_input(image, normal_out), keypoints, batch_index, radius=self.crop.radius,
+                                   out_size=self.crop.size, border=self.crop.border)  # fmt: skip
             head_out = self.head(crops)
         fields: dict[str, Tensor] = dict(head_out)
         names = {f.name for f in self.representation.fields}
@@ -333,7 +335,7 @@ class GraspPipeline(nn.Module):
             )
             all_kp = torch.cat(kps) if kps else image.new_zeros((0, 2))
             normal_out = self.normal_maps(batch)
-            dense_out = self.dense_maps(batch, normal_out) if getattr(self.head, "input_kind", "") == "image" else None
+            dense_out = self.dense_maps(batch, normal_out) if self.dense_head else None
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out, dense_out)
             surfaces = self.predicted_surfaces(batch, dense_out) if "depth" in self.checks else None
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
@@ -476,9 +478,7 @@ class GraspPipeline(nn.Module):
         roles = fields_for_roles(self.representation, ["keypoint", "depth"])
         uv = np.asarray(fields[roles["keypoint"]], dtype=np.float64).reshape(-1, 2)
         d = np.asarray(fields[roles["depth"]], dtype=np.float64).reshape(-1)
-        cam = ctx.intrinsics.unproject(uv, d)
-        T = np.asarray(ctx.T_base_from_cam, dtype=np.float64)
-        base = cam @ T[:3, :3].T + T[:3, 3]
+        base = se3.transform_points(np.asarray(ctx.T_base_from_cam, dtype=np.float64), ctx.intrinsics.unproject(uv, d))
         return base @ np.asarray(ctx.platform_normal, dtype=np.float64) - self.table_height
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:

@@ -40,7 +40,7 @@ import itertools
 
 import numpy as np
 
-from graspkit.core import CameraIntrinsics, GraspSet, ParallelJawGripper
+from graspkit.core import CameraIntrinsics, GraspSet, ParallelJawGripper, se3
 from graspkit.core.checks import check_shape
 from graspkit.core.errors import ConfigError, FrameError
 
@@ -220,8 +220,6 @@ def surface_points(
     T = np.asarray(T_base_from_cam, dtype=np.float64)
     check_shape(T, (4, 4), "T_base_from_cam", batch_ndim=0)
     ok = np.isfinite(d) & (d > 0)
-    cam = np.stack([(px[ok, 0] - intrinsics.cx) / intrinsics.fx, (px[ok, 1] - intrinsics.cy) / intrinsics.fy,
-                    np.ones(int(ok.sum()))], axis=-1) * d[ok, None]  # fmt: skip
-    base = cam @ T[:3, :3].T + T[:3, 3]
+    base = se3.transform_points(T, intrinsics.unproject(px[ok], d[ok]))
     n = np.asarray(platform_normal, dtype=np.float64)
     return base[base @ n - float(height) > float(min_height)]

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from graspkit.eval.protocols.config import EvaluateConfig
+from graspkit.eval.protocols.config import ClutterConfig, EvaluateConfig
 from graspkit.eval.protocols.scenes import SceneSetup, _camera, _seed_int, cell_rng, observation_batch, observe
 from graspkit.eval.protocols.trials import _fell_off, _resettle, execute_grasps, grasp_order
 from graspkit.progress import progress as progress_bar
@@ -86,7 +86,7 @@ def place_graspable(
     gen: Any,
     models: Sequence[Any],
     rng: np.random.Generator,
-    cc: Any,
+    cc: ClutterConfig,
     check_rng: np.random.Generator,
 ) -> tuple[list[Any], list[list[str]]]:
     """Settle ``models`` (drawing from ``rng``) until every object has a reachable antipodal grasp
