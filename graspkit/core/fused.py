@@ -112,7 +112,11 @@ def kernel_backend(name: str) -> Iterator[None]:
 
 
 class Ops:
-    """The functions a kernel may call besides arithmetic, for one backend (numpy or torch)."""
+    """The functions a kernel may call besides arithmetic, for one backend (numpy or torch).
+
+    ``cos`` and ``sin`` take angles in radians with ``|x| <= 2^19 pi/2`` (8.2e5): the numba loops
+    (:mod:`graspkit.core.numba_kernels`) compute them without libm inside that range and give NaN
+    outside it; the codecs' kernels clip their angles to ``[0, pi]`` first."""
 
     def __init__(self, torch_backend: bool) -> None:
         self.torch = torch_backend

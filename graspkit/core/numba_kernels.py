@@ -5,11 +5,13 @@ functions of :class:`~graspkit.core.fused.Ops`, so the same Python function, cal
 grasp's scalars, is also a scalar kernel. :func:`driver` compiles it with numba (nopython,
 ``fastmath=False``: no reassociation and no multiply-add contraction, so ``+ - * / sqrt`` are
 exactly the IEEE operations numpy performs, in the same order; ``error_model="numpy"``: a
-division by zero is ``inf``/``NaN`` as in numpy, not an exception; ``cos, sin, atan2`` are
-libm's, which may differ from numpy's by an ulp) and wraps it in a generated loop that reads grasp
-``i``'s inputs and stores each result straight into the outputs' entries, constants included
-(the ``[0, 0, 0, 1]`` row of a pose): each output byte is written once, nothing else is
-allocated.
+division by zero is ``inf``/``NaN`` as in numpy, not an exception; ``cos, sin`` are fdlibm's
+algorithm written out below (within 1 ulp of numpy's libm, tested), ``atan2`` libm's) and wraps
+it in a generated loop over blocks of :data:`BLOCK` grasps: the block's inputs are gathered into
+contiguous rows, the kernel runs over the block as a loop of independent lanes that LLVM
+vectorizes (4 grasps an AVX2 instruction), and the results are scattered into the outputs'
+entries, constants included (the ``[0, 0, 0, 1]`` row of a pose): each output byte is written
+once; the only allocations are the two block scratches.
 
 The loop is serial (``parallel=False``): the codecs' figure of merit is one core in one process
 (``benchmarks/codec_throughput.py``); callers that want more cores split the batch.
@@ -54,6 +56,87 @@ def available() -> bool:
     return numba is not None
 
 
+# --- cos and sin without a libm call -----------------------------------------------------------
+# libm's cos and sin cost 15-20 ns a call here (AVX2; numpy's float64 cos is no faster), about a
+# third of a monograsp or L2G decode in the numba loop. The functions below are the classic
+# fdlibm algorithm (Sun Microsystems 1993, as kept in FreeBSD's msun: e_rem_pio2.c, k_sin.c,
+# k_cos.c; the constants are theirs): Cody-Waite reduction by pi/2 with a three-part pi/2 (118
+# bits), then the minimax polynomials on [-pi/4, pi/4] with the reduction's tail. Plain float
+# arithmetic, so numba inlines them into the loop; error below 1 ulp (fdlibm's bound), tested
+# against numpy's cos/sin in tests/core/test_numba_kernels.py. Outside |x| <= 2^19 pi/2 (8.2e5
+# rad) they return NaN rather than call libm: LLVM hoists a libm call out of its branch (the
+# intrinsic is speculatable) and pays for it on every grasp (measured: 3.4 ns a cos without the
+# fallback, 19-21 ns with it, either way). The codecs' kernels clip their angles to [0, pi].
+
+_INVPIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00  # first 33 bits of pi/2
+_PIO2_2 = 6.07710050630396597660e-11  # second 33 bits
+_PIO2_2T = 2.02226624879595063154e-21
+_PIO2_3 = 2.02226624871116645580e-21  # third 33 bits
+_PIO2_3T = 8.47842766036889956997e-32
+_ROUND = 6755399441055744.0  # 1.5 * 2^52
+_REDUCE_MAX = 8.2354966e05  # 2^19 pi/2: n * _PIO2_k stays exact
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+
+
+def rem_pio2(x: float) -> tuple[int, float, float]:
+    """``x = n pi/2 + (y0 + y1)`` with ``|y0 + y1| <= pi/4`` (about), ``y1`` the tail of ``y0``;
+    for ``|x| <= 2^19 pi/2`` (fdlibm's medium case, with all three refinement steps)."""
+    fn = (x * _INVPIO2 + _ROUND) - _ROUND  # nearest integer (ties to even), |x| < 2^51 pi/2
+    fn = fn if fn == fn else 0.0  # NaN x: quadrant 0 (int(NaN) is undefined); y0 stays NaN
+    r = x - fn * _PIO2_1  # exact: fn has at most 20 bits, _PIO2_1 33
+    t = r
+    w = fn * _PIO2_2
+    r = t - w
+    w = fn * _PIO2_2T - ((t - r) - w)
+    t = r
+    w = fn * _PIO2_3
+    r = t - w
+    w = fn * _PIO2_3T - ((t - r) - w)
+    y0 = r - w
+    y1 = (r - y0) - w
+    return int(fn), y0, y1
+
+
+def kernel_sin(x: float, y: float) -> float:
+    """sin(x + y) for ``|x + y| <= pi/4``, ``y`` the tail of ``x`` (fdlibm ``__kernel_sin``)."""
+    z = x * x
+    w = z * z
+    r = _S2 + z * (_S3 + z * _S4) + z * w * (_S5 + z * _S6)
+    v = z * x
+    return x - ((z * (0.5 * y - v * r) - y) - v * _S1)
+
+
+def kernel_cos(x: float, y: float) -> float:
+    """cos(x + y) for ``|x + y| <= pi/4``, ``y`` the tail of ``x`` (fdlibm ``__kernel_cos``)."""
+    z = x * x
+    w = z * z
+    r = z * (_C1 + z * (_C2 + z * _C3)) + w * w * (_C4 + z * (_C5 + z * _C6))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    return w + (((1.0 - w) - hz) + (z * r - x * y))
+
+
+def fast_cos(x: float) -> float:
+    """cos(x) in radians, error < 1 ulp, for ``|x| <= 2^19 pi/2``; NaN beyond (and for inf, NaN)."""
+    n, y0, y1 = rem_pio2(x if abs(x) <= _REDUCE_MAX else math.nan)
+    s, c = kernel_sin(y0, y1), kernel_cos(y0, y1)
+    # quadrant n mod 4: cos, -sin, -cos, sin; selects, not branches (n is data: no prediction)
+    v = s if n & 1 else c
+    return -v if (n + 1) & 2 else v
+
+
+def fast_sin(x: float) -> float:
+    """sin(x) in radians, error < 1 ulp, for ``|x| <= 2^19 pi/2``; NaN beyond (and for inf, NaN)."""
+    n, y0, y1 = rem_pio2(x if abs(x) <= _REDUCE_MAX else math.nan)
+    s, c = kernel_sin(y0, y1), kernel_cos(y0, y1)
+    v = c if n & 1 else s  # quadrant n mod 4: sin, cos, -sin, -cos
+    return -v if n & 2 else v
+
+
 class ScalarOps:
     """The :class:`~graspkit.core.fused.Ops` functions on one grasp's scalars, inside numba code.
 
@@ -87,8 +170,14 @@ if numba is not None:
         overload_method(ScalarOpsType, name, jit_options={"fastmath": False})(impl)
 
     _method("sqrt", lambda o, x: lambda o, x: math.sqrt(x))
-    _method("cos", lambda o, x: lambda o, x: math.cos(x))
-    _method("sin", lambda o, x: lambda o, x: math.sin(x))
+    _TRIG: dict = {}
+
+    def _compiled(fn: Callable) -> Callable:
+        f = _jit_tree(fn, _TRIG)  # at typing time, when _jit_tree exists
+        return lambda o, x: f(x)
+
+    _method("cos", lambda o, x: _compiled(fast_cos))
+    _method("sin", lambda o, x: _compiled(fast_sin))
     _method("atan2", lambda o, y, x: lambda o, y, x: math.atan2(y, x))
     _method("where", lambda o, cond, a, b: lambda o, cond, a, b: a if cond else b)
 
@@ -152,7 +241,7 @@ def _jit_tree(fn: types.FunctionType, cache: dict) -> Any:
     glob = dict(fn.__globals__)
     for name in fn.__code__.co_names:
         g = fn.__globals__.get(name)
-        if isinstance(g, types.FunctionType):
+        if isinstance(g, types.FunctionType) and g is not fn:
             glob[name] = _jit_tree(g, cache)
     copy = types.FunctionType(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__)
     cache[fn] = numba.njit(fastmath=False, error_model="numpy", inline="always")(copy)
@@ -208,6 +297,7 @@ def _build(kernel: Callable, n_inputs: int, plan, flags: Callable | None) -> Any
     module, name = _importable(kernel)
     flags_ref = _importable(flags) if flags is not None else None
     source = _source(module, name, n_inputs, plan, flags_ref)
+    _llvm_options()
     h = hashlib.sha256(f"{numba.__version__}|{source}".encode())
     h.update(Path(__file__).read_bytes())  # the ScalarOps overloads are compiled into every loop
     for root in (kernel, flags) if flags is not None else (kernel,):
@@ -229,28 +319,66 @@ def _build(kernel: Callable, n_inputs: int, plan, flags: Callable | None) -> Any
     return mod.loop
 
 
+BLOCK = 256
+"""Grasps per block of the generated loop: the block's results (at most 24 columns) stay in the
+L1/L2 cache between the two passes."""
+
+VECTORIZE_MEMORY_CHECKS = 2048
+"""LLVM's ``-vectorize-memory-check-threshold`` (default 128), set once for the process when the
+first loop is built. The block pass reads up to 14 input columns and writes up to 24 result rows
+whose addresses LLVM cannot prove disjoint, so it vectorizes only behind runtime overlap checks,
+more than the default allows ("loop not vectorized: too many memory checks needed"). Raising the
+threshold changes which loops get vectorized, never a result: without ``fastmath`` the vector
+code performs the same IEEE operations lane by lane."""
+
+_LLVM_SET = False
+
+
+def _llvm_options() -> None:
+    global _LLVM_SET
+    if not _LLVM_SET:
+        import llvmlite.binding as llvm
+
+        llvm.set_option("", f"-vectorize-memory-check-threshold={VECTORIZE_MEMORY_CHECKS}")
+        _LLVM_SET = True
+
+
 def _source(module: str, name: str, n_inputs: int, plan, flags: tuple[str, str] | None) -> str:
+    """The generated loop, in two passes per block of :data:`BLOCK` grasps:
+
+    1. the kernel on each grasp of the block, its results stored as rows of a ``(R, BLOCK)``
+       scratch: a loop of independent lanes that LLVM vectorizes (AVX2: 4 grasps an
+       instruction, the kernel's dependency chain run 4-wide instead of one grasp at a time;
+       measured on the monograsp decode kernel: 16 ns a grasp vs 60 ns scalar);
+    2. the scratch scattered into the outputs' entries, constants included: each output byte is
+       written once.
+    """
     ins = [f"i{k}" for k in range(n_inputs)]
     outs = [f"o{k}" for k in range(len(plan))]
+    used = sorted({e for _, flat in plan for e in flat if isinstance(e, int)})
+    row = {e: k for k, e in enumerate(used)}
+    x = ", ".join(f"x[{k}, j]" for k in range(n_inputs))
+    gather = [f"            x[{k}, j] = {v}[b + j]" for k, v in enumerate(ins)]
+    keep = [f"            s[{row[e]}, j] = r[{e}]" for e in used]
     stores = []
     for arr, (shape, flat) in zip(outs, plan, strict=True):
         for pos, entry in enumerate(flat):
             idx = "".join(f", {j}" for j in _unravel(pos, shape))
-            value = f"r[{entry}]" if isinstance(entry, int) else repr(float(entry))
-            stores.append(f"        {arr}[i{idx}] = {value}")
-    x = ", ".join(f"{v}[i]" for v in ins)
-    head = ["import numba", f"from {module} import {name} as _kernel"]
+            value = f"s[{row[entry]}, j]" if isinstance(entry, int) else repr(float(entry))
+            stores.append(f"            {arr}[b + j{idx}] = {value}")
+    head = ["import numba", "import numpy as np", f"from {module} import {name} as _kernel"]
     if flags is None:
         signature, setup, check, tail = f"c, {', '.join(ins + outs)}", [], [], []
     else:
         head.append(f"from {flags[0]} import {flags[1]} as _flags")
         signature = f"c, k, {', '.join(ins + outs)}"
-        setup, check, tail = ["    bad = False"], [f"        bad = bad | _f(OPS, k, ({x},), r)"], ["    return bad"]
+        setup, tail = ["    bad = False"], ["    return bad"]
+        check = [f"            bad = bad | _f(OPS, k, ({x},), r)"]
     return "\n".join(
         [
             f'"""Generated by graspkit.core.numba_kernels for {module}.{name}; do not edit."""',
             *head,
-            "from graspkit.core.numba_kernels import OPS, _jit_tree",
+            "from graspkit.core.numba_kernels import BLOCK, OPS, _jit_tree",
             "",
             "_k = _jit_tree(_kernel, {})",
             *(["_f = _jit_tree(_flags, {})"] if flags is not None else []),
@@ -258,11 +386,20 @@ def _source(module: str, name: str, n_inputs: int, plan, flags: tuple[str, str] 
             "",
             "@numba.njit(cache=True, fastmath=False, error_model='numpy', nogil=True, boundscheck=False)",
             f"def loop({signature}):",
+            f"    n = {ins[0]}.shape[0]",
+            f"    x = np.empty(({n_inputs}, BLOCK))",
+            f"    s = np.empty(({max(len(used), 1)}, BLOCK))",
             *setup,
-            f"    for i in range({ins[0]}.shape[0]):",
-            f"        r = _k(OPS, c, {x})",
-            *stores,
+            "    for b in range(0, n, BLOCK):",
+            "        m = min(BLOCK, n - b)",
+            "        for j in range(m):",
+            *gather,
+            "        for j in range(m):",
+            f"            r = _k(OPS, c, {x})",
+            *keep,
             *check,
+            "        for j in range(m):",
+            *stores,
             *tail,
             "",
         ]

@@ -22,8 +22,9 @@ pytestmark = pytest.mark.skipif(not numba_kernels.available(), reason="numba not
 CODECS = ("monograsp", "contact_graspnet", "l2g")
 CTX = tabletop_context()
 RTOL, ATOL = 1e-12, 1e-14
-"""numba runs the same IEEE operations in the same order (``fastmath=False``); only libm's
-``cos, sin, atan2`` may differ from numpy's, by an ulp (measured: at most 4.4e-16, in phi)."""
+"""numba runs the same IEEE operations in the same order (``fastmath=False``); only ``cos, sin``
+(fdlibm's, in numba_kernels) and ``atan2`` may differ from numpy's, by an ulp."""
+B = numba_kernels.BLOCK
 
 
 def _on(backend: str, fn, *args, **kwargs):
@@ -232,3 +233,79 @@ def test_validated_decode_fuses_its_checks(monkeypatch, name):
     a, b = _outcome("numpy", rep.decode, bad, CTX), _outcome("numba", rep.decode, bad, CTX)
     assert a[0] == b[0] == "raised" and a[1:] == b[1:]
     assert codec._decode_kernel in calls
+
+
+@pytest.mark.parametrize("name", CODECS)
+@pytest.mark.parametrize("n", [B - 1, B, B + 1, 2 * B + 7])
+def test_block_boundaries(name, n):
+    """The generated loop works in blocks of ``BLOCK`` grasps (gather, kernel, scatter): every
+    grasp of a partial last block is written, and a bad grasp in a later block is still found."""
+    rep = graspkit.get_representation(name)
+    g = random_tabletop_grasps(n, np.random.default_rng(n), CTX)
+    f_np = _on("numpy", rep.encode, g, CTX)
+    _assert_fields_close(f_np, _on("numba", rep.encode, g, CTX))
+    poses, contacts = _pose_buffers(n)
+    d_nb = _on("numba", rep.decode, f_np, CTX, out=(poses, contacts))
+    _assert_grasps_close(_on("numpy", rep.decode, f_np, CTX), d_nb)
+    assert np.isfinite(poses).all() and np.isfinite(contacts).all()
+    bad = {k: v.copy() for k, v in f_np.items()}
+    first = next(iter(bad))
+    bad[first].reshape(n, -1)[n - 1, 0] = np.nan  # the last grasp: in the last (partial) block
+    a, b = _outcome("numpy", rep.decode, bad, CTX), _outcome("numba", rep.decode, bad, CTX)
+    assert a[0] == b[0] == "raised" and a[1:] == b[1:]
+
+
+def _compiled_trig():
+    import numba
+
+    @numba.njit
+    def both(x):
+        c, s = np.empty_like(x), np.empty_like(x)
+        for i in range(x.shape[0]):
+            c[i], s[i] = numba_kernels.OPS.cos(x[i]), numba_kernels.OPS.sin(x[i])
+        return c, s
+
+    return both
+
+
+TRIG = None
+
+
+def _trig(x: np.ndarray):
+    global TRIG
+    TRIG = TRIG or _compiled_trig()
+    return TRIG(np.asarray(x, dtype=np.float64))
+
+
+def test_fast_cos_sin_against_libm():
+    """The loops' cos and sin (fdlibm's reduction and polynomials, numba_kernels.fast_cos/_sin)
+    are within 1 ulp of numpy's (libm's) on [-10, 10], [0, pi], near multiples of pi/2 (where
+    the reduction cancels) and up to 2^19 pi/2; NaN beyond that range, for inf and for NaN."""
+    rng = np.random.default_rng(0)
+    k = np.arange(-64, 65) * (np.pi / 2)
+    near = [k, np.nextafter(k, np.inf), np.nextafter(k, -np.inf)]
+    wide = rng.uniform(-8.2e5, 8.2e5, 20000)
+    special = [0.0, -0.0, 5e-324, 1e-300, np.pi, -np.pi]
+    x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(0, np.pi, 20000), *near, wide, special])
+    c, s = _trig(x)
+    for got, ref in ((c, np.cos(x)), (s, np.sin(x))):
+        ulp = np.abs(got - ref) / np.spacing(np.abs(ref))
+        assert ulp.max() <= 1.0
+        assert np.mean(got == ref) > 0.8
+    # the pure-Python definitions are the same functions
+    for v in (0.3, 2.0, -7.5, 1e5):
+        assert numba_kernels.fast_cos(v) == pytest.approx(np.cos(v), rel=0, abs=2.3e-16)
+        assert numba_kernels.fast_sin(v) == pytest.approx(np.sin(v), rel=0, abs=2.3e-16)
+    c, s = _trig([1e6, -1e6, np.inf, -np.inf, np.nan])
+    assert np.isnan(c).all() and np.isnan(s).all()
+    # hand-worked: exact values of the kernels' fixed points
+    c, s = _trig([0.0, -0.0])
+    assert c.tolist() == [1.0, 1.0] and s[0] == 0.0 and np.signbit(s[1])
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(-8.2e5, 8.2e5, allow_nan=False))
+def test_fast_cos_sin_property(x):
+    c, s = _trig([x])
+    assert abs(c[0] - np.cos(x)) <= np.spacing(abs(np.cos(x)))
+    assert abs(s[0] - np.sin(x)) <= np.spacing(abs(np.sin(x)))
