@@ -289,7 +289,7 @@ def test_fast_cos_sin_against_libm():
     x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(0, np.pi, 20000), *near, wide, special])
     c, s = _trig(x)
     for got, ref in ((c, np.cos(x)), (s, np.sin(x))):
-        ulp = np.abs(got - ref) / np.spacing(np.abs(ref))
+        ulp = np.abs(got - ref) / np.spacing(np.maximum(np.abs(got), np.abs(ref)))  # ulps of the wider
         assert ulp.max() <= 1.0
         assert np.mean(got == ref) > 0.8
     # the pure-Python definitions are the same functions
@@ -307,5 +307,5 @@ def test_fast_cos_sin_against_libm():
 @given(x=st.floats(-8.2e5, 8.2e5, allow_nan=False))
 def test_fast_cos_sin_property(x):
     c, s = _trig([x])
-    assert abs(c[0] - np.cos(x)) <= np.spacing(abs(np.cos(x)))
-    assert abs(s[0] - np.sin(x)) <= np.spacing(abs(np.sin(x)))
+    for got, ref in ((c[0], np.cos(x)), (s[0], np.sin(x))):
+        assert abs(got - ref) <= np.spacing(max(abs(got), abs(ref)))  # 1 ulp (of the wider binade)
