@@ -4,10 +4,11 @@
 
 For ``--scenes`` generator scenes (:func:`graspkit.data.generate.choose_objects` of the familiar and
 the unfamiliar split, alternately single and 4-object clutter, ``drop``-settled as ``graspkit generate``
-does), labels each scene twice with the generator's labeller (:func:`graspkit.data.generate.scene_grasps`,
-300 samples, 8 rotations): once sampling approaches all round the contact axis (``max_approach_up_deg =
-None``, format version 1's labeller) and once without approaches that point upwards
-(``max_approach_up_deg = 0``, the default), and prints, per setting, the candidates, how many survive
+does), labels each scene three times with the generator's labeller (:func:`graspkit.data.generate.scene_grasps`,
+300 samples, 8 rotations): sampling approaches all round the contact axis (``max_approach_up_deg =
+None``, format version 1's labeller), without approaches that point upwards (``max_approach_up_deg =
+0``, ``table_clearance = None``: the labeller of 2026-12-21), and, the default, only where the open hand
+clears the table top by 5 mm (``table_clearance = 0.005``), and prints, per setting, the candidates, how many survive
 the scene collision check (the *yield*), and -- executing up to ``--verify`` collision-free grasps per
 scene, spread over the set, on their object alone (:func:`graspkit.data.generate.verify_scene_grasps`'s
 trial: approach, close, lift, shake) -- the fraction that held and the verification rate in grasps per
@@ -45,7 +46,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     gripper = ParallelJawGripper.panda()
-    rows: dict[str, Counter] = {"all round (v1)": Counter(), "not upwards (v2)": Counter()}
+    settings = {
+        "all round (v1)": {"max_approach_up_deg": None},
+        "not upwards (2026-12-21)": {"max_approach_up_deg": 0.0, "table_clearance": None},
+        "clearing the table (default)": {},
+    }
+    rows: dict[str, Counter] = {k: Counter() for k in settings}
     outcomes: dict[str, Counter] = {k: Counter() for k in rows}
     for s in range(args.scenes):
         split = ("familiar", "unfamiliar")[s % 2]
@@ -57,8 +63,8 @@ def main() -> None:
         geom = scene_table(cfg)
         table = table_mesh(geom.size_xy, geom.thickness)
         parts = scene_parts(cfg, models)
-        for name, up in (("all round (v1)", None), ("not upwards (v2)", 0.0)):
-            label_cfg = GraspLabelConfig(max_approach_up_deg=up)
+        for name, options in settings.items():
+            label_cfg = GraspLabelConfig(**options)
             t0 = time.perf_counter()
             grasps, index, free = scene_grasps(placed, gripper, label_cfg, table, np.random.default_rng([s, 1]))
             t_label = time.perf_counter() - t0

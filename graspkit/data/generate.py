@@ -101,6 +101,14 @@ class GraspLabelConfig(BaseModel):
         max_approach_up_deg: approaches tilted upwards by more than this (degrees) are not sampled
             (they come through the table); ``None`` samples all round the contact axis (format
             version 1's labeller).
+        table_clearance: m; sample approaches only where the open hand stays this far above the
+            table top at the grasp pose (``table_height`` of
+            :func:`graspkit.data.labels.sample_antipodal_grasps`; needs ``max_approach_up_deg``):
+            up to ``n_rotations`` approaches per contact pair, drawn where the scene's table check
+            can pass. The 5 mm default covers the hand's sag in its servo and the pads'
+            compliance: with 0 mm, 29 % of the executed grasps collided on the approach (6 scenes,
+            ``benchmarks/label_verification.py``), with 5 mm 3 %. ``None`` is the labeller of
+            2026-12-21 (every approach of the arc, most of them rejected by the table check).
         verify: execute every collision-free grasp in MuJoCo (``trial_outcome``); ``False`` stores
             ``-1`` (not executed) for all, as version 1 had no physics check.
         verify_trial: the verification trial (:class:`graspkit.sim.TrialConfig`; default
@@ -119,6 +127,7 @@ class GraspLabelConfig(BaseModel):
     n_rotations: PositiveInt = 8
     opening_margin: float = Field(0.01, ge=0.0, description="extra opening over the width for collision checks, m")
     max_approach_up_deg: float | None = Field(0.0, ge=0.0, le=90.0)
+    table_clearance: float | None = Field(0.005, ge=0.0, description="m")
     verify: bool = True
     verify_trial: TrialConfig = Field(default_factory=lambda: VERIFY_TRIAL)
     verify_max_per_object: PositiveInt | None = None
@@ -234,9 +243,12 @@ def scene_grasps(
     sets, index, free = [], [], []
     eye = np.eye(4)
     for k, obj in enumerate(objects):
-        up = None
+        up = height = None
         if cfg.max_approach_up_deg is not None:  # world +z in the object frame
-            up = np.asarray(obj.T_world_from_obj, dtype=np.float64)[2, :3]
+            T = np.asarray(obj.T_world_from_obj, dtype=np.float64)
+            up = T[2, :3]
+            if cfg.table_clearance is not None:  # the table top, world z = 0: up . p_obj + T[2, 3] = 0
+                height = -float(T[2, 3]) + cfg.table_clearance
         g_obj = sample_antipodal_grasps(
             obj.mesh,
             gripper,
@@ -247,6 +259,7 @@ def scene_grasps(
             opening_margin=cfg.opening_margin,
             up=up,
             max_approach_up=0.0 if up is None else float(np.radians(cfg.max_approach_up_deg)),
+            table_height=height,
         )
         g = place_grasps(g_obj, obj.T_world_from_obj)
         if len(g) == 0:

@@ -106,7 +106,8 @@ class AntipodalStats:
         n_ray_hits: rays along ``-n1`` that found an opposite surface point ``P2``.
         n_friction_ok: hits whose contact line lies in both friction cones.
         n_pairs: of those, pairs with ``min_width <= |P2 - P1| <= gripper.max_width``.
-        n_candidates: ``n_pairs * n_rotations`` grasp poses.
+        n_candidates: grasp poses generated: ``n_pairs * n_rotations``, or with ``table_height``
+            those of the oversampled angles whose hand clears the table (at most that many).
         n_collision_free: candidates whose opened gripper does not intersect the object.
         seconds: wall time of the whole call (s).
     """
@@ -134,6 +135,7 @@ def sample_antipodal_grasps(
     check_collision: bool = ...,
     up: Array | None = ...,
     max_approach_up: float = ...,
+    table_height: float | None = ...,
     return_stats: Literal[False] = ...,
 ) -> GraspSet: ...
 
@@ -152,6 +154,7 @@ def sample_antipodal_grasps(
     check_collision: bool = ...,
     up: Array | None = ...,
     max_approach_up: float = ...,
+    table_height: float | None = ...,
     return_stats: Literal[True],
 ) -> tuple[GraspSet, AntipodalStats]: ...
 
@@ -169,6 +172,7 @@ def sample_antipodal_grasps(
     check_collision=True,
     up=None,
     max_approach_up=0.0,
+    table_height=None,
     return_stats=False,
 ):
     """Antipodal parallel-jaw grasps on ``mesh``, in the object (mesh) frame.
@@ -191,6 +195,12 @@ def sample_antipodal_grasps(
        an approach from below the object comes through the table — the ``n_rotations`` spread
        evenly (same random offset rule) over that arc of the circle about ``x`` (the whole
        circle when ``x`` is nearly vertical enough for every approach to qualify).
+       With ``table_height`` as well (the table top is the plane ``p . up = table_height``),
+       approaches are drawn where they can pass the scene's table check: ``TABLE_OVERSAMPLE *
+       n_rotations`` angles spread the same way over the arc, of which those where the open hand
+       (opened as in step 6) clears the table top at the grasp pose (:func:`hand_lowest_point`,
+       exact for the gripper's boxes) are kept, ``n_rotations`` of them spread evenly by rank
+       (all of them when fewer clear; none when no angle clears).
        Pose: ``R = [x, y = z x x, z]``, ``t = (P1 + P2) / 2 - gripper.contact_depth * z``;
        ``contacts = [P1, P2]``.
     6. If ``check_collision``, reject poses whose collision boxes, opened to
@@ -211,6 +221,8 @@ def sample_antipodal_grasps(
             upward normal in the object frame (normalised here).
         max_approach_up: largest upward tilt (rad, in ``[0, pi/2]``) of a sampled approach
             when ``up`` is given; ``0`` = horizontal or downward approaches only.
+        table_height: ``None``, or the table top's height (m) along ``up`` in the object frame
+            (needs ``up``): sample only approaches whose open hand clears it (step 5).
         return_stats: also return an :class:`AntipodalStats`.
 
     Returns:
@@ -242,6 +254,10 @@ def sample_antipodal_grasps(
     max_approach_up = _check_float(max_approach_up, "max_approach_up", minimum=0.0)
     if max_approach_up > np.pi / 2:
         raise LabelError(f"max_approach_up: must lie in [0, pi/2], got {max_approach_up}")
+    if table_height is not None:
+        if up is None:
+            raise LabelError("table_height: needs up (the table's upward normal in the object frame)")
+        table_height = _check_float(table_height, "table_height", minimum=-np.inf)
 
     import trimesh
 
@@ -265,22 +281,27 @@ def sample_antipodal_grasps(
     p1, p2, x, w = p1[keep], p2[keep], x[keep], w[keep]
     n_pairs = len(w)
 
-    # approach directions about the contact axis, shape (n_pairs, n_rotations, 3)
+    # approach directions about the contact axis, shape (n_pairs, k, 3)
     u, v = _perpendicular_basis(x)
     start, arc = _approach_arcs(u, v, up, max_approach_up)
-    theta = start[:, None] + arc[:, None] * (rng.uniform(0.0, 1.0, size=(n_pairs, 1)) + np.arange(n_rotations)) / (
-        n_rotations
-    )
+    k = n_rotations if table_height is None else TABLE_OVERSAMPLE * n_rotations
+    theta = start[:, None] + arc[:, None] * (rng.uniform(0.0, 1.0, size=(n_pairs, 1)) + np.arange(k)) / k
     z = np.cos(theta)[..., None] * u[:, None, :] + np.sin(theta)[..., None] * v[:, None, :]
     xr = np.broadcast_to(x[:, None, :], z.shape)
     y = np.cross(z, xr)
     R = np.stack([xr, y, z], axis=-1).reshape(-1, 3, 3)
-    centre = np.repeat((p1 + p2) / 2.0, n_rotations, axis=0)
+    centre = np.repeat((p1 + p2) / 2.0, k, axis=0)
     t = centre - gripper.contact_depth * R[:, :, 2]
     poses = se3.pose_from_rotmat_translation(R, t)
-    widths = np.repeat(w, n_rotations)
-    contacts = np.repeat(np.stack([p1, p2], axis=1), n_rotations, axis=0)
+    widths = np.repeat(w, k)
+    contacts = np.repeat(np.stack([p1, p2], axis=1), k, axis=0)
+    if table_height is not None and len(widths):
+        openings = np.minimum(widths + opening_margin, gripper.max_width)
+        clear = (hand_lowest_point(poses, openings, gripper, up) > table_height).reshape(n_pairs, k)
+        keep = _spread_by_rank(clear, n_rotations).reshape(-1)
+        poses, widths, contacts = poses[keep], widths[keep], contacts[keep]
 
+    n_candidates = len(widths)
     if check_collision and len(widths):
         openings = np.minimum(widths + opening_margin, gripper.max_width)
         free = ~_gripper_collisions(poses, openings, gripper, [(mesh, np.eye(4))])
@@ -293,7 +314,7 @@ def sample_antipodal_grasps(
         n_ray_hits=n_hits,
         n_friction_ok=int(friction_ok.sum()),
         n_pairs=n_pairs,
-        n_candidates=n_pairs * n_rotations,
+        n_candidates=n_candidates,
         n_collision_free=len(grasps),
         seconds=time.perf_counter() - t_start,
     )
@@ -330,6 +351,36 @@ def _first_hits(mesh, origins: np.ndarray, directions: np.ndarray) -> tuple[np.n
         index_ray[order],
         np.asarray(locations, dtype=np.float64).reshape(-1, 3)[order],
     )
+
+
+TABLE_OVERSAMPLE = 4
+"""With ``table_height``, :func:`sample_antipodal_grasps` tries this many angles per kept approach."""
+
+
+def _spread_by_rank(mask: np.ndarray, n: int) -> np.ndarray:
+    """``(P, K)`` bool: per row, ``n`` of the ``True`` entries of ``mask`` spread evenly by rank
+    (ranks ``floor((j + 1/2) c / n)``, ``j < n``, of the row's ``c`` true entries), or all of them
+    when ``c <= n``."""
+    count = mask.sum(axis=1, keepdims=True)
+    rank = np.cumsum(mask, axis=1) - 1
+    targets = np.floor((np.arange(n) + 0.5) * count / n).astype(np.int64)  # (P, n), distinct if c >= n
+    chosen = (rank[:, :, None] == targets[:, None, :]).any(axis=-1)
+    return mask & ((count <= n) | chosen)
+
+
+def hand_lowest_point(
+    poses: np.ndarray, openings: np.ndarray, gripper: ParallelJawGripper, direction: Array
+) -> np.ndarray:
+    """``(N,)`` the least value of ``direction . p`` over the gripper's collision boxes (opened to
+    ``openings`` ``(N,)`` m) at ``poses`` ``(N, 4, 4)``: the hand's lowest point along a unit
+    ``direction`` (e.g. the table's up), in the poses' frame and units (m). Exact for boxes:
+    ``min_b (n . c_b - sum_i |n . R_i| e_bi / 2)``, ``R_i`` the pose's axes, ``e_b`` the extents."""
+    n = np.asarray(direction, dtype=np.float64)
+    extents, centres = gripper_boxes(gripper, np.asarray(openings, dtype=np.float64))
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    world = np.einsum("nij,nbj->nbi", R, centres) + t[:, None, :]
+    reach = np.abs(np.einsum("i,nij->nj", n, R)) @ (extents / 2.0).T  # (N, B)
+    return (world @ n - reach).min(axis=1)
 
 
 def _approach_arcs(u: np.ndarray, v: np.ndarray, up: np.ndarray | None, max_up: float) -> tuple[np.ndarray, np.ndarray]:

@@ -132,12 +132,13 @@ def table_collision_mask(
         raise ConfigError(f"pregrasp_offset: must be >= 0 m, got {pregrasp_offset}")
     if not len(grasps):
         return np.zeros(0, dtype=bool)
+    from graspkit.data.labels import hand_lowest_point
+
     n = np.asarray(platform_normal, dtype=np.float64)
-    centres, R, half = _box_frames(grasps, gripper, gripper.max_width if opening is None else opening)
-    # lowest point of each box: n.c - sum_i |n . R_i| e_i / 2 (R_i = the grasp frame's axes)
-    reach = np.abs(np.einsum("i,nij->nj", n, R)) @ half.T  # (N, B)
-    low_at_grasp = (centres @ n - reach).min(axis=1)
-    back = pregrasp_offset * (R[:, :, 2] @ n)  # the pre-grasp pose is pregrasp_offset behind, along -approach
+    poses = np.asarray(grasps.poses, dtype=np.float64)
+    openings = np.full(len(grasps), float(gripper.max_width if opening is None else opening))
+    low_at_grasp = hand_lowest_point(poses, openings, gripper, n)
+    back = pregrasp_offset * (poses[:, :3, 2] @ n)  # the pre-grasp pose is pregrasp_offset behind, along -approach
     low_at_pre = low_at_grasp - back
     return np.minimum(low_at_grasp, low_at_pre) < float(height) - float(tolerance)
 

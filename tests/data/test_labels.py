@@ -26,8 +26,10 @@ from graspkit.data.labels import (
     AntipodalStats,
     KeypointLabels,
     LabelError,
+    _spread_by_rank,
     collision_free_mask,
     grasps_in_camera,
+    hand_lowest_point,
     obb_overlaps_aabb,
     place_grasps,
     sample_antipodal_grasps,
@@ -270,6 +272,61 @@ def test_approaches_never_come_up_through_the_table(up, max_up_deg):
         np.testing.assert_allclose(np.abs(steps), arc / n_rot, atol=2e-3)
 
 
+def _lowest_by_corners(poses, openings, direction):
+    """Slow reference of hand_lowest_point: every corner of every collision box."""
+    n = np.asarray(direction, dtype=np.float64)
+    out = []
+    for T, w in zip(poses, openings, strict=True):
+        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+        corners = np.concatenate(
+            [np.asarray(b.center) + signs * np.asarray(b.extents) / 2 for b in GRIPPER.collision_boxes(float(w))]
+        )
+        out.append(float(np.min((corners @ T[:3, :3].T + T[:3, 3]) @ n)))
+    return np.array(out)
+
+
+def test_hand_lowest_point_against_the_box_corners():
+    rng = np.random.default_rng(0)
+    g = random_tabletop_grasps(40, rng, tabletop_context(), frame="base")
+    openings = rng.uniform(0.0, GRIPPER.max_width, 40)
+    for direction in ((0.0, 0.0, 1.0), np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])):
+        got = hand_lowest_point(np.asarray(g.poses), openings, GRIPPER, direction)
+        np.testing.assert_allclose(got, _lowest_by_corners(np.asarray(g.poses), openings, direction), atol=1e-12)
+    # hand-worked: the identity pose, direction -z (the approach reversed): the fingertips, at
+    # z = fingertip_depth in the gripper frame, are the hand's lowest point along -z
+    low = hand_lowest_point(np.eye(4)[None], np.array([GRIPPER.max_width]), GRIPPER, (0.0, 0.0, -1.0))
+    assert low[0] == pytest.approx(-GRIPPER.fingertip_depth, abs=1e-12)
+
+
+def test_spread_by_rank_by_hand():
+    mask = np.array([[1, 1, 1, 1, 1, 1, 1, 1], [0, 1, 0, 1, 0, 0, 1, 0], [0, 0, 0, 0, 0, 0, 0, 0]], dtype=bool)
+    got = _spread_by_rank(mask, 4)
+    # 8 clear: ranks floor((j + 1/2) * 8 / 4) = 1, 3, 5, 7; 3 clear (<= 4): all; none: none
+    assert got[0].tolist() == [False, True, False, True, False, True, False, True]
+    assert got[1].tolist() == mask[1].tolist()
+    assert not got[2].any()
+    assert not (got & ~mask).any()
+
+
+@pytest.mark.parametrize("height", [-0.03, -0.01])
+def test_table_height_samples_only_approaches_that_clear_the_table(height):
+    """With ``table_height``: every grasp's open hand stays above the table plane (by the slow
+    corner reference), at most ``n_rotations`` per contact pair; without it (same seed) some
+    approaches of the allowed arc dip below, which the scene's table check would reject."""
+    mesh, n_rot, up = make_cup(), 6, np.array([0.0, 0.0, 1.0])
+    kw = dict(n_samples=80, rng=3, n_rotations=n_rot, up=up, check_collision=False, return_stats=True)
+    g, stats = sample_antipodal_grasps(mesh, GRIPPER, table_height=height, **kw)
+    plain, plain_stats = sample_antipodal_grasps(mesh, GRIPPER, **kw)
+    openings = np.minimum(np.asarray(g.widths) + 0.01, GRIPPER.max_width)
+    assert len(g) > 0
+    assert (_lowest_by_corners(np.asarray(g.poses), openings, up) > height).all()
+    p_open = np.minimum(np.asarray(plain.widths) + 0.01, GRIPPER.max_width)
+    assert (_lowest_by_corners(np.asarray(plain.poses), p_open, up) <= height).any()
+    assert stats.n_pairs == plain_stats.n_pairs and stats.n_candidates == len(g)
+    _, counts = np.unique(np.asarray(g.contacts).reshape(len(g), -1), axis=0, return_counts=True)
+    assert counts.max() <= n_rot
+
+
 def test_without_up_the_sampler_is_unchanged():
     """``up=None`` (the default) is the version-1 labeller: the whole circle about the contact axis."""
     a = sample_antipodal_grasps(make_cup(), GRIPPER, n_samples=60, rng=5)
@@ -294,6 +351,8 @@ class TestSamplingBadInput:
             (dict(up=(0.0, 1.0)), ShapeError),
             (dict(up=(0.0, 0.0, 1.0), max_approach_up=2.0), LabelError),
             (dict(up=(0.0, 0.0, 1.0), max_approach_up=-0.1), LabelError),
+            (dict(table_height=0.0), LabelError),  # needs up
+            (dict(up=(0.0, 0.0, 1.0), table_height=float("nan")), NonFiniteError),
         ],
     )
     def test_bad_parameters_raise(self, kwargs, error):
@@ -561,7 +620,14 @@ class TestVisibleKeypoints:
         depth, _, _, g_cam = scene
         ref = visible_keypoints(g_cam, depth, self.intr)
         lab = visible_keypoints(g_cam.torch(dtype=__import__("torch").float32), depth.astype(np.float32), self.intr)
-        np.testing.assert_array_equal(lab.swapped, ref.swapped)
+        # where both contacts face the camera alike, the finger order is the tie-break "nearer to
+        # the cloud", which float32 rounding may flip for near ties (2 of 140 on one machine)
+        flipped = lab.swapped != ref.swapped
+        assert flipped.mean() < 0.03
+        closing = np.asarray(g_cam.closing)
+        contacts = np.asarray(g_cam.contacts)
+        faces = np.sum(closing[:, None, :] * contacts, axis=-1) * np.array([1.0, -1.0]) > 0
+        assert (faces[flipped, 0] == faces[flipped, 1]).all()
         assert (lab.pixels != ref.pixels).any(axis=1).mean() < 0.05
         assert type(lab.grasps.poses).__module__.startswith("torch")
 
