@@ -53,6 +53,7 @@ clutter:                    # completion rate = removed / initial objects, VGN/G
 
 analytic:                   # quality_score of every executed grasp, stored next to the physics outcome
   enabled: true
+  opening: trial            # jaws start as the trial opens them (trial.open_margin); width: width + opening_margin
   mus: [1.2, 1.0, 0.8, 0.6, 0.4, 0.2]
   opening_margin: 0.01
   pad_rays: [3, 3]

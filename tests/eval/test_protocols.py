@@ -121,6 +121,20 @@ def test_a_grasp_into_the_table_is_rejected_analytically_and_fails_in_physics(se
     assert not rec["success"] and rec["outcome"] in ("collision at pre-grasp", "collision on approach")
 
 
+def test_the_analytic_check_opens_the_jaws_as_the_trial_does(setup):
+    """A width predicted 2 cm too narrow on the 4 cm box: the trial opens fully and closes, so the
+    object is held; the analytic check at the trial's opening (default) agrees, while the
+    labeller's opening (width + 1 cm = 3 cm, inside the box) calls it a collision."""
+    narrow = _top_down(0.03, width=0.02)
+    [rec], _ = execute_grasps(setup, [_box()], narrow, 1, seeds=3)
+    assert setup.analytic.opening == "trial" and setup.trial.open_margin is None
+    assert rec["success"]
+    assert not rec["analytic"]["collision"] and rec["analytic"]["force_closure"]
+    width_setup = SceneSetup.from_config(_conf("analytic.opening=width"))
+    [old], _ = execute_grasps(width_setup, [_box()], narrow, 1, seeds=3)
+    assert old["success"] and old["analytic"]["collision"] and not old["analytic"]["force_closure"]
+
+
 def test_no_grasps_at_all_gives_only_failures(setup):
     empty = GraspSet(np.zeros((0, 4, 4)), np.zeros(0), "base", scores=np.zeros(0))
     records, batch = execute_grasps(setup, [_box()], empty, 3)

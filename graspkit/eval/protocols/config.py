@@ -93,10 +93,22 @@ class ClutterConfig(BaseModel):
 
 
 class AnalyticConfig(BaseModel):
-    """The analytic check of every executed grasp (:func:`graspkit.eval.quality.quality_score`)."""
+    """The analytic check of every executed grasp (:func:`graspkit.eval.quality.quality_score`).
+
+    Attributes:
+        opening: where the jaws start: ``"trial"`` (default) as the physics trial opens them
+            (``trial.open_margin``: ``None`` = fully, else ``min(width + open_margin,
+            max_width)``), so the collision test sees the hand the trial moves in; ``"width"``:
+            ``min(width + opening_margin, max_width)``, the labeller's test (before 2026-12-23).
+            With ``"width"``, 92 of 132 depth-sensor grasps that held in MuJoCo were rejected as
+            collisions: a predicted width narrower than the object puts the jaws inside it,
+            while the trial opens fully before closing. ``graspkit evaluate-scenes`` has no
+            trial and always tests ``"width"``.
+    """
 
     model_config = ConfigDict(extra="forbid")
     enabled: bool = True
+    opening: Literal["trial", "width"] = "trial"
     mus: tuple[float, ...] = GRASPNET_MUS
     opening_margin: float = Field(OPENING_MARGIN, ge=0.0)
     pad_rays: tuple[PositiveInt, PositiveInt] = (3, 3)

@@ -26,11 +26,18 @@ def _analytic(setup: SceneSetup, objects: Sequence[Any], grasps: GraspSet) -> li
     from graspkit.eval.quality import quality_score
 
     a = setup.analytic
+    opening = None  # "width": quality_score's own min(width + opening_margin, max_width)
+    if a.opening == "trial":
+        g = setup.gripper
+        margin = setup.trial.open_margin
+        widths = np.asarray(grasps.widths, dtype=np.float64)
+        opening = np.full(len(grasps), g.max_width) if margin is None else np.minimum(widths + margin, g.max_width)
     q = quality_score(
         grasps,
         [(o.mesh, o.T_world_from_obj) for o in objects],
         setup.gripper,
         obstacles=[(setup.table_mesh, np.eye(4))],
+        opening=opening,
         mus=a.mus,
         opening_margin=a.opening_margin,
         pad_rays=a.pad_rays,
