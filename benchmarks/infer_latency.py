@@ -7,6 +7,7 @@ paper configurations (untrained weights: the timing does not depend on them) and
     python benchmarks/infer_latency.py --large                  # also 832x1088 (the paper's input)
     python benchmarks/infer_latency.py --configs default --repeats 5 --threads 2
     python benchmarks/infer_latency.py --device cuda            # on a GPU
+    python benchmarks/infer_latency.py --configs bundled --contiguous   # NCHW (the default is channels_last)
 
 Configurations:
     * ``default``: heatmap detector on ResNet-18 (stride 4), learned normals on ResNet-18, DWA head
@@ -140,6 +141,7 @@ def main() -> None:
     ap.add_argument("--device", default="cpu", help="cpu | cuda | auto")
     ap.add_argument("--paper-normal-backbone", default="efficientnet_b5")
     ap.add_argument("--collision-check", default="none", help="none | table | cloud | table+cloud (in decode)")
+    ap.add_argument("--contiguous", action="store_true", help="NCHW networks (GraspPipeline.channels_last = False)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -155,6 +157,7 @@ def main() -> None:
         t0 = time.perf_counter()
         pipeline = build_pipeline(name, args.top_k, args.paper_normal_backbone)
         pipeline.collision_check = args.collision_check
+        pipeline.channels_last = not args.contiguous
         pipeline.to(device).eval()
         built = time.perf_counter() - t0
         n_params = sum(p.numel() for p in pipeline.parameters()) / 1e6
@@ -168,7 +171,8 @@ def main() -> None:
     dev = torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
     print(
         f"\nPer-image latency (ms, median of {args.repeats} after {args.warmup} warm-up; batch 1; {dev}; "
-        f"torch {torch.__version__}; collision_check {args.collision_check}; default/paper: untrained weights)\n"
+        f"torch {torch.__version__}; collision_check {args.collision_check}; "
+        f"{'NCHW' if args.contiguous else 'channels_last'}; default/paper: untrained weights)\n"
     )
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))

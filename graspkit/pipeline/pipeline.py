@@ -318,13 +318,30 @@ class GraspPipeline(nn.Module):
         return depth.to(image.dtype)
 
     # ------------------------------------------------------------------ inference
+    channels_last: bool = True
+    """Whether :meth:`predict` runs the networks in channels-last (NHWC) memory format: the
+    modules' 4-D weights and the batch image are converted (once for the modules). oneDNN's
+    convolutions and the per-pixel normalisation over channels run faster on it (bundled model,
+    240x320, CPU, 1 thread: 155 -> 131 ms with normals, 86 -> 72 ms without;
+    ``benchmarks/infer_latency.py --contiguous`` for the other); results are the same up to
+    float32 rounding (max 8e-7 m in the bundled scene's grasp poses). ``False``: NCHW as trained."""
+
+    def _memory_format(self, image: Tensor) -> Tensor:
+        if not self.channels_last or image.dim() != 4:
+            return image
+        if not getattr(self, "_channels_last_done", False):
+            self.to(memory_format=torch.channels_last)
+            self._channels_last_done = True
+        return image.contiguous(memory_format=torch.channels_last)
+
     @torch.no_grad()
     def predict(self, batch: Batch) -> Prediction:
-        """Grasps for every image of ``batch`` (eval mode, no autograd)."""
+        """Grasps for every image of ``batch`` (eval mode, no autograd; see :attr:`channels_last`)."""
         was_training = self.training
         self.eval()
         try:
-            image = batch["image"]
+            image = self._memory_format(batch["image"])
+            batch = {**batch, "image": image}
             detect_kw: dict[str, Any] = {"top_k": self.top_k, "threshold": self.score_threshold}
             if set(self.detector.consumes) - {"image"}:
                 detect_kw["batch"] = batch

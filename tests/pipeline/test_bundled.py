@@ -47,6 +47,27 @@ def test_bundled_model_on_the_bundled_scene(pipeline):
     assert _check_grasps(pred, batch) > 0
 
 
+def test_channels_last_inference_equals_nchw_up_to_float32_rounding():
+    """GraspPipeline.channels_last (the default) converts the networks and the image to NHWC in
+    predict: the same detections and grasps as the NCHW networks, to float32 rounding; the
+    weights are converted once, and the caller's batch image is left as it was."""
+    ds = GraspSceneDataset(bundled_scene_dir().parent)
+    batch = collate_grasp_scenes([ds[0]])
+    nchw, nhwc = load_pipeline(bundled_model_dir()), load_pipeline(bundled_model_dir())
+    nchw.channels_last = False
+    a, b = nchw.predict(batch), nhwc.predict(batch)
+    assert batch["image"].is_contiguous()
+    conv = next(m.weight for m in nhwc.modules() if m.__class__.__name__ == "Conv2d")
+    assert conv.is_contiguous(memory_format=__import__("torch").channels_last)
+    ref = next(m.weight for m in nchw.modules() if m.__class__.__name__ == "Conv2d")
+    assert ref.is_contiguous()
+    assert len(a.grasps[0]) == len(b.grasps[0]) > 0
+    np.testing.assert_allclose(b.keypoints[0].numpy(), a.keypoints[0].numpy(), atol=1e-3)
+    np.testing.assert_allclose(b.grasps[0].poses, a.grasps[0].poses, atol=1e-5)
+    np.testing.assert_allclose(b.grasps[0].widths, a.grasps[0].widths, atol=1e-5)
+    np.testing.assert_allclose(b.grasps[0].scores, a.grasps[0].scores, atol=1e-5)
+
+
 def test_bundled_model_on_a_generated_scene(pipeline, tmp_path):
     from graspkit.data.generate import GenerateConfig, generate_dataset
 
