@@ -8,7 +8,7 @@ does), labels each scene three times with the generator's labeller (:func:`grasp
 300 samples, 8 rotations): sampling approaches all round the contact axis (``max_approach_up_deg =
 None``, format version 1's labeller), without approaches that point upwards (``max_approach_up_deg =
 0``, ``table_clearance = None``: the labeller of 2026-12-21), and, the default, only where the open hand
-clears the table top by 5 mm (``table_clearance = 0.005``), and prints, per setting, the candidates, how many survive
+clears the table top by 3 mm (``table_clearance = 0.003``), and prints, per setting, the candidates, how many survive
 the scene collision check (the *yield*), and -- executing up to ``--verify`` collision-free grasps per
 scene, spread over the set, on their object alone (:func:`graspkit.data.generate.verify_scene_grasps`'s
 trial: approach, close, lift, shake) -- the fraction that held and the verification rate in grasps per

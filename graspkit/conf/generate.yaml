@@ -35,7 +35,7 @@ grasps:
   n_rotations: 8
   opening_margin: 0.01
   max_approach_up_deg: 0.0  # approaches tilted up by more than this come through the table: not sampled (null: all)
-  table_clearance: 0.005    # m: approaches drawn where the open hand clears the table top by this (null: the labeller of 2026-12-21)
+  table_clearance: 0.003    # m: approaches drawn where the open hand clears the table top by this (null: the labeller of 2026-12-21)
   verify: true              # execute every collision-free grasp in MuJoCo (trial_outcome; false: -1, not executed)
   verify_max_per_object: null  # at most this many executed per object (spread evenly; others -1): a budget knob
   verify_trial:             # graspkit.sim.TrialConfig of the verification (any of its fields)

@@ -105,10 +105,12 @@ class GraspLabelConfig(BaseModel):
             table top at the grasp pose (``table_height`` of
             :func:`graspkit.data.labels.sample_antipodal_grasps`; needs ``max_approach_up_deg``):
             up to ``n_rotations`` approaches per contact pair, drawn where the scene's table check
-            can pass. The 5 mm default covers the hand's sag in its servo and the pads'
-            compliance: with 0 mm, 29 % of the executed grasps collided on the approach (6 scenes,
-            ``benchmarks/label_verification.py``), with 5 mm 3 %. ``None`` is the labeller of
-            2026-12-21 (every approach of the arc, most of them rejected by the table check).
+            can pass. The 3 mm default covers the hand's sag in its servo and the pads'
+            compliance (``benchmarks/label_verification.py``, 6 scenes, 180 executed grasps:
+            "collision on approach" in 29 % with 0 mm, 9 % with 2 mm, 6 % with 3 mm, 3 % with
+            5 mm) without starving thin objects lying down (a 35 mm toothpaste tube keeps 43
+            grasps of 300 samples at 3 mm, 6 at 5 mm). ``None`` is the labeller of 2026-12-21
+            (every approach of the arc, most of them rejected by the table check).
         verify: execute every collision-free grasp in MuJoCo (``trial_outcome``); ``False`` stores
             ``-1`` (not executed) for all, as version 1 had no physics check.
         verify_trial: the verification trial (:class:`graspkit.sim.TrialConfig`; default
@@ -127,7 +129,7 @@ class GraspLabelConfig(BaseModel):
     n_rotations: PositiveInt = 8
     opening_margin: float = Field(0.01, ge=0.0, description="extra opening over the width for collision checks, m")
     max_approach_up_deg: float | None = Field(0.0, ge=0.0, le=90.0)
-    table_clearance: float | None = Field(0.005, ge=0.0, description="m")
+    table_clearance: float | None = Field(0.003, ge=0.0, description="m")
     verify: bool = True
     verify_trial: TrialConfig = Field(default_factory=lambda: VERIFY_TRIAL)
     verify_max_per_object: PositiveInt | None = None

@@ -583,6 +583,8 @@ class OracleSettings:
             ``grasps_per_position`` = 5), so at most ``min(verify_until, max_grasps)`` are returned.
         max_approach_up_deg: the labeller's approach restriction
             (:class:`graspkit.data.generate.GraspLabelConfig`; ``None``: all round the contact axis).
+        table_clearance: the labeller's table-clearing approaches (m, ``GraspLabelConfig``;
+            ``None``: every approach of the arc, the oracle before 2026-12-23).
     """
 
     n_samples: int = 300
@@ -598,6 +600,7 @@ class OracleSettings:
     verify_budget: int = 60
     verify_until: int = 10
     max_approach_up_deg: float | None = 0.0
+    table_clearance: float | None = 0.003
 
 
 class OracleMethod:
@@ -699,7 +702,7 @@ class OracleMethod:
         table = obstacles[0][0]
         cfg = GraspLabelConfig(n_samples=s.n_samples, mu=s.mu, n_rotations=s.n_rotations,
                                opening_margin=s.opening_margin, max_approach_up_deg=s.max_approach_up_deg,
-                               verify=False)  # fmt: skip
+                               table_clearance=s.table_clearance, verify=False)  # fmt: skip
         grasps, index, free = scene_grasps(objects, g, cfg, table, np.random.default_rng(seed))
         keep = np.flatnonzero(free)
         grasps, index = grasps.subset(keep), index[keep]
