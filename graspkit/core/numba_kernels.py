@@ -120,10 +120,15 @@ def kernel_cos(x: float, y: float) -> float:
     return w + (((1.0 - w) - hz) + (z * r - x * y))
 
 
+def _quadrant(x: float) -> tuple[int, float, float]:
+    """``(n, sin r, cos r)`` with ``x = n pi/2 + r``, ``|r| <= pi/4``; NaN outside ``|x| <= 2^19 pi/2``."""
+    n, y0, y1 = rem_pio2(x if abs(x) <= _REDUCE_MAX else math.nan)
+    return n, kernel_sin(y0, y1), kernel_cos(y0, y1)
+
+
 def fast_cos(x: float) -> float:
     """cos(x) in radians, error < 1 ulp, for ``|x| <= 2^19 pi/2``; NaN beyond (and for inf, NaN)."""
-    n, y0, y1 = rem_pio2(x if abs(x) <= _REDUCE_MAX else math.nan)
-    s, c = kernel_sin(y0, y1), kernel_cos(y0, y1)
+    n, s, c = _quadrant(x)
     # quadrant n mod 4: cos, -sin, -cos, sin; selects, not branches (n is data: no prediction)
     v = s if n & 1 else c
     return -v if (n + 1) & 2 else v
@@ -131,8 +136,7 @@ def fast_cos(x: float) -> float:
 
 def fast_sin(x: float) -> float:
     """sin(x) in radians, error < 1 ulp, for ``|x| <= 2^19 pi/2``; NaN beyond (and for inf, NaN)."""
-    n, y0, y1 = rem_pio2(x if abs(x) <= _REDUCE_MAX else math.nan)
-    s, c = kernel_sin(y0, y1), kernel_cos(y0, y1)
+    n, s, c = _quadrant(x)
     v = c if n & 1 else s  # quadrant n mod 4: sin, cos, -sin, -cos
     return -v if n & 2 else v
 

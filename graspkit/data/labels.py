@@ -376,11 +376,20 @@ def hand_lowest_point(
     ``direction`` (e.g. the table's up), in the poses' frame and units (m). Exact for boxes:
     ``min_b (n . c_b - sum_i |n . R_i| e_bi / 2)``, ``R_i`` the pose's axes, ``e_b`` the extents."""
     n = np.asarray(direction, dtype=np.float64)
+    centres, half = posed_gripper_boxes(poses, openings, gripper)
+    reach = np.abs(np.einsum("i,nij->nj", n, poses[:, :3, :3])) @ half.T  # (N, B)
+    return (centres @ n - reach).min(axis=1)
+
+
+def posed_gripper_boxes(
+    poses: np.ndarray, openings: np.ndarray, gripper: ParallelJawGripper
+) -> tuple[np.ndarray, np.ndarray]:
+    """The gripper's collision boxes at ``poses`` ``(N, 4, 4)``, opened to ``openings`` ``(N,)`` m:
+    centres ``(N, B, 3)`` in the poses' frame and half extents ``(B, 3)``; box ``b`` of grasp ``i``
+    has the axes of ``poses[i, :3, :3]`` (:func:`gripper_boxes` in the gripper frame)."""
     extents, centres = gripper_boxes(gripper, np.asarray(openings, dtype=np.float64))
     R, t = poses[:, :3, :3], poses[:, :3, 3]
-    world = np.einsum("nij,nbj->nbi", R, centres) + t[:, None, :]
-    reach = np.abs(np.einsum("i,nij->nj", n, R)) @ (extents / 2.0).T  # (N, B)
-    return (world @ n - reach).min(axis=1)
+    return np.einsum("nij,nbj->nbi", R, centres) + t[:, None, :], extents / 2.0
 
 
 def _approach_arcs(u: np.ndarray, v: np.ndarray, up: np.ndarray | None, max_up: float) -> tuple[np.ndarray, np.ndarray]:

@@ -105,13 +105,11 @@ def table_plane_depth(
 
 def _box_frames(grasps: GraspSet, gripper: ParallelJawGripper, opening: float) -> tuple[np.ndarray, ...]:
     """Box centres ``(N, B, 3)`` (base frame), the grasp rotations ``(N, 3, 3)``, half extents ``(B, 3)``."""
-    from graspkit.data.labels import gripper_boxes
+    from graspkit.data.labels import posed_gripper_boxes
 
-    extents, centres = gripper_boxes(gripper, np.full(len(grasps), float(opening)))
     poses = np.asarray(grasps.poses, dtype=np.float64)
-    R, t = poses[:, :3, :3], poses[:, :3, 3]
-    world = np.einsum("nij,nbj->nbi", R, centres) + t[:, None, :]
-    return world, R, extents / 2.0
+    centres, half = posed_gripper_boxes(poses, np.full(len(grasps), float(opening)), gripper)
+    return centres, poses[:, :3, :3], half
 
 
 def table_collision_mask(

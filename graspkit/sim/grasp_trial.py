@@ -114,6 +114,7 @@ __all__ = [
     "TrialResult",
     "run_grasp_trial",
     "run_trials",
+    "trial_opening",
 ]
 
 # Owners of geoms (what a contact touched): objects are 0..N-1, the rest negative.
@@ -240,6 +241,16 @@ class TrialConfig(BaseModel):
     ls_iterations: int = Field(20, ge=1)
     impratio: float = Field(1.0, ge=1)
     sleep: bool = True
+
+
+def trial_opening(config: TrialConfig, widths: Array | float, max_width: float) -> np.ndarray:
+    """How far the trial opens the hand before closing (m), per grasp of width ``widths`` (m):
+    ``max_width`` when ``config.open_margin`` is ``None``, else ``min(width + open_margin,
+    max_width)``; same shape as ``widths``."""
+    w = np.asarray(widths, dtype=np.float64)
+    if config.open_margin is None:
+        return np.full(w.shape, float(max_width))
+    return np.minimum(w + config.open_margin, max_width)
 
 
 def _make_config(config: TrialConfig | None, overrides: dict[str, Any]) -> TrialConfig:
@@ -743,7 +754,7 @@ class GraspTrialSim:
             T_noise[:3, :3], T_noise[:3, 3] = dR, dt
             T = T @ T_noise
         R = T[:3, :3]
-        open_w = g.max_width if cfg.open_margin is None else min(width + cfg.open_margin, g.max_width)
+        open_w = float(trial_opening(cfg, width, g.max_width))
         q_open = (g.max_width - open_w) / 2.0
         q_close = g.max_width / 2.0 + cfg.close_overtravel
         dtc = self._chunk_dt

@@ -288,3 +288,13 @@ def test_bad_input_raises_typed_errors(box_sim):
         GraspTrialSim([(trimesh.Trimesh(), np.eye(4))])
     with pytest.raises(SimParameterError, match="scene_objects\\[0\\]"):
         GraspTrialSim(["box"])
+
+
+def test_trial_opening_by_hand():
+    """The trial's opening rule (one home: the trial's plan and the evaluation's analytic check)."""
+    from graspkit.sim.grasp_trial import TrialConfig, trial_opening
+
+    w = np.array([0.0, 0.03, 0.075])
+    np.testing.assert_array_equal(trial_opening(TrialConfig(), w, 0.08), [0.08, 0.08, 0.08])
+    np.testing.assert_allclose(trial_opening(TrialConfig(open_margin=0.01), w, 0.08), [0.01, 0.04, 0.08])
+    assert trial_opening(TrialConfig(open_margin=0.01), 0.02, 0.08).shape == ()

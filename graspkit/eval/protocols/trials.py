@@ -24,14 +24,11 @@ MISSING = "missing"
 
 def _analytic(setup: SceneSetup, objects: Sequence[Any], grasps: GraspSet) -> list[dict[str, Any]]:
     from graspkit.eval.quality import quality_score
+    from graspkit.sim.grasp_trial import trial_opening
 
     a = setup.analytic
-    opening = None  # "width": quality_score's own min(width + opening_margin, max_width)
-    if a.opening == "trial":
-        g = setup.gripper
-        margin = setup.trial.open_margin
-        widths = np.asarray(grasps.widths, dtype=np.float64)
-        opening = np.full(len(grasps), g.max_width) if margin is None else np.minimum(widths + margin, g.max_width)
+    # "width": quality_score's own min(width + opening_margin, max_width)
+    opening = trial_opening(setup.trial, grasps.widths, setup.gripper.max_width) if a.opening == "trial" else None
     q = quality_score(
         grasps,
         [(o.mesh, o.T_world_from_obj) for o in objects],
