@@ -34,6 +34,7 @@ def monograsp(
     device: str = "cpu",
     top_k: int | None = None,
     score_threshold: float | None = None,
+    nms_kernel: int | None = None,
 ) -> Any:
     """Trained MonoGraspNet pipeline from ``checkpoint`` (RGB only unless a component reads more);
     ``detector=oracle``, ``normal_source=oracle``, ``oracle_fields=[d, ...]`` or ``ladder=<rung>``
@@ -53,6 +54,7 @@ def monograsp(
         device=device,
         top_k=top_k,
         score_threshold=score_threshold,
+        nms_kernel=nms_kernel,
     )
 
 
@@ -66,6 +68,7 @@ def monograsp_no_normals(
     device: str = "cpu",
     top_k: int | None = None,
     score_threshold: float | None = None,
+    nms_kernel: int | None = None,
 ) -> Any:
     """MonoGraspNet trained without normals (``normal_source=none``): the normals ablation; the
     ground-truth options as for ``monograsp`` (``n_x`` is a head field here)."""
@@ -83,6 +86,7 @@ def monograsp_no_normals(
         device=device,
         top_k=top_k,
         score_threshold=score_threshold,
+        nms_kernel=nms_kernel,
     )
 
 

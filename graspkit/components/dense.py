@@ -31,6 +31,16 @@ millimetres, with the same closing axis, width and angle. Each such field gets a
 ``near_<name>``, the cell-mean of the same tolerance-scaled error, weighted ``near_weight`` times
 the field's own weight. Depth is not among them: it is supervised on every pixel already.
 
+**Contact depth** (``contact_depth=True``): a contact ``P1`` is usually on the object's
+silhouette as the camera sees it (the fingers close across the object), where a stride-``s``
+depth map mixes the object's depth with the table's behind it. Even the *true* depth sampled at
+the cell centres and read bilinearly at the keypoints is only 65 % within 1 cm of the contact's
+depth (MAE 1.4 cm; 3,318 held-out keypoints at ``s = 8``, ``benchmarks/depth_at_contacts.py``).
+With this option each depth field gets a second map, ``<name>_contact``, of the same
+parameterisation, read at keypoints (``at_pixels``) and supervised only there; the dense map
+keeps its per-pixel supervision and is what ``predicted_surfaces`` and the ``depth`` selection
+check read. The contact map's cells near a silhouette are free to hold the contact's depth.
+
 Output parameterisation by field (the role-based :func:`~graspkit.components.heads.default_activation`):
 ``"depth"`` as above; ``"width"`` ``sigmoid(x) * max_width``; ``"angle"`` ``sigmoid(x) * pi``;
 ``"unit"`` ``x / |x|`` over the field's components; ``"identity"`` as is.
@@ -55,8 +65,12 @@ from graspkit.components.plane import plane_depth
 from graspkit.core.checks import check_shape
 from graspkit.core.errors import FieldError
 from graspkit.core.representation import FieldSpec
+from graspkit.data.heatmaps import instance_at_cells
 
-__all__ = ["DEFAULT_TOLERANCES", "DenseFieldHead", "plane_depth_at_keypoints"]
+__all__ = ["CONTACT_SUFFIX", "DEFAULT_TOLERANCES", "DenseFieldHead", "plane_depth_at_keypoints"]
+
+CONTACT_SUFFIX = "_contact"
+"""Output key suffix of a depth field's contact map (``contact_depth=True``): ``"d"`` -> ``"d_contact"``."""
 
 DEFAULT_TOLERANCES: dict[str, float] = {"depth": 0.02, "width": 0.01, "angle": 0.1, "unit": 0.1, "identity": 1.0}
 """Loss tolerance per activation kind (log depth; m; rad; chord; the field's units)."""
@@ -105,6 +119,8 @@ class DenseFieldHead(nn.Module):
         loss_weights: per field (default 1), and ``"dense_depth"`` for the dense term.
         activations: per-field overrides of the activation kind.
         max_plane_depth: depth (m) used where a ray misses the plane.
+        contact_depth: give each depth field a second map read at keypoints and supervised only
+            there (module docstring, "Contact depth"); the dense map stays for every pixel.
         backbone_kwargs: extra backbone options.
     """
 
@@ -113,6 +129,9 @@ class DenseFieldHead(nn.Module):
         "table_weight", "tolerances", "loss_weights", "near_radius", "near_weight", "max_plane_depth",
     )  # fmt: skip
     """Factory options that shape only the loss, not the weights (``train.init`` may change them)."""
+    branch_options: ClassVar[tuple[str, ...]] = ("contact_depth",)
+    """Options that only add a branch (``train.init`` may change them; the branch starts fresh)."""
+    branch_prefixes: ClassVar[tuple[str, ...]] = ("contact.",)
 
     def __init__(
         self,
@@ -133,6 +152,7 @@ class DenseFieldHead(nn.Module):
         max_plane_depth: float = 5.0,
         near_radius: float = 0.0,
         near_weight: float = 1.0,
+        contact_depth: bool = False,
         backbone_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -177,8 +197,27 @@ class DenseFieldHead(nn.Module):
                 for f in fields
             }
         )
-        for name in self.depth_fields:  # start near the table: ratio exp(-softplus(b)) ~ 0.9
-            nn.init.constant_(self.branches[name][-1].bias, math.log(math.expm1(-math.log(0.9))))
+        if not isinstance(contact_depth, bool):
+            raise FieldError(f"contact_depth: expected a bool, got {contact_depth!r}")
+        self.contact_depth = contact_depth
+        clash = sorted({n + CONTACT_SUFFIX for n in self.depth_fields} & set(names))
+        if contact_depth and clash:
+            raise FieldError(f"contact_depth: fields {clash} clash with the contact maps' output names")
+        self.contact = nn.ModuleDict(
+            {
+                name: nn.Sequential(
+                    nn.Conv2d(neck_channels, head_channels, 3, padding=1),
+                    nn.ReLU(inplace=True),
+                    nn.Conv2d(head_channels, 1, 1),
+                )
+                for name in (self.depth_fields if contact_depth else ())
+            }
+        )
+        depth_biases = [self.branches[n][-1].bias for n in self.depth_fields] + [
+            b[-1].bias for b in self.contact.values()
+        ]
+        for bias in depth_biases:  # start near the table: ratio exp(-softplus(b)) ~ 0.9
+            nn.init.constant_(bias, math.log(math.expm1(-math.log(0.9))))
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1), persistent=False)
 
@@ -195,7 +234,8 @@ class DenseFieldHead(nn.Module):
             plane: ``(B, 1, H, W)`` the table plane's z-depth, m (:func:`~graspkit.components.plane.plane_depth_map`).
         Returns:
             ``{name: (B, *shape, h, w)}`` with ``(h, w) = (ceil(H/s), ceil(W/s))``, activated; a
-            depth field's map is the log ratio to the plane depth (``<= 0``), not metres.
+            depth field's map is the log ratio to the plane depth (``<= 0``), not metres. With
+            ``contact_depth`` also ``{name + CONTACT_SUFFIX: (B, h, w)}`` per depth field, the same.
         """
         check_shape(maps, (self.in_chans, None, None), "maps", batch_ndim=1)
         B, _, H, W = maps.shape
@@ -219,6 +259,8 @@ class DenseFieldHead(nn.Module):
         for f in self.fields:
             z = self.branches[f.name](y).reshape(B, *f.shape, h, w)
             out[f.name] = self._activate(self.activations[f.name], z, len(f.shape))
+        for name, branch in self.contact.items():
+            out[name + CONTACT_SUFFIX] = self._activate("depth", branch(y).reshape(B, h, w), 0)
         return out
 
     def _activate(self, kind: str, x: Tensor, n_dims: int) -> Tensor:
@@ -242,7 +284,9 @@ class DenseFieldHead(nn.Module):
     ) -> dict[str, Tensor]:
         """The fields at ``keypoints (K, 2)`` px of images ``batch_index (K,)``: ``{name: (K, *shape)}``
         in the fields' units (depth ``= plane_at_keypoints * exp(log ratio)``, m); differentiable.
-        ``fields``: the names to read (default every regressed field; ``out`` needs only those)."""
+        ``fields``: the names to read (default every regressed field; ``out`` needs only those).
+        A depth field is read from its contact map when ``out`` has one (``contact_depth``), else
+        from its dense map (so ``{name: out[name]}`` reads the dense surface)."""
         check_shape(keypoints, (2,), "keypoints", batch_ndim=1)
         wanted = [f for f in self.fields if fields is None or f.name in fields]
         unknown = sorted(set(fields or ()) - {f.name for f in self.fields})
@@ -253,7 +297,7 @@ class DenseFieldHead(nn.Module):
             return {f.name: cells.new_zeros((0, *f.shape)) for f in wanted}
         result: dict[str, Tensor] = {}
         for f in wanted:
-            m = out[f.name]
+            m = out.get(f.name + CONTACT_SUFFIX, out[f.name]) if self.activations[f.name] == "depth" else out[f.name]
             flat = m.reshape(m.shape[0], -1, *m.shape[-2:])
             v = sample_at_pixels(flat, cells, batch_index).reshape(-1, *f.shape)
             kind = self.activations[f.name]
@@ -286,7 +330,7 @@ class DenseFieldHead(nn.Module):
             ok = (gt > 0) & (pl < self.max_plane_depth)
             weight = ok.to(ref.dtype)
             if "instance" in batch:
-                inst = torch.as_tensor(batch["instance"]).to(ref.device)[:, None, ::s, ::s]
+                inst = instance_at_cells(torch.as_tensor(batch["instance"]).to(ref.device), s)[:, None]
                 weight = weight * torch.where(inst > 0, 1.0, self.table_weight).to(ref.dtype)
             target = torch.log(torch.where(ok, gt, pl).clamp(min=1e-6) / pl.clamp(min=1e-6)).clamp(max=0.0)
             err = (pred - target).abs() / self.tolerances["depth"]
@@ -335,7 +379,7 @@ class DenseFieldHead(nn.Module):
         nearest_d, nearest = dist.min(dim=-1)  # (B, hw)
         use = nearest_d <= self.near_radius
         if "instance" in batch:
-            inst = torch.as_tensor(batch["instance"]).to(ref.device)[:, ::s, ::s].reshape(B, -1)
+            inst = instance_at_cells(torch.as_tensor(batch["instance"]).to(ref.device), s).reshape(B, -1)
             use &= inst > 0
         terms: dict[str, Tensor] = {}
         n_use = use.sum()

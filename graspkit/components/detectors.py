@@ -30,7 +30,7 @@ from graspkit.components.layers import halve_resolution
 from graspkit.components.losses import focal_loss
 from graspkit.core.checks import check_finite
 from graspkit.core.errors import ConfigError, FieldError, ShapeError
-from graspkit.data.heatmaps import as_keypoint_mask, cell_to_pixel, check_stride, heatmap_shape
+from graspkit.data.heatmaps import as_keypoint_mask, cell_to_pixel, check_stride, heatmap_shape, instance_at_cells
 
 __all__ = [
     "HEATMAP_PRIOR_BIAS",
@@ -39,6 +39,7 @@ __all__ = [
     "Detections",
     "HeatmapDetector",
     "OracleDetector",
+    "check_nms_kernel",
     "decode_heatmap",
 ]
 
@@ -73,21 +74,23 @@ class Detections:
 
 
 def decode_heatmap(
-    heatmap_probs: torch.Tensor, top_k: int = 100, threshold: float = 0.1, stride: int = 4
+    heatmap_probs: torch.Tensor, top_k: int = 100, threshold: float = 0.1, stride: int = 4, nms_kernel: int = 3
 ) -> list[Detections]:
-    """Peaks of heatmap probabilities: 3x3 max-pool NMS, batched top-k, then a score threshold.
+    """Peaks of heatmap probabilities: ``k x k`` max-pool NMS, batched top-k, then a score threshold.
 
-    A cell is a peak iff it equals the maximum of its 3x3 neighbourhood (CenterNet ``_nms``;
-    cells of a plateau of equal maxima are all kept). The ``top_k`` highest peaks per image are
-    taken with one batched ``topk`` and those with ``score >= threshold`` are returned; non-peak
-    cells never are, whatever the threshold. Cell ``(i, j)`` maps to pixel ``(j * s, i * s)``
-    (:func:`graspkit.data.heatmaps.cell_to_pixel`).
+    A cell is a peak iff it equals the maximum of its ``k x k`` neighbourhood (CenterNet ``_nms``,
+    ``k = 3``; cells of a plateau of equal maxima are all kept); ``k = 1`` keeps every cell, so
+    the detections are the ``top_k`` best cells, adjacent ones included. The ``top_k`` highest
+    peaks per image are taken with one batched ``topk`` and those with ``score >= threshold`` are
+    returned; non-peak cells never are, whatever the threshold. Cell ``(i, j)`` maps to pixel
+    ``(j * s, i * s)`` (:func:`graspkit.data.heatmaps.cell_to_pixel`).
 
     Args:
         heatmap_probs: ``(B, 1, h, w)`` probabilities (sigmoid of the logits).
         top_k: maximum number of detections per image (``>= 1``).
         threshold: minimum score of a returned detection.
         stride: output stride ``s`` of the heatmap, in pixels.
+        nms_kernel: odd window ``k >= 1`` of the max-pool suppression, in cells (``k s`` pixels).
     Returns:
         ``B`` :class:`Detections`, keypoints and scores on the heatmap's device and dtype.
     """
@@ -98,10 +101,11 @@ def decode_heatmap(
     if not math.isfinite(threshold):
         raise ConfigError(f"threshold: expected a finite number, got {threshold!r}")
     check_stride(stride)
+    check_nms_kernel(nms_kernel)
     check_finite(heatmap_probs, "heatmap_probs")
     B, _, h, w = heatmap_probs.shape
     probs = heatmap_probs.detach()
-    pooled = F.max_pool2d(probs, kernel_size=3, stride=1, padding=1)
+    pooled = F.max_pool2d(probs, kernel_size=nms_kernel, stride=1, padding=nms_kernel // 2)
     # Non-peaks get -inf so no threshold lets them through.
     peaks = torch.where(pooled == probs, probs, torch.full_like(probs, -math.inf)).reshape(B, h * w)
     scores, index = peaks.topk(min(top_k, h * w), dim=1)  # sorted, best first
@@ -113,6 +117,12 @@ def decode_heatmap(
     kps = keypoints[keep].split(counts)
     scs = scores[keep].split(counts)
     return [Detections(k, s) for k, s in zip(kps, scs, strict=True)]
+
+
+def check_nms_kernel(nms_kernel: Any) -> None:
+    """Raise :class:`ConfigError` unless ``nms_kernel`` is an odd integer ``>= 1``."""
+    if isinstance(nms_kernel, bool) or not isinstance(nms_kernel, int) or nms_kernel < 1 or nms_kernel % 2 == 0:
+        raise ConfigError(f"nms_kernel: expected an odd integer >= 1 (cells), got {nms_kernel!r}")
 
 
 # --------------------------------------------------------------------------- networks
@@ -199,6 +209,22 @@ class HeatmapDetector(nn.Module):
         head_channels: channels of the head's 3x3 conv.
         alpha, beta: focal-loss exponents (CornerNet: 2 and 4).
         normalize: apply ImageNet normalisation inside :meth:`forward`.
+        objectness_weight: ``0`` (default, the paper's detector) or the weight ``lambda`` of an
+            objectness branch: a second head of the same shape on the neck predicts, per heatmap
+            cell, whether the cell's centre pixel shows an object (``instance > 0`` at pixel
+            ``(j * s, i * s)``, :func:`graspkit.data.heatmaps.instance_at_cells`; table and empty
+            pixels are negatives). It is trained with the mean binary cross-entropy over all cells,
+            added to the focal loss as ``focal + lambda * BCE``. Every pixel of every image is a
+            label, so it is far denser supervision than the keypoint peaks, and it is what the
+            detector lacked: on the single-object protocol about half of the bundled detector's top 5
+            detections lay on the bare table.
+        objectness_power: ``gamma >= 0``: with the branch, a detection's score is
+            ``sigmoid(heatmap) * sigmoid(objectness) ** gamma`` (:meth:`score_map`), so peaks on cells
+            the branch calls table are demoted before NMS and top-k; ``0`` scores by the heatmap
+            alone (the branch then only shapes the shared features). Ignored without the branch.
+        nms_kernel: the peak-suppression window of :meth:`detect`, in cells (:func:`decode_heatmap`):
+            ``3`` is CenterNet's; ``1`` returns the best cells even when adjacent, so a small object
+            that has one or two 3 x 3 peaks still fills the ``top_k`` best detections.
     """
 
     consumes: ClassVar[tuple[str, ...]] = ("image",)
@@ -211,6 +237,13 @@ class HeatmapDetector(nn.Module):
         "head_channels": 256,
     }
     PAD_MULTIPLE: ClassVar[int] = 32
+    branch_options: ClassVar[tuple[str, ...]] = ("objectness_weight",)
+    """Options that only add the objectness branch (:func:`~graspkit.pipeline.checkpoint.load_component_weights`
+    lets ``train.init.detector`` differ in them: a detector trained without the branch is fine-tuned with it)."""
+    branch_prefixes: ClassVar[tuple[str, ...]] = ("objectness.",)
+    """State-dict prefixes of the branch's weights."""
+    inference_options: ClassVar[tuple[str, ...]] = ("objectness_power", "nms_kernel")
+    """Options that shape only the decoding, not the weights (``train.init`` may change them)."""
 
     def __init__(
         self,
@@ -222,9 +255,17 @@ class HeatmapDetector(nn.Module):
         beta: float = 4.0,
         normalize: bool = True,
         downsample: int = 1,
+        objectness_weight: float = 0.0,
+        objectness_power: float = 1.0,
+        nms_kernel: int = 3,
     ) -> None:
         super().__init__()
         check_stride(stride)
+        check_nms_kernel(nms_kernel)
+        self.nms_kernel = int(nms_kernel)
+        for key, value in (("objectness_weight", objectness_weight), ("objectness_power", objectness_power)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ConfigError(f"{key}: expected a finite number >= 0, got {value!r}")
         if downsample not in (1, 2) or isinstance(downsample, bool):
             raise ConfigError(f"downsample: must be 1 or 2, got {downsample!r}")
         self.downsample = int(downsample)
@@ -243,6 +284,15 @@ class HeatmapDetector(nn.Module):
             nn.Conv2d(head_channels, 1, 1),
         )
         nn.init.constant_(self.head[-1].bias, HEATMAP_PRIOR_BIAS)
+        self.objectness_weight = float(objectness_weight)
+        self.objectness_power = float(objectness_power)
+        self.objectness: nn.Module | None = None
+        if self.objectness_weight > 0:
+            self.objectness = nn.Sequential(
+                nn.Conv2d(neck_channels, head_channels, 3, padding=1),
+                nn.ReLU(inplace=True),
+                nn.Conv2d(head_channels, 1, 1),
+            )
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1), persistent=False)
 
@@ -252,7 +302,8 @@ class HeatmapDetector(nn.Module):
         Args:
             image: ``(B, 3, H, W)`` RGB floats in ``[0, 1]``, any ``H, W >= 1``.
         Returns:
-            ``{"heatmap": (B, 1, ceil(H / s), ceil(W / s)) logits}`` (apply a sigmoid for probabilities).
+            ``{"heatmap": (B, 1, ceil(H / s), ceil(W / s)) logits}`` (apply a sigmoid for
+            probabilities), plus ``"objectness"`` logits of the same shape with the objectness branch.
         """
         _check_image(image)
         H, W = image.shape[-2:]
@@ -264,22 +315,56 @@ class HeatmapDetector(nn.Module):
         all_feats = self.backbone(x)
         y = neck_forward([all_feats[i] for i in self.levels], self.lateral, self.fuse)
         h, w = heatmap_shape((H, W), self.stride)
-        return {"heatmap": self.head(y)[..., :h, :w]}
+        out = {"heatmap": self.head(y)[..., :h, :w]}
+        if self.objectness is not None:
+            out["objectness"] = self.objectness(y)[..., :h, :w]
+        return out
+
+    def score_map(self, outputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """Detection scores ``(B, 1, h, w)`` in ``[0, 1]`` from :meth:`forward`'s outputs:
+        ``sigmoid(heatmap)``, times ``sigmoid(objectness) ** objectness_power`` with the branch."""
+        probs = torch.sigmoid(outputs["heatmap"])
+        if self.objectness is not None and self.objectness_power > 0:
+            probs = probs * torch.sigmoid(outputs["objectness"]) ** self.objectness_power
+        return probs
 
     def loss(self, outputs: Mapping[str, torch.Tensor], batch: Mapping[str, Any]) -> torch.Tensor:
         """CornerNet focal loss of ``outputs["heatmap"]`` against ``batch["heatmap"]`` targets.
 
         ``batch["heatmap"]`` is ``(B, 1, ceil(H / s), ceil(W / s))`` in ``[0, 1]`` with peaks 1 (see
         :func:`graspkit.data.heatmaps.render_heatmap_targets`, which the dataset's ``heatmap`` item
-        is); an optional ``batch["heatmap_mask"]`` weights cells.
+        is); an optional ``batch["heatmap_mask"]`` weights cells. With the objectness branch,
+        ``objectness_weight`` times the mean binary cross-entropy of ``outputs["objectness"]``
+        against ``batch["instance"] (B, H, W)`` at the cell centres (object = ``instance > 0``) is
+        added (:meth:`loss_terms` has both terms).
         """
-        for key, src in (("heatmap", outputs), ("heatmap", batch)):
+        return sum(self.loss_terms(outputs, batch).values())  # type: ignore[return-value]
+
+    def loss_terms(self, outputs: Mapping[str, torch.Tensor], batch: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+        """The weighted terms of :meth:`loss`: ``{"focal"}``, plus ``{"objectness"}`` with the branch."""
+        needed = [("heatmap", outputs), ("heatmap", batch)]
+        if self.objectness is not None:
+            needed += [("objectness", outputs), ("instance", batch)]
+        for key, src in needed:
             if key not in src:
                 who = "outputs" if src is outputs else "batch"
                 raise FieldError(f"{who}: missing field {key!r} (have {sorted(src)})")
-        return focal_loss(
-            outputs["heatmap"], batch["heatmap"], alpha=self.alpha, beta=self.beta, mask=batch.get("heatmap_mask")
-        )
+        mask = batch.get("heatmap_mask")
+        terms = {"focal": focal_loss(outputs["heatmap"], batch["heatmap"], alpha=self.alpha, beta=self.beta, mask=mask)}
+        if self.objectness is not None:
+            obj = outputs["objectness"]
+            inst = torch.as_tensor(batch["instance"]).to(obj.device)
+            if inst.ndim != 3 or inst.shape[0] != obj.shape[0]:
+                raise ShapeError(f"batch['instance']: expected shape ({obj.shape[0]}, H, W), got {tuple(inst.shape)}")
+            target = (instance_at_cells(inst, self.stride) > 0)[:, None].to(obj.dtype)
+            if tuple(target.shape) != tuple(obj.shape):
+                raise ShapeError(
+                    f"batch['instance']: its cells {tuple(target.shape[-2:])} at stride {self.stride} do not match the "
+                    f"heatmap's {tuple(obj.shape[-2:])}"
+                )
+            bce = F.binary_cross_entropy_with_logits(obj, target)
+            terms["objectness"] = self.objectness_weight * bce
+        return terms
 
     @torch.no_grad()
     def detect(self, image: torch.Tensor, *, top_k: int = 100, threshold: float = 0.1) -> list[Detections]:
@@ -294,10 +379,10 @@ class HeatmapDetector(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            logits = self.forward(image)["heatmap"]
+            probs = self.score_map(self.forward(image))
         finally:
             self.train(was_training)
-        return decode_heatmap(torch.sigmoid(logits), top_k=top_k, threshold=threshold, stride=self.stride)
+        return decode_heatmap(probs, top_k=top_k, threshold=threshold, stride=self.stride, nms_kernel=self.nms_kernel)
 
 
 def _check_image(image: torch.Tensor) -> None:

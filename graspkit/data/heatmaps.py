@@ -44,6 +44,7 @@ __all__ = [
     "cell_to_pixel",
     "check_stride",
     "heatmap_shape",
+    "instance_at_cells",
     "nearest_cells",
     "pixel_to_cell",
     "render_heatmap_targets",
@@ -121,6 +122,31 @@ def nearest_cells(uv: Array, stride: int, heatmap_size: Sequence[int]) -> tuple[
     nearest = xp.floor(cell + 0.5)
     nearest = xp.stack([xp.clip(nearest[..., 0], 0, w - 1), xp.clip(nearest[..., 1], 0, h - 1)], axis=-1)
     return xp.astype(nearest, xp.int64), cell - nearest
+
+
+def instance_at_cells(instance: torch.Tensor, stride: int) -> torch.Tensor:
+    """The instance id of every cell's centre pixel: ``instance[..., ::s, ::s]``.
+
+    Cell ``(i, j)`` is centred on pixel ``(u, v) = (j * s, i * s)`` (module docstring), so this
+    samples the id map exactly there; a ``(H, W)`` map gives ``(ceil(H / s), ceil(W / s))`` cells,
+    the heatmap's shape. Ids keep their meaning (``-1`` nothing, ``0`` table, ``k`` object ``k - 1``;
+    ``> 0`` is "an object"). The detector's objectness target and the dense head's object weights
+    both read the instance map through this function.
+
+    Args:
+        instance: ``(..., H, W)`` integer instance ids.
+        stride: the heatmap's output stride ``s`` in pixels.
+    Returns:
+        ``(..., ceil(H / s), ceil(W / s))`` ids (a view of ``instance``).
+    Raises:
+        ConfigError: a bad ``stride``. ShapeError: fewer than 2 dimensions. FieldError: not integers.
+    """
+    check_stride(stride)
+    if instance.ndim < 2:
+        raise ShapeError(f"instance: expected shape (..., H, W), got {tuple(instance.shape)}")
+    if instance.is_floating_point() or instance.dtype == torch.bool:
+        raise FieldError(f"instance: expected integer ids, got dtype {instance.dtype}")
+    return instance[..., ::stride, ::stride]
 
 
 def as_keypoint_mask(mask: Array, shape: tuple[int, ...], name: str) -> torch.Tensor:

@@ -391,6 +391,7 @@ def load_monograsp_method(
     device: str = "cpu",
     top_k: int | None = None,
     score_threshold: float | None = None,
+    nms_kernel: int | None = None,
 ) -> PipelineMethod:
     """A trained MonoGraspNet pipeline as a method, optionally with stages from ground truth.
 
@@ -400,7 +401,7 @@ def load_monograsp_method(
             comparison column: ``"<name>[normal_source=<source>]"``,
             ``"<name>[detector=oracle,oracle_fields=d+w]"``, or for a ladder rung
             ``"<name>[gt=all]"`` / ``"<name>[learned=<stage>]"`` / ``"<name>[learned=all]"``; the
-            selection options (``collision_check``, ``score_threshold``, ``top_k``) are appended.
+            selection options (``collision_check``, ``score_threshold``, ``top_k``, ``nms_kernel``) are appended.
         normal_source: ``None`` keeps the checkpoint's normal source; a registered name replaces
             it by a freshly built one, which must have no trainable weights (``oracle``,
             ``from_depth``, ``none``): the pipeline is recomposed, so a head that does not fit the
@@ -419,6 +420,9 @@ def load_monograsp_method(
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.
         top_k, score_threshold: override the pipeline's detection settings when given.
+        nms_kernel: override the learned detector's peak-suppression window (cells,
+            :func:`graspkit.components.detectors.decode_heatmap`); the oracle detector (a ladder's
+            ground-truth rungs) has none and ignores it; a learned detector without one is a ConfigError.
 
     Raises:
         ConfigError: no checkpoint, a checkpoint that does not fit the request, ``ladder`` with
@@ -505,18 +509,31 @@ def load_monograsp_method(
         pipeline.top_k = int(top_k)
     if score_threshold is not None:
         pipeline.score_threshold = float(score_threshold)
+    if nms_kernel is not None:
+        from graspkit.components.detectors import check_nms_kernel
+
+        check_nms_kernel(nms_kernel)
+        if hasattr(pipeline.detector, "nms_kernel"):
+            pipeline.detector.nms_kernel = int(nms_kernel)
+        elif not _weightless(pipeline.detector):  # the oracle detector suppresses nothing: nothing to set
+            raise ConfigError(
+                f"method {name!r}: nms_kernel={nms_kernel} needs a heatmap detector; this pipeline's detector is "
+                f"{type(pipeline.detector).__name__}"
+            )
     uses_labels = "keypoints" in getattr(pipeline.detector, "consumes", ()) or bool(oracle_fields)
     labels = GroundTruthLabels(pipeline.representation, pipeline.gripper) if uses_labels else None
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
             "normal_source_override": normal_source, "detector_override": detector,
             "oracle_fields": oracle_fields, "oracle_radius": oracle_radius,
             "collision_check": pipeline.collision_check, "top_k": pipeline.top_k,
-            "score_threshold": pipeline.score_threshold}  # fmt: skip
+            "score_threshold": pipeline.score_threshold,
+            "nms_kernel": getattr(pipeline.detector, "nms_kernel", None)}  # fmt: skip
     if labels is not None:
         info["labels"] = labels.describe()
     lever = [f"collision_check={collision_check}"] if collision_check is not None else []
     lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
     lever += [f"top_k={top_k}"] if top_k is not None else []
+    lever += [f"nms_kernel={nms_kernel}"] if nms_kernel is not None else []
     if ladder_info is not None:
         ladder_info["variant"] = ",".join(lever)
         info["ladder"] = ladder_info

@@ -428,6 +428,11 @@ def load_component_weights(
     compared with the saved config's when given), and every weight must fit (strict). Options the
     component declares in ``loss_options`` (those that shape only its training loss, e.g. the dense
     head's ``near_radius``) may differ: fine-tuning with another loss starts from the same weights.
+    Options it declares in ``branch_options`` (those that add or remove an auxiliary branch, e.g.
+    the heatmap detector's objectness branch) may differ too: every weight outside the branches'
+    modules (``branch_prefixes``) must still fit exactly; a branch this pipeline has and the saved
+    one lacks keeps its fresh initialisation, and a saved branch this pipeline lacks is not loaded.
+    Options in ``inference_options`` (decoding only, e.g. the detector's ``nms_kernel``) may differ.
 
     Returns:
         the model directory the weights came from.
@@ -441,7 +446,9 @@ def load_component_weights(
     doc = read_config(directory)
     saved = (doc.get("pipeline") or {}).get(slot)
     mine = None if expected is None else dict(expected)
-    loss_only = tuple(getattr(getattr(pipeline, slot, None), "loss_options", ()))
+    component = getattr(pipeline, slot, None)
+    kinds = ("loss_options", "branch_options", "inference_options")
+    loss_only = tuple(name for kind in kinds for name in getattr(component, kind, ()))
     if mine is not None and _without_options(saved, loss_only) != _without_options(mine, loss_only):
         raise CheckpointConfigError(
             f"init.{slot}={checkpoint_dir}: its {slot} is {saved}, this pipeline's is {mine}; weights of another "
@@ -451,7 +458,12 @@ def load_component_weights(
     prefix = f"{slot}."
     state = {k[len(prefix) :]: v for k, v in weights.items() if k.startswith(prefix)}
     module = getattr(pipeline, slot)
-    device = next((t.device for t in module.state_dict().values()), "cpu")
+    own = module.state_dict()
+    device = next((t.device for t in own.values()), "cpu")
+    prefixes = tuple(getattr(module, "branch_prefixes", ()))
+    if prefixes:  # a branch present on one side only: keep this module's initialisation / drop the saved one
+        state = {k: v for k, v in state.items() if k in own or not k.startswith(prefixes)}
+        state |= {k: v for k, v in own.items() if k.startswith(prefixes) and k not in state}
     load_state_dict_strict(module, {k: v.to(device) for k, v in state.items()}, f"{directory / WEIGHTS_FILE} [{slot}]")
     return directory
 

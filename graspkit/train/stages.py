@@ -94,8 +94,18 @@ class DetectorStage(Stage):
     def losses(self, batch: Batch, forward: nn.Module, generator: torch.Generator, *, n_steps: int | None = None
                ) -> Iterator[StepOutput]:  # fmt: skip
         out = forward(batch["image"])
-        loss = self.module.loss(out, batch)
-        yield loss, {"loss": loss.detach()}, int(batch["image"].shape[0])
+        terms_fn = getattr(self.module, "loss_terms", None)
+        if terms_fn is None:
+            loss = self.module.loss(out, batch)
+            yield loss, {"loss": loss.detach()}, int(batch["image"].shape[0])
+            return
+        terms = terms_fn(out, batch)
+        loss = sum(terms.values())
+        logged = {
+            "loss": loss.detach(),
+            **({f"loss_{n}": v.detach() for n, v in terms.items()} if len(terms) > 1 else {}),
+        }
+        yield loss, logged, int(batch["image"].shape[0])
 
 
 class NormalsStage(Stage):

@@ -265,3 +265,38 @@ def test_near_terms_match_a_cell_by_cell_reference():
     assert "near_w" not in _head().loss_terms(out, {}, plane, kp, bidx, targets, torch.ones(4))
     far = head.near_terms(out, {"instance": instance}, kp + 500.0, bidx, targets)
     assert {k: float(v) for k, v in far.items()} == {"near_w": 0.0, "near_phi": 0.0, "near_n_x": 0.0}
+
+
+def test_contact_depth_map_is_read_at_keypoints_and_the_dense_map_elsewhere():
+    """With contact_depth the head has a second depth map: keypoints read it (and its keypoint term
+    trains it), the dense term and a dense-only reading use the dense map; off by default."""
+    from graspkit.components.dense import CONTACT_SUFFIX
+
+    plain = _head()
+    assert not any(k.startswith("contact.") for k in plain.state_dict())
+    head = _head(contact_depth=True).eval()
+    K, T, plane = _plane(1, 64, 96)
+    out = head(torch.rand(1, 3, 64, 96), plane)
+    assert set(out) == {"d", "w", "phi", "n_x", "d" + CONTACT_SUFFIX}
+    assert out["d_contact"].shape == out["d"].shape == (1, 16, 24)
+    assert float(out["d_contact"].max()) <= 0.0  # the same ratio parameterisation: never behind the table
+    kp = torch.tensor([[8.0, 12.0]])  # exactly on cell (3, 2)
+    at = plane_depth_at_keypoints({"K": K, "T_base_from_cam": T}, kp, torch.tensor([0]))
+    d = head.at_pixels(out, kp, torch.tensor([0]), at)["d"]
+    assert float(d) == pytest.approx(float(at * torch.exp(out["d_contact"][0, 3, 2])), rel=1e-6)
+    dense = head.at_pixels({"d": out["d"]}, kp, torch.tensor([0]), at, fields=("d",))["d"]
+    assert float(dense) == pytest.approx(float(at * torch.exp(out["d"][0, 3, 2])), rel=1e-6)
+    # gradients: the keypoint term reaches only the contact branch's output, the dense term only the dense one
+    head.train()
+    out = head(torch.rand(1, 3, 64, 96), plane)
+    out = {k: v.detach().requires_grad_(True) for k, v in out.items()}
+    batch = {"depth": plane * 0.8}
+    targets = {"d": at * 0.7, "w": torch.tensor([0.03]), "phi": torch.tensor([1.0]), "n_x": torch.tensor([[1.0, 0, 0]])}
+    terms = head.loss_terms(out, batch, plane, kp, torch.tensor([0]), targets, at)
+    terms["d"].backward(retain_graph=True)
+    assert out["d"].grad is None and float(out["d_contact"].grad.abs().sum()) > 0
+    out["d_contact"].grad = None
+    terms["dense_depth"].backward()
+    assert out["d_contact"].grad is None and float(out["d"].grad.abs().sum()) > 0
+    with pytest.raises(FieldError, match="contact_depth"):
+        _head(contact_depth=1)

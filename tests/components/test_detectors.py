@@ -36,10 +36,11 @@ def detector() -> HeatmapDetector:
 
 
 # --------------------------------------------------------------------------- decoding
-def decode_naive(probs: torch.Tensor, top_k: int, threshold: float, stride: int) -> list[list[tuple]]:
-    """Per-cell loops: a peak is >= all its 3x3 neighbours; sort by score, take top_k, threshold."""
+def decode_naive(probs: torch.Tensor, top_k: int, threshold: float, stride: int, k: int = 3) -> list[list[tuple]]:
+    """Per-cell loops: a peak is >= all its k x k neighbours; sort by score, take top_k, threshold."""
     out = []
     _, _, h, w = probs.shape
+    r = k // 2
     for b in range(probs.shape[0]):
         peaks = []
         for i in range(h):
@@ -47,8 +48,8 @@ def decode_naive(probs: torch.Tensor, top_k: int, threshold: float, stride: int)
                 v = float(probs[b, 0, i, j])
                 nbrs = [
                     float(probs[b, 0, a, c])
-                    for a in range(max(i - 1, 0), min(i + 2, h))
-                    for c in range(max(j - 1, 0), min(j + 2, w))
+                    for a in range(max(i - r, 0), min(i + r + 1, h))
+                    for c in range(max(j - r, 0), min(j + r + 1, w))
                 ]
                 if v >= max(nbrs):
                     peaks.append((v, j * stride, i * stride))
@@ -85,6 +86,29 @@ def test_decode_matches_naive_reference_batched(seed):
         assert det.keypoints.tolist() == [[p[1], p[2]] for p in r]
         assert det.keypoints.dtype == torch.float64
     assert len(dets[1]) == 0 and dets[1].keypoints.shape == (0, 2)
+
+
+@pytest.mark.parametrize(("seed", "k"), [(0, 1), (1, 1), (2, 5), (3, 7)])
+def test_decode_with_other_nms_windows_matches_the_naive_reference(seed, k):
+    """k = 1 keeps every cell (the top_k best, adjacent ones included); wider windows suppress more."""
+    g = torch.Generator().manual_seed(seed)
+    probs = torch.rand(2, 1, 9, 11, generator=g, dtype=torch.float64)
+    dets = decode_heatmap(probs, top_k=12, threshold=0.3, stride=8, nms_kernel=k)
+    for det, r in zip(dets, decode_naive(probs, 12, 0.3, 8, k), strict=True):
+        assert det.scores.tolist() == [p[0] for p in r]
+        assert det.keypoints.tolist() == [[p[1], p[2]] for p in r]
+    if k == 1:  # exactly the 12 best cells of each image above the threshold
+        best = probs.reshape(2, -1).topk(12, dim=1).values
+        for det, b in zip(dets, best, strict=True):
+            assert det.scores.tolist() == [v for v in b.tolist() if v >= 0.3]
+    blob = render_heatmap_targets(torch.tensor([[[20.0, 16.0]]]), torch.ones(1, 1, dtype=torch.bool), (64, 96), 4)
+    assert len(decode_heatmap(blob, top_k=9, threshold=0.05, stride=4)[0]) == 1
+    assert len(decode_heatmap(blob, top_k=9, threshold=0.05, stride=4, nms_kernel=1)[0]) == 9
+    for bad in (0, 2, -3, 1.0, True):
+        with pytest.raises(ConfigError, match="nms_kernel"):
+            decode_heatmap(blob, nms_kernel=bad)
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8, nms_kernel=1)
+    assert det.nms_kernel == 1 and len(det.detect(torch.rand(1, 3, 32, 32), top_k=20, threshold=0.0)[0]) == 20
 
 
 def test_render_then_decode_round_trip_on_cell_centres():
@@ -256,3 +280,98 @@ def test_plugin_registers_factories_with_json_able_keyword_defaults():
         json.dumps({p.name: p.default for p in params})
     built = registry.create("detector", "heatmap", backbone="resnet18", stride=8, neck_channels=8, head_channels=8)
     assert isinstance(built, HeatmapDetector) and built.stride == 8
+
+
+# --------------------------------------------------------------------------- objectness branch
+def test_objectness_loss_is_focal_plus_weighted_bce_at_cell_centres():
+    """The branch's term, computed by hand: BCE of its logits against instance > 0 read at pixel
+    (j s, i s) of every cell (table 0 and nothing -1 are negatives), times the weight."""
+    torch.manual_seed(0)
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8, objectness_weight=0.5)
+    H, W = 32, 40
+    instance = torch.zeros(1, H, W, dtype=torch.int64)
+    instance[0, :, :3] = -1
+    instance[0, 8:17, 12:21] = 2  # object 1 covers the cell centres rows 8..16, columns 12..20
+    out = det(torch.rand(1, 3, H, W))
+    assert out["objectness"].shape == out["heatmap"].shape == (1, 1, 8, 10)
+    kp = torch.tensor([[[13.0, 9.0]]])
+    batch = {"heatmap": render_heatmap_targets(kp, torch.ones(1, 1, dtype=torch.bool), (H, W), 4), "instance": instance}
+    terms = det.loss_terms(out, batch)
+    target = torch.zeros(1, 1, 8, 10)
+    target[0, 0, 2:5, 3:6] = 1.0  # cells i = 2..4 (rows 8, 12, 16), j = 3..5 (columns 12, 16, 20)
+    x = out["objectness"].detach()
+    p = torch.sigmoid(x.double())
+    bce = -(target * torch.log(p) + (1 - target) * torch.log1p(-p)).mean()
+    assert float(terms["objectness"].detach()) == pytest.approx(0.5 * float(bce), rel=1e-5)
+    focal = focal_loss_of(out["heatmap"], batch["heatmap"]).detach()
+    assert float(terms["focal"].detach()) == pytest.approx(float(focal), rel=1e-6)
+    total = det.loss(out, batch).detach()
+    assert float(total) == pytest.approx(float((terms["focal"] + terms["objectness"]).detach()), rel=1e-6)
+    # the default detector has no branch, no extra output and the plain focal loss
+    plain = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8)
+    assert plain.objectness is None and set(plain(torch.rand(1, 3, H, W))) == {"heatmap"}
+    assert not any(k.startswith("objectness") for k in plain.state_dict())
+    with pytest.raises(FieldError, match="instance"):
+        det.loss_terms(out, {"heatmap": batch["heatmap"]})
+
+
+def focal_loss_of(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    from graspkit.components.losses import focal_loss
+
+    return focal_loss(logits, target)
+
+
+@pytest.mark.parametrize("power", [0.0, 1.0, 2.5])
+def test_objectness_score_is_heatmap_times_objectness_to_the_power(power):
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8, objectness_weight=1.0,
+                          objectness_power=power)  # fmt: skip
+    heat = torch.tensor([[[[0.0, 2.0], [-1.0, 3.0]]]])
+    obj = torch.tensor([[[[4.0, -3.0], [0.5, 0.0]]]])
+    got = det.score_map({"heatmap": heat, "objectness": obj})
+    want = torch.sigmoid(heat) * torch.sigmoid(obj) ** power
+    assert torch.allclose(got, want, rtol=0, atol=1e-7)
+    assert torch.allclose(det.score_map({"heatmap": heat, "objectness": obj}), want)
+
+
+def test_objectness_demotes_a_heatmap_peak_on_the_table():
+    """Two equal heatmap peaks, one on a cell the branch calls object and one it calls table: with
+    the branch the object's peak ranks first and the table's falls below the threshold."""
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8, objectness_weight=1.0)
+    heat = torch.full((1, 1, 6, 6), -6.0)
+    heat[0, 0, 1, 1] = heat[0, 0, 4, 4] = 3.0
+    obj = torch.full((1, 1, 6, 6), -5.0)
+    obj[0, 0, 4, 4] = 5.0
+    (found,) = decode_heatmap(det.score_map({"heatmap": heat, "objectness": obj}), top_k=5, threshold=0.1, stride=4)
+    assert found.keypoints.tolist() == [[16.0, 16.0]]
+    (both,) = decode_heatmap(torch.sigmoid(heat), top_k=5, threshold=0.1, stride=4)
+    assert len(both) == 2
+
+
+def test_objectness_branch_learns_the_object_mask_and_options_are_checked():
+    torch.manual_seed(0)
+    H, W = 48, 64
+    instance = torch.zeros(2, H, W, dtype=torch.int64)
+    instance[0, 8:30, 10:34] = 1
+    instance[1, 20:44, 30:60] = 1
+    image = torch.rand(2, 3, H, W) * 0.2
+    image[:, 1] += 0.7 * (instance > 0)  # a green object on a dark table
+    det = HeatmapDetector(backbone="resnet18", stride=4, neck_channels=16, head_channels=16, objectness_weight=1.0)
+    empty = torch.zeros(2, 0, 2)
+    batch = {
+        "heatmap": render_heatmap_targets(empty, torch.zeros(2, 0, dtype=torch.bool), (H, W), 4),
+        "instance": instance,
+    }
+    opt = torch.optim.Adam(det.parameters(), lr=3e-3)
+    for _ in range(40):
+        loss = det.loss(det(image), batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    det.eval()
+    with torch.no_grad():
+        prob = torch.sigmoid(det(image)["objectness"])[:, 0]
+    target = instance[:, ::4, ::4] > 0
+    assert ((prob > 0.5) == target).float().mean() > 0.95
+    for bad in ({"objectness_weight": -1.0}, {"objectness_power": float("nan")}, {"objectness_weight": True}):
+        with pytest.raises(ConfigError):
+            HeatmapDetector(backbone="resnet18", stride=4, neck_channels=8, head_channels=8, **bad)

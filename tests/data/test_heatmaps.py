@@ -19,6 +19,7 @@ from graspkit.data.heatmaps import (
     as_keypoint_mask,
     cell_to_pixel,
     heatmap_shape,
+    instance_at_cells,
     nearest_cells,
     pixel_to_cell,
     render_heatmap_targets,
@@ -202,3 +203,26 @@ def test_docstring_examples():
     import graspkit.data.heatmaps as mod
 
     assert doctest.testmod(mod).failed == 0
+
+
+@settings(max_examples=30, deadline=None)
+@given(s=st.integers(1, 9), H=st.integers(1, 40), W=st.integers(1, 40), seed=st.integers(0, 2**16))
+def test_instance_at_cells_reads_each_cells_centre_pixel(s, H, W, seed):
+    """Cell (i, j) takes the id of pixel (u, v) = (j s, i s); the grid is the heatmap's."""
+    ids = torch.randint(-1, 4, (2, H, W), generator=torch.Generator().manual_seed(seed))
+    cells = instance_at_cells(ids, s)
+    assert tuple(cells.shape) == (2, *heatmap_shape((H, W), s))
+    for i in range(cells.shape[1]):
+        for j in range(cells.shape[2]):
+            assert torch.equal(cells[:, i, j], ids[:, i * s, j * s])
+    centres = cell_to_pixel(torch.tensor([[float(cells.shape[2] - 1), float(cells.shape[1] - 1)]]), s)[0]
+    assert centres[0] <= W - 1 and centres[1] <= H - 1  # the last cell's centre is inside the image
+
+
+def test_instance_at_cells_rejects_bad_input():
+    with pytest.raises(ShapeError):
+        instance_at_cells(torch.zeros(5, dtype=torch.int64), 4)
+    with pytest.raises(FieldError):
+        instance_at_cells(torch.zeros(4, 4), 2)
+    with pytest.raises(ConfigError):
+        instance_at_cells(torch.zeros(4, 4, dtype=torch.int64), 0)

@@ -69,6 +69,45 @@ def test_init_copies_one_component_and_checks_it_is_the_same(dense_run, tiny_con
                                expected=widened.pipeline_config().model_dump(mode="json")["head"])  # fmt: skip
 
 
+def test_init_adds_or_drops_the_detectors_objectness_branch(dense_run, tiny_config, tmp_path):
+    """A detector trained without the objectness branch initialises one with it: every shared weight
+    is copied, the branch keeps its fresh initialisation; and back, the branch is not loaded."""
+    from safetensors.torch import load_file
+
+    from graspkit.pipeline import GraspPipeline
+
+    out, _, _ = dense_run
+    saved = load_file(str(out / "model" / "weights.safetensors"))
+    conf = tiny_config(None, "head=dense", "normal_source=none", "detector.options.objectness_weight=1.0")
+    torch.manual_seed(3)
+    pipe = GraspPipeline.from_config(conf.pipeline_config())
+    fresh = {k: v.clone() for k, v in pipe.detector.objectness.state_dict().items()}
+    load_component_weights(pipe, "detector", out, expected=conf.pipeline_config().model_dump(mode="json")["detector"])
+    state = pipe.detector.state_dict()
+    shared = [k for k in state if not k.startswith("objectness.")]
+    assert shared and all(torch.equal(state[k], saved[f"detector.{k}"]) for k in shared)
+    assert all(torch.equal(v, fresh[k]) for k, v in pipe.detector.objectness.state_dict().items())
+    # a detector with the branch, saved, initialises one without it (the branch is not loaded)
+    from graspkit.pipeline.checkpoint import config_document, save_model
+
+    with_branch = save_model(
+        tmp_path / "with_branch", pipe, config_document(conf.pipeline_config().model_dump(mode="json"), None)
+    )
+    plain = tiny_config(None, "head=dense", "normal_source=none")
+    back = GraspPipeline.from_config(plain.pipeline_config())
+    load_component_weights(
+        back, "detector", with_branch, expected=plain.pipeline_config().model_dump(mode="json")["detector"]
+    )
+    assert back.detector.objectness is None
+    assert all(torch.equal(v, state[k]) for k, v in back.detector.state_dict().items())
+    # other options still do not transfer, with or without the branch
+    other = tiny_config(None, "head=dense", "normal_source=none", "detector.options.objectness_weight=1.0",
+                        "detector.options.head_channels=8")  # fmt: skip
+    with pytest.raises(CheckpointConfigError, match="do not transfer"):
+        load_component_weights(GraspPipeline.from_config(other.pipeline_config()), "detector", out,
+                               expected=other.pipeline_config().model_dump(mode="json")["detector"])  # fmt: skip
+
+
 def test_augmentation_is_seeded_photometric_and_off_by_default():
     image = torch.rand(3, 3, 8, 10, generator=torch.Generator().manual_seed(0))
     assert augment_images(image, AugmentConfig(), torch.Generator()) is image
