@@ -74,15 +74,17 @@ def render_protocol_images(overrides: list[str]) -> list[dict[str, Any]]:
 
 
 def placement(
-    checkpoint: str, images: list[dict[str, Any]], k: int, threshold: float | None = None
+    checkpoint: str, images: list[dict[str, Any]], k: int, threshold: float | None = None, nms_kernel: int | None = None
 ) -> dict[str, dict[str, float]]:
     """Per material class (and ``overall``): ``top1``, ``topk`` on-object shares and ``dets``
-    (``threshold``: instead of the pipeline's ``score_threshold``)."""
+    (``threshold``, ``nms_kernel``: instead of the pipeline's ``score_threshold`` / the detector's window)."""
     from graspkit.bundled import resolve
     from graspkit.pipeline.checkpoint import load_pipeline
 
     name = {"bundled": "model", "bundled_no_normals": "model_no_normals"}.get(checkpoint)
     pipe = load_pipeline(resolve("bundled", name) if name else checkpoint).eval()
+    if nms_kernel is not None:
+        pipe.detector.nms_kernel = int(nms_kernel)
     rows: dict[str, list[tuple[float, float, float]]] = {}
     for im in images:
         rgb = torch.from_numpy(im["rgb"].astype(np.float32) / 255.0).permute(2, 0, 1)[None]
@@ -114,21 +116,31 @@ def main() -> None:
         default=[None],
         help="detection score thresholds to try (default: each pipeline's score_threshold)",
     )
+    ap.add_argument(
+        "--nms-kernel",
+        type=int,
+        nargs="*",
+        default=[None],
+        help="NMS windows (cells) to try (default: each detector's own)",
+    )
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     images = render_protocol_images(overrides)
     print(f"{len(images)} single-protocol images ({' '.join(overrides) or 'default protocol'})\n")
-    print(f"| checkpoint | threshold | class | images | top-1 on object | top-{args.k} on object | dets per image |")
-    print("|---|---|---|---|---|---|---|")
+    head = f"| checkpoint | threshold | NMS window | class | images | top-1 on object | top-{args.k} on object | dets |"
+    print(head + "\n" + "|---" * 8 + "|")
     for ckpt in args.checkpoints:
         for thr in args.threshold:
-            res = placement(ckpt, images, args.k, thr)
-            for c in ("overall", "normal", "transparent", "reflective"):
-                if c in res:
-                    r = res[c]
-                    t = "pipeline's" if thr is None else f"{thr:g}"
-                    print(f"| {ckpt} | {t} | {c} | {r['n']} | {r['top1']:.3f} | {r['topk']:.3f} | {r['dets']:.1f} |")
+            for nms in args.nms_kernel:
+                res = placement(ckpt, images, args.k, thr, nms)
+                t = "pipeline's" if thr is None else f"{thr:g}"
+                n = "detector's" if nms is None else str(nms)
+                for c in ("overall", "normal", "transparent", "reflective"):
+                    if c in res:
+                        r = res[c]
+                        cells = f"{r['n']} | {r['top1']:.3f} | {r['topk']:.3f} | {r['dets']:.1f}"
+                        print(f"| {ckpt} | {t} | {n} | {c} | {cells} |")
 
 
 if __name__ == "__main__":

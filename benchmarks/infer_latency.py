@@ -8,6 +8,7 @@ paper configurations (untrained weights: the timing does not depend on them) and
     python benchmarks/infer_latency.py --configs default --repeats 5 --threads 2
     python benchmarks/infer_latency.py --device cuda            # on a GPU
     python benchmarks/infer_latency.py --configs bundled --contiguous   # NCHW (the default is channels_last)
+    python benchmarks/infer_latency.py --configs bundled,runs/final_nn   # a saved pipeline directory too
 
 Configurations:
     * ``default``: heatmap detector on ResNet-18 (stride 4), learned normals on ResNet-18, DWA head
@@ -84,13 +85,20 @@ def pipeline_config(name: str, top_k: int, paper_normal_backbone: str) -> Pipeli
 BUNDLED = {"bundled": "model", "bundled_no_normals": "model_no_normals"}
 
 
+def is_checkpoint(name: str) -> bool:
+    """Whether ``name`` is a saved pipeline directory (a run or its ``model/``), timed like the bundled ones."""
+    from pathlib import Path
+
+    return (Path(name) / "config.json").is_file() or (Path(name) / "model" / "config.json").is_file()
+
+
 def build_pipeline(name: str, top_k: int, paper_normal_backbone: str) -> GraspPipeline:
     """A configuration of the module docstring; every one detects exactly ``top_k`` keypoints."""
-    if name in BUNDLED:
+    if name in BUNDLED or is_checkpoint(name):
         from graspkit.bundled import resolve
         from graspkit.train import load_pipeline
 
-        pipeline = load_pipeline(resolve("bundled", BUNDLED[name]))
+        pipeline = load_pipeline(resolve("bundled", BUNDLED[name]) if name in BUNDLED else name)
         pipeline.top_k, pipeline.score_threshold = top_k, 0.0
         return pipeline
     return GraspPipeline.from_config(pipeline_config(name, top_k, paper_normal_backbone))
@@ -163,7 +171,7 @@ def main() -> None:
         n_params = sum(p.numel() for p in pipeline.parameters()) / 1e6
         print(f"{name}: built in {built:.1f} s, {n_params:.1f} M parameters", flush=True)
         for H, W in sizes:
-            inp = (bundled_input(H, W) if name in BUNDLED else None) or synthetic_input(H, W)
+            inp = (bundled_input(H, W) if name in BUNDLED or is_checkpoint(name) else None) or synthetic_input(H, W)
             ms, k = measure(pipeline, inp, device, args.warmup, args.repeats)
             rows.append([name, f"{H}x{W} ({inp.name})", str(k), *(f"{ms[key]:.1f}" for _, key in STAGE_COLUMNS)])
             print(f"  {H}x{W}: total {ms['total']:.1f} ms", flush=True)

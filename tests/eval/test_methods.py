@@ -361,3 +361,16 @@ def test_selection_options_name_their_column(oracle_normals_checkpoint):
     assert plain.name == "monograsp[collision_check=table+cloud]" and plain.labels is None
     with pytest.raises(ConfigError, match="collision_check"):
         load_monograsp_method(oracle_normals_checkpoint, collision_check="walls")
+
+
+def test_the_nms_window_is_a_method_option(oracle_normals_checkpoint):
+    """nms_kernel sets the learned detector's window and names the column; the oracle detector of a
+    ground-truth rung has no window and keeps its labels; a bad window is a ConfigError."""
+    m = load_monograsp_method(oracle_normals_checkpoint, nms_kernel=1)
+    assert m.name == "monograsp[nms_kernel=1]" and m.pipeline.detector.nms_kernel == 1
+    assert m.describe()["nms_kernel"] == 1
+    assert load_monograsp_method(oracle_normals_checkpoint).pipeline.detector.nms_kernel == 3
+    rung = load_monograsp_method(oracle_normals_checkpoint, ladder="ground_truth", nms_kernel=1)
+    assert rung.name == "monograsp[gt=all,nms_kernel=1]" and not hasattr(rung.pipeline.detector, "nms_kernel")
+    with pytest.raises(ConfigError, match="nms_kernel"):
+        load_monograsp_method(oracle_normals_checkpoint, nms_kernel=2)
