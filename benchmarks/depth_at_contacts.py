@@ -53,15 +53,14 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    from graspkit.bundled import resolve
+    from graspkit.bundled import resolve_checkpoint
     from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
 
     pipe = None
     if args.checkpoint:
         from graspkit.pipeline.checkpoint import load_pipeline
 
-        name = {"bundled": "model", "bundled_no_normals": "model_no_normals"}.get(args.checkpoint)
-        pipe = load_pipeline(resolve("bundled", name) if name else args.checkpoint).eval()
+        pipe = load_pipeline(resolve_checkpoint(args.checkpoint)).eval()
     ds = GraspSceneDataset(args.root, representation=pipe.representation if pipe else "monograsp")
     s = args.stride
     rows: dict[str, list[np.ndarray]] = {}

@@ -78,11 +78,10 @@ def placement(
 ) -> dict[str, dict[str, float]]:
     """Per material class (and ``overall``): ``top1``, ``topk`` on-object shares and ``dets``
     (``threshold``, ``nms_kernel``: instead of the pipeline's ``score_threshold`` / the detector's window)."""
-    from graspkit.bundled import resolve
+    from graspkit.bundled import resolve_checkpoint
     from graspkit.pipeline.checkpoint import load_pipeline
 
-    name = {"bundled": "model", "bundled_no_normals": "model_no_normals"}.get(checkpoint)
-    pipe = load_pipeline(resolve("bundled", name) if name else checkpoint).eval()
+    pipe = load_pipeline(resolve_checkpoint(checkpoint)).eval()
     if nms_kernel is not None:
         pipe.detector.nms_kernel = int(nms_kernel)
     rows: dict[str, list[tuple[float, float, float]]] = {}

@@ -38,6 +38,7 @@ import time
 import numpy as np
 import torch
 
+from graspkit.bundled import CHECKPOINT_NAMES as BUNDLED
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
 from graspkit.infer.timing import timed_predict
@@ -82,9 +83,6 @@ def pipeline_config(name: str, top_k: int, paper_normal_backbone: str) -> Pipeli
     raise SystemExit(f"unknown configuration {name!r} (default, paper)")
 
 
-BUNDLED = {"bundled": "model", "bundled_no_normals": "model_no_normals"}
-
-
 def is_checkpoint(name: str) -> bool:
     """Whether ``name`` is a saved pipeline directory (a run or its ``model/``), timed like the bundled ones."""
     from pathlib import Path
@@ -95,10 +93,10 @@ def is_checkpoint(name: str) -> bool:
 def build_pipeline(name: str, top_k: int, paper_normal_backbone: str) -> GraspPipeline:
     """A configuration of the module docstring; every one detects exactly ``top_k`` keypoints."""
     if name in BUNDLED or is_checkpoint(name):
-        from graspkit.bundled import resolve
+        from graspkit.bundled import resolve_checkpoint
         from graspkit.train import load_pipeline
 
-        pipeline = load_pipeline(resolve("bundled", BUNDLED[name]) if name in BUNDLED else name)
+        pipeline = load_pipeline(resolve_checkpoint(name))
         pipeline.top_k, pipeline.score_threshold = top_k, 0.0
         return pipeline
     return GraspPipeline.from_config(pipeline_config(name, top_k, paper_normal_backbone))

@@ -54,3 +54,13 @@ def resolve(value: str | None, kind: str) -> str | None:
     if value != BUNDLED:
         return value
     return str(bundled_scene_dir() if kind == "scene" else bundled_model_dir(kind))
+
+
+CHECKPOINT_NAMES: dict[str, str] = {"bundled": "model", "bundled_no_normals": "model_no_normals"}
+"""Names that stand for a bundled model where a checkpoint path is expected (scripts, benchmarks)."""
+
+
+def resolve_checkpoint(name: str) -> str:
+    """``"bundled"`` / ``"bundled_no_normals"`` -> that bundled model's directory; any other value
+    (a run or model directory) unchanged."""
+    return str(bundled_model_dir(CHECKPOINT_NAMES[name])) if name in CHECKPOINT_NAMES else name

@@ -58,7 +58,14 @@ from torch import Tensor, nn
 
 from graspkit.components.backbones import build_backbone
 from graspkit.components.crops import sample_at_pixels
-from graspkit.components.detectors import IMAGENET_MEAN, IMAGENET_STD, _conv_bn_relu, neck_forward, neck_levels
+from graspkit.components.detectors import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    _conv_bn_relu,
+    neck_forward,
+    neck_levels,
+    output_branch,
+)
 from graspkit.components.heads import _check_weights, check_head_fields
 from graspkit.components.layers import halve_resolution
 from graspkit.components.plane import plane_depth
@@ -188,14 +195,7 @@ class DenseFieldHead(nn.Module):
         self.lateral = nn.ModuleList(nn.Conv2d(c, neck_channels, 1) for c in channels)
         self.fuse = nn.ModuleList(_conv_bn_relu(neck_channels, neck_channels) for _ in channels)
         self.branches = nn.ModuleDict(
-            {
-                f.name: nn.Sequential(
-                    nn.Conv2d(neck_channels, head_channels, 3, padding=1),
-                    nn.ReLU(inplace=True),
-                    nn.Conv2d(head_channels, math.prod(f.shape), 1),
-                )
-                for f in fields
-            }
+            {f.name: output_branch(neck_channels, head_channels, math.prod(f.shape)) for f in fields}
         )
         if not isinstance(contact_depth, bool):
             raise FieldError(f"contact_depth: expected a bool, got {contact_depth!r}")
@@ -203,20 +203,10 @@ class DenseFieldHead(nn.Module):
         clash = sorted({n + CONTACT_SUFFIX for n in self.depth_fields} & set(names))
         if contact_depth and clash:
             raise FieldError(f"contact_depth: fields {clash} clash with the contact maps' output names")
-        self.contact = nn.ModuleDict(
-            {
-                name: nn.Sequential(
-                    nn.Conv2d(neck_channels, head_channels, 3, padding=1),
-                    nn.ReLU(inplace=True),
-                    nn.Conv2d(head_channels, 1, 1),
-                )
-                for name in (self.depth_fields if contact_depth else ())
-            }
-        )
-        depth_biases = [self.branches[n][-1].bias for n in self.depth_fields] + [
-            b[-1].bias for b in self.contact.values()
-        ]
-        for bias in depth_biases:  # start near the table: ratio exp(-softplus(b)) ~ 0.9
+        contact_fields = self.depth_fields if contact_depth else ()
+        self.contact = nn.ModuleDict({name: output_branch(neck_channels, head_channels, 1) for name in contact_fields})
+        depth_branches = [self.branches[n] for n in self.depth_fields] + list(self.contact.values())
+        for bias in (b[-1].bias for b in depth_branches):  # start near the table: ratio exp(-softplus(b)) ~ 0.9
             nn.init.constant_(bias, math.log(math.expm1(-math.log(0.9))))
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1), persistent=False)

@@ -141,6 +141,12 @@ def _conv_bn_relu(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
+def output_branch(cin: int, hidden: int, cout: int) -> nn.Sequential:
+    """The CenterNet output branch on a neck feature: ``3x3 conv, ReLU, 1x1 conv`` to ``cout``
+    channels (state-dict keys ``0.*`` and ``2.*``); the heatmap, objectness and field maps use it."""
+    return nn.Sequential(nn.Conv2d(cin, hidden, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(hidden, cout, 1))
+
+
 def neck_levels(backbone: nn.Module, stride: int, name: str, deepest: int = 32
                 ) -> tuple[tuple[int, ...], list[int], tuple[int, ...]]:  # fmt: skip
     """The levels of a timm ``features_only`` backbone that an upsampling neck to ``stride`` uses.
@@ -278,21 +284,13 @@ class HeatmapDetector(nn.Module):
 
         self.lateral = nn.ModuleList(nn.Conv2d(c, neck_channels, 1) for c in channels)
         self.fuse = nn.ModuleList(_conv_bn_relu(neck_channels, neck_channels) for _ in channels)
-        self.head = nn.Sequential(
-            nn.Conv2d(neck_channels, head_channels, 3, padding=1),
-            nn.ReLU(inplace=True),
-            nn.Conv2d(head_channels, 1, 1),
-        )
+        self.head = output_branch(neck_channels, head_channels, 1)
         nn.init.constant_(self.head[-1].bias, HEATMAP_PRIOR_BIAS)
         self.objectness_weight = float(objectness_weight)
         self.objectness_power = float(objectness_power)
         self.objectness: nn.Module | None = None
         if self.objectness_weight > 0:
-            self.objectness = nn.Sequential(
-                nn.Conv2d(neck_channels, head_channels, 3, padding=1),
-                nn.ReLU(inplace=True),
-                nn.Conv2d(head_channels, 1, 1),
-            )
+            self.objectness = output_branch(neck_channels, head_channels, 1)
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1), persistent=False)
 
