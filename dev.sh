@@ -37,7 +37,10 @@ setup() {
   local stamp="$VENV/.graspkit-setup" want
   want=$(cat pyproject.toml constraints.txt "${PLUGINS[@]/%//pyproject.toml}" | sha256sum | cut -d' ' -f1)
   if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
-    echo "== setting up $VENV (torch is large: a few minutes the first time)" >&2
+    # torch's CUDA build is ~3 GB of wheels and 5.5 GB installed: pip's cache would keep a second
+    # copy of every wheel (a CI machine once ran out of disk here), so it is off for set-up
+    export PIP_NO_CACHE_DIR=1
+    echo "== setting up $VENV (torch is large: a few minutes the first time; $(df -h --output=avail . 2>/dev/null | tail -n 1 | tr -d ' ') free here)" >&2
     "$VENV/bin/python" -m pip install --quiet --upgrade pip
     # torch/torchvision first, pinned (constraints.txt explains why)
     "$VENV/bin/python" -m pip install --quiet -c constraints.txt torch torchvision

@@ -10,6 +10,7 @@ first_scene: 0
 seed: 0
 object_split: familiar      # familiar | unfamiliar (held-out object families)
 style_split: seen           # seen | unseen (held-out table/lighting styles)
+styles: named               # named (the split's named styles) | random (domain-randomised, seen split only)
 layout: mixed               # single | clutter | mixed
 clutter_fraction: 0.5
 clutter_objects: [4, 5]

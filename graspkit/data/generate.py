@@ -63,6 +63,15 @@ from graspkit.sim.verify import VERIFY_TRIAL
 
 CHALLENGING = ("transparent", "reflective")
 
+RANDOM_STYLE_STREAM = 0x5717
+"""Third seed word of a scene's random-style stream, ``default_rng([seed, scene_id, RANDOM_STYLE_STREAM])``
+(``styles=random``): kept apart from the scene's own stream ``default_rng([seed, scene_id])``."""
+
+
+def random_style_name(seed: int, scene_id: int) -> str:
+    """The manifest's style name of scene ``scene_id`` generated with ``styles=random`` and ``seed``."""
+    return f"random/{seed}/{scene_id}"
+
 
 class CameraConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -153,6 +162,11 @@ class GenerateConfig(BaseModel):
     seed: int = 0
     object_split: Literal["familiar", "unfamiliar"] = "familiar"
     style_split: Literal["seen", "unseen"] = "seen"
+    styles: Literal["named", "random"] = Field(
+        "named",
+        description="named: one of the split's named styles per scene; random: a domain-randomised style per scene "
+        "(graspkit.render.random_style, seen split only)",
+    )
     layout: Literal["single", "clutter", "mixed"] = "mixed"
     clutter_fraction: float = Field(0.5, ge=0.0, le=1.0, description="P(clutter) when layout=mixed")
     clutter_objects: tuple[PositiveInt, PositiveInt] = (4, 5)
@@ -175,6 +189,11 @@ class GenerateConfig(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> GenerateConfig:
+        if self.styles == "random" and self.style_split != "seen":
+            raise ValueError(
+                "styles=random draws training styles (split seen); the unseen split is the named held-out styles: "
+                "use styles=named with style_split=unseen"
+            )
         if self.shard_index >= self.num_shards:
             raise ValueError(f"shard_index {self.shard_index} must be < num_shards {self.num_shards}")
         lo, hi = self.clutter_objects
@@ -384,7 +403,7 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
     """
     clock = _Clock(stats)
     from graspkit import __version__
-    from graspkit.render import get_style, render, simulate_sensor_depth, style_names
+    from graspkit.render import get_style, random_style, render, simulate_sensor_depth, style_names
 
     rng = np.random.default_rng([cfg.seed, scene_id])
     gripper = ParallelJawGripper.panda()
@@ -395,8 +414,12 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
     clock.lap("objects")
     placed = settle_scene_objects(cfg, models, rng)
     clock.lap("settle")
-    style_name = str(rng.choice(style_names(cfg.style_split)))
-    style = get_style(style_name)
+    style_name = str(rng.choice(style_names(cfg.style_split)))  # drawn either way: the scene's stream is unchanged
+    if cfg.styles == "random":  # its own stream, so objects, labels and cameras are those of styles=named
+        style_name = random_style_name(cfg.seed, scene_id)
+        style = random_style(np.random.default_rng([cfg.seed, scene_id, RANDOM_STYLE_STREAM]), name=style_name)
+    else:
+        style = get_style(style_name)
 
     table_geom = scene_table(cfg)
     table = table_mesh(table_geom.size_xy, table_geom.thickness)

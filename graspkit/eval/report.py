@@ -45,6 +45,7 @@ __all__ = [
     "format_comparison_markdown",
     "format_ladder_markdown",
     "format_results_markdown",
+    "paired_positions",
     "result_cells",
     "wilson_interval",
     "write_comparison",
@@ -518,3 +519,83 @@ class ComparisonCallback(Callback):
 def load_results(path: str | Path) -> dict[str, Any]:
     """A job's ``results.json``."""
     return json.loads(Path(path).read_text())
+
+
+POSITION_KEY = ("object", "object_split", "style_split", "position")
+"""The fields of a single-object record that name its cell (one object, style split and position)."""
+
+
+def _position_rates(doc: Mapping[str, Any], where: str) -> dict[tuple[Any, ...], float]:
+    rates: dict[tuple[Any, ...], float] = {}
+    for i, r in enumerate(doc.get("single") or ()):
+        key = tuple(r[k] for k in POSITION_KEY)
+        if key in rates:
+            raise ParameterError(f"{where}: single[{i}] repeats position {dict(zip(POSITION_KEY, key))}")
+        n = len(r["trials"])
+        if n == 0:
+            raise ParameterError(f"{where}: single[{i}] ({dict(zip(POSITION_KEY, key))}) has no trials")
+        rates[key] = int(r["successes"]) / n
+    if not rates:
+        raise ParameterError(f"{where}: no single-object records to pair")
+    return rates
+
+
+def paired_positions(
+    a: Mapping[str, Any],
+    b: Mapping[str, Any],
+    *,
+    n_bootstrap: int = 10_000,
+    seed: int = 0,
+    names: tuple[str, str] = ("a", "b"),
+) -> dict[str, Any]:
+    """The single-object difference ``b - a`` of two ``results.json`` documents, paired by position.
+
+    Two evaluate jobs of one protocol and seed meet the same scenes (object, pose, camera, style and
+    render seed per cell), so their outcomes pair over the cells :data:`POSITION_KEY`. Each cell's
+    rate is successes / trials (missing grasps are failed trials); the difference of the two rates
+    per cell is ``d_i``.
+
+    Returns:
+        ``{"n": cells, "mean_difference": mean d_i (fraction), "ci95": (lo, hi) paired bootstrap
+        percentile interval of the mean (``n_bootstrap`` resamples of the cells, ``seed``),
+        "better": cells with d_i > 0, "worse": d_i < 0, "equal": d_i = 0, "wilcoxon_p": the two-sided
+        Wilcoxon signed-rank p over the non-zero d_i (``None`` when all are zero),
+        "rate_a", "rate_b": the pooled rates}``.
+    Raises:
+        ParameterError: a document without single-object records, a repeated position, or two
+            documents whose positions differ (they were not run on the same protocol and seed).
+    """
+    import numpy as np
+    from scipy.stats import wilcoxon
+
+    ra, rb = _position_rates(a, names[0]), _position_rates(b, names[1])
+    if ra.keys() != rb.keys():
+        only_a, only_b = sorted(ra.keys() - rb.keys()), sorted(rb.keys() - ra.keys())
+        raise ParameterError(
+            f"{names[0]} and {names[1]} have different positions (not the same protocol and seed): "
+            f"{len(only_a)} only in {names[0]} (first {only_a[:2]}), "
+            f"{len(only_b)} only in {names[1]} (first {only_b[:2]})"
+        )
+    keys = sorted(ra)
+    d = np.array([rb[k] - ra[k] for k in keys])
+    rng = np.random.default_rng(seed)
+    means = d[rng.integers(0, len(d), size=(int(n_bootstrap), len(d)))].mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    nonzero = d[d != 0]
+    p = float(wilcoxon(nonzero).pvalue) if len(nonzero) else None
+
+    def pooled(doc: Mapping[str, Any]) -> float:
+        rs = doc["single"]
+        return sum(int(r["successes"]) for r in rs) / sum(len(r["trials"]) for r in rs)
+
+    return {
+        "n": len(d),
+        "mean_difference": float(d.mean()),
+        "ci95": (float(lo), float(hi)),
+        "better": int((d > 0).sum()),
+        "worse": int((d < 0).sum()),
+        "equal": int((d == 0).sum()),
+        "wilcoxon_p": p,
+        "rate_a": pooled(a),
+        "rate_b": pooled(b),
+    }

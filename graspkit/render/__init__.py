@@ -5,7 +5,8 @@ and a simulated depth sensor.
   types (:class:`GeometryLayer`, :class:`SceneGeometry`, :class:`RenderResult`).
 * :mod:`graspkit.render.mitsuba_renderer` — :func:`render` (images + ground truth) and
   :func:`render_geometry` (ground truth only). Mitsuba is imported when first used.
-* :mod:`graspkit.render.styles` — :class:`SceneStyle` and the named seen/unseen styles.
+* :mod:`graspkit.render.styles` — :class:`SceneStyle`, the named seen/unseen styles and
+  :func:`random_style` (domain randomisation).
 * :mod:`graspkit.render.sensor` — :func:`simulate_sensor_depth` and :class:`DepthSensorModel`.
 
 Frames: world = robot base frame (z up, table top at z = 0); camera = OpenCV (x right, y down,
@@ -28,6 +29,8 @@ from graspkit.render.scene import (
 )
 from graspkit.render.sensor import DepthSensorModel, metal_dropout_probability, simulate_sensor_depth
 from graspkit.render.styles import (
+    RANDOM_STYLE_PROBABILITIES,
+    RANDOM_STYLE_RANGES,
     STYLES,
     EnvironmentLight,
     PointLight,
@@ -35,12 +38,15 @@ from graspkit.render.styles import (
     Softbox,
     TableAppearance,
     get_style,
+    random_style,
     style_names,
 )
 
 __all__ = [
     "MATERIAL_CLASSES",
     "NO_INSTANCE",
+    "RANDOM_STYLE_PROBABILITIES",
+    "RANDOM_STYLE_RANGES",
     "STYLES",
     "TABLE_INSTANCE",
     "DepthSensorModel",
@@ -56,6 +62,7 @@ __all__ = [
     "TableGeometry",
     "get_style",
     "metal_dropout_probability",
+    "random_style",
     "render",
     "render_geometry",
     "simulate_sensor_depth",

@@ -29,10 +29,21 @@ name                split    look
 ``dark_slate``      unseen   near-black rough table, dim sky, one strong point light (hard shadows)
 ``sunset_stripes``  unseen   blue/white striped cloth, low orange sun near the horizon
 ==================  =======  ======================================================================
+
+Random styles (:func:`random_style`, ``graspkit generate styles=random``): domain randomisation of
+the seen split. Every draw is a valid :class:`SceneStyle` with ``split="seen"``; the ranges are
+:data:`RANDOM_STYLE_RANGES` and the probabilities :data:`RANDOM_STYLE_PROBABILITIES`. The named
+unseen styles' tables (a near-black plain table; blue/white stripes) lie within these ranges and
+their lighting is of the same kinds (one point light without softboxes; a small bright low
+softbox), though the low sun's orange is more saturated than any drawn light. With random
+training styles the unseen split therefore measures generalisation to new combinations of
+appearance more than to looks outside training.
 """
 
 from __future__ import annotations
 
+import colorsys
+import math
 from typing import Annotated, Literal
 
 import numpy as np
@@ -388,3 +399,150 @@ def get_style(name: str) -> SceneStyle:
         return STYLES[name]
     except KeyError:
         raise ConfigError(f"style: unknown style {name!r}; known styles: {list(STYLES)}") from None
+
+
+RANDOM_STYLE_RANGES: dict[str, tuple[float, float]] = {
+    "table_hue": (0.0, 1.0),
+    "table_saturation": (0.0, 0.7),
+    "table_value": (0.04, 0.9),
+    "table_roughness": (0.05, 0.7),
+    "checker_period_m": (0.03, 0.2),
+    "stripes_period_m": (0.08, 0.5),
+    "stripes_per_period": (1, 10),
+    "wobble": (0.0, 0.3),
+    "grain": (0.0, 0.5),
+    "sky_level": (0.1, 1.1),
+    "sky_tint": (0.0, 0.25),
+    "ground_fraction": (0.1, 0.5),
+    "softbox_count": (0, 2),
+    "softbox_elevation_deg": (10.0, 80.0),
+    "softbox_radius_deg": (5.0, 20.0),
+    "softbox_power": (0.2, 1.5),
+    "point_light_count": (0, 2),
+    "point_light_radius_m": (0.5, 1.2),
+    "point_light_height_m": (0.6, 1.4),
+    "point_light_intensity": (0.5, 3.0),
+    "light_saturation": (0.0, 0.4),
+    "background_value": (0.0, 1.0),
+    "exposure": (0.7, 1.5),
+}
+"""Ranges ``(low, high)`` of :func:`random_style`'s draws (uniform unless said otherwise).
+
+* ``table_*``: the table colours in HSV (``color_b`` is ``color_a``'s hue shifted by up to 0.5 and
+  drawn independently in saturation and value), the coating's GGX roughness;
+* ``checker_period_m`` / ``stripes_period_m``: the pattern's tile, metres; ``stripes_per_period``,
+  ``wobble`` and ``grain`` as in :class:`TableAppearance` (integers inclusive);
+* ``sky_level``: the horizon radiance (W m^-2 sr^-1); the zenith is ``sky_level`` times
+  ``[0.6, 1.2]``, the ground ``sky_level`` times ``ground_fraction``; each of the three is tinted
+  by a hue of saturation up to ``sky_tint``;
+* ``softbox_*``: count (inclusive), centre elevation and angular radius (degrees), and *power*,
+  the irradiance it delivers at normal incidence (W m^-2): its radiance is power / solid angle
+  ``2 pi (1 - cos r)``, so its size does not change how bright it lights the scene;
+* ``point_light_*``: count (inclusive; at least 1 when there is no sky), the horizontal distance
+  from the table centre and the height (m), the intensity (W sr^-1);
+* ``light_saturation``: the saturation of the lights' tint (hue uniform);
+* ``background_value``: grey level (HSV value, saturation up to 0.3) of a coloured background;
+* ``exposure``: the film's exposure multiplier.
+"""
+
+RANDOM_STYLE_PROBABILITIES: dict[str, float] = {
+    "plain": 0.35,
+    "checker": 0.3,
+    "stripes": 0.35,
+    "sky": 0.85,
+    "background_sky": 0.4,
+}
+"""Probabilities of :func:`random_style`: the table ``pattern`` (``plain`` / ``checker`` /
+``stripes``, summing to 1), an environment light at all (``sky``), and, given a sky, that camera
+rays which escape see it (``background_sky``) rather than a coloured background (without a sky
+the background is always a colour)."""
+
+
+def _hsv(h: float, s: float, v: float) -> tuple[float, float, float]:
+    r, g, b = colorsys.hsv_to_rgb(h % 1.0, s, v)
+    return (float(r), float(g), float(b))
+
+
+def random_style(rng: np.random.Generator, name: str = "random") -> SceneStyle:
+    """A domain-randomised :class:`SceneStyle` (``split="seen"``) drawn from ``rng``.
+
+    Reproducible: the same generator state gives the same style. Ranges and probabilities are
+    :data:`RANDOM_STYLE_RANGES` and :data:`RANDOM_STYLE_PROBABILITIES` (see the module docstring
+    for how they relate to the named unseen styles).
+
+    Args:
+        rng: the generator to draw from (advanced by the draw).
+        name: the style's name (``graspkit generate`` uses ``random/<seed>/<scene_id>``).
+    """
+    R, P = RANDOM_STYLE_RANGES, RANDOM_STYLE_PROBABILITIES
+
+    def u(key: str) -> float:
+        lo, hi = R[key]
+        return float(rng.uniform(lo, hi))
+
+    def n(key: str) -> int:
+        lo, hi = R[key]
+        return int(rng.integers(int(lo), int(hi) + 1))
+
+    def tint(level: float, max_saturation: float) -> tuple[float, float, float]:
+        return tuple(level * c for c in _hsv(rng.uniform(), rng.uniform(0.0, max_saturation), 1.0))  # type: ignore[return-value]
+
+    pattern = str(rng.choice(["plain", "checker", "stripes"], p=[P["plain"], P["checker"], P["stripes"]]))
+    hue = u("table_hue")
+    color_a = _hsv(hue, u("table_saturation"), u("table_value"))
+    color_b = _hsv(hue + rng.uniform(0.0, 0.5), u("table_saturation"), u("table_value"))
+    table = TableAppearance(
+        pattern=pattern,  # type: ignore[arg-type]
+        color_a=color_a,
+        color_b=color_b,
+        period_m=u("checker_period_m") if pattern == "checker" else u("stripes_period_m"),
+        stripes_per_period=n("stripes_per_period"),
+        wobble=u("wobble"),
+        grain=u("grain"),
+        roughness=u("table_roughness"),
+        texture_seed=int(rng.integers(0, 2**31 - 1)),
+    )
+    environment = None
+    if rng.random() < P["sky"]:
+        level = u("sky_level")
+        softboxes = []
+        for _ in range(n("softbox_count")):
+            radius = u("softbox_radius_deg")
+            solid_angle = 2.0 * math.pi * (1.0 - math.cos(math.radians(radius)))
+            softboxes.append(
+                Softbox(
+                    azimuth_deg=float(rng.uniform(-180.0, 180.0)),
+                    elevation_deg=u("softbox_elevation_deg"),
+                    radius_deg=radius,
+                    radiance=tint(u("softbox_power") / solid_angle, R["light_saturation"][1]),
+                )
+            )
+        environment = EnvironmentLight(
+            zenith=tint(level * rng.uniform(0.6, 1.2), R["sky_tint"][1]),
+            horizon=tint(level, R["sky_tint"][1]),
+            ground=tint(level * u("ground_fraction"), R["sky_tint"][1]),
+            softboxes=tuple(softboxes),
+        )
+    n_points = n("point_light_count")
+    if environment is None:
+        n_points = max(n_points, 1)
+    point_lights = []
+    for _ in range(n_points):
+        azimuth, radius = rng.uniform(0.0, 2.0 * math.pi), u("point_light_radius_m")
+        position = (radius * math.cos(azimuth), radius * math.sin(azimuth), u("point_light_height_m"))
+        point_lights.append(
+            PointLight(position=position, intensity=tint(u("point_light_intensity"), R["light_saturation"][1]))
+        )
+    background = None
+    if environment is None or rng.random() >= P["background_sky"]:
+        background = _hsv(rng.uniform(), rng.uniform(0.0, 0.3), u("background_value"))
+    return SceneStyle(
+        name=name,
+        split="seen",
+        table=table,
+        environment=environment,
+        point_lights=tuple(point_lights),
+        background_rgb=background,
+        exposure=u("exposure"),
+        description=f"random {pattern} table, {'sky' if environment else 'no sky'}, {n_points} point light(s)",
+    )

@@ -330,3 +330,29 @@ def test_verification_changes_only_the_trial_outcomes():
     assert (g_off.trial_outcome == NOT_EXECUTED).all()
     np.testing.assert_array_equal(g_on.trial_outcome >= 0, g_on.collision_free)
     assert g_on.trial_outcome.max() < len(TRIAL_OUTCOMES)
+
+
+def test_random_styles_change_only_the_pixels():
+    """styles=random draws each scene's style from its own stream: objects, labels, cameras and
+    geometry are those of styles=named with the same seed; the pixels and the manifest's style differ."""
+    from pydantic import ValidationError
+
+    kw = dict(layout="single", views=2, grasps={"n_samples": 60, "n_rotations": 4, "verify": False})
+    named = gen.generate_scene(make_cfg("unused", **kw), 4)
+    rand = gen.generate_scene(make_cfg("unused", styles="random", **kw), 4)
+    again = gen.generate_scene(make_cfg("unused", styles="random", **kw), 4)
+    for key in ("poses", "widths", "contacts", "object_index", "collision_free", "trial_outcome"):
+        np.testing.assert_array_equal(getattr(named.grasps, key), getattr(rand.grasps, key))
+    for a, b, c in zip(named.views, rand.views, again.views):
+        np.testing.assert_array_equal(a.T_world_from_cam, b.T_world_from_cam)
+        for key in ("depth", "instance", "sensor_depth"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        np.testing.assert_array_equal(a.keypoints.pixels, b.keypoints.pixels)
+        assert np.abs(a.rgb.astype(int) - b.rgb.astype(int)).mean() > 5.0  # another look
+        np.testing.assert_array_equal(b.rgb, c.rgb)  # deterministic
+    assert named.style.name in ("studio_grey", "checker_lab", "wood_desk", "bright_white")
+    assert rand.style.name == gen.random_style_name(0, 4) == "random/0/4" and rand.style.split == "seen"
+    other = gen.generate_scene(make_cfg("unused", styles="random", **kw), 5)
+    assert other.style.name == "random/0/5"
+    with pytest.raises(ValidationError, match="styles=random"):
+        make_cfg("unused", styles="random", style_split="unseen")

@@ -263,3 +263,47 @@ def test_the_ladder_table_orders_rungs_and_charges_each_stage(tmp_path):
     assert rows[2].startswith("| monograsp[learned=d] | d | 0.0 (0.0-4.1) |") and rows[2].endswith("| 50.0 |")
     assert "| rung | learned | all single | normal | transparent | reflective | clutter | cost (points) |" in lines
     assert format_ladder_markdown(collect_job_metrics(tmp_path / "4", "results.json")) == ""
+
+
+def _single_doc(successes, trials=5, objects=None):
+    objects = objects or [f"obj{i}" for i in range(len(successes))]
+    return {"single": [
+        {"object": o, "object_split": "familiar", "style_split": "seen", "position": 0, "successes": s,
+         "trials": [{"success": k < s} for k in range(trials)]}
+        for o, s in zip(objects, successes)
+    ]}  # fmt: skip
+
+
+def test_paired_positions_hand_worked():
+    from graspkit.eval.report import paired_positions
+
+    a, b = _single_doc([0, 1, 2, 5]), _single_doc([1, 1, 4, 3])
+    r = paired_positions(a, b, n_bootstrap=2000)
+    # d = (0.2, 0, 0.4, -0.4): mean 0.05; 2 better, 1 worse, 1 equal; pooled 8/20 and 9/20
+    assert r["n"] == 4 and r["mean_difference"] == pytest.approx(0.05)
+    assert (r["better"], r["worse"], r["equal"]) == (2, 1, 1)
+    assert r["rate_a"] == pytest.approx(0.4) and r["rate_b"] == pytest.approx(0.45)
+    lo, hi = r["ci95"]
+    assert -0.4 <= lo <= 0.05 <= hi <= 0.4
+    assert 0.0 < r["wilcoxon_p"] <= 1.0
+    # the same cells in another order pair identically; b - a is minus a - b
+    rev = paired_positions({"single": a["single"][::-1]}, b, n_bootstrap=2000)
+    assert rev["mean_difference"] == pytest.approx(0.05) and rev["better"] == 2
+    assert paired_positions(b, a)["mean_difference"] == pytest.approx(-0.05)
+    # a constant shift: the bootstrap interval is that shift; a consistent gain over 20 cells is significant
+    same = paired_positions(_single_doc([1] * 20), _single_doc([2] * 20), n_bootstrap=500)
+    assert same["ci95"] == pytest.approx((0.2, 0.2)) and same["wilcoxon_p"] < 1e-3
+    assert paired_positions(a, a)["wilcoxon_p"] is None and paired_positions(a, a)["equal"] == 4
+
+
+def test_paired_positions_refuses_unpaired_documents():
+    from graspkit.core.errors import ParameterError
+    from graspkit.eval.report import paired_positions
+
+    a = _single_doc([0, 1, 2])
+    with pytest.raises(ParameterError, match="different positions"):
+        paired_positions(a, _single_doc([0, 1, 2], objects=["obj0", "obj1", "other"]))
+    with pytest.raises(ParameterError, match="repeats position"):
+        paired_positions(_single_doc([0, 1], objects=["x", "x"]), a)
+    with pytest.raises(ParameterError, match="no single-object"):
+        paired_positions({"single": []}, a)

@@ -129,6 +129,18 @@ def test_named_styles_render(name, tiny_camera, rt):
     assert np.isfinite(result.rgb_linear).all() and result.rgb.mean() > 0.02
 
 
+@pytest.mark.parametrize("sky", [True, False])
+def test_random_styles_render_with_and_without_a_sky(sky, tiny_camera, rt):
+    from graspkit.render import random_style
+
+    seed = next(s for s in range(100) if (random_style(np.random.default_rng(s)).environment is not None) == sky)
+    style = random_style(np.random.default_rng(seed))
+    K, T = tiny_camera
+    result = render([rt.box((0.0, 0.0, 0.03), (0.05, 0.05, 0.06))], K, T, style, spp=2)
+    assert np.isfinite(result.rgb_linear).all() and result.rgb_linear.mean() > 1e-3  # lit: never all black
+    assert (style.environment is None) == (not sky) and (sky or style.point_lights)
+
+
 def test_srgb_encode():
     x = np.array([-1.0, 0.0, 0.0031308, 0.18, 0.5, 1.0, 2.0])
     y = srgb_encode(x)

@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+import colorsys
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from graspkit.core.errors import ConfigError
-from graspkit.render import STYLES, EnvironmentLight, SceneStyle, Softbox, TableAppearance, get_style, style_names
+from graspkit.render import (
+    RANDOM_STYLE_PROBABILITIES,
+    RANDOM_STYLE_RANGES,
+    STYLES,
+    EnvironmentLight,
+    SceneStyle,
+    Softbox,
+    TableAppearance,
+    get_style,
+    random_style,
+    style_names,
+)
 from graspkit.render.styles import ENVMAP_TO_WORLD, envmap_directions
 
 
@@ -94,3 +109,79 @@ def test_style_validation():
         EnvironmentLight(zenith=(-1.0, 0.0, 0.0))
     with pytest.raises(ValidationError):
         SceneStyle(name="x", unknown_field=1)
+
+
+# ----------------------------------------------------------------------------- random styles
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_random_style_is_valid_reproducible_and_within_its_documented_ranges(seed):
+    R = RANDOM_STYLE_RANGES
+    style = random_style(np.random.default_rng(seed), name="r")
+    assert style == random_style(np.random.default_rng(seed), name="r")  # the generator state decides
+    assert style.name == "r" and style.split == "seen"
+    SceneStyle.model_validate(style.model_dump())  # every field passes the model's own validation
+
+    def within(value, key):
+        lo, hi = R[key]
+        assert lo - 1e-12 <= value <= hi + 1e-12, (key, value)
+
+    t = style.table
+    within(t.roughness, "table_roughness")
+    within(t.wobble, "wobble")
+    within(t.grain, "grain")
+    within(t.stripes_per_period, "stripes_per_period")
+    within(t.period_m, "checker_period_m" if t.pattern == "checker" else "stripes_period_m")
+    for color in (t.color_a, t.color_b):
+        _, s, v = colorsys.rgb_to_hsv(*color)
+        within(s, "table_saturation")
+        within(v, "table_value")
+    within(style.exposure, "exposure")
+    sat_light = R["light_saturation"][1]
+    env = style.environment
+    if env is None:
+        assert len(style.point_lights) >= 1 and style.background_rgb is not None
+    else:
+        horizon = max(env.horizon)
+        within(horizon, "sky_level")
+        assert 0.6 * horizon - 1e-9 <= max(env.zenith) <= 1.2 * horizon + 1e-9
+        within(max(env.ground) / horizon, "ground_fraction")
+        for c in (env.zenith, env.horizon, env.ground):
+            assert colorsys.rgb_to_hsv(*(x / max(c) for x in c))[1] <= R["sky_tint"][1] + 1e-9
+        within(len(env.softboxes), "softbox_count")
+        for box in env.softboxes:
+            within(box.radius_deg, "softbox_radius_deg")
+            within(box.elevation_deg, "softbox_elevation_deg")
+            # power = peak channel radiance x the disc's solid angle 2 pi (1 - cos r)
+            power = max(box.radiance) * 2.0 * np.pi * (1.0 - np.cos(np.deg2rad(box.radius_deg)))
+            within(power, "softbox_power")
+            assert colorsys.rgb_to_hsv(*(x / max(box.radiance) for x in box.radiance))[1] <= sat_light + 1e-9
+    if env is not None:
+        within(len(style.point_lights), "point_light_count")
+    for light in style.point_lights:
+        x, y, z = light.position
+        within(float(np.hypot(x, y)), "point_light_radius_m")
+        within(z, "point_light_height_m")
+        within(max(light.intensity), "point_light_intensity")
+    if style.background_rgb is not None:
+        _, s, v = colorsys.rgb_to_hsv(*style.background_rgb)
+        within(v, "background_value")
+        assert s <= 0.3 + 1e-9
+
+
+def test_random_style_rates_match_the_documented_probabilities():
+    P = RANDOM_STYLE_PROBABILITIES
+    rng = np.random.default_rng(0)
+    styles = [random_style(rng) for _ in range(600)]
+    n = len(styles)
+    patterns = [s.table.pattern for s in styles]
+    for pattern in ("plain", "checker", "stripes"):
+        p = P[pattern]
+        assert abs(patterns.count(pattern) / n - p) < 4 * np.sqrt(p * (1 - p) / n), pattern  # 4 sigma
+    sky = np.array([s.environment is not None for s in styles])
+    assert abs(sky.mean() - P["sky"]) < 4 * np.sqrt(P["sky"] * (1 - P["sky"]) / n)
+    seen_sky = np.array([s.background_rgb is None for s in styles])[sky]
+    q = P["background_sky"]
+    assert abs(seen_sky.mean() - q) < 4 * np.sqrt(q * (1 - q) / len(seen_sky))
+    assert all(s.background_rgb is not None for s, has in zip(styles, sky) if not has)
+    # consecutive draws differ (the generator advances)
+    assert len({s.model_dump_json() for s in styles}) == n
