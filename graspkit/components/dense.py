@@ -44,10 +44,17 @@ check read. The contact map's cells near a silhouette are free to hold the conta
 Output parameterisation by field (the role-based :func:`~graspkit.components.heads.default_activation`):
 ``"depth"`` as above; ``"width"`` ``sigmoid(x) * max_width``; ``"angle"`` ``sigmoid(x) * pi``;
 ``"unit"`` ``x / |x|`` over the field's components; ``"identity"`` as is.
+
+**Input channels**: the network reads ``[RGB (3, ImageNet-normalised), the normal source's
+channels (in_chans - 3), plane depth (1, with plane_input)]`` in this order
+(:meth:`DenseFieldHead.forward`). A head trained without normals initialises one with normal
+channels (``train.init.head``, :meth:`DenseFieldHead.inflate_inputs`): same maps, the normal
+channels' input weights start at zero.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
@@ -70,7 +77,7 @@ from graspkit.components.heads import _check_weights, check_head_fields
 from graspkit.components.layers import halve_resolution
 from graspkit.components.plane import plane_depth
 from graspkit.core.checks import check_shape
-from graspkit.core.errors import FieldError
+from graspkit.core.errors import ConfigError, FieldError
 from graspkit.core.representation import FieldSpec
 from graspkit.data.heatmaps import instance_at_cells
 
@@ -84,6 +91,11 @@ DEFAULT_TOLERANCES: dict[str, float] = {"depth": 0.02, "width": 0.01, "angle": 0
 
 PLANE_INPUT_CLIP = 2.0
 """Plane depths (m) are clipped to this before they enter the network (no plane: ``max_depth``)."""
+
+RGB_CHANNELS = 3
+"""Image channels at the front of the head's input; the normal source's channels follow them."""
+
+log = logging.getLogger(__name__)
 
 
 def plane_depth_at_keypoints(
@@ -214,6 +226,110 @@ class DenseFieldHead(nn.Module):
     @property
     def field_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.fields)
+
+    # ------------------------------------------------------------------ train.init from another head
+    def input_conv_keys(self) -> tuple[str, ...]:
+        """State-dict keys of the weights of the backbone's convolutions that read the network's
+        input (``in_chans`` + the plane channel), e.g. ``("backbone.conv1.weight",)``."""
+        net_in = self.in_chans + int(self.plane_input)
+        return tuple(
+            f"backbone.{name}.weight"
+            for name, m in self.backbone.named_modules()
+            if isinstance(m, nn.Conv2d) and m.in_channels == net_in and m.groups == 1
+        )
+
+    def input_channels(self, in_chans: int) -> list[str]:
+        """What each input channel of the network is for a head of ``in_chans`` image channels
+        (``"rgb"``, ``"normals"``, ``"plane"``), in :meth:`forward`'s order."""
+        extra = in_chans - RGB_CHANNELS
+        return ["rgb"] * RGB_CHANNELS + ["normals"] * extra + ["plane"] * int(self.plane_input)
+
+    def inflate_inputs(self, state: Mapping[str, Tensor], saved_in_chans: int = RGB_CHANNELS) -> dict[str, Tensor]:
+        """``state`` of a head that read ``saved_in_chans`` = 3 image channels (RGB, trained with
+        ``normal_source=none``) made a state of this head, which reads the normal channels too:
+        each input convolution's weights of the RGB and plane channels are copied to their columns
+        (the normals sit between them, :meth:`input_channels`), the normal channels' columns are
+        zero, every other weight is as saved. The head then computes exactly the saved head's maps
+        whatever the normals are, and learns to use them from there (their weights get gradients).
+
+        Raises:
+            ConfigError: this head has no normal channels, the saved one had (the reverse cannot
+                keep the saved head's function: refused), or the shapes are not those of such a head.
+        """
+        if saved_in_chans != RGB_CHANNELS or self.in_chans <= RGB_CHANNELS:
+            raise ConfigError(
+                f"inflate_inputs: needs a saved head of {RGB_CHANNELS} image channels (RGB, trained without normals) "
+                f"and this head with normal channels; got {saved_in_chans} -> {self.in_chans}"
+            )
+        old_layout, new_layout = self.input_channels(saved_in_chans), self.input_channels(self.in_chans)
+        own = self.state_dict()
+        out = dict(state)
+        keys = self.input_conv_keys()
+        if not keys:
+            raise ConfigError(f"inflate_inputs: found no convolution of the backbone that reads the {len(new_layout)} "
+                              "input channels")  # fmt: skip
+        for key in keys:
+            w, want = state.get(key), own[key].shape
+            saved_shape = (want[0], len(old_layout), *want[2:])
+            if w is None or tuple(w.shape) != saved_shape:
+                got = None if w is None else tuple(w.shape)
+                raise ConfigError(f"inflate_inputs: {key} should be {saved_shape} in the saved head, got {got}")
+            new = w.new_zeros(want)
+            src = [i for i, kind in enumerate(old_layout) if kind != "normals"]
+            dst = [i for i, kind in enumerate(new_layout) if kind != "normals"]
+            new[:, dst] = w[:, src]
+            out[key] = new
+        return out
+
+    def adapt_state_dict(
+        self,
+        state: Mapping[str, Tensor],
+        saved_slot_config: Mapping[str, Any] | None = None,
+        saved_pipeline_config: Mapping[str, Any] | None = None,
+    ) -> dict[str, Tensor]:
+        """The hook of :func:`graspkit.pipeline.checkpoint.load_component_weights`: a saved head's
+        ``state`` made loadable into this one before the strict load.
+
+        Only one case is adapted: the saved head read RGB only (``normal_source=none``) and this
+        one reads the normal channels too, with the same fields and options (the slot configs were
+        compared already): :meth:`inflate_inputs`, logged. A saved head with normal channels into
+        one with fewer is refused, as is a head with other fields (other output branches) in that
+        case; every other state is returned as it is, for the strict load to judge.
+
+        Raises:
+            ConfigError: the refused cases (load_component_weights raises them as
+                :class:`~graspkit.pipeline.checkpoint.CheckpointConfigError`).
+        """
+        own = self.state_dict()
+        keys = [k for k in self.input_conv_keys() if k in state and state[k].ndim == 4]
+        if not keys or all(state[k].shape == own[k].shape for k in keys):
+            return dict(state)
+        saved_in = int(state[keys[0]].shape[1]) - int(self.plane_input)
+        ns = (saved_pipeline_config or {}).get("normal_source")
+        name = ns.get("name") if isinstance(ns, Mapping) else None
+        trained = f" (trained with normal_source={name})" if name else ""
+        if saved_in > self.in_chans:
+            raise ConfigError(
+                f"the saved head reads {saved_in} image channels{trained}, this one {self.in_chans}: a head trained "
+                "with normal channels does not initialise one without them (its function depends on the normals); "
+                "initialise from a head trained with the same normal source, or train this one afresh"
+            )
+        if saved_in != RGB_CHANNELS:
+            return dict(state)  # not the no-normals case: the strict load reports the mismatch
+        saved_fields = sorted({k.split(".")[1] for k in state if k.startswith("branches.")})
+        if saved_fields != sorted(self.field_names):
+            raise ConfigError(
+                f"the saved head{trained} regresses {saved_fields}, this one {sorted(self.field_names)}: other fields "
+                "are other output branches. A no-normals head regresses n_x; to give it normal inputs build the "
+                "normal source with closing_direction=false, so this head regresses n_x too"
+            )
+        out = self.inflate_inputs(state, saved_in)
+        log.info(
+            "init: dense head inflated from %d to %d image channels%s: %s copied for RGB and plane, the %d normal "
+            "channels start at zero weight (the same maps as the saved head)",
+            saved_in, self.in_chans, trained, ", ".join(keys), self.in_chans - saved_in,
+        )  # fmt: skip
+        return out
 
     def forward(self, maps: Tensor, plane: Tensor) -> dict[str, Tensor]:
         """Field maps at stride ``s``.

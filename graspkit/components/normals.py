@@ -20,6 +20,16 @@ Interface shared by the sources (all ``torch.nn.Module``):
     Class attributes ``consumes`` (batch keys read), ``produces`` (``("normals",)``, or ``()``
     for :class:`NoNormalSource`), ``out_channels`` (channels the source adds to a keypoint
     crop: 3 or 0) and ``trainable``; trainable sources also have ``loss(outputs, batch)``.
+    ``provides``: the field roles the source covers, ``("closing_direction",)`` (MonoGraspNet's
+    ``n_x = -normal(p)``) or ``()``, set per instance by the option ``closing_direction``.
+
+The option ``closing_direction`` (every source that produces normals; default ``True``, the
+paper's pipeline): ``True`` = the source provides the closing direction, the pipeline sets
+``n_x = -normal(p)`` at each keypoint and the head does not regress it; ``False`` = the source
+provides no field (``provides == ()``): its normals are only input channels of the head, and the
+head regresses ``n_x`` itself, as it does with ``normal_source=none``. It changes no weight of a
+source (an ``inference_options`` entry, so ``train.init.normal_source`` carries a normal network
+across it), but it changes the head's fields: a head built for one setting does not fit the other.
 
 Batch keys: ``"image"`` ``(B, 3, H, W)`` float; ``"depth"`` / ``"sensor_depth"`` ``(B, 1, H, W)``
 camera z in metres, 0 = no measurement; ``"normals"`` ``(B, 3, H, W)`` ground truth;
@@ -40,7 +50,7 @@ from graspkit.components.backbones import build_backbone
 from graspkit.components.layers import conv_bn_act
 from graspkit.core.arrays import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
-from graspkit.core.errors import FieldError, ShapeError, format_indices
+from graspkit.core.errors import ConfigError, FieldError, ShapeError, format_indices
 
 KAPPA_MIN = 0.01
 """Lower bound of the concentration: ``kappa = ELU(x) + 1 + KAPPA_MIN`` (Bae et al. 2021)."""
@@ -300,13 +310,30 @@ def normals_from_depth(depth: Tensor, K: Tensor, *, max_relative_jump: float | N
 
 # ----------------------------------------------------------------------------------- sources
 class NormalSource(nn.Module):
-    """Base of the normal sources (see the module docstring for the interface)."""
+    """Base of the normal sources (see the module docstring for the interface and the option
+    ``closing_direction``, which a subclass applies with :meth:`_set_closing_direction`)."""
 
     consumes: ClassVar[tuple[str, ...]] = ()
     produces: ClassVar[tuple[str, ...]] = ("normals",)
     provides: ClassVar[tuple[str, ...]] = ("closing_direction",)
+    """Class default (the paper's); an instance built with ``closing_direction=False`` has ``()``."""
     out_channels: ClassVar[int] = 3
     trainable: ClassVar[bool] = False
+    inference_options: ClassVar[tuple[str, ...]] = ("closing_direction",)
+    """Factory options that change no weight (``train.init.normal_source`` may change them)."""
+    closing_direction: bool = True
+
+    def _set_closing_direction(self, closing_direction: bool) -> None:
+        """Apply the ``closing_direction`` option: whether this source provides the field with role
+        ``closing_direction`` (``n_x = -normal(p)``) or only head input channels."""
+        if not isinstance(closing_direction, bool):
+            raise ConfigError(
+                f"{type(self).__name__}: closing_direction must be true or false, got {closing_direction!r} "
+                f"({type(closing_direction).__name__})"
+            )
+        self.closing_direction = closing_direction
+        # instance attribute: depends on the configuration
+        self.provides = ("closing_direction",) if closing_direction else ()
 
     def forward(self, batch: Batch) -> dict[str, Tensor]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -348,6 +375,10 @@ class LearnedNormalSource(NormalSource):
             mean; > 1 keeps the table, which covers most pixels and is learned first, from
             dominating the normals where grasps are (object contacts). Needs ``"instance"`` in
             training batches when != 1; inference is unaffected.
+        closing_direction: ``True`` (default, the paper's MonoGraspNet): the pipeline takes the
+            closing direction ``n_x = -normal(p)`` from this network; ``False``: the normals are
+            only input channels of the head, which regresses ``n_x`` itself (module docstring).
+            Changes no weight: a network trained with either setting loads into the other.
     """
 
     consumes: ClassVar[tuple[str, ...]] = ("image",)
@@ -360,8 +391,10 @@ class LearnedNormalSource(NormalSource):
         backbone_kwargs: Mapping[str, Any] | None = None,
         cos_skip: float = COS_SKIP,
         object_weight: float = 1.0,
+        closing_direction: bool = True,
     ) -> None:
         super().__init__()
+        self._set_closing_direction(closing_direction)
         if not (math.isfinite(float(object_weight)) and float(object_weight) >= 0):
             raise FieldError(f"object_weight: must be finite and >= 0, got {object_weight!r}")
         self.object_weight = float(object_weight)
@@ -426,12 +459,18 @@ class FromDepthNormalSource(NormalSource):
     Args:
         depth_key: batch key of the depth map: ``"depth"`` (ground truth) or ``"sensor_depth"``.
         max_relative_jump: optional depth-discontinuity threshold (fraction of the depth).
+        closing_direction: ``True`` (default, the paper's pipeline): the closing direction is
+            ``n_x = -normal(p)`` of these normals; ``False``: they are only input channels of the
+            head, which regresses ``n_x`` (module docstring).
     """
 
     consumes: ClassVar[tuple[str, ...]] = ("depth", "K")
 
-    def __init__(self, depth_key: str = "depth", max_relative_jump: float | None = None) -> None:
+    def __init__(
+        self, depth_key: str = "depth", max_relative_jump: float | None = None, closing_direction: bool = True
+    ) -> None:
         super().__init__()
+        self._set_closing_direction(closing_direction)
         if depth_key not in ("depth", "sensor_depth"):
             raise FieldError(f"depth_key: expected 'depth' or 'sensor_depth', got {depth_key!r}")
         if max_relative_jump is not None and not max_relative_jump > 0:
@@ -450,9 +489,20 @@ class FromDepthNormalSource(NormalSource):
 
 class OracleNormalSource(NormalSource):
     """Ground-truth normals from the batch (``"normals"``, plus ``"valid"`` from
-    ``batch["normal_valid"]`` when present). Checks that they are unit where valid."""
+    ``batch["normal_valid"]`` when present). Checks that they are unit where valid.
+
+    Args:
+        closing_direction: ``True`` (default, the paper's pipeline): the closing direction is
+            ``n_x = -normal(p)`` of the ground truth; ``False``: the ground-truth normals are only
+            input channels of the head, which regresses ``n_x`` (module docstring). The diagnosis
+            ladder gives its oracle normals the setting of the pipeline they replace.
+    """
 
     consumes: ClassVar[tuple[str, ...]] = ("normals",)
+
+    def __init__(self, closing_direction: bool = True) -> None:
+        super().__init__()
+        self._set_closing_direction(closing_direction)
 
     def forward(self, batch: Batch) -> dict[str, Tensor]:
         who = type(self).__name__
@@ -469,11 +519,25 @@ class OracleNormalSource(NormalSource):
 
 class NoNormalSource(NormalSource):
     """No normals (the paper's "DWA-Net w/o normal" ablation): produces nothing, so keypoint
-    crops have only the 3 RGB channels and ``n_x`` must come from elsewhere (e.g. the head)."""
+    crops have only the 3 RGB channels and ``n_x`` must come from elsewhere (e.g. the head).
+
+    Args:
+        closing_direction: accepted for symmetry with the other sources and meaningless here:
+            only ``False`` (the default) is valid, a source without normals provides no field.
+    """
 
     produces: ClassVar[tuple[str, ...]] = ()
     provides: ClassVar[tuple[str, ...]] = ()
     out_channels: ClassVar[int] = 0
+    closing_direction: bool = False
+
+    def __init__(self, closing_direction: bool = False) -> None:
+        super().__init__()
+        if closing_direction is not False:
+            raise ConfigError(
+                f"NoNormalSource: closing_direction must be false (a source without normals cannot provide n_x; "
+                f"the head regresses it), got {closing_direction!r}"
+            )
 
     def forward(self, batch: Batch) -> dict[str, Tensor]:
         return {}

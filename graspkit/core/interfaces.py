@@ -71,7 +71,8 @@ class NormalSource(Protocol):
         produces: output keys: ``("normals",)`` (optionally also ``"kappa"``, ``"valid"``), or
             ``()`` for a source that gives no normals (the "w/o normal" ablation).
         provides: field roles its output covers (``("closing_direction",)`` when it produces
-            normals, else ``()``).
+            normals, else ``()``; a source built with ``closing_direction=False`` provides ``()``
+            too: its normals are only head inputs and the head regresses the closing direction).
         out_channels: channels it adds to a keypoint crop (3 for normals, 0 for none).
     """
 

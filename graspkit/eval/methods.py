@@ -32,7 +32,8 @@ Methods (registered by :mod:`graspkit.builtin.methods` in the ``method`` slot):
 * ``monograsp`` — a trained :class:`~graspkit.pipeline.GraspPipeline` (``checkpoint=<dir>``,
   :func:`graspkit.train.load_pipeline`); ``normal_source=<name>`` swaps the checkpoint's normal
   source for a registered one without weights (``oracle``, ``from_depth``, ``none``) — the head must
-  accept the new crops (``none`` only fits a head trained without normals, which predicts ``n_x``).
+  accept the new crops (``none`` only fits a head trained without normals, which predicts ``n_x``);
+  the replacement keeps the checkpoint's ``closing_direction`` setting (:func:`replacement_normal_source`).
   The diagnosis ladder: ``detector=oracle`` and ``oracle_fields=[d, ...]`` take the keypoints and
   head fields from :class:`GroundTruthLabels` (then the method also consumes ``gt_objects`` and
   ``gt_depth``); ``ladder=<rung>`` sets detector, normal source and oracle fields for one rung
@@ -82,6 +83,7 @@ __all__ = [
     "load_monograsp_method",
     "missing_model_error",
     "model_path_option",
+    "replacement_normal_source",
     "sort_best_first",
 ]
 
@@ -346,7 +348,8 @@ LADDER_ENDS = ("ground_truth", "learned")
 def ladder_stages(pipeline: Any) -> tuple[str, ...]:
     """The learned stages of ``pipeline`` that have a ground-truth twin, in data-flow order:
     ``detector``, ``normals`` (when the normal source produces normals), then each field the head
-    regresses (``d``, ``w``, ``phi``, and ``n_x`` without normals)."""
+    regresses (``d``, ``w``, ``phi``, and ``n_x`` without normals or with a normal source built with
+    ``closing_direction=false``)."""
     stages = ["detector"]
     if getattr(pipeline.normal_source, "produces", ()):
         stages.append("normals")
@@ -370,6 +373,43 @@ def ladder_overrides(pipeline: Any, rung: str) -> tuple[str | None, str | None, 
     gt = set() if rung == "learned" else set(stages) - {rung}
     fields = tuple(s for s in stages if s in gt and s not in ("detector", "normals"))
     return ("oracle" if "detector" in gt else None, "oracle" if "normals" in gt else None, fields)
+
+
+def replacement_normal_source(
+    current: Any, name: str, options: Mapping[str, Any] | None = None, registry: Any = None
+) -> Any:
+    """Registered normal source ``name`` built to replace ``current`` (a ladder rung's ``oracle``
+    normals, an explicit ``normal_source=`` override) with the same ``closing_direction`` setting.
+
+    When both produce normals and ``options`` do not set ``closing_direction``, the new source
+    provides the closing direction exactly when ``current`` does, so the pipeline decodes with the
+    head it was trained with: a head trained with ``closing_direction=false`` regresses ``n_x``
+    and the oracle normals are then only its input channels (otherwise the head and the oracle
+    would both claim ``n_x``, or, the other way round, neither).
+
+    Raises:
+        ConfigError: the new source cannot take the setting (no ``closing_direction`` option).
+    """
+    from graspkit.core.interfaces import provided_roles
+    from graspkit.registry import get_registry
+
+    reg = registry or get_registry()
+    opts = dict(options or {})
+    source = reg.create("normal_source", name, **opts)
+    if "closing_direction" in opts or not all(
+        "normals" in tuple(getattr(s, "produces", ())) for s in (current, source)
+    ):
+        return source
+    want = "closing_direction" in provided_roles(current)
+    if ("closing_direction" in provided_roles(source)) == want:
+        return source
+    try:
+        return reg.create("normal_source", name, **opts, closing_direction=want)
+    except ConfigError as exc:  # a source without the option (a plugin's)
+        raise ConfigError(
+            f"normal_source={name!r}: the pipeline's {type(current).__name__} has closing_direction={want}, and "
+            f"{name!r} cannot be built with it to match: {exc}"
+        ) from exc
 
 
 def _weightless(module: Any) -> bool:
@@ -405,7 +445,10 @@ def load_monograsp_method(
         normal_source: ``None`` keeps the checkpoint's normal source; a registered name replaces
             it by a freshly built one, which must have no trainable weights (``oracle``,
             ``from_depth``, ``none``): the pipeline is recomposed, so a head that does not fit the
-            new crops (channels, or ``n_x`` not regressed for ``none``) is a ConfigError.
+            new crops (channels, or ``n_x`` not regressed for ``none``) is a ConfigError. The new
+            source takes the checkpoint's ``closing_direction`` setting unless
+            ``normal_source_options`` set it (:func:`replacement_normal_source`); so do a ladder
+            rung's oracle normals.
         normal_source_options: factory options of that normal source.
         detector: ``None`` keeps the checkpoint's detector; a registered detector without weights
             replaces it (``oracle``: the ground-truth keypoints of :class:`GroundTruthLabels`).
@@ -467,7 +510,7 @@ def load_monograsp_method(
     reg = get_registry()
     new_normals, new_detector = pipeline.normal_source, pipeline.detector
     if normal_source is not None:
-        new_normals = reg.create("normal_source", normal_source, **dict(normal_source_options or {}))
+        new_normals = replacement_normal_source(pipeline.normal_source, normal_source, normal_source_options, reg)
         if not _weightless(new_normals):
             raise ConfigError(
                 f"method {name!r}: normal_source={normal_source!r} has trainable weights that the checkpoint does not "

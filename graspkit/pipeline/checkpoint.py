@@ -432,7 +432,18 @@ def load_component_weights(
     the heatmap detector's objectness branch) may differ too: every weight outside the branches'
     modules (``branch_prefixes``) must still fit exactly; a branch this pipeline has and the saved
     one lacks keeps its fresh initialisation, and a saved branch this pipeline lacks is not loaded.
-    Options in ``inference_options`` (decoding only, e.g. the detector's ``nms_kernel``) may differ.
+    Options in ``inference_options`` (decoding only, e.g. the detector's ``nms_kernel``, a normal
+    source's ``closing_direction``) may differ. The head's arguments the pipeline supplies itself
+    (``PIPELINE_HEAD_ARGS``: ``fields``, ``in_chans``, ...) are not part of the comparison: a saved
+    config may list their factory defaults, never the values the pipeline built with.
+
+    A component may adapt the saved weights before the strict load by defining
+    ``adapt_state_dict(state, saved_slot_config, saved_pipeline_config) -> state`` (``state``: the
+    slot's saved weights, keys without the slot prefix; the configs as saved); a
+    :class:`~graspkit.core.errors.ConfigError` it raises (a case it refuses) becomes a
+    :class:`CheckpointConfigError`. The dense head uses it to initialise a head with normal input
+    channels from one trained without normals
+    (:meth:`~graspkit.components.dense.DenseFieldHead.adapt_state_dict`).
 
     Returns:
         the model directory the weights came from.
@@ -444,11 +455,16 @@ def load_component_weights(
         raise CheckpointConfigError(f"init: {slot!r} is not one of {list(INIT_SLOTS)}")
     directory = resolve_model_dir(checkpoint_dir)
     doc = read_config(directory)
-    saved = (doc.get("pipeline") or {}).get(slot)
+    saved_pipeline = doc.get("pipeline") or {}
+    saved = saved_pipeline.get(slot)
     mine = None if expected is None else dict(expected)
     component = getattr(pipeline, slot, None)
     kinds = ("loss_options", "branch_options", "inference_options")
     loss_only = tuple(name for kind in kinds for name in getattr(component, kind, ()))
+    if slot == "head":  # supplied by the pipeline (fields, in_chans, ...), not the head's own options
+        from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS
+
+        loss_only += PIPELINE_HEAD_ARGS
     if mine is not None and _without_options(saved, loss_only) != _without_options(mine, loss_only):
         raise CheckpointConfigError(
             f"init.{slot}={checkpoint_dir}: its {slot} is {saved}, this pipeline's is {mine}; weights of another "
@@ -458,6 +474,12 @@ def load_component_weights(
     prefix = f"{slot}."
     state = {k[len(prefix) :]: v for k, v in weights.items() if k.startswith(prefix)}
     module = getattr(pipeline, slot)
+    adapt = getattr(module, "adapt_state_dict", None)
+    if callable(adapt):
+        try:
+            state = dict(adapt(state, saved, saved_pipeline))
+        except ConfigError as exc:
+            raise CheckpointConfigError(f"init.{slot}={checkpoint_dir}: {exc}") from exc
     own = module.state_dict()
     device = next((t.device for t in own.values()), "cpu")
     prefixes = tuple(getattr(module, "branch_prefixes", ()))

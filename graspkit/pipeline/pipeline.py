@@ -15,8 +15,10 @@ Field provision (checked when the pipeline is composed) goes by *role*
 role is ``"keypoint"`` (MonoGraspNet's ``p``), a normal source that produces normals the field
 whose role is ``"closing_direction"`` (minus the outward normal at the keypoint: MonoGraspNet's
 ``n_x = -v*``), and the head regresses every other field. With ``normal_source=none`` the head
-regresses the closing direction itself and the crops have 3 channels. A representation field
-nothing covers is a :class:`ConfigError` at compose time.
+regresses the closing direction itself and the crops have 3 channels; with a normal source built
+with ``closing_direction=False`` (:mod:`graspkit.components.normals`) the head regresses it too,
+reading the normals only as input channels. A representation field nothing covers, or one both
+the head and another component claim, is a :class:`ConfigError` at compose time.
 
 Batches are dicts as produced by :class:`graspkit.data.dataset.GraspSceneDataset` /
 :func:`~graspkit.data.dataset.collate_grasp_scenes`: ``image (B,3,H,W)`` in [0, 1], ``K (B,3,3)``,
@@ -156,6 +158,14 @@ class GraspPipeline(nn.Module):
         want = 3 + int(normal_source.out_channels)
         if head.in_chans != want:
             raise ConfigError(f"head takes {head.in_chans}-channel crops but RGB + normal_source gives {want} channels")
+        twice = sorted(set(head.field_names) & self.provided)
+        if twice:
+            raise ConfigError(
+                f"fields {twice} are regressed by the head and provided by the detector / normal source "
+                f"({type(normal_source).__name__} provides roles {list(provided_roles(normal_source))}): a head "
+                "that regresses n_x needs a normal source with closing_direction=false (or none), one without it "
+                "a normal source with closing_direction=true"
+            )
         names = [f.name for f in representation.fields]
         roles = fields_for_roles(representation, ["keypoint", "depth", "closing_direction"])
         keypoint = roles.get("keypoint")

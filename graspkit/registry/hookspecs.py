@@ -55,7 +55,8 @@ def graspkit_detectors() -> Mapping[str, Factory]:
 def graspkit_normal_sources() -> Mapping[str, Factory]:
     """Dense geometry heads: ``name -> factory(**options)`` returning a
     :class:`graspkit.core.interfaces.NormalSource` (batch -> camera-frame outward per-pixel
-    normals; ``provides`` ``("closing_direction",)`` when it produces normals)."""
+    normals; ``provides`` ``("closing_direction",)`` when it produces normals and is built with
+    ``closing_direction=True``, the default; ``()`` when its normals are only head inputs)."""
 
 
 @hookspec

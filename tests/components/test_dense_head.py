@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -300,3 +301,84 @@ def test_contact_depth_map_is_read_at_keypoints_and_the_dense_map_elsewhere():
     assert out["d_contact"].grad is None and float(out["d"].grad.abs().sum()) > 0
     with pytest.raises(FieldError, match="contact_depth"):
         _head(contact_depth=1)
+
+
+# ----------------------------------------------------------------------------- inflate_inputs (train.init)
+@pytest.fixture(scope="module")
+def no_normals_head():
+    """A saved head of RGB inputs (trained with ``normal_source=none``), weights perturbed away from
+    their initialisation so that every input column matters."""
+    head = _head()
+    with torch.no_grad():
+        for p in head.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return head.double().eval()
+
+
+def _inflated(saved, **kw):
+    torch.manual_seed(1)  # another initialisation than the saved head's
+    head = DenseFieldHead(FIELDS, max_width=0.08, backbone="test_resnet", neck_channels=8, head_channels=8,
+                          in_chans=6, **kw).double()  # fmt: skip
+    saved_pipeline = {"normal_source": {"name": "none"}}
+    head.load_state_dict(head.adapt_state_dict(saved.state_dict(), {"name": "dense"}, saved_pipeline))
+    return head.eval()
+
+
+def test_inflated_inputs_sit_between_rgb_and_plane(no_normals_head):
+    head = _inflated(no_normals_head)
+    assert head.input_channels(6) == ["rgb"] * 3 + ["normals"] * 3 + ["plane"]
+    [key] = head.input_conv_keys()
+    old, new = no_normals_head.state_dict()[key], head.state_dict()[key]
+    assert old.shape[1] == 4 and new.shape[1] == 7
+    assert torch.equal(new[:, :3], old[:, :3]) and torch.equal(new[:, 6], old[:, 3])  # RGB, plane
+    assert not new[:, 3:6].any()  # the normal channels start at zero weight
+    saved = no_normals_head.state_dict()
+    assert all(torch.equal(v, saved[k]) for k, v in head.state_dict().items() if k != key)
+
+
+@settings(max_examples=6, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.1, 10.0))
+def test_an_inflated_head_computes_the_saved_heads_maps_whatever_the_normals(no_normals_head, seed, scale):
+    g = torch.Generator().manual_seed(seed)
+    rgb = torch.rand(2, 3, 32, 48, generator=g, dtype=torch.float64)
+    normals = scale * torch.randn(2, 3, 32, 48, generator=g, dtype=torch.float64)
+    _, _, plane = _plane(2, 32, 48)
+    plane = plane.double()
+    head = _inflated(no_normals_head)
+    with torch.no_grad():
+        want = no_normals_head(rgb, plane)
+        got = head(torch.cat([rgb, normals], dim=1), plane)
+    assert want.keys() == got.keys()
+    for k in want:
+        torch.testing.assert_close(got[k], want[k], rtol=0.0, atol=1e-12)
+
+
+def test_the_normal_input_weights_get_gradients(no_normals_head):
+    head = _inflated(no_normals_head).train()
+    [key] = head.input_conv_keys()
+    _, _, plane = _plane(2, 32, 48)
+    maps = torch.cat([torch.rand(2, 3, 32, 48), F.normalize(torch.randn(2, 3, 32, 48), dim=1)], dim=1).double()
+    out = head(maps, plane.double())
+    sum(v.sum() for v in out.values()).backward()
+    grad = dict(head.named_parameters())[key].grad
+    assert grad is not None and bool((grad[:, 3:6].abs().sum(dim=(1, 2, 3)) > 0).all())
+
+
+def test_inflation_is_refused_the_other_way_and_for_other_fields(no_normals_head):
+    from graspkit.core.errors import ConfigError
+
+    with_normals = _inflated(no_normals_head)
+    plain = _head().double()
+    with pytest.raises(ConfigError, match=r"reads 6 image channels.*does not initialise one without"):
+        plain.adapt_state_dict(with_normals.state_dict(), {"name": "dense"})
+    # a head that does not regress n_x (a normal source with closing_direction=true provides it)
+    no_n_x = DenseFieldHead(FIELDS[:3], max_width=0.08, backbone="test_resnet", neck_channels=8, head_channels=8,
+                            in_chans=6)  # fmt: skip
+    with pytest.raises(ConfigError, match=r"regresses \['d', 'n_x', 'phi', 'w'\], this one \['d', 'phi', 'w'\]"):
+        no_n_x.adapt_state_dict(no_normals_head.state_dict(), {"name": "dense"})
+    with pytest.raises(ConfigError, match="inflate_inputs"):
+        plain.inflate_inputs(no_normals_head.state_dict())
+    # the same shapes: nothing to adapt, the state is returned as it is
+    state = no_normals_head.state_dict()
+    same = plain.adapt_state_dict(state, {"name": "dense"})
+    assert same.keys() == state.keys() and all(same[k] is state[k] for k in state)

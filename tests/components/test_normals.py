@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from graspkit.builtin import normals as normals_plugin
 from graspkit.components.normals import (
@@ -455,3 +457,67 @@ def test_object_weight_weights_instance_pixels():
         src.loss(out, {"image": image, "normals": gt})
     with pytest.raises(FieldError, match="object_weight"):
         LearnedNormalSource("mobilenetv3_small_100", object_weight=-1.0)
+
+
+# ----------------------------------------------------------------------------- closing_direction option
+_WITH_NORMALS = {
+    "learned": {"backbone": "test_resnet"},
+    "from_depth": {},
+    "oracle": {},
+}
+
+
+@pytest.mark.parametrize("name", sorted(_WITH_NORMALS))
+@pytest.mark.parametrize("closing_direction", [True, False])
+def test_closing_direction_decides_who_provides_n_x(name, closing_direction):
+    """``True`` (the default, the paper's): the source provides ``n_x``; ``False``: nothing, the head
+    regresses it. The class default stays the paper's, whatever an instance was built with."""
+    import graspkit
+    from graspkit.pipeline.pipeline import provided_by_role
+
+    reg = graspkit.get_registry()
+    rep = graspkit.get_representation("monograsp")
+    detector = reg.create("detector", "oracle")
+    src = reg.create("normal_source", name, closing_direction=closing_direction, **_WITH_NORMALS[name])
+    want = {"keypoint": "p", "closing_direction": "n_x"} if closing_direction else {"keypoint": "p"}
+    assert provided_by_role(rep, detector, src) == want
+    assert src.closing_direction is closing_direction and src.produces == ("normals",)
+    assert src.provides == (("closing_direction",) if closing_direction else ())
+    assert type(src).provides == ("closing_direction",)
+    default = reg.create("normal_source", name, **_WITH_NORMALS[name])
+    assert default.closing_direction is True and provided_by_role(rep, detector, default) == {
+        "keypoint": "p", "closing_direction": "n_x"}  # fmt: skip
+    # it changes no weight: train.init may carry a normal network across it
+    assert "closing_direction" in type(src).inference_options
+    assert default.state_dict().keys() == src.state_dict().keys()
+
+
+def test_the_none_source_takes_only_closing_direction_false():
+    import graspkit
+    from graspkit.config.store import component_node
+    from graspkit.core.errors import ConfigError
+    from graspkit.pipeline.pipeline import provided_by_role
+
+    rep = graspkit.get_representation("monograsp")
+    detector = graspkit.get_registry().create("detector", "oracle")
+    for src in (NoNormalSource(), NoNormalSource(closing_direction=False)):
+        assert src.provides == () and provided_by_role(rep, detector, src) == {"keypoint": "p"}
+    with pytest.raises(ConfigError, match="closing_direction must be false"):
+        NoNormalSource(closing_direction=True)
+    # every source's Hydra node lists the option with its default
+    nodes = {n: component_node("normal_source", n)["options"] for n in ("learned", "from_depth", "oracle", "none")}
+    assert {n: o["closing_direction"] for n, o in nodes.items()} == {
+        "learned": True, "from_depth": True, "oracle": True, "none": False}  # fmt: skip
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.one_of(st.none(), st.integers(), st.floats(allow_nan=False), st.text(max_size=6),
+              st.sampled_from(["true", "false", "True"]), st.lists(st.booleans(), max_size=2))
+)  # fmt: skip
+def test_a_non_bool_closing_direction_is_a_clear_config_error(value):
+    from graspkit.core.errors import ConfigError
+
+    for cls in (OracleNormalSource, FromDepthNormalSource):
+        with pytest.raises(ConfigError, match=r"closing_direction must be true or false, got"):
+            cls(closing_direction=value)

@@ -99,7 +99,7 @@ def test_sort_best_first_refuses_other_frames_and_unscored_grasps():
 
 
 # ------------------------------------------------------------------------------------ monograsp
-def _saved_pipeline(root, normal_source: str) -> str:
+def _saved_pipeline(root, normal_source: str, normal_options: dict | None = None) -> str:
     """An untrained MonoGraspNet pipeline written as a model directory (the format of graspkit train)."""
     from graspkit.pipeline.pipeline import GraspPipeline, PipelineConfig
     from graspkit.train.checkpoint import config_document, save_model
@@ -107,7 +107,7 @@ def _saved_pipeline(root, normal_source: str) -> str:
     cfg = PipelineConfig(
         representation={"name": "monograsp"},
         detector={"name": "heatmap", "options": {"backbone": "test_resnet", "neck_channels": 8, "head_channels": 8}},
-        normal_source={"name": normal_source},
+        normal_source={"name": normal_source, "options": dict(normal_options or {})},
         head={"name": "dwa", "options": {"hidden_dim": 8}},
         backbone={"name": "mobilenetv3_small"},
         crop={"radius": 8, "size": 32},
@@ -350,6 +350,64 @@ def test_a_no_normals_ladder_has_n_x_as_a_head_stage(tmp_path):
     m = build_method("monograsp_no_normals", {"checkpoint": _saved_pipeline(tmp_path, "none"), "ladder": "n_x"})
     assert ladder_stages(m.pipeline) == ("detector", "n_x", "d", "w", "phi")
     assert m.name == "monograsp_no_normals[learned=n_x]" and m.pipeline.oracle_fields == ("d", "w", "phi")
+
+
+def test_every_ladder_rung_composes_with_normals_only_as_head_inputs(tmp_path):
+    """A checkpoint whose learned normals are only head inputs (closing_direction=false): its head
+    regresses n_x, so n_x is a head stage, and every rung's oracle normals inherit the setting (the
+    head and the oracle never both claim n_x)."""
+    from graspkit.eval.methods import LADDER_ENDS, ladder_overrides, ladder_stages
+
+    ckpt = _saved_pipeline(tmp_path, "learned", {"backbone": "test_resnet", "closing_direction": False})
+    pipe = load_monograsp_method(ckpt).pipeline
+    assert ladder_stages(pipe) == ("detector", "normals", "n_x", "d", "w", "phi")
+    for rung in (*LADDER_ENDS, *ladder_stages(pipe)):
+        m = load_monograsp_method(ckpt, ladder=rung)
+        p = m.pipeline
+        _, normals, fields = ladder_overrides(pipe, rung)
+        assert p.head.field_names == pipe.head.field_names and "n_x" in p.head.field_names
+        assert "closing_direction" not in p.provided_by_role and p.provided == {"p"}
+        assert type(p.normal_source).__name__ == ("OracleNormalSource" if normals else "LearnedNormalSource")
+        assert p.normal_source.closing_direction is False and p.oracle_fields == fields
+    [g] = load_monograsp_method(ckpt, ladder="learned").predict_grasps(_batch())
+    assert g.frame == "base"
+    # an explicit normal source inherits it too; asking for the other setting is refused at composition
+    swapped = load_monograsp_method(ckpt, normal_source="oracle").pipeline
+    assert swapped.normal_source.provides == () and "n_x" in swapped.head.field_names
+    with pytest.raises(ConfigError, match=r"\['n_x'\] are regressed by the head and provided"):
+        load_monograsp_method(ckpt, normal_source="oracle", normal_source_options={"closing_direction": True})
+    # and a checkpoint with the paper's default keeps it: its oracle normals provide n_x
+    rung = load_monograsp_method(_saved_pipeline(tmp_path / "paper", "oracle"), ladder="ground_truth").pipeline
+    assert rung.provided_by_role["closing_direction"] == "n_x" and "n_x" not in rung.head.field_names
+
+
+class _FixedOracleNormals:
+    """A third party's normal source without the closing_direction option (always provides n_x)."""
+
+    from graspkit import hookimpl
+
+    @hookimpl
+    def graspkit_normal_sources(self):
+        from graspkit.components.normals import OracleNormalSource
+
+        class FixedOracle(OracleNormalSource):
+            def __init__(self) -> None:
+                super().__init__()
+
+        return {"fixed_oracle": FixedOracle}
+
+
+def test_a_replacement_without_the_option_cannot_take_the_pipelines_setting():
+    from graspkit.components.normals import OracleNormalSource
+    from graspkit.eval.methods import replacement_normal_source
+    from graspkit.registry import get_registry
+
+    reg = get_registry()
+    with reg.plugin(_FixedOracleNormals(), "graspkit-tests-fixed-oracle"):
+        paper = replacement_normal_source(OracleNormalSource(), "fixed_oracle")
+        assert paper.provides == ("closing_direction",)  # the settings agree: built as it is
+        with pytest.raises(ConfigError, match=r"closing_direction=False, and 'fixed_oracle' cannot be built with it"):
+            replacement_normal_source(OracleNormalSource(closing_direction=False), "fixed_oracle")
 
 
 def test_selection_options_name_their_column(oracle_normals_checkpoint):

@@ -155,3 +155,71 @@ def test_keypoints_without_a_normal_are_dropped_and_counted(batch):
     kept = pred.keypoints[0].numpy()
     for u, v in kp0[lonely].numpy():
         assert not np.any(np.all(np.isclose(kept, [u, v]), axis=1))
+
+
+# ----------------------------------------------------------------------------- closing_direction=false
+DENSE = {
+    **BASE,
+    "head": {"name": "dense", "options": {"neck_channels": 8, "head_channels": 8}},
+    "normal_source": {"name": "learned", "options": {"backbone": "test_resnet", "closing_direction": False}},
+}
+
+
+def _camera_batch(H=48, W=64):
+    """One synthetic view (no dataset): a camera 0.57 m from the table, looking down at 45 degrees,
+    and two ground-truth keypoints (for the oracle detector)."""
+    from graspkit.core.se3 import look_at
+
+    K = graspkit.CameraIntrinsics.from_fov(W, H, 50.0)
+    T = look_at(np.array([0.0, -0.4, 0.4]), np.zeros(3))
+    return {"image": torch.rand(1, 3, H, W, generator=torch.Generator().manual_seed(0)),
+            "K": torch.as_tensor(K.K[None]),
+            "T_base_from_cam": torch.as_tensor(T[None]),
+            "platform_normal": torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64),
+            "keypoints": torch.tensor([[[20.0, 30.0], [41.5, 17.25]]]),
+            "keypoint_mask": torch.ones(1, 2, dtype=torch.bool)}  # fmt: skip
+
+
+def test_learned_normals_with_closing_direction_false_are_only_head_inputs():
+    """normal_source=learned, closing_direction=false, head=dense: the head regresses n_x (its own
+    output, not minus the sampled normal) and reads the normals as 3 more input channels."""
+    torch.manual_seed(0)
+    pipe = GraspPipeline.from_config(PipelineConfig(**DENSE)).eval()
+    assert "n_x" in pipe.head.field_names and set(pipe.head.field_names) == {"n_x", "d", "w", "phi"}
+    assert pipe.head.in_chans == 6 and pipe.provided_by_role == {"keypoint": "p"}
+    batch = _camera_batch()
+    kp, idx = batch["keypoints"][0], torch.zeros(2, dtype=torch.long)
+    with torch.no_grad():
+        normal_out = pipe.normal_maps(batch)
+        fields, head_out = pipe.keypoint_fields(batch, kp, idx, normal_out)
+    assert torch.equal(fields["n_x"], head_out["n_x"])
+    minus_normal = -torch.nn.functional.normalize(sample_at_pixels(normal_out["normals"], kp, idx), dim=-1)
+    assert not torch.allclose(fields["n_x"], minus_normal, atol=1e-2)
+    # the head's n_x depends on the normal channels it reads
+    flipped = {**normal_out, "normals": -normal_out["normals"]}
+    with torch.no_grad():
+        other, _ = pipe.keypoint_fields(batch, kp, idx, flipped)
+    assert not torch.equal(other["n_x"], fields["n_x"])
+    # no "no_normal" drops: the normals define no field
+    assert pipe.normal_at_keypoints(normal_out, kp, idx) is None
+    pred = pipe.predict(batch)
+    assert "no_normal" not in pred.dropped[0] and pred.normals is not None and len(pred.keypoints[0]) == 2
+    for u_v, n_x in zip(pred.keypoints[0], pred.fields[0]["n_x"], strict=True):  # the decoded n_x is the head's
+        row = int(torch.nonzero((kp == u_v).all(dim=-1))[0])
+        np.testing.assert_allclose(n_x.numpy(), fields["n_x"][row].double().numpy(), atol=1e-5)
+    # the paper's default: the source provides n_x, the head does not regress it
+    paper = GraspPipeline.from_config(PipelineConfig(**{**DENSE, "normal_source": {
+        "name": "learned", "options": {"backbone": "test_resnet"}}}))  # fmt: skip
+    assert "n_x" not in paper.head.field_names and paper.provided_by_role["closing_direction"] == "n_x"
+
+
+def test_a_field_both_the_head_and_the_normal_source_claim_is_refused():
+    reg = graspkit.get_registry()
+    rep = graspkit.get_representation("monograsp")
+    fields = [f for f in rep.fields if f.name != "p"]  # n_x included
+    head = reg.create("head", "dwa", fields=fields, max_width=0.08, backbone="mobilenetv3_small", in_chans=6)
+    with pytest.raises(ConfigError, match=r"\['n_x'\] are regressed by the head and provided.*closing_direction=false"):
+        GraspPipeline(rep, reg.create("detector", "oracle"), reg.create("normal_source", "oracle"), head)
+    pipe = GraspPipeline(rep, reg.create("detector", "oracle"),
+                         reg.create("normal_source", "oracle", closing_direction=False), head)  # fmt: skip
+    assert pipe.provided == {"p"}

@@ -45,7 +45,7 @@ def test_paper_preset_pins_the_reference_settings():
 
 def test_paper_component_options_apply_only_to_their_component():
     conf = _conf("preset=paper", "detector=oracle", "normal_source=none")  # validates: nothing stray added
-    assert conf.detector.options == {} and conf.normal_source.options == {}
+    assert conf.detector.options == {} and conf.normal_source.options == {"closing_direction": False}  # its default
     assert _conf("detector=oracle").detector.options == {}
 
 
@@ -55,6 +55,32 @@ def test_pipeline_config_drops_the_head_options_the_pipeline_supplies():
     head = conf.pipeline_config().head
     assert head.name == "dwa" and not {"backbone", "in_chans", "backbone_kwargs"} & set(head.options)
     assert conf.pipeline_config().normal_source.name == "none"
+
+
+@pytest.mark.parametrize("source", ["learned", "from_depth", "oracle"])
+def test_closing_direction_is_a_normal_source_option_of_train_and_infer(source):
+    """The normal sources' config nodes list closing_direction (default true, the paper's); the
+    override reaches the pipeline config of `graspkit train` and of `graspkit infer`."""
+    from graspkit.infer.app import InferConfig
+
+    assert _conf(f"normal_source={source}").normal_source.options["closing_direction"] is True
+    conf = _conf(f"normal_source={source}", "normal_source.options.closing_direction=false", "head=dense")
+    assert conf.pipeline_config().normal_source.options["closing_direction"] is False
+    infer = validate_config(InferConfig, compose_config("infer", [
+        "scene=bundled", f"normal_source={source}", "normal_source.options.closing_direction=false"]))  # fmt: skip
+    assert infer.pipeline_config().normal_source.options["closing_direction"] is False
+    assert _conf("normal_source=none").normal_source.options == {"closing_direction": False}
+
+
+def test_a_bad_closing_direction_fails_when_the_pipeline_is_built():
+    from graspkit.pipeline import GraspPipeline
+
+    conf = _conf("normal_source=oracle", "detector=oracle", "normal_source.options.closing_direction=maybe")
+    with pytest.raises(ConfigError, match=r"closing_direction must be true or false, got 'maybe'"):
+        GraspPipeline.from_config(conf.pipeline_config())
+    conf = _conf("normal_source=none", "detector=oracle", "normal_source.options.closing_direction=true")
+    with pytest.raises(ConfigError, match="closing_direction must be false"):
+        GraspPipeline.from_config(conf.pipeline_config())
 
 
 @pytest.mark.parametrize(

@@ -108,6 +108,125 @@ def test_init_adds_or_drops_the_detectors_objectness_branch(dense_run, tiny_conf
                                expected=other.pipeline_config().model_dump(mode="json")["detector"])  # fmt: skip
 
 
+# ----------------------------------------------------------------------------- a no-normals head into one with normals
+_LEARNED_NO_N_X = {"name": "learned", "options": {"backbone": "test_resnet", "closing_direction": False}}
+
+
+def _dense_config(normal_source, backbone="tiny_test", **head_options):
+    """A tiny dense pipeline (no dataset needed): oracle detector, the tests' tiny backbone."""
+    from graspkit.pipeline import PipelineConfig
+
+    head = {"name": "dense", "options": {"neck_channels": 8, "head_channels": 8, **head_options}}
+    return PipelineConfig(representation={"name": "monograsp"}, detector={"name": "oracle"},
+                          normal_source=normal_source, head=head, backbone={"name": backbone})  # fmt: skip
+
+
+def _save(directory, cfg, seed=0):
+    from graspkit.pipeline import GraspPipeline
+    from graspkit.pipeline.checkpoint import config_document, save_model
+
+    torch.manual_seed(seed)
+    pipe = GraspPipeline.from_config(cfg)
+    save_model(directory, pipe, config_document(cfg.model_dump(mode="json"), None))
+    return pipe
+
+
+def _init_head(cfg, directory):
+    from graspkit.pipeline import GraspPipeline
+
+    torch.manual_seed(7)
+    pipe = GraspPipeline.from_config(cfg)
+    load_component_weights(pipe, "head", directory, expected=cfg.model_dump(mode="json")["head"])
+    return pipe
+
+
+def test_init_gives_a_no_normals_dense_head_normal_inputs(tmp_path, caplog):
+    """train.init.head of a head trained with normal_source=none into a pipeline whose learned normals
+    are only head inputs (closing_direction=false): the same function, the normal channels at zero."""
+    import logging
+
+    saved = _save(tmp_path / "none", _dense_config({"name": "none"}, in_chans=3))  # a node's default in_chans
+    with caplog.at_level(logging.INFO, logger="graspkit.components.dense"):
+        pipe = _init_head(_dense_config(_LEARNED_NO_N_X), tmp_path / "none")
+    [line] = [r.getMessage() for r in caplog.records if r.name == "graspkit.components.dense"]
+    assert "inflated from 3 to 6 image channels (trained with normal_source=none)" in line
+    assert pipe.head.in_chans == 6 and pipe.head.field_names == saved.head.field_names
+    [key] = pipe.head.input_conv_keys()
+    old, new = saved.head.state_dict(), pipe.head.state_dict()
+    assert torch.equal(new[key][:, [0, 1, 2, 6]], old[key]) and not new[key][:, 3:6].any()
+    assert all(torch.equal(v, old[k]) for k, v in new.items() if k != key)
+    # the pipeline with normals predicts the saved pipeline's fields, whatever its (untrained) normals
+    image = torch.rand(1, 3, 32, 48, generator=torch.Generator().manual_seed(0))
+    plane = torch.full((1, 1, 32, 48), 0.6)
+    saved.eval(), pipe.eval()
+    with torch.no_grad():
+        want = saved.head(image, plane)
+        got = pipe.head(pipe.head_input(image, pipe.normal_source({"image": image})), plane)
+    assert all(torch.allclose(got[k], want[k], rtol=0.0, atol=1e-6) for k in want)
+
+
+def test_init_refuses_other_fields_the_reverse_and_other_options(tmp_path):
+    from graspkit.pipeline.checkpoint import CheckpointError
+
+    _save(tmp_path / "none", _dense_config({"name": "none"}))
+    # normals that provide n_x (the paper's default): this head has no n_x branch
+    paper = _dense_config({"name": "learned", "options": {"backbone": "test_resnet"}})
+    with pytest.raises(CheckpointConfigError, match=r"init\.head=.*other fields are other output branches"):
+        _init_head(paper, tmp_path / "none")
+    # a head with normal inputs does not initialise one without
+    _save(tmp_path / "normals", _dense_config(_LEARNED_NO_N_X))
+    with pytest.raises(CheckpointConfigError, match=r"reads 6 image channels.*does not initialise one without"):
+        _init_head(_dense_config({"name": "none"}), tmp_path / "normals")
+    # any other difference still fails as before: another head option, another backbone
+    with pytest.raises(CheckpointConfigError, match="do not transfer"):
+        _init_head(_dense_config(_LEARNED_NO_N_X, head_channels=4), tmp_path / "none")
+    with pytest.raises(CheckpointError, match="weights do not fit"):
+        _init_head(_dense_config(_LEARNED_NO_N_X, backbone="mobilenetv3_small"), tmp_path / "none")
+    # the normal network's closing_direction is an inference option: train.init.normal_source crosses it
+    from graspkit.pipeline import GraspPipeline
+
+    _save(tmp_path / "paper", paper)
+    pipe = GraspPipeline.from_config(_dense_config(_LEARNED_NO_N_X))
+    expected = _dense_config(_LEARNED_NO_N_X).model_dump(mode="json")["normal_source"]
+    load_component_weights(pipe, "normal_source", tmp_path / "paper", expected=expected)
+
+
+def test_train_init_end_to_end_with_the_normals_as_head_inputs(dense_run, tiny_config, tmp_path, caplog):
+    """`graspkit train head=dense normal_source=learned normal_source.options.closing_direction=false
+    train.init.head=<no-normals run> train.init.detector=<run> train.init.normal_source=<normals run>
+    train.stages=[dwa] train.dwa_normals=source`: the head starts as the no-normals run's, inflated,
+    trains on the frozen learned normals' channels, and the saved pipeline regresses n_x."""
+    import logging
+
+    from safetensors.torch import load_file
+
+    from graspkit.pipeline.checkpoint import load_pipeline
+
+    out, _, _ = dense_run
+    normals_run = tmp_path / "normals"  # a pipeline with a (here untrained) learned normal network
+    normals_conf = tiny_config(None, "head=dense", "normal_source=learned")
+    _save(normals_run, normals_conf.pipeline_config(), seed=5)
+    conf = tiny_config(tmp_path / "c", "head=dense", "normal_source=learned",
+                       "normal_source.options.closing_direction=false", "train.stages=[dwa]",
+                       "train.dwa_normals=source", f"train.init.detector={out}", f"train.init.head={out}",
+                       f"train.init.normal_source={normals_run}")  # fmt: skip
+    assert conf.normal_source.options["closing_direction"] is False
+    with caplog.at_level(logging.INFO, logger="graspkit.components.dense"):
+        result = run_training(conf, tmp_path / "c", overrides=[])
+    assert result.completed and result.stages["dwa"]["unit"] == "images"
+    assert any("inflated from 3 to 6 image channels" in r.getMessage() for r in caplog.records)
+    pipe = load_pipeline(tmp_path / "c")
+    assert pipe.head.in_chans == 6 and "n_x" in pipe.head.field_names
+    assert "closing_direction" not in pipe.provided_by_role
+    trained = load_file(str(tmp_path / "c" / "model" / "weights.safetensors"))
+    nrm = load_file(str(normals_run / "weights.safetensors"))
+    det = load_file(str(out / "model" / "weights.safetensors"))
+    assert all(torch.equal(trained[k], v) for k, v in nrm.items() if k.startswith("normal_source."))  # frozen
+    assert all(torch.equal(trained[k], v) for k, v in det.items() if k.startswith("detector."))
+    [key] = pipe.head.input_conv_keys()
+    assert trained[f"head.{key}"][:, 3:6].abs().sum() > 0  # the normal inputs' weights were trained
+
+
 def test_augmentation_is_seeded_photometric_and_off_by_default():
     image = torch.rand(3, 3, 8, 10, generator=torch.Generator().manual_seed(0))
     assert augment_images(image, AugmentConfig(), torch.Generator()) is image
