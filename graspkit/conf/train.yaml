@@ -32,6 +32,7 @@ data:
   num_workers: 0
   verify: true
   labels: verified          # verified (physics-checked grasps, format v2) | collision_free (all, as before)
+  approach_side: any        # any | rightward: one of each mirror pair of tilted approaches (training root only)
 
 crop:
   radius: 24                # window (2r+1)^2 px around each keypoint

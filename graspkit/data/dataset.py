@@ -38,6 +38,11 @@ __all__ = [
 
 DepthSource = Literal["gt", "sensor"]
 LabelChoice = Literal["verified", "collision_free"]
+ApproachSide = Literal["any", "rightward"]
+
+VERTICAL_TOLERANCE_DEG = 10.0
+"""Approaches within this angle of the platform's downward normal have no side (kept by
+``approach_side="rightward"``)."""
 
 STACKED_KEYS: tuple[str, ...] = (
     "image",
@@ -95,6 +100,17 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             scenes, or scenes generated with ``grasps.verify=false``) are kept, counted in
             ``n_not_executed``, and a warning at construction names how many such scenes there are.
             ``"collision_free"``: every stored keypoint, as before physics-verified labels.
+        approach_side: ``"any"`` (default): every label is a target. ``"rightward"``: of the
+            approaches tilted away from the platform's downward normal by more than
+            :data:`VERTICAL_TOLERANCE_DEG`, keep those whose horizontal component points to the
+            camera's right (``t . r >= 0``, ``t`` the approach's component in the platform plane,
+            ``r`` the camera's x axis projected onto it; :func:`rightward_approach_mask`). The
+            labeller's approaches about a contact axis come in mirror pairs, ``phi`` and
+            ``pi - phi`` (the hand tilted to either side of the vertical plane through ``n_x``), so
+            a regressor of ``phi`` trained on both learns their mean, ``pi / 2``: a top-down approach
+            that neither label is (measured: half the stride-8 cells of the training scenes hold
+            targets on both sides). Keeping one side by a rule the image shows makes the target a
+            function of the image. Dropped keypoints are counted in ``n_other_side``.
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):
 
@@ -162,6 +178,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         verify: bool = True,
         one_grasp_per_pixel: bool = True,
         labels: LabelChoice = "verified",
+        approach_side: ApproachSide = "any",
     ) -> None:
         if isinstance(heatmap_stride, bool) or not isinstance(heatmap_stride, int) or heatmap_stride < 1:
             raise ConfigError(f"GraspSceneDataset: heatmap_stride must be an int >= 1, got {heatmap_stride!r}")
@@ -169,6 +186,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             raise ConfigError(f"GraspSceneDataset: heatmap_radius must be an int >= 0, got {heatmap_radius!r}")
         if labels not in ("verified", "collision_free"):
             raise ConfigError(f"GraspSceneDataset: labels must be 'verified' or 'collision_free', got {labels!r}")
+        if approach_side not in ("any", "rightward"):
+            raise ConfigError(f"GraspSceneDataset: approach_side must be 'any' or 'rightward', got {approach_side!r}")
         if depth_source not in ("gt", "sensor"):
             raise ConfigError(f"GraspSceneDataset: depth_source must be 'gt' or 'sensor', got {depth_source!r}")
         if isinstance(representation, str):
@@ -184,6 +203,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         self.verify = bool(verify)
         self.one_grasp_per_pixel = bool(one_grasp_per_pixel)
         self.labels = labels
+        self.approach_side = approach_side
         self.filters = {"object_split": object_split, "style_split": style_split, "layout": layout}
 
         index: list[tuple[Path, int]] = []
@@ -247,6 +267,11 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         )
         n_unrepresentable = int((keep & ~representable).sum())
         keep &= representable
+        n_other_side = 0
+        if self.approach_side == "rightward" and keep.any():
+            side = rightward_approach_mask(all_grasps, view.codec_context())
+            n_other_side = int((keep & ~side).sum())
+            keep &= side
         n_duplicates = 0
         if self.one_grasp_per_pixel and keep.any():
             unique = _most_top_down_per_pixel(kp.pixels, all_grasps, view.codec_context(), keep)
@@ -287,6 +312,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             "n_invalid": n_invalid,
             "n_unrepresentable": n_unrepresentable,
             "n_duplicates": n_duplicates,
+            "n_other_side": n_other_side,
             "n_physics_failed": n_physics_failed,
             "n_not_executed": n_not_executed,
         }
@@ -313,6 +339,35 @@ def _physics_verified(manifest: Any) -> bool:
         return False
     grasps = manifest.generator.config.get("config", {}).get("grasps", {})
     return bool(grasps.get("verify", True)) if isinstance(grasps, Mapping) else True
+
+
+def rightward_approach_mask(
+    grasps: Any, ctx: Any, vertical_tolerance_deg: float = VERTICAL_TOLERANCE_DEG
+) -> np.ndarray:
+    """``(N,)`` bool: the grasps kept by ``approach_side="rightward"`` (:class:`GraspSceneDataset`).
+
+    With ``n`` the platform normal (base frame), ``a`` a grasp's unit approach in the base frame and
+    ``t = a - (a . n) n`` its component in the platform plane, a grasp is kept when ``|t| <=
+    sin(vertical_tolerance_deg)`` (a near-vertical approach has no side) or ``t . r >= 0``, where ``r``
+    is the camera's x axis (image right, ``T_base_from_cam[:3, 0]``) projected onto the platform
+    plane. Mirror pairs ``t`` / ``-t`` (``phi`` / ``pi - phi`` about one closing axis) keep exactly one
+    member unless ``t`` is perpendicular to ``r`` (closing along the image's rows). A camera whose x
+    axis is along ``n`` (no horizontal image direction) keeps everything.
+
+    Args:
+        grasps: a :class:`~graspkit.core.grasps.GraspSet` (any frame the context transforms).
+        ctx: its :class:`~graspkit.core.representation.CodecContext` (``T_base_from_cam``, platform normal).
+    """
+    n = np.asarray(ctx.platform_normal, dtype=np.float64)
+    n = n / np.linalg.norm(n)
+    a = np.asarray(grasps.transformed(ctx.T_base_from_cam, "base").approach, dtype=np.float64)
+    t = a - (a @ n)[:, None] * n
+    r = np.asarray(ctx.T_base_from_cam, dtype=np.float64)[:3, 0]
+    r = r - (r @ n) * n
+    if np.linalg.norm(r) < 1e-6:
+        return np.ones(len(a), dtype=bool)
+    vertical = np.linalg.norm(t, axis=-1) <= np.sin(np.deg2rad(vertical_tolerance_deg))
+    return vertical | (t @ r >= 0.0)
 
 
 def _most_top_down_per_pixel(pixels: np.ndarray, grasps: Any, ctx: Any, keep: np.ndarray) -> np.ndarray:

@@ -184,6 +184,9 @@ class DataConfig(BaseModel):
             (None: no evaluation). Relative paths resolve against the working directory.
         heatmap_stride, heatmap_radius, depth_source, verify, labels: :class:`GraspSceneDataset` options
             (the detector trains on the dataset's heatmaps: ``heatmap_stride`` must equal its stride).
+        approach_side: :class:`GraspSceneDataset`'s option of the same name, for the training root only
+            (``"rightward"``: one of each mirror pair of tilted approaches, so ``phi`` has one target per
+            contact); the held-out root keeps every label, so its metrics compare across runs.
         num_workers: DataLoader worker processes.
     """
 
@@ -196,6 +199,7 @@ class DataConfig(BaseModel):
     num_workers: NonNegativeInt = 0
     verify: bool = True
     labels: Literal["verified", "collision_free"] = "verified"
+    approach_side: Literal["any", "rightward"] = "any"
 
 
 class EvalConfig(BaseModel):

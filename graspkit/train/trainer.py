@@ -158,7 +158,7 @@ def _datasets(conf: TrainConfig, representation: Any) -> tuple[Any, Any]:
         "verify": conf.data.verify,
         "labels": conf.data.labels,
     }
-    train = GraspSceneDataset(conf.data.train, **kw)
+    train = GraspSceneDataset(conf.data.train, **kw, approach_side=conf.data.approach_side)
     test = GraspSceneDataset(conf.data.test, **kw) if conf.data.test else None
     return train, test
 

@@ -87,6 +87,7 @@ class TestDataset:
             "n_invalid",
             "n_unrepresentable",
             "n_duplicates",
+            "n_other_side",
             "n_physics_failed",
             "n_not_executed",
         }
@@ -330,3 +331,68 @@ class TestLabelChoice:
     def test_bad_choice(self, vroot):
         with pytest.raises(ConfigError, match="labels must be 'verified' or 'collision_free'"):
             GraspSceneDataset(vroot, labels="all")
+
+
+# ------------------------------------------------------------------------------------- approach side
+def _tilted_grasps_cam(T_base_from_cam, tilts_deg, sides):
+    """Grasps closing along base +x whose approach is tilted by ``tilt`` towards base ``side * y``
+    (``z = (0, side sin t, -cos t)``), as camera-frame poses."""
+    from graspkit.core import se3
+
+    poses = []
+    for t, side in zip(np.deg2rad(tilts_deg), sides):
+        x = np.array([1.0, 0.0, 0.0])
+        z = np.array([0.0, side * np.sin(t), -np.cos(t)])
+        R = se3.rotmat_from_columns(x, np.cross(z, x), z)
+        poses.append(se3.pose_from_rotmat_translation(R, np.array([0.0, 0.0, 0.1])))
+    poses_cam = se3.pose_inverse(T_base_from_cam) @ np.stack(poses)
+    from graspkit.core.grasps import GraspSet
+
+    return GraspSet(poses=poses_cam, widths=np.full(len(poses), 0.03), frame="camera")
+
+
+def test_rightward_approach_mask_hand_worked():
+    from graspkit.core import se3
+    from graspkit.core.representation import CodecContext
+    from graspkit.data.dataset import rightward_approach_mask
+
+    # camera x axis (image right) = base +y; optical axis forward and down at 45 deg
+    cx, cz = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, -1.0]) / np.sqrt(2)
+    T = se3.pose_from_rotmat_translation(se3.rotmat_from_columns(cx, np.cross(cz, cx), cz), np.array([-0.4, 0, 0.5]))
+    ctx = CodecContext(T_base_from_cam=T)
+    tilts = [40, 40, 0, 5, 5, 30, 70]
+    sides = [1, -1, 1, 1, -1, -1, 1]
+    g = _tilted_grasps_cam(T, tilts, sides)
+    # moving towards image right (+y) kept; its mirror (-y) dropped; within 10 deg of vertical: kept either way
+    np.testing.assert_array_equal(rightward_approach_mask(g, ctx), [True, False, True, True, True, False, True])
+    # a wider vertical tolerance keeps the 30-deg mirror too
+    np.testing.assert_array_equal(rightward_approach_mask(g, ctx, 35.0)[5], True)
+    # the rule is the camera's: turn the camera by 180 deg about the vertical and the other member is kept
+    flip = se3.pose_from_rotmat_translation(se3.rotmat_from_axis_angle(np.array([0.0, 0, 1]), np.pi), np.zeros(3))
+    T2 = flip @ T
+    g2 = _tilted_grasps_cam(T2, tilts, sides)
+    np.testing.assert_array_equal(
+        rightward_approach_mask(g2, CodecContext(T_base_from_cam=T2)), [False, True, True, True, True, True, False]
+    )
+
+
+def test_approach_side_drops_one_side_and_counts_it(root):
+    from graspkit.data.dataset import rightward_approach_mask
+    from graspkit.data.format import load_scene, scene_path
+
+    ds_all = GraspSceneDataset(root, one_grasp_per_pixel=False)
+    ds_one = GraspSceneDataset(root, one_grasp_per_pixel=False, approach_side="rightward")
+    scene = load_scene(scene_path(root, 1))
+    view = scene.view(0)
+    a, b = ds_all[0], ds_one[0]
+    side = rightward_approach_mask(view.keypoint_grasps(), view.codec_context())
+    assert b["n_other_side"] + b["keypoints"].shape[0] == a["keypoints"].shape[0]
+    assert a["n_other_side"] == 0 and b["n_other_side"] > 0
+    # exactly the labelled keypoints the mask keeps
+    idx_all = set(map(int, a["grasp_index"]))
+    idx_one = set(map(int, b["grasp_index"]))
+    stored = view.keypoints.grasp_index
+    expected = {int(stored[i]) for i in np.flatnonzero(side)} & idx_all
+    assert idx_one == expected
+    with pytest.raises(ConfigError, match="approach_side"):
+        GraspSceneDataset(root, approach_side="left")
