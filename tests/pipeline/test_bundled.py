@@ -128,3 +128,25 @@ def test_bundled_no_normals_model_is_the_ablation():
     assert _check_grasps(p.predict(batch), batch) > 0
     with pytest.raises(GraspkitError, match="no bundled model 'nope'"):
         bundled_model_dir("nope")
+
+
+def test_bundled_model_reads_normals_and_regresses_n_x(pipeline):
+    """The bundled model with normals feeds the learned normals to its head as input channels
+    (closing_direction=false) and takes n_x from the head, not as minus the normal at p."""
+    import torch
+
+    from graspkit.components.crops import sample_at_pixels
+
+    assert "normals" in pipeline.normal_source.produces and pipeline.normal_source.closing_direction is False
+    assert pipeline.normal_source.provides == () and "closing_direction" not in pipeline.provided_by_role
+    assert "n_x" in pipeline.head.field_names and pipeline.head.in_chans == 6
+    ds = GraspSceneDataset(bundled_scene_dir().parent)
+    batch = collate_grasp_scenes([ds[0]])
+    kp = batch["keypoints"][0][batch["keypoint_mask"][0]]
+    bi = torch.zeros(len(kp), dtype=torch.long)
+    with torch.no_grad():
+        normal_out = pipeline.normal_maps(batch)
+        fields, head_out = pipeline.keypoint_fields(batch, kp, bi, normal_out=normal_out)
+        minus_normal = -torch.nn.functional.normalize(sample_at_pixels(normal_out["normals"], kp, bi), dim=-1)
+    torch.testing.assert_close(fields["n_x"], head_out["n_x"])
+    assert (fields["n_x"] - minus_normal).norm(dim=-1).median() > 0.05
