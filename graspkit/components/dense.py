@@ -92,6 +92,9 @@ DEFAULT_TOLERANCES: dict[str, float] = {"depth": 0.02, "width": 0.01, "angle": 0
 PLANE_INPUT_CLIP = 2.0
 """Plane depths (m) are clipped to this before they enter the network (no plane: ``max_depth``)."""
 
+BINS_SUFFIX = "_bins"
+"""Output name suffix of an angle field's logits map with ``angle_bins`` (``(B, n, h, w)``)."""
+
 RGB_CHANNELS = 3
 """Image channels at the front of the head's input; the normal source's channels follow them."""
 
@@ -140,6 +143,14 @@ class DenseFieldHead(nn.Module):
         max_plane_depth: depth (m) used where a ray misses the plane.
         contact_depth: give each depth field a second map read at keypoints and supervised only
             there (module docstring, "Contact depth"); the dense map stays for every pixel.
+        angle_bins: ``0`` (default): an angle field is regressed (``sigmoid(x) * pi``, L1). ``n > 0``:
+            each angle field gets a branch of ``n`` logits over equal bins of ``[0, pi]`` (bin ``k``
+            centred at ``(k + 1/2) pi / n``), trained with the cross-entropy of the target's bin at the
+            keypoints (in nats, times the field's loss weight); its value is the softmax-weighted mean
+            of the centres of the most likely bin and its two neighbours. A classifier predicts the
+            mode where the targets at one place are spread (a regressor their median). The
+            regression branch stays (``train.init`` from a regressing head loads it; the bins start
+            fresh) and is unused; ``near_radius`` adds no term for a binned field.
         backbone_kwargs: extra backbone options.
     """
 
@@ -148,9 +159,9 @@ class DenseFieldHead(nn.Module):
         "table_weight", "tolerances", "loss_weights", "near_radius", "near_weight", "max_plane_depth",
     )  # fmt: skip
     """Factory options that shape only the loss, not the weights (``train.init`` may change them)."""
-    branch_options: ClassVar[tuple[str, ...]] = ("contact_depth",)
+    branch_options: ClassVar[tuple[str, ...]] = ("contact_depth", "angle_bins")
     """Options that only add a branch (``train.init`` may change them; the branch starts fresh)."""
-    branch_prefixes: ClassVar[tuple[str, ...]] = ("contact.",)
+    branch_prefixes: ClassVar[tuple[str, ...]] = ("contact.", "angle_bin_branches.")
 
     def __init__(
         self,
@@ -172,6 +183,7 @@ class DenseFieldHead(nn.Module):
         near_radius: float = 0.0,
         near_weight: float = 1.0,
         contact_depth: bool = False,
+        angle_bins: int = 0,
         backbone_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -217,6 +229,14 @@ class DenseFieldHead(nn.Module):
             raise FieldError(f"contact_depth: fields {clash} clash with the contact maps' output names")
         contact_fields = self.depth_fields if contact_depth else ()
         self.contact = nn.ModuleDict({name: output_branch(neck_channels, head_channels, 1) for name in contact_fields})
+        if isinstance(angle_bins, bool) or not isinstance(angle_bins, int) or angle_bins < 0 or angle_bins == 1:
+            raise FieldError(f"angle_bins: expected 0 (regression) or an int >= 2, got {angle_bins!r}")
+        self.angle_bins = int(angle_bins)
+        binned = [f.name for f in fields if self.activations[f.name] == "angle"] if angle_bins else []
+        self.binned_fields = tuple(binned)
+        self.angle_bin_branches = nn.ModuleDict(
+            {name: output_branch(neck_channels, head_channels, self.angle_bins) for name in binned}
+        )
         depth_branches = [self.branches[n] for n in self.depth_fields] + list(self.contact.values())
         for bias in (b[-1].bias for b in depth_branches):  # start near the table: ratio exp(-softplus(b)) ~ 0.9
             nn.init.constant_(bias, math.log(math.expm1(-math.log(0.9))))
@@ -367,7 +387,27 @@ class DenseFieldHead(nn.Module):
             out[f.name] = self._activate(self.activations[f.name], z, len(f.shape))
         for name, branch in self.contact.items():
             out[name + CONTACT_SUFFIX] = self._activate("depth", branch(y).reshape(B, h, w), 0)
+        for name, branch in self.angle_bin_branches.items():
+            logits = branch(y)
+            out[name + BINS_SUFFIX] = logits
+            out[name] = self.angle_from_logits(logits, dim=1)
         return out
+
+    def angle_from_logits(self, logits: Tensor, dim: int = -1) -> Tensor:
+        """Angles (rad) from ``angle_bins`` logits along ``dim``: the softmax-weighted mean of the
+        centres of the most likely bin and its two neighbours (those inside ``[0, pi]``)."""
+        n = self.angle_bins
+        centres = (torch.arange(n, device=logits.device, dtype=logits.dtype) + 0.5) * (math.pi / n)
+        x = logits.movedim(dim, -1)
+        prob = torch.softmax(x, dim=-1)
+        k = prob.argmax(dim=-1, keepdim=True)
+        near = (torch.arange(n, device=logits.device) - k).abs() <= 1
+        w = prob * near
+        return (w * centres).sum(-1) / w.sum(-1).clamp(min=1e-12)
+
+    def angle_bin_index(self, angle: Tensor) -> Tensor:
+        """The bin (int64) of angles in rad, ``floor(angle / pi * n)`` clipped to ``[0, n - 1]``."""
+        return (angle / math.pi * self.angle_bins).floor().clamp(0, self.angle_bins - 1).to(torch.int64)
 
     def _activate(self, kind: str, x: Tensor, n_dims: int) -> Tensor:
         if kind == "depth":
@@ -407,6 +447,9 @@ class DenseFieldHead(nn.Module):
             flat = m.reshape(m.shape[0], -1, *m.shape[-2:])
             v = sample_at_pixels(flat, cells, batch_index).reshape(-1, *f.shape)
             kind = self.activations[f.name]
+            if f.name in self.binned_fields:  # the logits, read bilinearly, decoded at the keypoint
+                logits = out[f.name + BINS_SUFFIX]
+                v = self.angle_from_logits(sample_at_pixels(logits, cells, batch_index), dim=-1).reshape(-1, *f.shape)
             if kind == "depth":
                 v = plane_at_keypoints.to(v.dtype) * torch.exp(v)
             elif kind == "unit":
@@ -442,9 +485,15 @@ class DenseFieldHead(nn.Module):
             err = (pred - target).abs() / self.tolerances["depth"]
             terms["dense_depth"] = (err * weight).sum() / weight.sum().clamp(min=1.0)
         pred_k = self.at_pixels(out, keypoints, batch_index, plane_at_keypoints)
+        cells = keypoints.to(ref.dtype) / self.stride
         for f in self.fields:
             kind = self.activations[f.name]
             p, t = pred_k[f.name], targets[f.name].to(ref.dtype)
+            if f.name in self.binned_fields:  # cross-entropy of the target's bin, nats (no tolerance)
+                logits = sample_at_pixels(out[f.name + BINS_SUFFIX], cells, batch_index) if len(t) else None
+                terms[f.name] = (F.cross_entropy(logits, self.angle_bin_index(t.reshape(-1))) if logits is not None
+                                 else ref.sum() * 0.0)  # fmt: skip
+                continue
             if kind == "depth":
                 e = (torch.log(p.clamp(min=1e-6)) - torch.log(t.clamp(min=1e-6))).abs()
             elif kind == "unit":
@@ -470,7 +519,7 @@ class DenseFieldHead(nn.Module):
         that nearest keypoint's fields (module docstring); ``0`` when no cell qualifies."""
         ref = next(iter(out.values()))
         B, (h, w), s = ref.shape[0], ref.shape[-2:], self.stride
-        names = [f for f in self.fields if self.activations[f.name] != "depth"]
+        names = [f for f in self.fields if self.activations[f.name] != "depth" and f.name not in self.binned_fields]
         if not names:
             return {}
         vs, us = torch.meshgrid(torch.arange(h, device=ref.device, dtype=ref.dtype) * s,

@@ -382,3 +382,55 @@ def test_inflation_is_refused_the_other_way_and_for_other_fields(no_normals_head
     state = no_normals_head.state_dict()
     same = plain.adapt_state_dict(state, {"name": "dense"})
     assert same.keys() == state.keys() and all(same[k] is state[k] for k in state)
+
+
+# ----------------------------------------------------------------------------- angle_bins
+def test_angle_bins_decode_hand_worked():
+    head = _head(angle_bins=4)  # bins of pi/4: centres pi/8, 3pi/8, 5pi/8, 7pi/8
+    big = 50.0
+    one_hot = torch.tensor([[0.0, big, 0.0, 0.0]])
+    torch.testing.assert_close(head.angle_from_logits(one_hot), torch.tensor([3 * math.pi / 8]))
+    # two adjacent equal bins (the rest negligible): their midpoint; a far third bin is ignored
+    pair = torch.tensor([[0.0, big, big, -big], [big, -big, -big, big - 1.0]])
+    torch.testing.assert_close(head.angle_from_logits(pair)[0], torch.tensor(math.pi / 2))
+    p = torch.softmax(pair[1], -1)
+    mean01 = (p[0] * math.pi / 8 + p[1] * 3 * math.pi / 8) / (p[0] + p[1])
+    assert float(head.angle_from_logits(pair)[1]) == pytest.approx(float(mean01))
+    # uniform logits: bin 0 wins the argmax tie, its neighbour counts too
+    torch.testing.assert_close(head.angle_from_logits(torch.zeros(1, 4)), torch.tensor([math.pi / 4]))
+    idx = head.angle_bin_index(torch.tensor([0.0, math.pi / 4 - 1e-6, math.pi / 4, math.pi - 1e-9, math.pi]))
+    assert idx.tolist() == [0, 0, 1, 3, 3]
+    for bad in (1, -2, 2.5, True):
+        with pytest.raises(FieldError, match="angle_bins"):
+            _head(angle_bins=bad)
+
+
+def test_angle_bins_classify_the_mode_and_train_by_cross_entropy():
+    """A binned angle reads its logits map at the keypoints, its loss is the cross-entropy of the
+    target bin and flows into the bin branch only (the unused regression branch gets none); a
+    regressing head's state loads into a binned one with the bins fresh (a branch option)."""
+    head = _head(angle_bins=6)
+    B, H, W = 1, 32, 48
+    _, _, plane = _plane(B, H, W)
+    out = head(torch.rand(B, 3, H, W), plane)
+    assert out["phi_bins"].shape == (B, 6, *out["phi"].shape[-2:])
+    torch.testing.assert_close(out["phi"], head.angle_from_logits(out["phi_bins"], dim=1))
+    kp = torch.tensor([[10.0, 12.0], [30.0, 20.0]])
+    bi = torch.zeros(2, dtype=torch.long)
+    at = head.at_pixels(out, kp, bi, torch.ones(2))
+    from graspkit.components.crops import sample_at_pixels
+
+    logits = sample_at_pixels(out["phi_bins"], kp / head.stride, bi)
+    torch.testing.assert_close(at["phi"], head.angle_from_logits(logits))
+    targets = {"d": torch.ones(2), "w": torch.full((2,), 0.03), "phi": torch.tensor([0.1, 2.9]),
+               "n_x": torch.tensor([[1.0, 0, 0], [0, 1.0, 0]])}  # fmt: skip
+    terms = head.loss_terms(out, {}, plane, kp, bi, targets, torch.ones(2))
+    want = torch.nn.functional.cross_entropy(logits, torch.tensor([0, 5]))
+    torch.testing.assert_close(terms["phi"], want)
+    terms["phi"].backward()
+    assert head.angle_bin_branches["phi"][-1].weight.grad.abs().sum() > 0
+    assert head.branches["phi"][-1].weight.grad is None
+    regressing = _head()
+    state = {k: v for k, v in regressing.state_dict().items()}
+    missing = set(head.state_dict()) - set(state)
+    assert missing and all(k.startswith(head.branch_prefixes) for k in missing)
