@@ -110,7 +110,9 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             a regressor of ``phi`` trained on both learns their mean, ``pi / 2``: a top-down approach
             that neither label is (measured: half the stride-8 cells of the training scenes hold
             targets on both sides). Keeping one side by a rule the image shows makes the target a
-            function of the image. Dropped keypoints are counted in ``n_other_side``.
+            function of the image. Dropped keypoints are counted in ``n_other_side``. Measured on
+            the bundled recipe: no change in the trials (README, "Diagnosis ladder": the head's
+            angle stays near the vertical either way).
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):
 
