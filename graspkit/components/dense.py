@@ -81,7 +81,7 @@ from graspkit.core.errors import ConfigError, FieldError
 from graspkit.core.representation import FieldSpec
 from graspkit.data.heatmaps import instance_at_cells
 
-__all__ = ["CONTACT_SUFFIX", "DEFAULT_TOLERANCES", "DenseFieldHead", "plane_depth_at_keypoints"]
+__all__ = ["CONTACT_SUFFIX", "DEFAULT_TOLERANCES", "DenseFieldHead", "mirror_fold", "plane_depth_at_keypoints"]
 
 CONTACT_SUFFIX = "_contact"
 """Output key suffix of a depth field's contact map (``contact_depth=True``): ``"d"`` -> ``"d_contact"``."""
@@ -99,6 +99,12 @@ RGB_CHANNELS = 3
 """Image channels at the front of the head's input; the normal source's channels follow them."""
 
 log = logging.getLogger(__name__)
+
+
+def mirror_fold(angle: Tensor) -> Tensor:
+    """``|angle - pi / 2|`` (rad): an angle in ``[0, pi]`` folded onto its distance from ``pi / 2``,
+    the same for ``angle`` and its mirror ``pi - angle`` (``mirror_angles``)."""
+    return (angle - math.pi / 2).abs()
 
 
 def plane_depth_at_keypoints(
@@ -151,12 +157,21 @@ class DenseFieldHead(nn.Module):
             mode where the targets at one place are spread (a regressor their median). The
             regression branch stays (``train.init`` from a regressing head loads it; the bins start
             fresh) and is unused; ``near_radius`` adds no term for a binned field.
+        mirror_angles: a loss option: every regressed angle field (``[0, pi]``) is compared by its
+            distance from ``pi / 2``, ``| |x - pi/2| - |x* - pi/2| |``, so ``x`` and ``pi - x`` cost the
+            same. For MonoGraspNet's ``phi`` these are the two mirror grasps about the closing axis
+            (:meth:`graspkit_monograsp.MonoGraspRepresentation.camera_side`): a contact's labels
+            hold both (an approach tilted to either side of the closing axis), and a regressor fed
+            both learns their mean, ``pi / 2``, the top-down approach, wherever the labels are tilted.
+            With this option the head learns only the tilt; the pipeline's
+            ``approach_side=camera`` chooses the side at inference. Not with ``angle_bins``.
         backbone_kwargs: extra backbone options.
     """
 
     input_kind: ClassVar[str] = "image"
     loss_options: ClassVar[tuple[str, ...]] = (
         "table_weight", "tolerances", "loss_weights", "near_radius", "near_weight", "max_plane_depth",
+        "mirror_angles",
     )  # fmt: skip
     """Factory options that shape only the loss, not the weights (``train.init`` may change them)."""
     branch_options: ClassVar[tuple[str, ...]] = ("contact_depth", "angle_bins")
@@ -184,6 +199,7 @@ class DenseFieldHead(nn.Module):
         near_weight: float = 1.0,
         contact_depth: bool = False,
         angle_bins: int = 0,
+        mirror_angles: bool = False,
         backbone_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -237,6 +253,11 @@ class DenseFieldHead(nn.Module):
         self.angle_bin_branches = nn.ModuleDict(
             {name: output_branch(neck_channels, head_channels, self.angle_bins) for name in binned}
         )
+        if not isinstance(mirror_angles, bool):
+            raise FieldError(f"mirror_angles: expected a bool, got {mirror_angles!r}")
+        if mirror_angles and binned:
+            raise FieldError(f"mirror_angles: not with angle_bins={angle_bins} (fields {binned} are classified)")
+        self.mirror_angles = mirror_angles
         depth_branches = [self.branches[n] for n in self.depth_fields] + list(self.contact.values())
         for bias in (b[-1].bias for b in depth_branches):  # start near the table: ratio exp(-softplus(b)) ~ 0.9
             nn.init.constant_(bias, math.log(math.expm1(-math.log(0.9))))
@@ -499,6 +520,8 @@ class DenseFieldHead(nn.Module):
             elif kind == "unit":
                 e = torch.linalg.vector_norm(p - t, dim=-1)
             else:
+                if kind == "angle" and self.mirror_angles:
+                    p, t = mirror_fold(p), mirror_fold(t)
                 e = (p - t).abs().reshape(p.shape[0], max(1, math.prod(f.shape))).mean(dim=-1)
             e = e / self.tolerances[kind]
             terms[f.name] = e.mean() if e.numel() else ref.sum() * 0.0
@@ -542,6 +565,8 @@ class DenseFieldHead(nn.Module):
             kind = self.activations[f.name]
             m = out[f.name].reshape(B, -1, h * w).transpose(1, 2)[use]  # (n, C)
             t = targets[f.name].to(ref.dtype).reshape(len(kp), -1)[nearest[use]]
+            if kind == "angle" and self.mirror_angles:
+                m, t = mirror_fold(m), mirror_fold(t)
             e = torch.linalg.vector_norm(m - t, dim=-1) if kind == "unit" else (m - t).abs().mean(dim=-1)
             e = e / self.tolerances[kind]
             terms[f"near_{f.name}"] = e.sum() / n_use.clamp(min=1) if e.numel() else ref.sum() * 0.0

@@ -35,6 +35,7 @@ crop:
   border: clip
 top_k: null               # null: the pipeline's (50)
 score_threshold: null     # null: the pipeline's (0.1)
+approach_side: null       # null: the pipeline's; predicted | camera (the mirror approach from the camera's side)
 device: auto              # auto | cpu | cuda | cuda:1 ...
 warmup: 0                 # untimed passes before the timed one
 

@@ -427,6 +427,7 @@ def load_monograsp_method(
     oracle_radius: float = 4.0,
     ladder: str | None = None,
     collision_check: str | None = None,
+    approach_side: str | None = None,
     require_no_normals: bool = False,
     device: str = "cpu",
     top_k: int | None = None,
@@ -460,6 +461,9 @@ def load_monograsp_method(
         collision_check: grasp selection against the table plane and the predicted contacts
             (:mod:`graspkit.pipeline.selection`: ``none`` or ``table``, ``cloud``, ``depth`` joined by ``+``);
             ``None`` keeps the checkpoint's setting. Named in the column (``collision_check=table``).
+        approach_side: ``predicted`` or ``camera`` (:data:`graspkit.pipeline.pipeline.APPROACH_SIDES`: of
+            each grasp and its mirror about the closing axis, the one from the camera's side); ``None``
+            keeps the checkpoint's setting. Named in the column (``approach_side=camera``).
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.
         top_k, score_threshold: override the pipeline's detection settings when given.
@@ -523,7 +527,8 @@ def load_monograsp_method(
                 f"method {name!r}: detector={detector!r} has trainable weights that the checkpoint does not hold; "
                 "only a detector without weights (oracle) can replace the trained one"
             )
-    if normal_source is not None or detector is not None or oracle_fields or collision_check is not None:
+    rebuild = collision_check is not None or approach_side is not None
+    if normal_source is not None or detector is not None or oracle_fields or rebuild:
         try:
             pipeline = GraspPipeline(
                 pipeline.representation,
@@ -537,6 +542,7 @@ def load_monograsp_method(
                 oracle_fields=oracle_fields,
                 oracle_radius=oracle_radius,
                 collision_check=pipeline.collision_check if collision_check is None else collision_check,
+                approach_side=pipeline.approach_side if approach_side is None else approach_side,
                 surface_stride=pipeline.surface_stride,
                 min_height=pipeline.min_height,
                 min_support=pipeline.min_support,
@@ -568,12 +574,14 @@ def load_monograsp_method(
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
             "normal_source_override": normal_source, "detector_override": detector,
             "oracle_fields": oracle_fields, "oracle_radius": oracle_radius,
-            "collision_check": pipeline.collision_check, "top_k": pipeline.top_k,
+            "collision_check": pipeline.collision_check, "approach_side": pipeline.approach_side,
+            "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold,
             "nms_kernel": getattr(pipeline.detector, "nms_kernel", None)}  # fmt: skip
     if labels is not None:
         info["labels"] = labels.describe()
     lever = [f"collision_check={collision_check}"] if collision_check is not None else []
+    lever += [f"approach_side={approach_side}"] if approach_side is not None else []
     lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
     lever += [f"top_k={top_k}"] if top_k is not None else []
     lever += [f"nms_kernel={nms_kernel}"] if nms_kernel is not None else []

@@ -25,6 +25,9 @@ the GT fields of the representation, per keypoint, then averaged:
     * ``depth_abs_rel`` = mean ``|d - d*| / d*``; ``depth_rmse_m`` = ``sqrt(mean (d - d*)^2)`` (m);
     * ``width_err_mm`` = mean ``|w - w*|`` in mm;
     * ``angle_err_deg`` = mean ``|phi - phi*|`` in degrees (``phi`` in ``[0, pi]``: no wrap-around);
+    * ``tilt_err_deg`` = mean ``| |phi - 90| - |phi* - 90| |`` in degrees: the error of the tilt from
+      the top-down angle, the same for ``phi`` and its mirror ``pi - phi`` (the grasp mirrored about
+      its closing axis; what a head trained with ``mirror_angles`` is judged by);
     * ``n_x_err_deg`` = mean angle between the pipeline's closing direction and the GT one
       (from the normal source, or regressed by the head with ``normal_source=none``);
     * ``normal_err_deg`` = mean angle between the normal source's map and the GT normal map at
@@ -80,6 +83,7 @@ METRIC_NAMES: tuple[str, ...] = (
     "depth_rmse_m",
     "width_err_mm",
     "angle_err_deg",
+    "tilt_err_deg",
     "n_x_err_deg",
     "normal_err_deg",
 )
@@ -97,6 +101,7 @@ METRIC_HEADERS: dict[str, tuple[str, str]] = {  # column header ("@r": the radiu
     "depth_rmse_m": ("depth RMSE (m)", ".4f"),
     "width_err_mm": ("width err (mm)", ".2f"),
     "angle_err_deg": ("angle err (deg)", ".2f"),
+    "tilt_err_deg": ("tilt err (deg)", ".2f"),
     "n_x_err_deg": ("n_x err (deg)", ".2f"),
     "normal_err_deg": ("normal err (deg)", ".2f"),
 }
@@ -515,6 +520,7 @@ def _add_geometry_errors(
     if "angle" in by_role:
         a = by_role["angle"]
         acc.add("angle_err_deg", angle_error_deg(pred[a], gt[a]), material)
+        acc.add("tilt_err_deg", angle_error_deg(np.abs(pred[a] - math.pi / 2), np.abs(gt[a] - math.pi / 2)), material)
     if "closing_direction" in by_role:
         c = by_role["closing_direction"]
         acc.add("n_x_err_deg", vector_angle_deg(pred[c], gt[c]), material)
@@ -532,7 +538,7 @@ def _add_geometry_errors(
 def _summarize(acc: _Accumulator) -> dict[str, dict[str, Any]]:
     """Per-class counts and metric means, in :data:`COUNT_NAMES` + :data:`METRIC_NAMES` order."""
     metrics = summarize_keypoint_counts(acc.counts)
-    for name in ("depth_abs_rel", "width_err_mm", "angle_err_deg", "n_x_err_deg", "normal_err_deg"):
+    for name in ("depth_abs_rel", "width_err_mm", "angle_err_deg", "tilt_err_deg", "n_x_err_deg", "normal_err_deg"):
         res = acc.means(name)
         for i, cls in enumerate(CLASS_NAMES):
             metrics[cls][name] = None if res is None else res[0][i]

@@ -159,6 +159,7 @@ class InferConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt | None = None
     score_threshold: float | None = Field(None, ge=0.0, le=1.0)
+    approach_side: Literal["predicted", "camera"] | None = None
     device: str = "auto"
     warmup: NonNegativeInt = 0
     # outputs
@@ -221,7 +222,8 @@ class InferConfig(BaseModel):
                         f"head.options.{key}={options[key]!r}: set by the pipeline (backbone group, normal source, "
                         "gripper), not by the head's options"
                     )
-        extra = {k: v for k, v in (("top_k", self.top_k), ("score_threshold", self.score_threshold)) if v is not None}
+        extra = {k: v for k, v in (("top_k", self.top_k), ("score_threshold", self.score_threshold),
+                                   ("approach_side", self.approach_side)) if v is not None}  # fmt: skip
         return PipelineConfig(
             representation=self.representation,
             detector=self.detector,
@@ -247,7 +249,7 @@ def resolve_output_dir(output_dir: str | None) -> Path:
 def build_pipeline(conf: InferConfig) -> GraspPipeline:
     """The pipeline: :func:`graspkit.pipeline.checkpoint.load_pipeline` of ``conf.checkpoint``, else composed from
     the config groups (:meth:`InferConfig.pipeline_config`). Explicit ``top_k`` /
-    ``score_threshold`` override a checkpoint's.
+    ``score_threshold`` / ``approach_side`` override a checkpoint's.
 
     Raises:
         InferInputError: the checkpoint directory does not exist.
@@ -267,6 +269,8 @@ def build_pipeline(conf: InferConfig) -> GraspPipeline:
         pipeline.top_k = int(conf.top_k)
     if conf.score_threshold is not None:
         pipeline.score_threshold = float(conf.score_threshold)
+    if conf.approach_side is not None:
+        pipeline.approach_side = conf.approach_side
     return pipeline
 
 

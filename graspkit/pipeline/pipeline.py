@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -54,6 +54,13 @@ from graspkit.pipeline.selection import (
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
+APPROACH_SIDES = ("predicted", "camera")
+"""Values of the pipeline's ``approach_side`` option: ``predicted`` decodes the fields as the head
+gives them; ``camera`` replaces each grasp by its mirror about the closing axis where the mirror
+approaches more along the camera's viewing direction (the representation's ``camera_side``, e.g.
+:meth:`graspkit_monograsp.MonoGraspRepresentation.camera_side`: ``phi`` or ``pi - phi``), so a head
+trained with mirror-symmetric angles (``head.options.mirror_angles``) needs to predict only the
+tilt, not the side."""
 PIPELINE_HEAD_ARGS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
 """Head factory arguments the pipeline fills in (from the representation, gripper, backbone group
 and normal source); a head plugin's factory must accept them as keywords."""
@@ -81,6 +88,7 @@ class PipelineConfig(BaseModel):
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
     collision_check: str = "none"
+    approach_side: Literal["predicted", "camera"] = "predicted"
     surface_stride: PositiveInt = 4
     min_height: float = Field(0.005, ge=0.0)
     min_support: int = Field(1, ge=0)
@@ -127,6 +135,7 @@ class GraspPipeline(nn.Module):
         oracle_fields: Sequence[str] = (),
         oracle_radius: float = 4.0,
         collision_check: str = "none",
+        approach_side: str = "predicted",
         pregrasp_offset: float = 0.05,
         table_height: float = 0.0,
         surface_stride: int = 4,
@@ -200,11 +209,30 @@ class GraspPipeline(nn.Module):
                 f"{min_height}, {min_support}"
             )
         self.collision_check = collision_check
+        self.approach_side = approach_side
         self.pregrasp_offset = float(pregrasp_offset)
         self.table_height = float(table_height)
         self.surface_stride = int(surface_stride)
         self.min_height = float(min_height)
         self.min_support = int(min_support)
+
+    @property
+    def approach_side(self) -> str:
+        """:data:`APPROACH_SIDES`: how the decoded grasps' side of the closing axis is chosen; settable
+        (a ConfigError for an unknown value, or ``camera`` with a representation that has no
+        ``camera_side``)."""
+        return self._approach_side
+
+    @approach_side.setter
+    def approach_side(self, value: str) -> None:
+        if value not in APPROACH_SIDES:
+            raise ConfigError(f"approach_side: expected one of {list(APPROACH_SIDES)}, got {value!r}")
+        if value == "camera" and not callable(getattr(self.representation, "camera_side", None)):
+            raise ConfigError(
+                f"approach_side='camera': representation {self.representation.name!r} has no "
+                "camera_side(fields, context) to choose between mirror approaches; use approach_side='predicted'"
+            )
+        self._approach_side = value
 
     # ------------------------------------------------------------------ composition
     @classmethod
@@ -248,6 +276,7 @@ class GraspPipeline(nn.Module):
             score_threshold=cfg.score_threshold,
             gripper=gripper,
             collision_check=cfg.collision_check,
+            approach_side=cfg.approach_side,
             surface_stride=cfg.surface_stride,
             min_height=cfg.min_height,
             min_support=cfg.min_support,
@@ -391,6 +420,8 @@ class GraspPipeline(nn.Module):
                 if has_truth is not None:
                     dropped[GROUND_TRUTH_DROP] = int((~with_truth).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
+                if self.approach_side == "camera" and keep.any():  # the mirror approach from the camera's side
+                    f_b = self.representation.camera_side(f_b, ctx)
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
                 if self.collision_check != "none":  # reject grasps into the known / predicted geometry
                     free, hits = self.collision_free(grasps, ctx, None if surfaces is None else surfaces[b], f_b)

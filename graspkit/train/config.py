@@ -233,7 +233,8 @@ class TrainConfig(BaseModel):
 
     Attributes:
         representation, detector, normal_source, head, backbone: registered components (slots).
-        crop, top_k, score_threshold: the pipeline's settings (:class:`PipelineConfig`).
+        crop, top_k, score_threshold, approach_side: the pipeline's settings (:class:`PipelineConfig`;
+            ``approach_side=camera`` goes with a head trained with ``mirror_angles``).
         data, train, eval: see :class:`DataConfig`, :class:`TrainingConfig`, :class:`EvalConfig`.
         seed: seeds python ``random``, numpy, torch, the epoch orders and per-step RNG streams.
         device: ``"auto"`` (CUDA when present, else CPU), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``.
@@ -255,6 +256,7 @@ class TrainConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
+    approach_side: Literal["predicted", "camera"] = "predicted"
     data: DataConfig = Field(default_factory=DataConfig)
     train: TrainingConfig = Field(default_factory=TrainingConfig)
     eval: EvalConfig = Field(default_factory=EvalConfig)
@@ -289,6 +291,7 @@ class TrainConfig(BaseModel):
             crop=self.crop,
             top_k=self.top_k,
             score_threshold=self.score_threshold,
+            approach_side=self.approach_side,
         )
 
     def resume_key(self) -> dict[str, Any]:

@@ -434,3 +434,49 @@ def test_angle_bins_classify_the_mode_and_train_by_cross_entropy():
     state = {k: v for k, v in regressing.state_dict().items()}
     missing = set(head.state_dict()) - set(state)
     assert missing and all(k.startswith(head.branch_prefixes) for k in missing)
+
+
+# ----------------------------------------------------------------------------- mirror_angles
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(0.0, math.pi), min_size=2, max_size=2), st.booleans())
+def test_mirror_angles_cost_an_angle_and_its_mirror_the_same(phis, near):
+    """With ``mirror_angles`` the angle term (and its ``near_`` term) is the same for targets ``x``
+    and ``pi - x``, and equals the hand-worked ``| |p - pi/2| - |x - pi/2| | / tolerance``; without
+    it the mirrored targets cost differently."""
+    from graspkit.components.dense import mirror_fold
+
+    B, H, W = 1, 32, 48
+    _, _, plane = _plane(B, H, W)
+    kp = torch.tensor([[10.0, 12.0], [30.0, 20.0]])
+    bi = torch.zeros(2, dtype=torch.long)
+    inst = torch.ones(B, H, W, dtype=torch.long)
+    phi = torch.tensor(phis, dtype=torch.float32)
+    base = {"d": torch.ones(2), "w": torch.full((2,), 0.03), "n_x": torch.tensor([[1.0, 0, 0], [0, 1.0, 0]])}
+    kw = {"near_radius": 6.0} if near else {}
+    head = _head(mirror_angles=True, **kw).eval()
+    image = torch.rand(B, 3, H, W, generator=torch.Generator().manual_seed(1))
+    out = head(image, plane)
+    a = head.loss_terms(out, {"instance": inst}, plane, kp, bi, {**base, "phi": phi}, torch.ones(2))
+    b = head.loss_terms(out, {"instance": inst}, plane, kp, bi, {**base, "phi": math.pi - phi}, torch.ones(2))
+    torch.testing.assert_close(a["phi"], b["phi"])
+    if near:
+        torch.testing.assert_close(a["near_phi"], b["near_phi"])
+    p = head.at_pixels(out, kp, bi, torch.ones(2))["phi"]
+    want = ((p - math.pi / 2).abs() - (phi - math.pi / 2).abs()).abs().mean() / head.tolerances["angle"]
+    torch.testing.assert_close(a["phi"], want)
+    torch.testing.assert_close(mirror_fold(phi), mirror_fold(math.pi - phi))
+    plain = _head(**kw).eval()
+    out = plain(image, plane)
+    a = plain.loss_terms(out, {"instance": inst}, plane, kp, bi, {**base, "phi": phi}, torch.ones(2))
+    b = plain.loss_terms(out, {"instance": inst}, plane, kp, bi, {**base, "phi": math.pi - phi}, torch.ones(2))
+    p = plain.at_pixels(out, kp, bi, torch.ones(2))["phi"]
+    torch.testing.assert_close(a["phi"], (p - phi).abs().mean() / plain.tolerances["angle"])
+
+
+def test_mirror_angles_bad_values():
+    for bad in (1, "yes", None):
+        with pytest.raises(FieldError, match="mirror_angles"):
+            _head(mirror_angles=bad)
+    with pytest.raises(FieldError, match="mirror_angles"):
+        _head(mirror_angles=True, angle_bins=6)
+    assert "mirror_angles" in DenseFieldHead.loss_options

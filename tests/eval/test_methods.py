@@ -419,6 +419,13 @@ def test_selection_options_name_their_column(oracle_normals_checkpoint):
     assert plain.name == "monograsp[collision_check=table+cloud]" and plain.labels is None
     with pytest.raises(ConfigError, match="collision_check"):
         load_monograsp_method(oracle_normals_checkpoint, collision_check="walls")
+    side = load_monograsp_method(oracle_normals_checkpoint, ladder="ground_truth", approach_side="camera")
+    assert side.name == "monograsp[gt=all,approach_side=camera]" and side.pipeline.approach_side == "camera"
+    assert side.describe()["approach_side"] == "camera"
+    kept = load_monograsp_method(oracle_normals_checkpoint)
+    assert kept.pipeline.approach_side == "predicted" and kept.name == "monograsp"
+    with pytest.raises(ConfigError, match="approach_side"):
+        load_monograsp_method(oracle_normals_checkpoint, approach_side="left")
 
 
 def test_the_nms_window_is_a_method_option(oracle_normals_checkpoint):

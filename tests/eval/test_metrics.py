@@ -263,7 +263,7 @@ def _oracle_pipeline(normal_source="oracle"):
 
 def _slow_reference(pipeline, dataset):
     """Per keypoint, straight from the definitions (one image at a time, Python loops)."""
-    errs = {k: {c: [] for c in CLASS_NAMES} for k in ("abs_rel", "sq", "w", "phi", "n_x", "normal")}
+    errs = {k: {c: [] for c in CLASS_NAMES} for k in ("abs_rel", "sq", "w", "phi", "tilt", "n_x", "normal")}
     pipeline.eval()
     with torch.no_grad():
         for i in range(len(dataset)):
@@ -282,6 +282,8 @@ def _slow_reference(pipeline, dataset):
                     errs["sq"][c].append((d - dg) ** 2)
                     errs["w"][c].append(1000 * abs(float(fields["w"][j]) - float(gt["w"])))
                     errs["phi"][c].append(math.degrees(abs(float(fields["phi"][j]) - float(gt["phi"]))))
+                    tilt, tilt_gt = (abs(float(x) - math.pi / 2) for x in (fields["phi"][j], gt["phi"]))
+                    errs["tilt"][c].append(math.degrees(abs(tilt - tilt_gt)))
                     # the angle between the vectors (atan2 of |a x b| and a . b: acos of a float32
                     # unit vector's dot product is off by ~0.03 deg near 0 deg)
                     a, b = fields["n_x"][j].double(), gt["n_x"]
@@ -311,7 +313,8 @@ def test_evaluate_oracle_pipeline_against_slow_reference(dataset):
     assert m["overall"]["n_gt"] == m["overall"]["n_det"] == m["overall"]["n_tp"] == n_kp > 0
     assert m["overall"]["kp_precision"] == m["overall"]["kp_recall"] == m["overall"]["kp_f1"] == 1.0
     ref = _slow_reference(pipeline, dataset)
-    keys = {"depth_abs_rel": "abs_rel", "width_err_mm": "w", "angle_err_deg": "phi", "n_x_err_deg": "n_x",
+    keys = {"depth_abs_rel": "abs_rel", "width_err_mm": "w", "angle_err_deg": "phi", "tilt_err_deg": "tilt",
+            "n_x_err_deg": "n_x",
             "normal_err_deg": "normal"}  # fmt: skip
     for cls in CLASS_NAMES:
         n = len(ref["abs_rel"][cls])

@@ -230,6 +230,10 @@ def test_output_dir_and_checkpoint_errors(scene_dir, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "graspkit.train.checkpoint", None)
     conf = validate_config(InferConfig, _compose(f"scene={scene_dir}", "checkpoint=bundled", *ORACLE))
     assert build_pipeline(conf).detector is not None
+    for side in ("predicted", "camera"):  # an explicit approach_side overrides the checkpoint's
+        conf = validate_config(InferConfig, _compose(f"scene={scene_dir}", "checkpoint=bundled",
+                                                     f"approach_side={side}", *ORACLE))  # fmt: skip
+        assert build_pipeline(conf).approach_side == side
 
 
 def test_input_validation():

@@ -223,3 +223,41 @@ def test_height_check_drops_detections_on_the_table_by_hand():
                                atol=1e-9)  # fmt: skip
     with pytest.raises(ConfigError, match="joined by"):
         _pipeline(collision_check="height+table")
+
+
+def test_approach_side_camera_decodes_the_camera_side_mirror_of_each_label():
+    """``approach_side=camera``: every labelled grasp decodes to itself or to its mirror about the
+    closing axis (``phi -> pi - phi``), whichever approaches more along the camera's optical axis;
+    ``predicted`` decodes the labels as they are. A representation without ``camera_side`` and
+    an unknown value are ConfigErrors."""
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    want = random_tabletop_grasps(24, np.random.default_rng(5), ctx)
+    batch = _labelled_batch(want, ctx)
+    full = ["n_x", "d", "w", "phi"]
+    same = _pipeline(oracle_fields=full).predict(batch).grasps[0]
+    cam = _pipeline(oracle_fields=full, approach_side="camera")
+    assert cam.approach_side == "camera"
+    pred = cam.predict(batch)
+    g = pred.grasps[0]
+    assert len(g) == len(same) == len(want)
+    z_cam = np.asarray(ctx.T_base_from_cam)[:3, 2]
+    a_same, a_cam = np.asarray(same.approach), np.asarray(g.approach)
+    assert np.all(a_cam @ z_cam >= a_same @ z_cam - 1e-5)
+    phi_label = batch["fields"]["phi"][0].double().numpy()
+    phi_cam = pred.fields[0]["phi"].numpy()
+    flipped = ~np.isclose(phi_cam, phi_label, atol=1e-6)
+    assert flipped.any() and (~flipped).any()  # random grasps: some on each side
+    np.testing.assert_allclose(phi_cam[flipped], np.pi - phi_label[flipped], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(g.contacts)[:, 0], np.asarray(same.contacts)[:, 0], atol=1e-6)  # same P1
+    with pytest.raises(ConfigError, match="approach_side"):
+        _pipeline(approach_side="left")
+    with pytest.raises(ValueError, match="approach_side"):
+        PipelineConfig(**BASE, approach_side="left")
+
+
+def test_approach_side_needs_a_representation_that_mirrors():
+    p = GraspPipeline.from_config(PipelineConfig(**{**BASE, "representation": {"name": "contact_graspnet"}}))
+    with pytest.raises(ConfigError, match="camera_side"):
+        GraspPipeline(p.representation, p.detector, p.normal_source, p.head, approach_side="camera")

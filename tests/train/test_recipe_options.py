@@ -63,6 +63,12 @@ def test_init_copies_one_component_and_checks_it_is_the_same(dense_run, tiny_con
     load_component_weights(pipe, "head", out, expected=head_cfg)
     saved = load_file(str(out / "model" / "weights.safetensors"))
     assert all(torch.equal(v, saved[f"head.{k}"]) for k, v in pipe.head.state_dict().items())
+    # mirror_angles is a loss option too; approach_side is the pipeline's and reaches the checkpoint
+    mirrored = tiny_config(None, "head=dense", "normal_source=none", "head.options.mirror_angles=true",
+                           "approach_side=camera")  # fmt: skip
+    pipe = GraspPipeline.from_config(mirrored.pipeline_config())
+    assert pipe.head.mirror_angles and pipe.approach_side == "camera"
+    load_component_weights(pipe, "head", out, expected=mirrored.pipeline_config().model_dump(mode="json")["head"])
     widened = tiny_config(None, "head=dense", "normal_source=none", "head.options.head_channels=4")
     with pytest.raises(CheckpointConfigError, match="do not transfer"):
         load_component_weights(GraspPipeline.from_config(widened.pipeline_config()), "head", out,

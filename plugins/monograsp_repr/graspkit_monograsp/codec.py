@@ -271,6 +271,39 @@ class MonoGraspRepresentation(BaseRepresentation):
         lo = xp.acos(xp.clip(s, 0.0, 1.0))
         return lo, math.pi - lo
 
+    def camera_side(self, fields: Mapping[str, Array], context: CodecContext) -> Fields:
+        """The fields with each grasp's approach on the camera's side of its closing axis.
+
+        ``phi`` and ``pi - phi`` (same ``n_x, p, d, w``) are the two *mirror* grasps about the
+        closing axis: ``alpha = cos phi`` changes sign, so the approach ``n_z = alpha v - beta u``
+        (class docstring) has its ``v`` component reflected. Of the pair this keeps the one whose
+        approach is closer to the camera's viewing direction ``e_z`` (its optical axis): the hand
+        comes from the camera's side, through space the image shows free, towards the visible
+        contact ``P1``. With ``v = (n_x x n) / s`` in the camera frame (``n`` the platform normal
+        there), ``n_z . e_z = alpha v_z - beta u_z`` and the mirror flips only the first term, so
+        ``phi`` is kept where ``cos(phi) (n_x x n)_z >= 0`` and replaced by ``pi - phi`` elsewhere.
+        Where ``(n_x x n)_z = 0`` (the closing axis in the vertical plane through the optical axis)
+        or ``phi = pi / 2`` (a top-down approach) both are equally far and ``phi`` is kept.
+
+        Returns a new dict (same backend and dtype; the other fields are the inputs). Idempotent.
+        ``phi``'s feasibility is unchanged (the interval ``[acos s, pi - acos s]`` is symmetric).
+
+        Raises:
+            FieldError: missing fields or bad shapes (as :meth:`check_fields`); a non-unit ``n_x``.
+            ContextError: no ``T_base_from_cam`` in ``context``.
+        """
+        f, _ = self.check_fields(fields)
+        self.check_unit(f["n_x"], "n_x")
+        n_x = se3.normalize(f["n_x"])
+        T = context.T_base_from_cam_like(n_x, _WHO)
+        n_cam = T[:3, :3].T @ context.platform_normal_like(n_x)  # R^T n: the platform normal, camera frame
+        v_z = n_x[:, 0] * n_cam[1] - n_x[:, 1] * n_cam[0]  # (n_x x n) . e_z, camera frame
+        xp = namespace(n_x)
+        phi = f["phi"]
+        out = dict(fields)
+        out["phi"] = xp.where(xp.cos(phi) * v_z < 0.0, math.pi - phi, phi)
+        return out
+
     # ------------------------------------------------------------------ encode
     def encode(
         self, grasps: GraspSet, context: CodecContext, *, validate: bool = True, out: Mapping | None = None

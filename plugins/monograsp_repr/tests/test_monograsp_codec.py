@@ -424,3 +424,22 @@ def test_decoded_set_is_a_valid_graspset():
     g = REP.decode(good_fields(), down_context())
     assert isinstance(g, GraspSet)
     np.testing.assert_allclose(np.linalg.det(g.rotations), 1.0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- camera side
+def test_camera_side_hand_worked():
+    """Camera at (0, -0.5, 0.1) looking along +y (x_cam = +x, y_cam = -z of the base). A closing axis
+    along +x: u = n = +z, v = n_x x u = -y, n_z = alpha v - beta u. The camera looks along +y, so the
+    camera-side approach has alpha = cos(phi) <= 0: phi = 60 deg becomes 120 deg (approach
+    (0, sin 30, -cos 30)); 120 deg and the top-down 90 deg stay."""
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = (1, 0, 0), (0, 0, -1), (0, 1, 0), (0, -0.5, 0.1)
+    K = CameraIntrinsics(fx=500.0, fy=500.0, cx=160.0, cy=120.0, width=320, height=240)
+    ctx = CodecContext(intrinsics=K, T_base_from_cam=T)
+    f = fields_of((1.0, 0.0, 0.0), np.deg2rad([60.0, 120.0, 90.0]), d=0.5)
+    out = REP.camera_side(f, ctx)
+    np.testing.assert_allclose(np.rad2deg(out["phi"]), [120.0, 120.0, 90.0], atol=1e-12)
+    np.testing.assert_allclose(REP.decode(out, ctx).approach[0], [0.0, 0.5, -SQ3 / 2], atol=1e-12)
+    np.testing.assert_array_equal(out["n_x"], f["n_x"])
+    with pytest.raises(ContextError):
+        REP.camera_side(f, CodecContext(intrinsics=K))

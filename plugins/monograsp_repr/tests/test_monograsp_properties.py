@@ -239,3 +239,30 @@ def test_encode_is_differentiable_in_torch():
         return sum(v.sum() for v in encode_reference(g, CTX).values())
 
     assert float(grad) == pytest.approx((ref_total(h) - ref_total(-h)) / (2 * h), rel=1e-6, abs=1e-6)
+
+
+# ---------------------------------------------------------------------------- camera side
+@SETTINGS
+@given(seed=seeds, n=st.integers(1, 40), tilted=st.booleans())
+def test_camera_side_keeps_the_mirror_that_approaches_along_the_view(seed, n, tilted):
+    """Of ``phi`` and ``pi - phi`` (the mirror grasps about the closing axis) ``camera_side`` keeps
+    the one whose decoded approach is closer to the camera's optical axis; nothing else changes,
+    the result is a member of the pair, and applying it twice changes nothing."""
+    ctx = TILTED if tilted else CTX
+    f = random_fields(np.random.default_rng(seed), n, ctx)
+    out = REP.camera_side(f, ctx)
+    for k in ("n_x", "p", "d", "w"):
+        np.testing.assert_array_equal(out[k], f[k])
+    assert np.all(np.isclose(out["phi"], f["phi"]) | np.isclose(out["phi"], math.pi - f["phi"]))
+    z_cam = np.asarray(ctx.T_base_from_cam)[:3, 2]
+    chosen = REP.decode(out, ctx).approach @ z_cam
+    mirror = REP.decode({**out, "phi": math.pi - out["phi"]}, ctx).approach @ z_cam
+    assert np.all(chosen >= mirror - 1e-9)
+    np.testing.assert_array_equal(REP.camera_side(out, ctx)["phi"], out["phi"])
+
+
+def test_camera_side_torch_matches_numpy():
+    f = random_fields(np.random.default_rng(3), 25, TILTED)
+    t = REP.camera_side({k: torch.from_numpy(v) for k, v in f.items()}, TILTED)
+    assert isinstance(t["phi"], torch.Tensor)
+    np.testing.assert_allclose(t["phi"].numpy(), REP.camera_side(f, TILTED)["phi"], atol=1e-15)
