@@ -150,3 +150,23 @@ def test_bundled_model_reads_normals_and_regresses_n_x(pipeline):
         minus_normal = -torch.nn.functional.normalize(sample_at_pixels(normal_out["normals"], kp, bi), dim=-1)
     torch.testing.assert_close(fields["n_x"], head_out["n_x"])
     assert (fields["n_x"] - minus_normal).norm(dim=-1).median() > 0.05
+
+
+@pytest.mark.parametrize("which", ["model", "model_no_normals"])
+def test_bundled_models_approach_from_the_camera_side(which):
+    """Both bundled models were trained with mirror-symmetric angles and decode with
+    approach_side=camera: every predicted grasp approaches at least as much along the camera's
+    optical axis as its mirror about the closing axis (phi -> pi - phi)."""
+    from graspkit.pipeline.pipeline import context_from_batch
+
+    p = load_pipeline(bundled_model_dir(which))
+    assert p.approach_side == "camera" and p.head.mirror_angles
+    ds = GraspSceneDataset(bundled_scene_dir().parent)
+    batch = collate_grasp_scenes([ds[0]])
+    pred = p.predict(batch)
+    g, f = pred.grasps[0], {k: v.numpy() for k, v in pred.fields[0].items()}
+    assert len(g) > 0
+    ctx = context_from_batch(batch, 0, p.gripper)
+    z_cam = np.asarray(ctx.T_base_from_cam)[:3, 2]
+    mirror = p.representation.decode({**f, "phi": np.pi - f["phi"]}, ctx)
+    assert np.all(np.asarray(g.approach) @ z_cam >= np.asarray(mirror.approach) @ z_cam - 1e-9)
