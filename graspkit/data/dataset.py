@@ -111,8 +111,11 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             that neither label is (measured: half the stride-8 cells of the training scenes hold
             targets on both sides). Keeping one side by a rule the image shows makes the target a
             function of the image. Dropped keypoints are counted in ``n_other_side``. Measured on
-            the bundled recipe: no change in the trials (README, "Diagnosis ladder": the head's
-            angle stays near the vertical either way).
+            the bundled recipe: no change in the trials. The rule is perpendicular to the pairs of
+            the commonest contacts: on an object's silhouette ``n_x`` is along the image rows, so
+            the pair tilts towards and away from the camera and ``t . r ~ 0`` keeps an arbitrary
+            member. The head's ``mirror_angles`` loss option with the pipeline's
+            ``approach_side="camera"`` replaces it (README, "The angle").
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):
 

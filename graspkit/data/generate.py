@@ -35,7 +35,16 @@ from typing import Any, Literal
 
 import numpy as np
 import trimesh
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    field_validator,
+    model_validator,
+)
 
 from graspkit.core import se3
 from graspkit.core.camera import CameraIntrinsics
@@ -172,6 +181,11 @@ class GenerateConfig(BaseModel):
     clutter_objects: tuple[PositiveInt, PositiveInt] = (4, 5)
     min_challenging: NonNegativeInt = 1
     placement: Literal["drop", "upright"] = "drop"
+    settle_max_time: PositiveFloat | None = Field(
+        None,
+        description="simulated seconds an attempt may take to come to rest (graspkit.sim.settle_objects' max_time); "
+        "null: the placement's default (drop 5 s, upright 1 s)",
+    )
     views: PositiveInt = 3
     table_size: tuple[float, float] = (0.6, 0.6)
     camera: CameraConfig = Field(default_factory=CameraConfig)
@@ -368,7 +382,13 @@ def settle_scene_objects(
     parts = scene_parts(cfg, models)
     masses = [physical_properties(m).mass for m in models]
     poses = settle_objects(
-        [m.mesh for m in models], rng, mode=cfg.placement, table_size=cfg.table_size, parts=parts, masses=masses
+        [m.mesh for m in models],
+        rng,
+        mode=cfg.placement,
+        table_size=cfg.table_size,
+        parts=parts,
+        masses=masses,
+        max_time=cfg.settle_max_time,
     )
     return [PlacedObject(m, np.asarray(T, dtype=np.float64)) for m, T in zip(models, poses, strict=True)]
 

@@ -356,3 +356,32 @@ def test_random_styles_change_only_the_pixels():
     assert other.style.name == "random/0/5"
     with pytest.raises(ValidationError, match="styles=random"):
         make_cfg("unused", styles="random", style_split="unseen")
+
+
+def _settle_scene(cfg, scene_id):
+    """The objects of ``scene_id`` placed as ``generate_scene`` places them (same stream, no render)."""
+    rng = np.random.default_rng([cfg.seed, scene_id])
+    layout = cfg.layout if cfg.layout != "mixed" else ("clutter" if rng.random() < cfg.clutter_fraction else "single")
+    models = gen.choose_objects(cfg, rng, layout)
+    return models, gen.settle_scene_objects(cfg, models, rng)
+
+
+def test_settle_max_time_lets_a_rocking_upright_bottle_settle():
+    """Scene 124 of seed 23 is one upright bottle that still rocks after the upright settle's
+    default 1 s in all 5 attempts (a SettleError, as measured generating 240 upright scenes);
+    ``settle_max_time=3`` lets it come to rest standing (its axis 5.7 deg from vertical, on the rim
+    of its base's convex parts), its mesh within the settle's 5 mm ``on_table_tol`` of the table
+    (3.4 mm into it: the convex parts, not the mesh, touch the table)."""
+    from graspkit.sim import SettleError
+
+    cfg = gen.GenerateConfig(seed=23, placement="upright", progress=False)
+    with pytest.raises(SettleError, match="not at rest after 1 s"):
+        _settle_scene(cfg, 124)
+    models, placed = _settle_scene(cfg.model_copy(update={"settle_max_time": 3.0}), 124)
+    assert [m.family for m in models] == ["bottle"]
+    T = placed[0].T_world_from_obj
+    assert T[2, 2] > np.cos(np.deg2rad(10.0))  # still standing: its axis within 10 deg of vertical
+    low = se3.transform_points(T, models[0].mesh.vertices)[:, 2].min()
+    assert -0.005 <= low < 0.005
+    with pytest.raises(ValueError, match="settle_max_time"):
+        gen.GenerateConfig(settle_max_time=0.0)
