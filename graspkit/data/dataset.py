@@ -76,7 +76,9 @@ class GraspSceneDataset(torch.utils.data.Dataset):
     """(scene, view) pairs of a scene-format dataset as dicts of torch tensors.
 
     Args:
-        root: dataset root (folders ``scene_XXXXXX``).
+        root: dataset root (folders ``scene_XXXXXX``), or a sequence of roots read as one dataset in
+            that order (a scene id may recur across roots: items are told apart by ``scene_dir``;
+            a root given twice is a ConfigError). :attr:`root` is the first, :attr:`roots` all.
         object_split: ``"familiar"``/``"unfamiliar"`` or None (all).
         style_split: ``"seen"``/``"unseen"`` or None.
         layout: ``"single"``/``"clutter"`` or None.
@@ -141,6 +143,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
     ``K``                 ``(3, 3)``             float64  intrinsic matrix
     ``T_base_from_cam``   ``(4, 4)``             float64  camera pose in the base frame
     ``scene_id``          str                             scene folder name, e.g. ``"scene_000042"``
+    ``scene_dir``         str                             the scene folder's path (unique across roots)
     ``view``              int                             view index in the scene
     ``n_invalid``         int                             keypoints of the view with ``valid == False``
     ``n_unrepresentable`` int                             valid keypoints whose grasp the representation
@@ -170,7 +173,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
 
     def __init__(
         self,
-        root: str | os.PathLike,
+        root: str | os.PathLike | Sequence[str | os.PathLike],
         *,
         object_split: str | None = None,
         style_split: str | None = None,
@@ -199,7 +202,15 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             from graspkit import get_representation
 
             representation = get_representation(representation)
-        self.root = Path(root)
+        roots = [root] if isinstance(root, (str, os.PathLike)) else list(root)
+        if not roots:
+            raise ConfigError("GraspSceneDataset: root: no dataset root given")
+        self.roots: tuple[Path, ...] = tuple(Path(r) for r in roots)
+        resolved = [r.resolve() for r in self.roots]
+        twice = sorted({str(r) for r in resolved if resolved.count(r) > 1})
+        if twice:
+            raise ConfigError(f"GraspSceneDataset: root: {twice} given more than once")
+        self.root = self.roots[0]
         self.representation: Representation = representation
         self.heatmap_stride = heatmap_stride
         self.heatmap_radius = heatmap_radius
@@ -213,7 +224,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
 
         index: list[tuple[Path, int]] = []
         unverified = 0
-        for path, manifest in _scan(self.root, **self.filters, need_manifest=True):
+        scanned = (item for r in self.roots for item in _scan(r, **self.filters, need_manifest=True))
+        for path, manifest in scanned:
             assert manifest is not None
             unverified += not _physics_verified(manifest)
             H, W = manifest.intrinsics.height, manifest.intrinsics.width
@@ -225,7 +237,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             index.extend((path, v) for v in range(len(manifest.views)))
         if not index:
             shown = {k: v for k, v in self.filters.items() if v is not None}
-            raise EmptyDatasetError(f"GraspSceneDataset: no scene under {self.root} matches {shown or 'any filter'}")
+            where = self.root if len(self.roots) == 1 else [str(r) for r in self.roots]
+            raise EmptyDatasetError(f"GraspSceneDataset: no scene under {where} matches {shown or 'any filter'}")
         self._index = index
         if labels == "verified" and unverified:
             warnings.warn(
@@ -313,6 +326,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             "K": torch.from_numpy(view.intrinsics.K),
             "T_base_from_cam": torch.from_numpy(view.T_base_from_cam.copy()),
             "scene_id": path.name,
+            "scene_dir": str(path),
             "view": v,
             "n_invalid": n_invalid,
             "n_unrepresentable": n_unrepresentable,
@@ -413,7 +427,7 @@ def collate_grasp_scenes(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     Returns:
         ``(B, ...)`` tensors for :data:`STACKED_KEYS`; ``(B, Kmax, ...)`` for the per-keypoint ones
         and ``fields``; ``keypoint_mask (B, Kmax)`` bool; ``num_keypoints (B,)``, ``view (B,)`` and
-        ``n_invalid (B,)`` int64; ``scene_id`` a list of str.
+        ``n_invalid (B,)`` int64; ``scene_id`` and ``scene_dir`` lists of str.
 
     Raises:
         ShapeError: an empty batch, images of different sizes, or items with different field names.
@@ -438,6 +452,7 @@ def collate_grasp_scenes(batch: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out["num_keypoints"] = num
     out["keypoint_mask"] = torch.arange(k_max)[None, :] < num[:, None]
     out["scene_id"] = [item["scene_id"] for item in batch]
+    out["scene_dir"] = [item.get("scene_dir") for item in batch]
     out["view"] = torch.tensor([item["view"] for item in batch], dtype=torch.int64)
     out["n_invalid"] = torch.tensor([item["n_invalid"] for item in batch], dtype=torch.int64)
     out["n_unrepresentable"] = torch.tensor([item.get("n_unrepresentable", 0) for item in batch], dtype=torch.int64)

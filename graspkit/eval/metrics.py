@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -361,15 +362,17 @@ class _Accumulator:
         return grouped_mean(np.concatenate(self.per_kp[name]), np.concatenate(self.groups[name]), len(MATERIAL_CLASSES))
 
 
-def _object_material_lut(dataset: Any, scene_id: str, cache: dict[str, np.ndarray]) -> np.ndarray:
-    """``lut[instance + 1]`` = material class of the surface (``-1`` nothing / table)."""
-    if scene_id not in cache:
+def _object_material_lut(dataset: Any, scene: str, cache: dict[str, np.ndarray]) -> np.ndarray:
+    """``lut[instance + 1]`` = material class of the surface (``-1`` nothing / table); ``scene`` is
+    the item's ``scene_dir`` (or, for batches without it, a folder name under ``dataset.root``)."""
+    if scene not in cache:
         from graspkit.data.format import load_scene
 
-        manifest = load_scene(dataset.root / scene_id, verify=False).manifest
+        path = Path(scene) if Path(scene).parent != Path(".") else dataset.root / scene
+        manifest = load_scene(path, verify=False).manifest
         mats = [MATERIAL_CLASSES.index(o.material) for o in manifest.objects]
-        cache[scene_id] = np.array([-1, -1, *mats], dtype=np.int64)
-    return cache[scene_id]
+        cache[scene] = np.array([-1, -1, *mats], dtype=np.int64)
+    return cache[scene]
 
 
 def _root_dataset(dataset: Any) -> Any:
@@ -483,7 +486,8 @@ def _add_detection_counts(
     material = batch["material"][mask].cpu().numpy()
     for b in range(B):
         det_kp = dets[b].keypoints.double().cpu().numpy()
-        lut = _object_material_lut(base, batch["scene_id"][b], luts)
+        dirs = batch.get("scene_dir") or [None] * B
+        lut = _object_material_lut(base, dirs[b] or batch["scene_id"][b], luts)
         ui = np.clip(np.rint(det_kp[:, 0]), 0, W - 1).astype(np.int64)
         vi = np.clip(np.rint(det_kp[:, 1]), 0, H - 1).astype(np.int64)
         surface = lut[instance[b, vi, ui] + 1]

@@ -180,7 +180,8 @@ class DataConfig(BaseModel):
     """Dataset roots (scene format, :mod:`graspkit.data.format`) and loading options.
 
     Attributes:
-        train: training root. test: held-out root for the per-epoch loss and the final metrics
+        train: training root, or a list of roots read as one dataset (e.g. ``data.train=[data/a,data/b]``;
+            scene ids may recur across them). test: held-out root for the per-epoch loss and the final metrics
             (None: no evaluation). Relative paths resolve against the working directory.
         heatmap_stride, heatmap_radius, depth_source, verify, labels: :class:`GraspSceneDataset` options
             (the detector trains on the dataset's heatmaps: ``heatmap_stride`` must equal its stride).
@@ -191,7 +192,7 @@ class DataConfig(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid")
-    train: str = "data/familiar_seen"
+    train: str | list[str] = "data/familiar_seen"
     test: str | None = "data/familiar_unseen"
     heatmap_stride: PositiveInt = 4
     heatmap_radius: NonNegativeInt = 2

@@ -83,6 +83,7 @@ class TestDataset:
         assert set(item) == set(expect) | {
             "fields",
             "scene_id",
+            "scene_dir",
             "view",
             "n_invalid",
             "n_unrepresentable",
@@ -396,3 +397,26 @@ def test_approach_side_drops_one_side_and_counts_it(root):
     assert idx_one == expected
     with pytest.raises(ConfigError, match="approach_side"):
         GraspSceneDataset(root, approach_side="left")
+
+
+def test_several_roots_read_as_one_dataset(root, tmp_path):
+    """A sequence of roots is one dataset in that order; a scene id may recur across roots (the
+    items differ by scene_dir); a root given twice, or none, is a ConfigError."""
+    other = tmp_path / "other"
+    fmt.write_scene(other, 1, synthetic_scene_data(7, n_views=2, n_objects=2, layout="clutter", n_grasps=8))
+    one, two = GraspSceneDataset(root), GraspSceneDataset(other)
+    both = GraspSceneDataset([root, str(other)])
+    assert len(both) == len(one) + len(two) and both.root == root and both.roots == (root, other)
+    assert [both.locate(i) for i in range(len(both))] == [
+        *(one.locate(i) for i in range(len(one))),
+        *(two.locate(i) for i in range(len(two))),
+    ]
+    a, b = both[0], both[len(one)]
+    assert a["scene_id"] == b["scene_id"] == "scene_000001" and a["scene_dir"] != b["scene_dir"]
+    torch.testing.assert_close(b["image"], two[0]["image"])
+    batch = collate_grasp_scenes([a, b])
+    assert batch["scene_dir"] == [str(root / "scene_000001"), str(other / "scene_000001")]
+    with pytest.raises(ConfigError, match="more than once"):
+        GraspSceneDataset([root, root / "."])
+    with pytest.raises(ConfigError, match="no dataset root"):
+        GraspSceneDataset([])

@@ -279,3 +279,22 @@ def test_half_copy_is_stamped_and_close_to_the_original(dense_run, tmp_path):
     assert all(
         torch.allclose(sa[k].float(), sb[k].float(), rtol=1e-3, atol=1e-4) for k in sa if sa[k].is_floating_point()
     )
+
+
+def test_training_reads_a_list_of_roots(tiny_config, tiny_root, tmp_path):
+    """``data.train=[a,b]``: the training set is both roots (scene ids may recur); the same root
+    twice is refused when the datasets are built."""
+    import shutil
+
+    from graspkit.core.errors import ConfigError
+    from graspkit.train.trainer import _datasets
+
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny_root, copy)
+    conf = tiny_config(None, f"data.train=[{tiny_root},{copy}]")
+    assert conf.data.train == [str(tiny_root), str(copy)]
+    pipe_rep = "monograsp"
+    train, test = _datasets(conf, pipe_rep)
+    assert len(train) == 2 * len(test) and train.roots == (tiny_root, copy)
+    with pytest.raises(ConfigError, match="more than once"):
+        _datasets(tiny_config(None, f"data.train=[{tiny_root},{tiny_root}]"), pipe_rep)
