@@ -362,17 +362,16 @@ class _Accumulator:
         return grouped_mean(np.concatenate(self.per_kp[name]), np.concatenate(self.groups[name]), len(MATERIAL_CLASSES))
 
 
-def _object_material_lut(dataset: Any, scene: str, cache: dict[str, np.ndarray]) -> np.ndarray:
-    """``lut[instance + 1]`` = material class of the surface (``-1`` nothing / table); ``scene`` is
-    the item's ``scene_dir`` (or, for batches without it, a folder name under ``dataset.root``)."""
-    if scene not in cache:
+def _object_material_lut(scene_dir: Path, cache: dict[Path, np.ndarray]) -> np.ndarray:
+    """``lut[instance + 1]`` = material class of the surface (``-1`` nothing / table) of the scene
+    folder ``scene_dir``."""
+    if scene_dir not in cache:
         from graspkit.data.format import load_scene
 
-        path = Path(scene) if Path(scene).parent != Path(".") else dataset.root / scene
-        manifest = load_scene(path, verify=False).manifest
+        manifest = load_scene(scene_dir, verify=False).manifest
         mats = [MATERIAL_CLASSES.index(o.material) for o in manifest.objects]
-        cache[scene] = np.array([-1, -1, *mats], dtype=np.int64)
-    return cache[scene]
+        cache[scene_dir] = np.array([-1, -1, *mats], dtype=np.int64)
+    return cache[scene_dir]
 
 
 def _root_dataset(dataset: Any) -> Any:
@@ -432,7 +431,7 @@ def evaluate_pipeline(
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate_grasp_scenes,
                         num_workers=num_workers)  # fmt: skip
     acc = _Accumulator()
-    luts: dict[str, np.ndarray] = {}
+    luts: dict[Path, np.ndarray] = {}
     n_images = 0
     was_training = pipeline.training
     pipeline.eval()
@@ -467,7 +466,7 @@ def _add_detection_counts(
     batch: Mapping[str, Any],
     instance: np.ndarray,
     base: Any,
-    luts: dict[str, np.ndarray],
+    luts: dict[Path, np.ndarray],
     radius_px: float,
 ) -> None:
     """Run the detector on the batch and add its per-class match counts against the GT keypoints
@@ -486,8 +485,8 @@ def _add_detection_counts(
     material = batch["material"][mask].cpu().numpy()
     for b in range(B):
         det_kp = dets[b].keypoints.double().cpu().numpy()
-        dirs = batch.get("scene_dir") or [None] * B
-        lut = _object_material_lut(base, dirs[b] or batch["scene_id"][b], luts)
+        scene_dir = (batch.get("scene_dir") or [None] * B)[b]  # hand-made batches: a folder of base.root
+        lut = _object_material_lut(Path(scene_dir) if scene_dir else base.root / batch["scene_id"][b], luts)
         ui = np.clip(np.rint(det_kp[:, 0]), 0, W - 1).astype(np.int64)
         vi = np.clip(np.rint(det_kp[:, 1]), 0, H - 1).astype(np.int64)
         surface = lut[instance[b, vi, ui] + 1]

@@ -78,7 +78,13 @@ from graspkit.pipeline.inputs import (
     make_batch,
     pose_from_value,
 )
-from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, GraspPipeline, PipelineConfig
+from graspkit.pipeline.pipeline import (
+    PIPELINE_HEAD_ARGS,
+    ApproachSide,
+    CropConfig,
+    GraspPipeline,
+    PipelineConfig,
+)
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -159,7 +165,7 @@ class InferConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt | None = None
     score_threshold: float | None = Field(None, ge=0.0, le=1.0)
-    approach_side: Literal["predicted", "camera"] | None = None
+    approach_side: ApproachSide | None = None
     device: str = "auto"
     warmup: NonNegativeInt = 0
     # outputs

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
@@ -54,9 +54,10 @@ from graspkit.pipeline.selection import (
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
-APPROACH_SIDES = ("predicted", "camera")
-"""Values of the pipeline's ``approach_side`` option: ``predicted`` decodes the fields as the head
-gives them; ``camera`` replaces each grasp by its mirror about the closing axis where the mirror
+ApproachSide = Literal["predicted", "camera"]
+APPROACH_SIDES: tuple[str, ...] = get_args(ApproachSide)
+"""Values of the pipeline's ``approach_side`` option (:data:`ApproachSide`): ``predicted`` decodes
+the fields as the head gives them; ``camera`` replaces each grasp by its mirror about the closing axis where the mirror
 approaches more along the camera's viewing direction (the representation's ``camera_side``, e.g.
 :meth:`graspkit_monograsp.MonoGraspRepresentation.camera_side`: ``phi`` or ``pi - phi``), so a head
 trained with mirror-symmetric angles (``head.options.mirror_angles``) needs to predict only the
@@ -88,7 +89,7 @@ class PipelineConfig(BaseModel):
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
     collision_check: str = "none"
-    approach_side: Literal["predicted", "camera"] = "predicted"
+    approach_side: ApproachSide = "predicted"
     surface_stride: PositiveInt = 4
     min_height: float = Field(0.005, ge=0.0)
     min_support: int = Field(1, ge=0)

@@ -23,7 +23,7 @@ from pydantic import (
 )
 
 from graspkit.config.schema import ComponentConfig
-from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, CropConfig, PipelineConfig
+from graspkit.pipeline.pipeline import PIPELINE_HEAD_ARGS, ApproachSide, CropConfig, PipelineConfig
 from graspkit.train.augment import AugmentConfig
 
 StageName = Literal["detector", "normals", "dwa"]
@@ -257,7 +257,7 @@ class TrainConfig(BaseModel):
     crop: CropConfig = Field(default_factory=CropConfig)
     top_k: PositiveInt = 50
     score_threshold: float = Field(0.1, ge=0.0, le=1.0)
-    approach_side: Literal["predicted", "camera"] = "predicted"
+    approach_side: ApproachSide = "predicted"
     data: DataConfig = Field(default_factory=DataConfig)
     train: TrainingConfig = Field(default_factory=TrainingConfig)
     eval: EvalConfig = Field(default_factory=EvalConfig)
