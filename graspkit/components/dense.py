@@ -40,6 +40,9 @@ With this option each depth field gets a second map, ``<name>_contact``, of the 
 parameterisation, read at keypoints (``at_pixels``) and supervised only there; the dense map
 keeps its per-pixel supervision and is what ``predicted_surfaces`` and the ``depth`` selection
 check read. The contact map's cells near a silhouette are free to hold the contact's depth.
+A head fine-tuned with ``contact_depth`` from one without it (``train.init.head``) starts its
+contact map as a copy of the dense depth branch (:meth:`DenseFieldHead.seed_contact_branches`),
+the same function, not a fresh branch.
 
 Output parameterisation by field (the role-based :func:`~graspkit.components.heads.default_activation`):
 ``"depth"`` as above; ``"width"`` ``sigmoid(x) * max_width``; ``"angle"`` ``sigmoid(x) * pi``;
@@ -82,6 +85,9 @@ from graspkit.core.representation import FieldSpec
 from graspkit.data.heatmaps import instance_at_cells
 
 __all__ = ["CONTACT_SUFFIX", "DEFAULT_TOLERANCES", "DenseFieldHead", "mirror_fold", "plane_depth_at_keypoints"]
+
+CONTACT_PREFIX = "contact."
+"""State-dict prefix of the contact maps' branches (``contact_depth``)."""
 
 CONTACT_SUFFIX = "_contact"
 """Output key suffix of a depth field's contact map (``contact_depth=True``): ``"d"`` -> ``"d_contact"``."""
@@ -176,7 +182,7 @@ class DenseFieldHead(nn.Module):
     """Factory options that shape only the loss, not the weights (``train.init`` may change them)."""
     branch_options: ClassVar[tuple[str, ...]] = ("contact_depth", "angle_bins")
     """Options that only add a branch (``train.init`` may change them; the branch starts fresh)."""
-    branch_prefixes: ClassVar[tuple[str, ...]] = ("contact.", "angle_bin_branches.")
+    branch_prefixes: ClassVar[tuple[str, ...]] = (CONTACT_PREFIX, "angle_bin_branches.")
 
     def __init__(
         self,
@@ -322,6 +328,22 @@ class DenseFieldHead(nn.Module):
             out[key] = new
         return out
 
+    def seed_contact_branches(self, state: Mapping[str, Tensor]) -> dict[str, Tensor]:
+        """``state`` with a contact map (``contact_depth``) that the saved head lacks seeded from its
+        dense depth branch: ``contact.<name>.*`` = ``branches.<name>.*`` (the same module shape), so
+        the contact map starts as exactly the dense map and fine-tuning at the keypoints specialises
+        it. A saved contact branch is kept as it is; without ``contact_depth`` nothing changes."""
+        out = dict(state)
+        for name in self.contact:
+            head, src = f"{CONTACT_PREFIX}{name}.", f"branches.{name}."
+            if any(k.startswith(head) for k in out):
+                continue
+            copied = {head + k[len(src) :]: v.clone() for k, v in state.items() if k.startswith(src)}
+            if copied:
+                out.update(copied)
+                log.info("init: contact map %s%s seeded from the dense depth branch %s", CONTACT_PREFIX, name, src)
+        return out
+
     def adapt_state_dict(
         self,
         state: Mapping[str, Tensor],
@@ -331,16 +353,19 @@ class DenseFieldHead(nn.Module):
         """The hook of :func:`graspkit.pipeline.checkpoint.load_component_weights`: a saved head's
         ``state`` made loadable into this one before the strict load.
 
-        Only one case is adapted: the saved head read RGB only (``normal_source=none``) and this
-        one reads the normal channels too, with the same fields and options (the slot configs were
-        compared already): :meth:`inflate_inputs`, logged. A saved head with normal channels into
-        one with fewer is refused, as is a head with other fields (other output branches) in that
-        case; every other state is returned as it is, for the strict load to judge.
+        A contact map (``contact_depth``) the saved head lacks is seeded from its dense depth
+        branch (:meth:`seed_contact_branches`). Beyond that, one case is adapted: the saved head
+        read RGB only (``normal_source=none``) and this one reads the normal channels too, with the
+        same fields and options (the slot configs were compared already): :meth:`inflate_inputs`,
+        logged. A saved head with normal channels into one with fewer is refused, as is a head with
+        other fields (other output branches) in that case; every other state is returned as it is,
+        for the strict load to judge.
 
         Raises:
             ConfigError: the refused cases (load_component_weights raises them as
                 :class:`~graspkit.pipeline.checkpoint.CheckpointConfigError`).
         """
+        state = self.seed_contact_branches(state)
         own = self.state_dict()
         keys = [k for k in self.input_conv_keys() if k in state and state[k].ndim == 4]
         if not keys or all(state[k].shape == own[k].shape for k in keys):

@@ -431,7 +431,9 @@ def load_component_weights(
     Options it declares in ``branch_options`` (those that add or remove an auxiliary branch, e.g.
     the heatmap detector's objectness branch) may differ too: every weight outside the branches'
     modules (``branch_prefixes``) must still fit exactly; a branch this pipeline has and the saved
-    one lacks keeps its fresh initialisation, and a saved branch this pipeline lacks is not loaded.
+    one lacks keeps its fresh initialisation (unless the component's ``adapt_state_dict`` supplies
+    it, as the dense head seeds a contact map from its dense depth branch), and a saved branch this
+    pipeline lacks is not loaded.
     Options in ``inference_options`` (decoding only, e.g. the detector's ``nms_kernel``, a normal
     source's ``closing_direction``) may differ. The head's arguments the pipeline supplies itself
     (``PIPELINE_HEAD_ARGS``: ``fields``, ``in_chans``, ...) are not part of the comparison: a saved

@@ -315,6 +315,35 @@ def no_normals_head():
     return head.double().eval()
 
 
+def test_a_contact_map_the_saved_head_lacks_starts_as_its_dense_map(no_normals_head):
+    """train.init of a contact_depth head from a plain one: the contact branch is a copy of the dense
+    depth branch (the same maps), every other weight as saved; a saved contact branch is kept."""
+    torch.manual_seed(3)
+    head = DenseFieldHead(FIELDS, max_width=0.08, backbone="test_resnet", neck_channels=8, head_channels=8,
+                          contact_depth=True).double()  # fmt: skip
+    saved = no_normals_head.state_dict()
+    state = head.adapt_state_dict(saved, {"name": "dense"}, {"normal_source": {"name": "none"}})
+    assert set(state) == set(head.state_dict())
+    head.load_state_dict(state)
+    head.eval()
+    _, _, plane = _plane(2, 64, 96)
+    x = torch.rand(2, 3, 64, 96, dtype=torch.float64)
+    out, ref = head(x, plane.double()), no_normals_head(x, plane.double())
+    assert torch.equal(out["d_contact"], out["d"]) and torch.equal(out["d"], ref["d"])
+    assert torch.equal(out["w"], ref["w"])
+    # the copy is not shared storage: training the contact branch leaves the dense one alone
+    with torch.no_grad():
+        head.contact["d"][-1].bias.add_(1.0)
+    assert not torch.equal(head(x, plane.double())["d_contact"], out["d"])
+    assert torch.equal(head(x, plane.double())["d"], out["d"])
+    # a saved contact branch is not overwritten
+    mine = head.state_dict()
+    again = head.seed_contact_branches(mine)
+    assert all(torch.equal(again[k], mine[k]) for k in mine)
+    # without contact_depth nothing is added
+    assert set(no_normals_head.seed_contact_branches(saved)) == set(saved)
+
+
 def _inflated(saved, **kw):
     torch.manual_seed(1)  # another initialisation than the saved head's
     head = DenseFieldHead(FIELDS, max_width=0.08, backbone="test_resnet", neck_channels=8, head_channels=8,
