@@ -29,6 +29,7 @@ def monograsp(
     detector: str | None = None,
     oracle_fields: list[str] | None = None,
     oracle_radius: float = 4.0,
+    oracle_offsets: dict[str, float] | None = None,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -39,7 +40,8 @@ def monograsp(
 ) -> Any:
     """Trained MonoGraspNet pipeline from ``checkpoint`` (RGB only unless a component reads more);
     ``detector=oracle``, ``normal_source=oracle``, ``oracle_fields=[d, ...]`` or ``ladder=<rung>``
-    take stages from ground truth (:func:`graspkit.eval.methods.load_monograsp_method`)."""
+    take stages from ground truth, ``oracle_offsets={d: 0.005}`` perturbs it
+    (:func:`graspkit.eval.methods.load_monograsp_method`)."""
     from graspkit.eval.methods import load_monograsp_method
 
     return load_monograsp_method(
@@ -50,6 +52,7 @@ def monograsp(
         detector=detector,
         oracle_fields=oracle_fields,
         oracle_radius=oracle_radius,
+        oracle_offsets=oracle_offsets,
         ladder=ladder,
         collision_check=collision_check,
         approach_side=approach_side,
@@ -65,6 +68,7 @@ def monograsp_no_normals(
     detector: str | None = None,
     oracle_fields: list[str] | None = None,
     oracle_radius: float = 4.0,
+    oracle_offsets: dict[str, float] | None = None,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -83,6 +87,7 @@ def monograsp_no_normals(
         detector=detector,
         oracle_fields=oracle_fields,
         oracle_radius=oracle_radius,
+        oracle_offsets=oracle_offsets,
         ladder=ladder,
         collision_check=collision_check,
         approach_side=approach_side,

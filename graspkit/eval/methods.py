@@ -425,6 +425,7 @@ def load_monograsp_method(
     detector: str | None = None,
     oracle_fields: Sequence[str] | None = None,
     oracle_radius: float = 4.0,
+    oracle_offsets: Mapping[str, float] | None = None,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -456,6 +457,11 @@ def load_monograsp_method(
         oracle_fields: representation fields (not ``p``) taken from ground truth at each detection
             (:mod:`graspkit.pipeline.oracle`), e.g. ``["d"]``.
         oracle_radius: px; a detection within it of a label takes that label's fields.
+        oracle_offsets: ``{field: m}`` added to ground-truth depth / width fields (those taken from
+            ground truth by ``oracle_fields`` or the ladder rung;
+            :func:`graspkit.pipeline.pipeline.check_oracle_offsets`), e.g. ``{"d": 0.005}`` with
+            ``ladder=ground_truth``: how much depth error the grasps take. Named in the column
+            (``d+0.005``).
         ladder: one rung of the diagnosis ladder (:func:`ladder_overrides`): ``ground_truth``,
             ``learned`` or the one stage that stays learned; excludes the three options above.
         collision_check: grasp selection against the table plane and the predicted contacts
@@ -528,7 +534,7 @@ def load_monograsp_method(
                 "only a detector without weights (oracle) can replace the trained one"
             )
     rebuild = collision_check is not None or approach_side is not None
-    if normal_source is not None or detector is not None or oracle_fields or rebuild:
+    if normal_source is not None or detector is not None or oracle_fields or rebuild or oracle_offsets:
         try:
             pipeline = GraspPipeline(
                 pipeline.representation,
@@ -541,6 +547,7 @@ def load_monograsp_method(
                 gripper=pipeline.gripper,
                 oracle_fields=oracle_fields,
                 oracle_radius=oracle_radius,
+                oracle_offsets=oracle_offsets,
                 collision_check=pipeline.collision_check if collision_check is None else collision_check,
                 approach_side=pipeline.approach_side if approach_side is None else approach_side,
                 surface_stride=pipeline.surface_stride,
@@ -574,13 +581,15 @@ def load_monograsp_method(
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
             "normal_source_override": normal_source, "detector_override": detector,
             "oracle_fields": oracle_fields, "oracle_radius": oracle_radius,
+            "oracle_offsets": dict(getattr(pipeline, "oracle_offsets", {})),
             "collision_check": pipeline.collision_check, "approach_side": pipeline.approach_side,
             "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold,
             "nms_kernel": getattr(pipeline.detector, "nms_kernel", None)}  # fmt: skip
     if labels is not None:
         info["labels"] = labels.describe()
-    lever = [f"collision_check={collision_check}"] if collision_check is not None else []
+    lever = [f"{k}{v:+g}" for k, v in getattr(pipeline, "oracle_offsets", {}).items()]
+    lever += [f"collision_check={collision_check}"] if collision_check is not None else []
     lever += [f"approach_side={approach_side}"] if approach_side is not None else []
     lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
     lever += [f"top_k={top_k}"] if top_k is not None else []

@@ -27,6 +27,7 @@ Batches are dicts as produced by :class:`graspkit.data.dataset.GraspSceneDataset
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
@@ -119,6 +120,44 @@ class Prediction:
     normals: Tensor | None = None
 
 
+OFFSET_ROLES = ("depth", "width")
+"""Field roles :func:`check_oracle_offsets` accepts (metric scalars with a plain range)."""
+
+OFFSET_DROP = "oracle_offset"
+"""``Prediction.dropped`` reason of a detection whose perturbed ground truth left its field's range."""
+
+
+def check_oracle_offsets(
+    offsets: Mapping[str, float] | None, representation: Representation, oracle_fields: Sequence[str]
+) -> dict[str, float]:
+    """``offsets`` (``{field: offset}``, m) checked for :class:`GraspPipeline`'s ``oracle_offsets``:
+    each field is a depth or width field (by role, :data:`OFFSET_ROLES`) of ``representation``
+    taken from ground truth (``oracle_fields``), each offset finite. The pipeline adds the offset
+    to that ground truth at every detection, a perturbed oracle that measures how much error of one
+    field the grasps take: ``{"d": 0.005}`` puts every contact 5 mm deeper along its pixel ray
+    (camera z, so farther from the camera), ``{"w": -0.002}`` closes every width by 2 mm. A
+    perturbed value outside its field's range (depth <= 0, width outside ``[0, max_width]``) is
+    dropped and counted (``Prediction.dropped["oracle_offset"]``), never clipped.
+
+    Raises:
+        ConfigError: a field not taken from ground truth, not a depth / width field, or an offset
+            not finite.
+    """
+    out = {str(k): v for k, v in dict(offsets or {}).items()}
+    roles = {f.name: f.role for f in representation.fields}
+    bad = sorted(k for k in out if k not in oracle_fields or roles.get(k) not in OFFSET_ROLES)
+    if bad:
+        allowed = [n for n in oracle_fields if roles.get(n) in OFFSET_ROLES]
+        raise ConfigError(
+            f"oracle_offsets: {bad} are not depth or width fields taken from ground truth (oracle_fields "
+            f"{list(oracle_fields)}; those that take an offset: {allowed}): an offset perturbs a field's ground truth"
+        )
+    for k, v in out.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"oracle_offsets[{k!r}]: expected a finite number, got {v!r}")
+    return {k: float(v) for k, v in out.items()}
+
+
 class GraspPipeline(nn.Module):
     """Detector -> normal source -> crops -> head -> representation (see module docstring)."""
 
@@ -135,6 +174,7 @@ class GraspPipeline(nn.Module):
         gripper: ParallelJawGripper | None = None,
         oracle_fields: Sequence[str] = (),
         oracle_radius: float = 4.0,
+        oracle_offsets: Mapping[str, float] | None = None,
         collision_check: str = "none",
         approach_side: str = "predicted",
         pregrasp_offset: float = 0.05,
@@ -191,6 +231,7 @@ class GraspPipeline(nn.Module):
             raise ConfigError(f"oracle_radius: must be >= 0 px, got {oracle_radius}")
         self.oracle_fields = tuple(dict.fromkeys(oracle_fields))
         self.oracle_radius = float(oracle_radius)
+        self.oracle_offsets = check_oracle_offsets(oracle_offsets, representation, self.oracle_fields)
         self.checks = parse_collision_check(collision_check)
         if "height" in self.checks and not {"keypoint", "depth"} <= set(roles):
             raise ConfigError(
@@ -396,11 +437,13 @@ class GraspPipeline(nn.Module):
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out, dense_out)
             surfaces = self.predicted_surfaces(batch, dense_out) if "depth" in self.checks else None
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
-            has_truth = None
+            has_truth = in_range = None
             if self.oracle_fields:  # the diagnosis ladder: these fields from ground truth
                 truth, has_truth = ground_truth_fields(batch, all_kp, idx, self.oracle_fields,
                                                        radius=self.oracle_radius, **self.dense_oracle)  # fmt: skip
                 fields.update({k: v.to(fields[k].dtype if k in fields else v.dtype) for k, v in truth.items()})
+                if self.oracle_offsets:  # a perturbed oracle: how much error of a field the grasps take
+                    in_range = self.offset_fields(fields)
                 if self.dense_oracle["closing_field"] in self.oracle_fields:
                     has_normal = None
             out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"))
@@ -411,7 +454,8 @@ class GraspPipeline(nn.Module):
                 n_b = int(sel.sum())
                 with_normal = np.ones(n_b, dtype=bool) if has_normal is None else has_normal[sel].cpu().numpy()
                 with_truth = np.ones(n_b, dtype=bool) if has_truth is None else has_truth[sel].cpu().numpy()
-                with_normal = with_normal & with_truth
+                with_range = np.ones(n_b, dtype=bool) if in_range is None else in_range[sel].cpu().numpy()
+                with_normal = with_normal & with_truth & with_range
                 # n_x is undefined where the normal map has no normal: those are dropped, counted
                 sub_keep, dropped = self.decodable({k: v[with_normal] for k, v in f_b.items()}, ctx)
                 keep = np.zeros(n_b, dtype=bool)
@@ -420,6 +464,8 @@ class GraspPipeline(nn.Module):
                     dropped["no_normal"] = int((~with_normal & with_truth).sum())
                 if has_truth is not None:
                     dropped[GROUND_TRUTH_DROP] = int((~with_truth).sum())
+                if in_range is not None:
+                    dropped[OFFSET_DROP] = int((with_truth & ~with_range).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
                 if self.approach_side == "camera" and keep.any():  # the mirror approach from the camera's side
                     f_b = self.representation.camera_side(f_b, ctx)
@@ -539,6 +585,20 @@ class GraspPipeline(nn.Module):
         d = np.asarray(fields[roles["depth"]], dtype=np.float64).reshape(-1)
         base = se3.transform_points(np.asarray(ctx.T_base_from_cam, dtype=np.float64), ctx.intrinsics.unproject(uv, d))
         return base @ np.asarray(ctx.platform_normal, dtype=np.float64) - self.table_height
+
+    def offset_fields(self, fields: dict[str, Tensor]) -> Tensor:
+        """Add :attr:`oracle_offsets` to ``fields`` (in place, ``{name: (K,)}``); returns ``(K,)``
+        bool, the detections whose perturbed values stay in range (depth > 0, width in
+        ``[0, max_width]``)."""
+        ok: Tensor | None = None
+        roles = {f.name: f.role for f in self.representation.fields}
+        for name, offset in self.oracle_offsets.items():
+            v = fields[name] + offset
+            fields[name] = v
+            good = v > 0 if roles[name] == "depth" else (v >= 0) & (v <= self.gripper.max_width)
+            ok = good if ok is None else ok & good
+        assert ok is not None
+        return ok
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:
         """Which predictions the representation can decode, and counts of the others by reason."""

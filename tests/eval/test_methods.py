@@ -428,6 +428,18 @@ def test_selection_options_name_their_column(oracle_normals_checkpoint):
         load_monograsp_method(oracle_normals_checkpoint, approach_side="left")
 
 
+def test_oracle_offsets_name_their_column(oracle_normals_checkpoint):
+    """A perturbed ground-truth rung is its own column (offset signed, in metres) and records the
+    offsets; an offset of a field that stays learned is a ConfigError."""
+    m = load_monograsp_method(oracle_normals_checkpoint, ladder="ground_truth", oracle_offsets={"d": 0.005})
+    assert m.name == "monograsp[gt=all,d+0.005]" and m.pipeline.oracle_offsets == {"d": 0.005}
+    assert m.describe()["oracle_offsets"] == {"d": 0.005} and m.describe()["ladder"]["variant"] == "d+0.005"
+    f = load_monograsp_method(oracle_normals_checkpoint, oracle_fields=["d"], oracle_offsets={"d": -0.01})
+    assert f.name == "monograsp[oracle_fields=d,d-0.01]"
+    with pytest.raises(ConfigError, match="oracle_offsets"):
+        load_monograsp_method(oracle_normals_checkpoint, ladder="d", oracle_offsets={"d": 0.005})
+
+
 def test_the_nms_window_is_a_method_option(oracle_normals_checkpoint):
     """nms_kernel sets the learned detector's window and names the column; the oracle detector of a
     ground-truth rung has no window and keeps its labels; a bad window is a ConfigError."""

@@ -261,3 +261,46 @@ def test_approach_side_needs_a_representation_that_mirrors():
     p = GraspPipeline.from_config(PipelineConfig(**{**BASE, "representation": {"name": "contact_graspnet"}}))
     with pytest.raises(ConfigError, match="camera_side"):
         GraspPipeline(p.representation, p.detector, p.normal_source, p.head, approach_side="camera")
+
+
+def test_a_depth_offset_moves_every_oracle_grasp_along_its_pixel_ray():
+    """oracle_offsets={"d": delta}: the decoded fields are the labels with d + delta, and each grasp
+    is the unperturbed one translated by delta * K^-1 (u, v, 1) (its contact moved along the
+    pixel ray, camera z by delta), rotation unchanged; an offset that makes a width leave
+    [0, max_width] drops those detections, counted, instead of clipping them."""
+    from graspkit.pipeline.pipeline import OFFSET_DROP
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    want = random_tabletop_grasps(10, np.random.default_rng(5), ctx)
+    batch = _labelled_batch(want, ctx)
+    full = ["n_x", "d", "w", "phi"]
+    base = _pipeline(oracle_fields=full).predict(batch)
+    delta = 0.013
+    moved = _pipeline(oracle_fields=full, oracle_offsets={"d": delta}).predict(batch)
+    assert len(moved.grasps[0]) == len(base.grasps[0]) == len(want)
+    np.testing.assert_allclose(moved.fields[0]["d"].numpy(), base.fields[0]["d"].numpy() + delta, atol=1e-6)
+    uv = base.keypoints[0].double().numpy()
+    rays = np.linalg.solve(ctx.intrinsics.K, np.concatenate([uv, np.ones((len(uv), 1))], axis=1).T).T
+    shift = rays * delta @ np.asarray(ctx.T_base_from_cam)[:3, :3].T  # base frame
+    P0, P1 = base.grasps[0].poses, moved.grasps[0].poses
+    np.testing.assert_allclose(P1[:, :3, :3], P0[:, :3, :3], atol=1e-5)
+    np.testing.assert_allclose(P1[:, :3, 3] - P0[:, :3, 3], shift, atol=1e-5)
+    assert moved.dropped[0][OFFSET_DROP] == 0
+    # widths pushed below 0 for the narrow labels only: those are dropped and counted
+    w = base.fields[0]["w"].numpy()
+    cut = float(np.median(w))
+    narrow = _pipeline(oracle_fields=full, oracle_offsets={"w": -cut}).predict(batch)
+    n_out = int((w - cut < 0).sum())
+    assert n_out > 0 and narrow.dropped[0][OFFSET_DROP] == n_out and len(narrow.grasps[0]) == len(want) - n_out
+
+
+def test_oracle_offsets_are_checked_at_compose_time():
+    with pytest.raises(ConfigError, match=r"oracle_offsets: \['d'\] are not depth or width fields taken"):
+        _pipeline(oracle_fields=["w"], oracle_offsets={"d": 0.01})  # d is learned here
+    with pytest.raises(ConfigError, match=r"\['phi'\]"):
+        _pipeline(oracle_fields=["phi"], oracle_offsets={"phi": 0.1})  # an angle has no plain range
+    for bad in (float("nan"), float("inf"), True, "1cm"):
+        with pytest.raises(ConfigError, match="finite number"):
+            _pipeline(oracle_fields=["d"], oracle_offsets={"d": bad})
+    assert _pipeline(oracle_fields=["d"], oracle_offsets={"d": -0.005}).oracle_offsets == {"d": -0.005}
