@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 import graspkit
 from graspkit.bundled import bundled_model_dir, bundled_scene_dir
@@ -133,8 +134,6 @@ def test_bundled_no_normals_model_is_the_ablation():
 def test_bundled_model_reads_normals_and_regresses_n_x(pipeline):
     """The bundled model with normals feeds the learned normals to its head as input channels
     (closing_direction=false) and takes n_x from the head, not as minus the normal at p."""
-    import torch
-
     from graspkit.components.crops import sample_at_pixels
 
     assert "normals" in pipeline.normal_source.produces and pipeline.normal_source.closing_direction is False
@@ -170,3 +169,26 @@ def test_bundled_models_approach_from_the_camera_side(which):
     z_cam = np.asarray(ctx.T_base_from_cam)[:3, 2]
     mirror = p.representation.decode({**f, "phi": np.pi - f["phi"]}, ctx)
     assert np.all(np.asarray(g.approach) @ z_cam >= np.asarray(mirror.approach) @ z_cam - 1e-9)
+
+
+@pytest.mark.parametrize("which", ["model", "model_no_normals"])
+def test_bundled_models_read_contact_depth_from_their_contact_map(which):
+    """Both bundled heads have a contact map (contact_depth): the depth of a detection is the
+    contact map read at its keypoint, not the dense map (which the depth check reads), and the
+    two differ (the contact map was fine-tuned at the labelled contacts)."""
+    from graspkit.components.dense import CONTACT_SUFFIX, plane_depth_at_keypoints
+
+    p = load_pipeline(bundled_model_dir(which))
+    assert p.head.contact_depth
+    batch = collate_grasp_scenes([GraspSceneDataset(bundled_scene_dir().parent)[0]])
+    pred = p.predict(batch)
+    kp = pred.keypoints[0]
+    idx = torch.zeros(len(kp), dtype=torch.long)
+    with torch.no_grad():
+        out = p.dense_maps(batch)
+        at = plane_depth_at_keypoints(batch, kp, idx, height=p.table_height)
+        contact = p.head.at_pixels(out, kp, idx, at, fields=("d",))["d"]
+        dense = p.head.at_pixels({"d": out["d"]}, kp, idx, at, fields=("d",))["d"]
+    assert "d" + CONTACT_SUFFIX in out
+    torch.testing.assert_close(pred.fields[0]["d"].to(contact.dtype), contact, atol=1e-5, rtol=1e-5)
+    assert float((contact - dense).abs().max()) > 1e-3
