@@ -181,7 +181,8 @@ class DenseFieldHead(nn.Module):
     )  # fmt: skip
     """Factory options that shape only the loss, not the weights (``train.init`` may change them)."""
     branch_options: ClassVar[tuple[str, ...]] = ("contact_depth", "angle_bins")
-    """Options that only add a branch (``train.init`` may change them; the branch starts fresh)."""
+    """Options that only add a branch (``train.init`` may change them; an angle-bin branch starts
+    fresh, a contact map as a copy of its dense depth branch, :meth:`seed_contact_branches`)."""
     branch_prefixes: ClassVar[tuple[str, ...]] = (CONTACT_PREFIX, "angle_bin_branches.")
 
     def __init__(

@@ -452,16 +452,16 @@ class GraspPipeline(nn.Module):
                 f_b = {k: v[sel].double().cpu().numpy() for k, v in fields.items()}
                 ctx = context_from_batch(batch, b, self.gripper)
                 n_b = int(sel.sum())
-                with_normal = np.ones(n_b, dtype=bool) if has_normal is None else has_normal[sel].cpu().numpy()
+                normal_ok = np.ones(n_b, dtype=bool) if has_normal is None else has_normal[sel].cpu().numpy()
                 with_truth = np.ones(n_b, dtype=bool) if has_truth is None else has_truth[sel].cpu().numpy()
                 with_range = np.ones(n_b, dtype=bool) if in_range is None else in_range[sel].cpu().numpy()
-                with_normal = with_normal & with_truth & with_range
+                with_normal = normal_ok & with_truth & with_range
                 # n_x is undefined where the normal map has no normal: those are dropped, counted
                 sub_keep, dropped = self.decodable({k: v[with_normal] for k, v in f_b.items()}, ctx)
                 keep = np.zeros(n_b, dtype=bool)
                 keep[np.flatnonzero(with_normal)[sub_keep]] = True
                 if has_normal is not None:
-                    dropped["no_normal"] = int((~with_normal & with_truth).sum())
+                    dropped["no_normal"] = int((~normal_ok & with_truth & with_range).sum())
                 if has_truth is not None:
                     dropped[GROUND_TRUTH_DROP] = int((~with_truth).sum())
                 if in_range is not None:
@@ -590,14 +590,12 @@ class GraspPipeline(nn.Module):
         """Add :attr:`oracle_offsets` to ``fields`` (in place, ``{name: (K,)}``); returns ``(K,)``
         bool, the detections whose perturbed values stay in range (depth > 0, width in
         ``[0, max_width]``)."""
-        ok: Tensor | None = None
         roles = {f.name: f.role for f in self.representation.fields}
+        ok = torch.ones_like(fields[next(iter(self.oracle_offsets))], dtype=torch.bool)
         for name, offset in self.oracle_offsets.items():
             v = fields[name] + offset
             fields[name] = v
-            good = v > 0 if roles[name] == "depth" else (v >= 0) & (v <= self.gripper.max_width)
-            ok = good if ok is None else ok & good
-        assert ok is not None
+            ok &= v > 0 if roles[name] == "depth" else (v >= 0) & (v <= self.gripper.max_width)
         return ok
 
     def decodable(self, fields: Mapping[str, np.ndarray], ctx: CodecContext) -> tuple[np.ndarray, dict[str, int]]:

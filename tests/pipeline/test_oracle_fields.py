@@ -293,6 +293,11 @@ def test_a_depth_offset_moves_every_oracle_grasp_along_its_pixel_ray():
     narrow = _pipeline(oracle_fields=full, oracle_offsets={"w": -cut}).predict(batch)
     n_out = int((w - cut < 0).sum())
     assert n_out > 0 and narrow.dropped[0][OFFSET_DROP] == n_out and len(narrow.grasps[0]) == len(want) - n_out
+    # each drop is counted once: with n_x from the (blank) normal map nothing decodes, and the
+    # out-of-range detections are counted as such, the rest as without a normal
+    blank = _pipeline(oracle_fields=["d", "w", "phi"], oracle_offsets={"w": -cut}).predict(batch)
+    assert blank.dropped[0][OFFSET_DROP] == n_out and blank.dropped[0]["no_normal"] == len(want) - n_out
+    assert len(blank.grasps[0]) == 0
 
 
 def test_oracle_offsets_are_checked_at_compose_time():
