@@ -30,6 +30,7 @@ def monograsp(
     oracle_fields: list[str] | None = None,
     oracle_radius: float = 4.0,
     oracle_offsets: dict[str, float] | None = None,
+    oracle_depth_margin: float = 0.0,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -53,6 +54,7 @@ def monograsp(
         oracle_fields=oracle_fields,
         oracle_radius=oracle_radius,
         oracle_offsets=oracle_offsets,
+        oracle_depth_margin=oracle_depth_margin,
         ladder=ladder,
         collision_check=collision_check,
         approach_side=approach_side,
@@ -69,6 +71,7 @@ def monograsp_no_normals(
     oracle_fields: list[str] | None = None,
     oracle_radius: float = 4.0,
     oracle_offsets: dict[str, float] | None = None,
+    oracle_depth_margin: float = 0.0,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -88,6 +91,7 @@ def monograsp_no_normals(
         oracle_fields=oracle_fields,
         oracle_radius=oracle_radius,
         oracle_offsets=oracle_offsets,
+        oracle_depth_margin=oracle_depth_margin,
         ladder=ladder,
         collision_check=collision_check,
         approach_side=approach_side,
@@ -146,6 +150,7 @@ def oracle(
     verify_budget: int = 60,
     verify_until: int = 10,
     max_approach_up_deg: float | None = 0.0,
+    depth_margin: float = 0.0,
 ) -> Any:
     """Antipodal labels on the true meshes, reachable by the trial's approach and (``verify``)
     physics-verified on the isolated object (sanity upper bound); see :class:`OracleSettings`."""
@@ -166,6 +171,7 @@ def oracle(
             verify_budget=verify_budget,
             verify_until=verify_until,
             max_approach_up_deg=max_approach_up_deg,
+            depth_margin=depth_margin,
         )
     )
 

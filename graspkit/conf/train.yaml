@@ -33,6 +33,8 @@ data:
   verify: true
   labels: verified          # verified (physics-checked grasps, format v2) | collision_free (all, as before)
   approach_side: any        # any | rightward: one of each mirror pair of tilted approaches (training root only)
+  depth_margin: 0.0         # m: train on labels whose executed grasp still clears the scene this much deeper (training root only)
+  margin_member: camera     # camera | label: the executed grasp is the camera-side mirror member, or the label itself
 
 crop:
   radius: 24                # window (2r+1)^2 px around each keypoint

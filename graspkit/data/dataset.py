@@ -118,6 +118,20 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             the pair tilts towards and away from the camera and ``t . r ~ 0`` keeps an arbitrary
             member. The head's ``mirror_angles`` loss option with the pipeline's
             ``approach_side="camera"`` replaces it (README, "The angle").
+        depth_margin: m, ``>= 0``; ``0`` (default) keeps every label. Else only keypoints whose
+            *executed* grasp tolerates a contact found up to ``depth_margin`` too far from the
+            camera are targets: the open hand (fully open, as the trial opens it) pushed
+            ``depth_margin / 2`` and ``depth_margin`` deeper along its approach must stay clear of
+            the scene's objects and above the table plane
+            (:func:`graspkit.data.labels.depth_margin_mask`). The executed grasp is, with
+            ``margin_member="camera"`` (default), the member of the label's mirror pair
+            (:func:`graspkit.data.labels.mirror_grasps`) whose approach is closer to the view's
+            optical axis (ties: the label), the grasp a pipeline with ``approach_side="camera"``
+            executes; with ``"label"`` the label itself. The check runs once per scene for every
+            label and its mirror (cached). Dropped keypoints are counted in ``n_shallow_margin``.
+            Measured (README, "Depth margin"): with every field from ground truth, a 5 mm too deep
+            contact fails 40 % of the labels as they are and few of those with a 1 cm margin.
+        margin_member: ``"camera"`` or ``"label"`` (``depth_margin``).
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):
 
@@ -154,6 +168,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
                                                           physics (excluded with ``labels="verified"``)
     ``n_not_executed``    int                             kept-so-far keypoints whose grasp was never
                                                           executed (``trial_outcome = -1``)
+    ``n_shallow_margin``  int                             kept-so-far keypoints whose executed grasp has
+                                                          less than ``depth_margin`` room (excluded)
     ====================  =====================  =======  ===============================================
 
     The keypoint grasps are :meth:`View.keypoint_grasps` (camera frame, ``P1`` = the visible
@@ -187,6 +203,8 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         one_grasp_per_pixel: bool = True,
         labels: LabelChoice = "verified",
         approach_side: ApproachSide = "any",
+        depth_margin: float = 0.0,
+        margin_member: Literal["camera", "label"] = "camera",
     ) -> None:
         if isinstance(heatmap_stride, bool) or not isinstance(heatmap_stride, int) or heatmap_stride < 1:
             raise ConfigError(f"GraspSceneDataset: heatmap_stride must be an int >= 1, got {heatmap_stride!r}")
@@ -196,6 +214,14 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             raise ConfigError(f"GraspSceneDataset: labels must be 'verified' or 'collision_free', got {labels!r}")
         if approach_side not in ("any", "rightward"):
             raise ConfigError(f"GraspSceneDataset: approach_side must be 'any' or 'rightward', got {approach_side!r}")
+        if (
+            isinstance(depth_margin, bool)
+            or not isinstance(depth_margin, (int, float))
+            or not (np.isfinite(depth_margin) and depth_margin >= 0)
+        ):
+            raise ConfigError(f"GraspSceneDataset: depth_margin must be a finite number >= 0 (m), got {depth_margin!r}")
+        if margin_member not in ("camera", "label"):
+            raise ConfigError(f"GraspSceneDataset: margin_member must be 'camera' or 'label', got {margin_member!r}")
         if depth_source not in ("gt", "sensor"):
             raise ConfigError(f"GraspSceneDataset: depth_source must be 'gt' or 'sensor', got {depth_source!r}")
         if isinstance(representation, str):
@@ -220,6 +246,9 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         self.one_grasp_per_pixel = bool(one_grasp_per_pixel)
         self.labels = labels
         self.approach_side = approach_side
+        self.depth_margin = float(depth_margin)
+        self.margin_member = margin_member
+        self._margins: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.filters = {"object_split": object_split, "style_split": style_split, "layout": layout}
 
         index: list[tuple[Path, int]] = []
@@ -290,6 +319,11 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             side = rightward_approach_mask(all_grasps, view.codec_context())
             n_other_side = int((keep & ~side).sum())
             keep &= side
+        n_shallow_margin = 0
+        if self.depth_margin > 0 and keep.any():
+            roomy = self._roomy(path, scene, kp.grasp_index, view.T_base_from_cam)
+            n_shallow_margin = int((keep & ~roomy).sum())
+            keep &= roomy
         n_duplicates = 0
         if self.one_grasp_per_pixel and keep.any():
             unique = _most_top_down_per_pixel(kp.pixels, all_grasps, view.codec_context(), keep)
@@ -334,7 +368,30 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             "n_other_side": n_other_side,
             "n_physics_failed": n_physics_failed,
             "n_not_executed": n_not_executed,
+            "n_shallow_margin": n_shallow_margin,
         }
+
+    def _roomy(self, path: Path, scene: Any, grasp_index: np.ndarray, T_base_from_cam: np.ndarray) -> np.ndarray:
+        """``(K,)`` bool: the keypoints (their scene grasps ``grasp_index``) whose executed grasp has
+        ``depth_margin`` of room (class docstring); the per-scene check is cached."""
+        from graspkit.data.labels import depth_margin_mask, mirror_grasps
+
+        key = str(path)
+        if key not in self._margins:
+            m = scene.manifest
+            grasps = scene.grasps()
+            up = np.asarray(m.platform_normal, dtype=np.float64)
+            mirrored = mirror_grasps(grasps, up)
+            obstacles = [(o.mesh, o.T_world_from_obj) for o in scene.objects]
+            ok = [depth_margin_mask(g, obstacles, m.gripper, self.depth_margin, up=up) for g in (grasps, mirrored)]
+            approach = [np.asarray(g.approach, dtype=np.float64) for g in (grasps, mirrored)]
+            self._margins[key] = (ok[0], ok[1], approach[0], approach[1])
+        ok_self, ok_mirror, a_self, a_mirror = self._margins[key]
+        if self.margin_member == "label":
+            return ok_self[grasp_index]
+        axis = np.asarray(T_base_from_cam, dtype=np.float64)[:3, 2]  # the optical axis, base frame
+        use_mirror = a_mirror[grasp_index] @ axis > a_self[grasp_index] @ axis
+        return np.where(use_mirror, ok_mirror[grasp_index], ok_self[grasp_index])
 
     def _encode(self, grasps: Any, view: Any, scene_name: str) -> dict[str, torch.Tensor]:
         rep = self.representation

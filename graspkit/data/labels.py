@@ -68,8 +68,10 @@ __all__ = [
     "KeypointLabels",
     "LabelError",
     "collision_free_mask",
+    "depth_margin_mask",
     "grasps_in_camera",
     "in_friction_cone",
+    "mirror_grasps",
     "obb_overlaps_aabb",
     "place_grasps",
     "sample_antipodal_grasps",
@@ -419,6 +421,97 @@ def _perpendicular_basis(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     u = axis - np.sum(axis * x, axis=-1, keepdims=True) * x
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
     return u, np.cross(x, u)
+
+
+def mirror_grasps(grasps: GraspSet, up: Array) -> GraspSet:
+    """Each grasp's *mirror* about its closing axis: the same contacts, centre, width and closing
+    axis ``x``, the hand tilted to the other side of the vertical plane through ``x``.
+
+    With ``n = up`` (unit, the platform's upward normal in the grasps' frame), ``c = x . n``,
+    ``u = (n - c x) / |n - c x|`` and ``v = x x u`` (so ``u . n = |n - c x|``, ``v . n = 0``), the
+    hand's ``y = a u + b v`` becomes ``y' = -a u + b v = y - 2 (y . u) u`` and ``z' = x x y'``: the
+    pair ``phi`` / ``pi - phi`` of :class:`~graspkit_monograsp.codec.MonoGraspRepresentation`
+    (``cos phi = y . n`` changes sign). The translation keeps the contact baseline's centre:
+    ``t' = t + contact_depth (z - z')``. A vertical closing axis (``|n - c x| < 1e-9``) has every
+    approach horizontal and its grasp is returned unchanged. Mirroring twice is the identity.
+
+    Args:
+        grasps: ``N`` grasps (numpy, any frame; ``up`` in that frame), with a gripper.
+        up: ``(3,)`` the platform's upward normal (normalised here).
+    Returns:
+        A GraspSet in the same frame, scores and contacts kept.
+    """
+    n = np.asarray(to_numpy(as_float_array(up)), dtype=np.float64)
+    check_shape(n, (3,), "up", batch_ndim=0)
+    norm = float(np.linalg.norm(n))
+    if not np.isfinite(norm) or norm < 1e-12:
+        raise LabelError(f"up: expected a finite non-zero vector, got {n}")
+    n = n / norm
+    poses = np.asarray(to_numpy(grasps.poses), dtype=np.float64)
+    x, y, z = poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2]
+    u = n - (x @ n)[:, None] * x
+    s = np.linalg.norm(u, axis=-1, keepdims=True)
+    flat = s[:, 0] < 1e-9
+    u = np.where(flat[:, None], 0.0, u / np.where(flat[:, None], 1.0, s))
+    y2 = y - 2.0 * np.sum(y * u, axis=-1, keepdims=True) * u
+    z2 = np.cross(x, y2)
+    out = poses.copy()
+    out[:, :3, 1], out[:, :3, 2] = y2, z2
+    depth = grasps.gripper.contact_depth if grasps.gripper is not None else ParallelJawGripper.panda().contact_depth
+    out[:, :3, 3] = poses[:, :3, 3] + depth * (z - z2)
+    return replace(grasps, poses=out)
+
+
+def depth_margin_mask(
+    grasps: GraspSet,
+    obstacles: Sequence[Obstacle],
+    gripper: ParallelJawGripper,
+    margin: float,
+    *,
+    up: Array,
+    table_height: float = 0.0,
+    opening: float | Array | None = None,
+) -> np.ndarray:
+    """Which grasps tolerate a contact found too far from the camera: ``(N,)`` bool, ``True`` where
+    the open hand pushed ``margin / 2`` and ``margin`` m *deeper* along its approach ``+z`` is still
+    clear of every obstacle (:func:`collision_free_mask`) and of the table plane (its lowest point,
+    :func:`hand_lowest_point`, above ``table_height`` along ``up``; exact for the boxes).
+
+    A grasp on the contacts but with the palm or a finger just short of the object fails when its
+    depth comes out a few millimetres too deep; the margin keeps only grasps with room behind the
+    contacts. The grasp pose itself is not checked (the labels are collision-free there).
+
+    Args:
+        grasps: ``N`` grasps in the obstacles' frame (the scene's base frame).
+        obstacles: ``(mesh, T_world_from_mesh)`` pairs, e.g. the scene's objects.
+        gripper: the gripper whose boxes are checked.
+        margin: m, ``> 0``.
+        up: ``(3,)`` the table's upward normal in that frame; ``table_height``: its top along ``up``.
+        opening: as :func:`collision_free_mask` (``None`` = fully open, as the trial opens).
+    """
+    margin = _check_float(margin, "margin", minimum=0.0)
+    if margin <= 0:
+        raise LabelError(f"margin: must be > 0 (m), got {margin}")
+    n = np.asarray(to_numpy(as_float_array(up)), dtype=np.float64)
+    check_shape(n, (3,), "up", batch_ndim=0)
+    n = n / np.linalg.norm(n)
+    N = len(grasps)
+    openings = np.full(N, gripper.max_width) if opening is None else np.broadcast_to(
+        np.asarray(to_numpy(as_float_array(opening)), dtype=np.float64), (N,))  # fmt: skip
+    poses = np.asarray(to_numpy(grasps.poses), dtype=np.float64)
+    ok = np.ones(N, dtype=bool)
+    for t in (margin / 2.0, margin):
+        if not ok.any():
+            break
+        moved = poses.copy()
+        moved[:, :3, 3] += t * poses[:, :3, 2]
+        idx = np.flatnonzero(ok)
+        clear = hand_lowest_point(moved[idx], openings[idx], gripper, n) > table_height
+        sub = GraspSet(moved[idx], np.asarray(to_numpy(grasps.widths), dtype=np.float64)[idx], "base")
+        clear[clear] &= collision_free_mask(sub.subset(np.flatnonzero(clear)), obstacles, gripper,
+                                            opening=openings[idx][clear])  # fmt: skip
+        ok[idx] = clear
+    return ok
 
 
 # ---------------------------------------------------------------------------------------------

@@ -55,6 +55,7 @@ command that makes one (:data:`MODEL_COMMANDS`).
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -426,6 +427,7 @@ def load_monograsp_method(
     oracle_fields: Sequence[str] | None = None,
     oracle_radius: float = 4.0,
     oracle_offsets: Mapping[str, float] | None = None,
+    oracle_depth_margin: float = 0.0,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -462,6 +464,9 @@ def load_monograsp_method(
             :func:`graspkit.pipeline.pipeline.check_oracle_offsets`), e.g. ``{"d": 0.005}`` with
             ``ladder=ground_truth``: how much depth error the grasps take. Named in the column
             (``d+0.005``).
+        oracle_depth_margin: m, the ground-truth labels' :attr:`OracleSettings.depth_margin`: only
+            labels whose open hand is also clear this much deeper along its approach are ground
+            truth (named in the column, ``depth_margin=0.02``).
         ladder: one rung of the diagnosis ladder (:func:`ladder_overrides`): ``ground_truth``,
             ``learned`` or the one stage that stays learned; excludes the three options above.
         collision_check: grasp selection against the table plane and the predicted contacts
@@ -577,7 +582,15 @@ def load_monograsp_method(
                 f"{type(pipeline.detector).__name__}"
             )
     uses_labels = "keypoints" in getattr(pipeline.detector, "consumes", ()) or bool(oracle_fields)
-    labels = GroundTruthLabels(pipeline.representation, pipeline.gripper) if uses_labels else None
+    labels = None
+    if uses_labels:
+        oracle = OracleMethod(OracleSettings(depth_margin=float(oracle_depth_margin)))
+        labels = GroundTruthLabels(pipeline.representation, pipeline.gripper, oracle)
+    elif oracle_depth_margin:
+        raise ConfigError(
+            f"method {name!r}: oracle_depth_margin={oracle_depth_margin} needs ground-truth labels "
+            "(detector=oracle, oracle_fields or a ladder rung that uses them)"
+        )
     info = {"checkpoint": str(checkpoint), "trained_normal_source": trained_with,
             "normal_source_override": normal_source, "detector_override": detector,
             "oracle_fields": oracle_fields, "oracle_radius": oracle_radius,
@@ -589,6 +602,7 @@ def load_monograsp_method(
     if labels is not None:
         info["labels"] = labels.describe()
     lever = [f"{k}{v:+g}" for k, v in getattr(pipeline, "oracle_offsets", {}).items()]
+    lever += [f"depth_margin={oracle_depth_margin:g}"] if oracle_depth_margin else []
     lever += [f"collision_check={collision_check}"] if collision_check is not None else []
     lever += [f"approach_side={approach_side}"] if approach_side is not None else []
     lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
@@ -662,6 +676,10 @@ class OracleSettings:
             (:class:`graspkit.data.generate.GraspLabelConfig`; ``None``: all round the contact axis).
         table_clearance: the labeller's table-clearing approaches (m, ``GraspLabelConfig``;
             ``None``: every approach of the arc, the oracle before 2026-12-23).
+        depth_margin: m, ``>= 0``: the open hand pushed this much *deeper* along its approach
+            (and half as much) must be collision-free as well, so only grasps that tolerate a
+            contact found too far from the camera by up to ``depth_margin`` are kept (``0``: the
+            grasp pose and the approach only, as before).
     """
 
     n_samples: int = 300
@@ -678,6 +696,7 @@ class OracleSettings:
     verify_until: int = 10
     max_approach_up_deg: float | None = 0.0
     table_clearance: float | None = 0.003
+    depth_margin: float = 0.0
 
 
 class OracleMethod:
@@ -713,6 +732,8 @@ class OracleMethod:
             )
         if s.pregrasp_offset < 0:
             raise ConfigError(f"oracle: pregrasp_offset must be >= 0, got {s.pregrasp_offset}")
+        if not (math.isfinite(s.depth_margin) and s.depth_margin >= 0):
+            raise ConfigError(f"oracle: depth_margin must be a finite number >= 0 (m), got {s.depth_margin}")
         self.name = name
         self.gripper = ParallelJawGripper.panda()
 
@@ -791,7 +812,8 @@ class OracleMethod:
                 scene += [(p, o.T_world_from_obj) for o, ps in zip(objects, parts, strict=True) for p in ps]
             opening = g.max_width if s.open_width is None else min(float(s.open_width), g.max_width)
             ok = np.ones(len(grasps), dtype=bool)
-            for t in np.linspace(0.0, s.pregrasp_offset, s.approach_checks):
+            deeper = [-s.depth_margin, -s.depth_margin / 2.0] if s.depth_margin > 0 else []
+            for t in [*np.linspace(0.0, s.pregrasp_offset, s.approach_checks), *deeper]:
                 T_back = np.eye(4)
                 T_back[2, 3] = -t  # along -approach, in the gripper frame
                 moved = GraspSet(se3.pose_compose(grasps.poses, T_back), grasps.widths, "base")

@@ -188,6 +188,9 @@ class DataConfig(BaseModel):
         approach_side: :class:`GraspSceneDataset`'s option of the same name, for the training root only
             (``"rightward"``: one of each mirror pair of tilted approaches, so ``phi`` has one target per
             contact); the held-out root keeps every label, so its metrics compare across runs.
+        depth_margin, margin_member: :class:`GraspSceneDataset`'s options, for the training root only:
+            ``depth_margin=0.01`` trains on the labels whose executed grasp (the camera-side member of
+            its mirror pair) still clears the objects and the table 1 cm deeper along its approach.
         num_workers: DataLoader worker processes.
     """
 
@@ -201,6 +204,8 @@ class DataConfig(BaseModel):
     verify: bool = True
     labels: Literal["verified", "collision_free"] = "verified"
     approach_side: Literal["any", "rightward"] = "any"
+    depth_margin: NonNegativeFloat = 0.0
+    margin_member: Literal["camera", "label"] = "camera"
 
 
 class EvalConfig(BaseModel):

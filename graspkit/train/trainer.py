@@ -158,7 +158,8 @@ def _datasets(conf: TrainConfig, representation: Any) -> tuple[Any, Any]:
         "verify": conf.data.verify,
         "labels": conf.data.labels,
     }
-    train = GraspSceneDataset(conf.data.train, **kw, approach_side=conf.data.approach_side)
+    train = GraspSceneDataset(conf.data.train, **kw, approach_side=conf.data.approach_side,
+                              depth_margin=conf.data.depth_margin, margin_member=conf.data.margin_member)  # fmt: skip
     test = GraspSceneDataset(conf.data.test, **kw) if conf.data.test else None
     return train, test
 

@@ -225,6 +225,29 @@ def test_oracle_grasps_are_reachable_scored_and_sorted():
     assert s[0] == pytest.approx(want, abs=1e-9)
 
 
+def test_oracle_depth_margin_keeps_the_grasps_with_room_behind_the_contacts():
+    """depth_margin: the grasps kept are exactly those of depth_margin=0 whose open hand is also
+    clear 2 cm (and 1 cm) deeper along the approach (checked here by moving the poses directly)."""
+    from graspkit.data.labels import collision_free_mask
+
+    objects, obstacles = _box_scene()
+    batch = {"objects": [objects], "obstacles": [obstacles], "platform_normal": np.array([[0.0, 0.0, 1.0]])}
+    kw = dict(n_samples=120, n_rotations=4, max_grasps=400, seed=3, verify=False)
+    [plain] = OracleMethod(OracleSettings(**kw)).predict_grasps(batch)
+    [roomy] = OracleMethod(OracleSettings(depth_margin=0.02, **kw)).predict_grasps(batch)
+    scene = [*obstacles, (objects[0].mesh, objects[0].T_world_from_obj)]
+    gripper = ParallelJawGripper.panda()
+    ok = np.ones(len(plain), dtype=bool)
+    for t in (0.01, 0.02):
+        deeper = np.eye(4)
+        deeper[2, 3] = t
+        ok &= collision_free_mask(GraspSet(plain.poses @ deeper, plain.widths, "base"), scene, gripper)
+    assert 0 < len(roomy) == ok.sum() < len(plain)
+    np.testing.assert_allclose(roomy.poses, plain.poses[ok])
+    with pytest.raises(ConfigError, match="depth_margin"):
+        OracleMethod(OracleSettings(depth_margin=-0.01))
+
+
 def test_oracle_is_deterministic_per_seed_and_needs_the_objects():
     objects, obstacles = _box_scene()
     batch = {"objects": [objects], "obstacles": [obstacles], "platform_normal": np.array([[0.0, 0.0, 1.0]])}
@@ -438,6 +461,19 @@ def test_oracle_offsets_name_their_column(oracle_normals_checkpoint):
     assert f.name == "monograsp[oracle_fields=d,d-0.01]"
     with pytest.raises(ConfigError, match="oracle_offsets"):
         load_monograsp_method(oracle_normals_checkpoint, ladder="d", oracle_offsets={"d": 0.005})
+
+
+def test_oracle_depth_margin_is_a_method_option(oracle_normals_checkpoint):
+    """oracle_depth_margin sets the ground-truth labels' OracleSettings.depth_margin and names the
+    column; without ground-truth labels it is a ConfigError."""
+    m = load_monograsp_method(oracle_normals_checkpoint, ladder="ground_truth", oracle_depth_margin=0.01)
+    assert m.name == "monograsp[gt=all,depth_margin=0.01]"
+    assert m.labels.oracle.settings.depth_margin == 0.01
+    assert m.describe()["labels"]["oracle"]["depth_margin"] == 0.01
+    plain = load_monograsp_method(oracle_normals_checkpoint, ladder="ground_truth")
+    assert plain.labels.oracle.settings.depth_margin == 0
+    with pytest.raises(ConfigError, match="oracle_depth_margin"):
+        load_monograsp_method(oracle_normals_checkpoint, oracle_depth_margin=0.01)
 
 
 def test_the_nms_window_is_a_method_option(oracle_normals_checkpoint):
