@@ -89,6 +89,7 @@ class TestDataset:
             "n_unrepresentable",
             "n_duplicates",
             "n_other_side",
+            "n_shallow_margin",
             "n_physics_failed",
             "n_not_executed",
         }
