@@ -35,7 +35,7 @@ crop:
   border: clip
 top_k: null               # null: the pipeline's (50)
 score_threshold: null     # null: the pipeline's (0.1)
-approach_side: null       # null: the pipeline's; predicted | camera (the mirror approach from the camera's side)
+approach_side: null       # null: the pipeline's; predicted | camera (the mirror approach from the camera's side) | ray (the mirror most perpendicular to the keypoint's viewing ray)
 device: auto              # auto | cpu | cuda | cuda:1 ...
 warmup: 0                 # untimed passes before the timed one
 

@@ -42,7 +42,7 @@ crop:
   border: clip              # clip | pad
 top_k: 50
 score_threshold: 0.1
-approach_side: predicted  # predicted | camera: of the mirror approaches phi / pi - phi, the one from the camera's side (with head.options.mirror_angles)
+approach_side: predicted  # predicted | camera | ray: of the mirror approaches phi / pi - phi, the one from the camera's side / most perpendicular to the viewing ray (with head.options.mirror_angles)
 
 train:
   stages: [detector, normals, dwa]

@@ -472,8 +472,9 @@ def load_monograsp_method(
         collision_check: grasp selection against the table plane and the predicted contacts
             (:mod:`graspkit.pipeline.selection`: ``none`` or ``table``, ``cloud``, ``depth`` joined by ``+``);
             ``None`` keeps the checkpoint's setting. Named in the column (``collision_check=table``).
-        approach_side: ``predicted`` or ``camera`` (:data:`graspkit.pipeline.pipeline.APPROACH_SIDES`: of
-            each grasp and its mirror about the closing axis, the one from the camera's side); ``None``
+        approach_side: ``predicted``, ``camera`` or ``ray`` (:data:`graspkit.pipeline.pipeline.APPROACH_SIDES`:
+            of each grasp and its mirror about the closing axis, the one from the camera's side / the
+            one most perpendicular to the keypoint's viewing ray); ``None``
             keeps the checkpoint's setting. Named in the column (``approach_side=camera``).
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.

@@ -55,14 +55,18 @@ from graspkit.pipeline.selection import (
 from graspkit.registry import get_registry
 
 Batch = Mapping[str, Any]
-ApproachSide = Literal["predicted", "camera"]
+ApproachSide = Literal["predicted", "camera", "ray"]
 APPROACH_SIDES: tuple[str, ...] = get_args(ApproachSide)
 """Values of the pipeline's ``approach_side`` option (:data:`ApproachSide`): ``predicted`` decodes
 the fields as the head gives them; ``camera`` replaces each grasp by its mirror about the closing axis where the mirror
 approaches more along the camera's viewing direction (the representation's ``camera_side``, e.g.
 :meth:`graspkit_monograsp.MonoGraspRepresentation.camera_side`: ``phi`` or ``pi - phi``), so a head
 trained with mirror-symmetric angles (``head.options.mirror_angles``) needs to predict only the
-tilt, not the side."""
+tilt, not the side; ``ray`` keeps the mirror whose approach is closer to perpendicular to the
+viewing ray through the keypoint (the representation's ``ray_side``), so a depth error along that ray
+moves the hand along its fingers' breadth more than along its approach."""
+SIDE_METHODS = {"camera": "camera_side", "ray": "ray_side"}
+"""The representation method each mirror-choosing ``approach_side`` calls."""
 PIPELINE_HEAD_ARGS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
 """Head factory arguments the pipeline fills in (from the representation, gripper, backbone group
 and normal source); a head plugin's factory must accept them as keywords."""
@@ -269,10 +273,11 @@ class GraspPipeline(nn.Module):
     def approach_side(self, value: str) -> None:
         if value not in APPROACH_SIDES:
             raise ConfigError(f"approach_side: expected one of {list(APPROACH_SIDES)}, got {value!r}")
-        if value == "camera" and not callable(getattr(self.representation, "camera_side", None)):
+        method = SIDE_METHODS.get(value)
+        if method is not None and not callable(getattr(self.representation, method, None)):
             raise ConfigError(
-                f"approach_side='camera': representation {self.representation.name!r} has no "
-                "camera_side(fields, context) to choose between mirror approaches; use approach_side='predicted'"
+                f"approach_side={value!r}: representation {self.representation.name!r} has no "
+                f"{method}(fields, context) to choose between mirror approaches; use approach_side='predicted'"
             )
         self._approach_side = value
 
@@ -467,8 +472,8 @@ class GraspPipeline(nn.Module):
                 if in_range is not None:
                     dropped[OFFSET_DROP] = int((with_truth & ~with_range).sum())
                 f_b = {k: v[keep] for k, v in f_b.items()}
-                if self.approach_side == "camera" and keep.any():  # the mirror approach from the camera's side
-                    f_b = self.representation.camera_side(f_b, ctx)
+                if self.approach_side in SIDE_METHODS and keep.any():  # one member of each mirror pair
+                    f_b = getattr(self.representation, SIDE_METHODS[self.approach_side])(f_b, ctx)
                 grasps = self.representation.decode(f_b, ctx).with_scores(det.scores.double().cpu().numpy()[keep])
                 if self.collision_check != "none":  # reject grasps into the known / predicted geometry
                     free, hits = self.collision_free(grasps, ctx, None if surfaces is None else surfaces[b], f_b)

@@ -257,10 +257,30 @@ def test_approach_side_camera_decodes_the_camera_side_mirror_of_each_label():
         PipelineConfig(**BASE, approach_side="left")
 
 
+def test_approach_side_ray_decodes_the_representations_ray_side_of_each_label():
+    """``approach_side=ray``: the decoded fields are the labels passed through the representation's
+    ``ray_side`` (the mirror whose approach is most perpendicular to the keypoint's viewing ray)."""
+    from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+    ctx = tabletop_context(width=96, height=64)
+    want = random_tabletop_grasps(24, np.random.default_rng(5), ctx)
+    batch = _labelled_batch(want, ctx)
+    pipe = _pipeline(oracle_fields=["n_x", "d", "w", "phi"], approach_side="ray")
+    assert pipe.approach_side == "ray"
+    pred = pipe.predict(batch)
+    labels = {k: v[0].double().numpy() for k, v in batch["fields"].items()}
+    labels["p"] = batch["keypoints"][0].double().numpy()
+    expected = pipe.representation.ray_side(labels, ctx)["phi"]
+    np.testing.assert_allclose(pred.fields[0]["phi"].numpy(), expected, atol=1e-6)
+    assert (~np.isclose(expected, labels["phi"], atol=1e-6)).any()
+
+
 def test_approach_side_needs_a_representation_that_mirrors():
     p = GraspPipeline.from_config(PipelineConfig(**{**BASE, "representation": {"name": "contact_graspnet"}}))
     with pytest.raises(ConfigError, match="camera_side"):
         GraspPipeline(p.representation, p.detector, p.normal_source, p.head, approach_side="camera")
+    with pytest.raises(ConfigError, match="ray_side"):
+        GraspPipeline(p.representation, p.detector, p.normal_source, p.head, approach_side="ray")
 
 
 def test_a_depth_offset_moves_every_oracle_grasp_along_its_pixel_ray():

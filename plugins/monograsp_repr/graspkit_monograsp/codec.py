@@ -304,6 +304,42 @@ class MonoGraspRepresentation(BaseRepresentation):
         out["phi"] = xp.where(xp.cos(phi) * v_z < 0.0, math.pi - phi, phi)
         return out
 
+    def ray_side(self, fields: Mapping[str, Array], context: CodecContext) -> Fields:
+        """The fields with each grasp's approach the member of its mirror pair (``phi`` /
+        ``pi - phi``, :meth:`camera_side`) whose approach is closer to *perpendicular* to the viewing
+        ray through ``p``.
+
+        A depth error moves ``P1`` (and the whole grasp) along that ray, ``r = K^-1 [u, v, 1]^T``.
+        In the hand's frame the move splits into the closing axis ``n_x`` (the same for both
+        members; the open fingers' gap absorbs it), the fingers' breadth ``n_y`` (the pads slide
+        along the object) and the approach ``n_z`` (the palm or the fingertips meet the object, or
+        the pads miss it: the least tolerant). With ``u, v`` of the class docstring (camera frame),
+        ``n_z . r = alpha (v . r) - beta (u . r)`` and the mirror flips only ``alpha``, so
+        ``|n_z . r|`` is the smaller for ``phi`` where ``cos(phi) (v . r) (u . r) >= 0`` (kept; ties
+        keep ``phi``), else for ``pi - phi``. Returns a new dict; idempotent.
+
+        Raises:
+            FieldError: missing fields or bad shapes (as :meth:`check_fields`); a non-unit ``n_x``.
+            ContextError: no intrinsics or no ``T_base_from_cam`` in ``context``.
+        """
+        f, _ = self.check_fields(fields)
+        self.check_unit(f["n_x"], "n_x")
+        intr = context.require_intrinsics(_WHO)
+        n_x = se3.normalize(f["n_x"])
+        xp = namespace(n_x)
+        T = context.T_base_from_cam_like(n_x, _WHO)
+        n_cam = T[:3, :3].T @ context.platform_normal_like(n_x)
+        p = f["p"]
+        r = xp.stack([(p[:, 0] - intr.cx) / intr.fx, (p[:, 1] - intr.cy) / intr.fy, xp.ones_like(p[:, 0])], axis=-1)
+        c = n_x @ n_cam
+        u = n_cam[None, :] - c[:, None] * n_x  # (n - c n_x), unnormalised: only signs matter
+        v = xp.stack([n_x[:, 1] * n_cam[2] - n_x[:, 2] * n_cam[1], n_x[:, 2] * n_cam[0] - n_x[:, 0] * n_cam[2],
+                      n_x[:, 0] * n_cam[1] - n_x[:, 1] * n_cam[0]], axis=-1)  # fmt: skip  # n_x x n = s v
+        score = xp.cos(f["phi"]) * xp.sum(v * r, axis=-1) * xp.sum(u * r, axis=-1)
+        out = dict(fields)
+        out["phi"] = xp.where(score < 0.0, math.pi - f["phi"], f["phi"])
+        return out
+
     # ------------------------------------------------------------------ encode
     def encode(
         self, grasps: GraspSet, context: CodecContext, *, validate: bool = True, out: Mapping | None = None

@@ -443,3 +443,53 @@ def test_camera_side_hand_worked():
     np.testing.assert_array_equal(out["n_x"], f["n_x"])
     with pytest.raises(ContextError):
         REP.camera_side(f, CodecContext(intrinsics=K))
+
+
+# ---------------------------------------------------------------------------- ray side
+def _side_context():
+    """The camera of test_camera_side_hand_worked: at (0, -0.5, 0.1), x_cam = +x, y_cam = -z,
+    z_cam = +y of the base."""
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = (1, 0, 0), (0, 0, -1), (0, 1, 0), (0, -0.5, 0.1)
+    K = CameraIntrinsics(fx=500.0, fy=500.0, cx=160.0, cy=120.0, width=320, height=240)
+    return CodecContext(intrinsics=K, T_base_from_cam=T)
+
+
+def test_ray_side_hand_worked():
+    """Closing axis +x (u = +z, v = -y, n_z = (0, -alpha, -beta)). A keypoint 250 px below the
+    principal point sees along r = K^-1 (u, v, 1) = (0, 0.5, 1) (camera) = (0, 1, -0.5) (base), so
+    n_z . r = -alpha + beta / 2: phi = 60 deg (alpha = 1/2, beta = sqrt(3)/2) gives -0.067 and its
+    mirror 120 deg gives 0.933, so 60 deg stays and 120 deg becomes 60 deg. 250 px above the
+    principal point, r = (0, 1, 0.5) (base) and n_z . r = -alpha - beta / 2: 0.067 for 120 deg
+    against -0.933 for 60 deg, the other way round. A top-down 90 deg is a tie and stays."""
+    ctx = _side_context()
+    phi = np.deg2rad([60.0, 120.0, 90.0])
+    below = REP.ray_side(fields_of((1.0, 0.0, 0.0), phi, p=(160.0, 370.0), d=0.5), ctx)
+    np.testing.assert_allclose(np.rad2deg(below["phi"]), [60.0, 60.0, 90.0], atol=1e-12)
+    above = REP.ray_side(fields_of((1.0, 0.0, 0.0), phi, p=(160.0, -130.0), d=0.5), ctx)
+    np.testing.assert_allclose(np.rad2deg(above["phi"]), [120.0, 120.0, 90.0], atol=1e-12)
+    z = REP.decode(below, ctx).approach[0]
+    np.testing.assert_allclose(z @ np.array([0.0, 1.0, -0.5]), -0.5 + SQ3 / 4, atol=1e-12)
+    with pytest.raises(ContextError):
+        REP.ray_side(fields_of((1.0, 0.0, 0.0), phi), CodecContext(intrinsics=ctx.intrinsics))
+
+
+def test_ray_side_keeps_the_member_most_perpendicular_to_the_ray():
+    """Against decoding both members: the kept one has the smaller |n_z . r| (r the unit viewing
+    ray through p, base frame); idempotent; the other fields unchanged."""
+    ctx = tabletop_context(width=96, height=64)
+    g = random_tabletop_grasps(64, np.random.default_rng(11), ctx)
+    f = REP.encode(g, ctx)
+    out = REP.ray_side(f, ctx)
+    mirror = {**f, "phi": math.pi - f["phi"]}
+    K = ctx.intrinsics
+    r = np.stack([(f["p"][:, 0] - K.cx) / K.fx, (f["p"][:, 1] - K.cy) / K.fy, np.ones(len(g))], axis=-1)
+    r = r @ np.asarray(ctx.T_base_from_cam)[:3, :3].T
+    r /= np.linalg.norm(r, axis=-1, keepdims=True)
+    a, b = (np.abs(np.sum(REP.decode(x, ctx).approach * r, axis=-1)) for x in (f, mirror))
+    got = np.abs(np.sum(REP.decode(out, ctx).approach * r, axis=-1))
+    np.testing.assert_allclose(got, np.minimum(a, b), atol=1e-9)
+    assert (~np.isclose(out["phi"], f["phi"])).any() and np.isclose(out["phi"], f["phi"]).any()
+    np.testing.assert_allclose(REP.ray_side(out, ctx)["phi"], out["phi"], atol=1e-12)
+    for k in ("n_x", "p", "d", "w"):
+        np.testing.assert_array_equal(out[k], f[k])
