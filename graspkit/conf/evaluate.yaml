@@ -84,6 +84,7 @@ table_size: [0.6, 0.6]
 threads: 1                  # torch threads per job (jobs run in parallel under joblib)
 output_dir: null            # null: the Hydra job directory
 progress: true
+rank_data: false            # true: write rank_data.npz (features + outcome of every executed single-object grasp; graspkit.pipeline.ranking)
 
 hydra:
   job:

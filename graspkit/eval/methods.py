@@ -228,16 +228,25 @@ class PipelineMethod:
             used.append(BATCH_KEY_INPUTS[key])
         self.consumes = _check_inputs(used, f"method {name!r}")
         self.info = dict(info or {})
+        self.rank_log: list[np.ndarray] | None = None
+        """None, or a list that every :meth:`predict_grasps` extends by one ``(K_b, F)`` array of
+        ranking features per image, rows in the returned (best-first) order (``rank_data``)."""
 
     def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
-
         if self.labels is not None:  # ground-truth keypoints and fields for the oracle stages
             batch = {**batch, **self.labels(batch)}
         param = next(self.pipeline.parameters(), None)
         if param is not None:  # the protocols build CPU batches; the weights may live elsewhere
             batch = {k: _to_device(v, param.device) for k, v in batch.items()}
-        out = self.pipeline.predict(batch).grasps
-        return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
+        if self.rank_log is not None:
+            self.pipeline.collect_rank_features = True
+        pred = self.pipeline.predict(batch)
+        out = [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(pred.grasps)]
+        if self.rank_log is not None:
+            for g, feats in zip(pred.grasps, pred.rank_features or [], strict=True):
+                order = np.argsort(-np.asarray(g.numpy().scores, dtype=np.float64), kind="stable")
+                self.rank_log.append(feats[order])
+        return out
 
     def describe(self) -> dict[str, Any]:
         ns = type(self.pipeline.normal_source).__name__
@@ -641,8 +650,15 @@ class DepthBaselineMethod:
         self.info = dict(info or {})
 
     def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
-        out = self.pipeline.predict(batch).grasps
-        return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
+        if self.rank_log is not None:
+            self.pipeline.collect_rank_features = True
+        pred = self.pipeline.predict(batch)
+        out = [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(pred.grasps)]
+        if self.rank_log is not None:
+            for g, feats in zip(pred.grasps, pred.rank_features or [], strict=True):
+                order = np.argsort(-np.asarray(g.numpy().scores, dtype=np.float64), kind="stable")
+                self.rank_log.append(feats[order])
+        return out
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "consumes": list(self.consumes), "depth_source": self.pipeline.depth_source,

@@ -403,6 +403,11 @@ def export_half(source: str | os.PathLike, destination: str | os.PathLike) -> Pa
     body = {k: v for k, v in doc.items() if k != INTEGRITY_KEY}
     body[INTEGRITY_KEY] = _integrity(body, {WEIGHTS_FILE: data})
     atomic_write_json(dest / CONFIG_FILE, body, allow_nan=False)
+    from graspkit.pipeline.ranking import RANKER_DIR, load_ranker, save_ranker
+
+    if (directory / RANKER_DIR / "ranker.json").is_file():  # the ranker goes along (float64, a few kB)
+        info = json.loads((directory / RANKER_DIR / "ranker.json").read_text()).get("info", {})
+        save_ranker(load_ranker(directory / RANKER_DIR), dest / RANKER_DIR, info)
     return dest
 
 
@@ -502,7 +507,8 @@ def load_pipeline(checkpoint_dir: str | os.PathLike, *, device: Any = "cpu") -> 
             directory (its ``model/``, else its newest checkpoint) or a ``checkpoints`` directory.
         device: where the weights go.
     Returns:
-        the pipeline in eval mode, every weight loaded (strict: missing or unexpected keys raise).
+        the pipeline in eval mode, every weight loaded (strict: missing or unexpected keys raise);
+        with the directory's ``ranker/`` (:mod:`graspkit.pipeline.ranking`) as its ``ranker``.
     Raises:
         CheckpointError: nothing loadable there, a bad or unstamped ``config.json``, a digest
             mismatch, unreadable weights, or weights that do not fit.
@@ -523,4 +529,8 @@ def load_pipeline(checkpoint_dir: str | os.PathLike, *, device: Any = "cpu") -> 
             f"{directory / CONFIG_FILE}: the saved pipeline config is not valid now: {text}"
         ) from exc
     load_state_dict_strict(pipeline, weights, str(directory / WEIGHTS_FILE))
+    from graspkit.pipeline.ranking import RANKER_DIR, load_ranker
+
+    if (directory / RANKER_DIR / "ranker.json").is_file():  # a learned ranking of the decoded grasps
+        pipeline.ranker = load_ranker(directory / RANKER_DIR)
     return pipeline.to(device).eval()

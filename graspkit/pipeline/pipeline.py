@@ -122,6 +122,9 @@ class Prediction:
     fields: list[dict[str, Tensor]]
     dropped: list[dict[str, int]] = field(default_factory=list)
     normals: Tensor | None = None
+    rank_features: list[np.ndarray] | None = None
+    """``B`` arrays ``(K_b, F)`` of :data:`graspkit.pipeline.ranking.RANK_FEATURES` of the decoded
+    grasps (with a :attr:`GraspPipeline.ranker` or :attr:`GraspPipeline.collect_rank_features`)."""
 
 
 OFFSET_ROLES = ("depth", "width")
@@ -261,6 +264,13 @@ class GraspPipeline(nn.Module):
         self.surface_stride = int(surface_stride)
         self.min_height = float(min_height)
         self.min_support = int(min_support)
+        self.ranker: Any = None
+        """A :class:`graspkit.pipeline.ranking.GraspRanker` or None. With one, each decoded grasp's
+        score is the ranker's ``P(success)`` of its :data:`~graspkit.pipeline.ranking.RANK_FEATURES`
+        instead of the detector's heatmap score (:func:`~graspkit.pipeline.checkpoint.load_pipeline`
+        attaches the model directory's ``ranker/``)."""
+        self.collect_rank_features = False
+        """Fill :attr:`Prediction.rank_features` even without a ranker (its training data)."""
 
     @property
     def approach_side(self) -> str:
@@ -451,7 +461,10 @@ class GraspPipeline(nn.Module):
                     in_range = self.offset_fields(fields)
                 if self.dense_oracle["closing_field"] in self.oracle_fields:
                     has_normal = None
-            out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"))
+            ranking = self.ranker is not None or self.collect_rank_features
+            dense_depth = self.dense_depth_around(batch, dense_out, all_kp, idx) if ranking else None
+            out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"),
+                             rank_features=[] if ranking else None)  # fmt: skip
             for b, det in enumerate(dets):
                 sel = idx == b
                 f_b = {k: v[sel].double().cpu().numpy() for k, v in fields.items()}
@@ -481,6 +494,15 @@ class GraspPipeline(nn.Module):
                     keep[np.flatnonzero(keep)[~free]] = False
                     f_b = {k: v[free] for k, v in f_b.items()}
                     grasps = grasps.subset(np.flatnonzero(free))
+                if out.rank_features is not None:
+                    from graspkit.pipeline.ranking import rank_features
+
+                    dd = None if dense_depth is None else dense_depth[sel.cpu().numpy()][keep]
+                    feats = rank_features(grasps, f_b, np.asarray(grasps.scores), ctx, self.gripper,
+                                          table_height=self.table_height, dense_depth=dd)  # fmt: skip
+                    out.rank_features.append(feats)
+                    if self.ranker is not None:
+                        grasps = grasps.with_scores(self.ranker.probability(feats))
                 out.grasps.append(grasps)
                 out.keypoints.append(kps[b][torch.as_tensor(keep, device=image.device)])
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})
@@ -488,6 +510,24 @@ class GraspPipeline(nn.Module):
             return out
         finally:
             self.train(was_training)
+
+    def dense_depth_around(
+        self, batch: Batch, dense_out: Mapping[str, Tensor] | None, keypoints: Tensor, batch_index: Tensor
+    ) -> np.ndarray | None:
+        """``(K, len(SPREAD_OFFSETS_PX))`` m: the dense head's depth map (its dense surface, not the
+        contact map) at each keypoint and at :data:`graspkit.pipeline.ranking.SPREAD_OFFSETS_PX`
+        around it; None without a dense head with a depth field."""
+        from graspkit.pipeline.ranking import SPREAD_OFFSETS_PX
+
+        if dense_out is None or not getattr(self.head, "depth_fields", ()):
+            return None
+        name = self.head.depth_fields[0]
+        cols = []
+        for du, dv in SPREAD_OFFSETS_PX:
+            px = keypoints + keypoints.new_tensor([du, dv])
+            at_px = plane_depth_at_keypoints(batch, px, batch_index, height=self.table_height)
+            cols.append(self.head.at_pixels({name: dense_out[name]}, px, batch_index, at_px, fields=(name,))[name])
+        return torch.stack(cols, dim=-1).reshape(len(keypoints), -1).double().cpu().numpy()
 
     def normal_at_keypoints(
         self, normal_out: Mapping[str, Tensor], keypoints: Tensor, batch_index: Tensor

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig
 
+from graspkit.core.errors import ConfigError
 from graspkit.eval.protocols.clutter import run_clutter_protocol
 from graspkit.eval.protocols.config import EvaluateConfig
 from graspkit.eval.protocols.scenes import SceneSetup
@@ -30,9 +31,14 @@ def run_evaluation(
     from graspkit import __version__
 
     setup = SceneSetup.from_config(conf)
+    if conf.rank_data:
+        if not hasattr(method, "rank_log"):
+            raise ConfigError(f"rank_data: method {method.name!r} is not a pipeline (it has no ranking features)")
+        method.rank_log = []
     t0 = time.perf_counter()
     single = run_single_protocol(conf, method, setup, conf.progress) if conf.protocol in ("single", "both") else []
     t1 = time.perf_counter()
+    rank_data = rank_data_arrays(single, method.rank_log) if conf.rank_data else None
     clutter = run_clutter_protocol(conf, method, setup, conf.progress) if conf.protocol in ("clutter", "both") else []
     t2 = time.perf_counter()
     results = {
@@ -54,7 +60,39 @@ def run_evaluation(
         out = Path(output_dir)
         atomic_write_json(out / "results.json", _jsonable(results))
         write_report(results, out)
+        if rank_data is not None:
+            from graspkit.pipeline.ranking import save_rank_data
+
+            save_rank_data(out / "rank_data.npz", *rank_data)
     return results
+
+
+def rank_data_arrays(
+    records: Sequence[Mapping[str, Any]], features: Sequence[np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x (N, F), y (N,), group (N,))``: the ranking features of every executed single-object
+    grasp (trial ``rank`` = row of its image's features), its success and its record's index.
+    Missing trials (no grasp) are left out.
+
+    Raises:
+        ConfigError: a feature list that does not match the records (one array per record).
+    """
+    from graspkit.pipeline.ranking import RANK_FEATURES
+
+    if features is None or len(features) != len(records):
+        raise ConfigError(f"rank_data: {0 if features is None else len(features)} feature arrays for {len(records)} "
+                          "single-object records")  # fmt: skip
+    xs, ys, gs = [], [], []
+    for i, (rec, feats) in enumerate(zip(records, features, strict=True)):
+        for t in rec["trials"]:
+            r = t.get("rank")
+            if r is None or r < 0 or r >= len(feats):
+                continue
+            xs.append(feats[r])
+            ys.append(int(bool(t["success"])))
+            gs.append(i)
+    x = np.stack(xs) if xs else np.zeros((0, len(RANK_FEATURES)))
+    return x, np.asarray(ys, dtype=np.int8), np.asarray(gs, dtype=np.int64)
 
 
 def _jsonable(x: Any) -> Any:

@@ -127,6 +127,10 @@ class EvaluateConfig(BaseModel):
         trial: :class:`graspkit.sim.TrialConfig` of every physics trial.
         threads: ``torch.set_num_threads`` (``None``: leave it).
         output_dir: where results go; ``None`` = the Hydra job directory.
+        rank_data: also write ``rank_data.npz``: the ranking features of every executed grasp of the
+            single-object protocol with its outcome (a pipeline method only; training data of
+            :mod:`graspkit.pipeline.ranking`; run it with ``single.grasps_per_position=50`` and a
+            ``seed`` other than the evaluation's, so the object instances differ).
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -145,6 +149,7 @@ class EvaluateConfig(BaseModel):
     threads: PositiveInt | None = None
     output_dir: str | None = None
     progress: bool = True
+    rank_data: bool = False
 
     def model_post_init(self, _: Any) -> None:
         from graspkit.eval.methods import missing_model_error, model_path_option

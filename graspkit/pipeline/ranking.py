@@ -1,0 +1,395 @@
+"""Learned grasp ranking: a small classifier of a pipeline's own grasps, trained on their simulated outcomes.
+
+The single-object protocol executes a method's best-scored grasps (``grasps_per_position`` = 5 of
+up to ``top_k`` = 50 per image). Ranked by the detector's heatmap score, the bundled no-normals
+pipeline's top five succeed on 30 % of the trials while 20 % of all 50 succeed, and the best five of
+the 50 would succeed on 72 % (README, "Ranking"): the ranking, not only the fields, loses success.
+As Contact-GraspNet scores each grasp and GQ-CNN learns a grasp's robustness from simulated
+outcomes, :class:`GraspRanker` learns ``P(success)`` of each decoded grasp from
+:data:`RANK_FEATURES` — quantities the pipeline has at inference (its detection score, the
+regressed fields, the known camera pose and table plane, the dense head's depth maps) — and the
+pipeline ranks by it instead of the heatmap score (:attr:`GraspPipeline.ranker
+<graspkit.pipeline.pipeline.GraspPipeline.ranker>`).
+
+Training data: ``graspkit evaluate ... rank_data=true`` executes every grasp of every image
+(``single.grasps_per_position=50``) on object instances of the familiar split drawn with another
+library seed than the evaluation's (``seed=1``: other shapes than the evaluation's seed-0 objects,
+seen styles only), and writes the features of each executed grasp with its outcome
+(``rank_data.npz``, :func:`save_rank_data`); ``python -m graspkit.pipeline.ranking fit`` trains a
+ranker on such files and writes it to a model directory's ``ranker/`` folder, which
+:func:`graspkit.pipeline.checkpoint.load_pipeline` attaches.
+
+Frames and units: base frame (z up along the platform normal), camera frame (OpenCV), metres,
+radians; the viewing ray ``r`` of a keypoint ``p`` is ``K^-1 [u, v, 1]^T`` normalised, in the base frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from graspkit.core import CodecContext, GraspSet, ParallelJawGripper
+from graspkit.core.errors import ConfigError, GraspkitError
+from graspkit.io import atomic_write_bytes
+from graspkit.pipeline.checkpoint import sha256_hex
+
+__all__ = [
+    "RANKER_DIR",
+    "RANK_FEATURES",
+    "GraspRanker",
+    "RankerError",
+    "fit_ranker",
+    "load_rank_data",
+    "load_ranker",
+    "rank_features",
+    "save_rank_data",
+    "save_ranker",
+]
+
+RANKER_DIR = "ranker"
+"""Folder of a model directory that holds its ranker (``ranker.json`` + ``ranker.safetensors``)."""
+
+RANK_FEATURES: tuple[str, ...] = (
+    "score",  # the detector's heatmap score
+    "rank_fraction",  # index among the image's detections, best first, / their number
+    "density",  # fraction of the image's other detections within 8 px
+    "d",  # m, z-depth of P1
+    "w",  # m, width
+    "tilt",  # rad, |phi - pi/2|
+    "n_x_cam_x",
+    "n_x_cam_y",
+    "n_x_cam_z",  # closing axis, camera frame
+    "plane_depth",  # m, z-depth of the table plane at p
+    "depth_ratio",  # d / plane_depth
+    "p1_height",  # m, P1 above the table
+    "centre_height",  # m, the contact baseline's centre above the table
+    "ray_x",
+    "ray_y",
+    "ray_z",  # |r . n_x|, |r . n_y|, |r . n_z|: where a depth error moves the hand
+    "approach_up",  # n_z . up (-1: straight down)
+    "hand_clearance",  # m, the fully open hand's lowest point above the table
+    "dense_minus_contact",  # m, the dense depth map at p minus d (0 without a dense head)
+    "dense_spread",  # m, std of the dense depth at p and 8 px around it (0 without a dense head)
+)
+"""Per-grasp features, in this order (:func:`rank_features`)."""
+
+DENSITY_RADIUS_PX = 8.0
+SPREAD_OFFSETS_PX = ((0.0, 0.0), (8.0, 0.0), (-8.0, 0.0), (0.0, 8.0), (0.0, -8.0))
+"""Pixel offsets at which ``dense_spread`` reads the dense depth map."""
+
+FORMAT = "graspkit-ranker"
+VERSION = 1
+
+
+class RankerError(GraspkitError, ValueError):
+    """A ranker file or rank-data file that cannot be used (missing, corrupt, other features)."""
+
+
+def rank_features(
+    grasps: GraspSet,
+    fields: Mapping[str, np.ndarray],
+    scores: np.ndarray,
+    ctx: CodecContext,
+    gripper: ParallelJawGripper,
+    *,
+    table_height: float = 0.0,
+    dense_depth: np.ndarray | None = None,
+) -> np.ndarray:
+    """The :data:`RANK_FEATURES` of ``N`` decoded MonoGraspNet grasps of one image: ``(N, F)`` float64.
+
+    Args:
+        grasps: the decoded grasps, base frame, in detection order (best score first).
+        fields: their fields ``n_x (N, 3)`` camera frame, ``p (N, 2)`` px, ``d (N,)`` m, ``w (N,)`` m,
+            ``phi (N,)`` rad.
+        scores: ``(N,)`` detection scores.
+        ctx: the image's codec context (intrinsics, ``T_base_from_cam``, platform normal).
+        gripper: the hand (its boxes give ``hand_clearance``).
+        table_height: the table plane's height along the platform normal, m.
+        dense_depth: ``(N, len(SPREAD_OFFSETS_PX))`` m, the dense head's depth map at each keypoint
+            plus the offsets of :data:`SPREAD_OFFSETS_PX` (the first column at the keypoint), or None.
+
+    Raises:
+        ConfigError: fields missing or of another length than ``grasps``.
+    """
+    from graspkit.data.labels import hand_lowest_point
+    from graspkit.pipeline.selection import table_plane_depth
+
+    n = len(grasps)
+    missing = [k for k in ("n_x", "p", "d", "w", "phi") if k not in fields]
+    if missing:
+        raise ConfigError(f"rank_features: fields {missing} missing (a MonoGraspNet representation is needed)")
+    f = {k: np.asarray(fields[k], dtype=np.float64) for k in ("n_x", "p", "d", "w", "phi")}
+    if any(len(v) != n for v in f.values()) or len(scores) != n:
+        raise ConfigError(f"rank_features: fields and scores must have {n} rows (the grasps)")
+    out = np.zeros((n, len(RANK_FEATURES)), dtype=np.float64)
+    if n == 0:
+        return out
+    K = ctx.intrinsics
+    T = np.asarray(ctx.T_base_from_cam, dtype=np.float64)
+    up = np.asarray(ctx.platform_normal, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    p = f["p"]
+    ray_cam = np.stack([(p[:, 0] - K.cx) / K.fx, (p[:, 1] - K.cy) / K.fy, np.ones(n)], axis=-1)
+    ray = ray_cam @ T[:3, :3].T
+    ray_n = ray / np.linalg.norm(ray, axis=-1, keepdims=True)
+    plane = table_plane_depth(K, T, up, table_height, pixels=p)
+    poses = np.asarray(grasps.poses, dtype=np.float64)
+    R = poses[:, :3, :3]
+    p1 = T[:3, 3] + f["d"][:, None] * ray
+    centre = poses[:, :3, 3] + gripper.contact_depth * R[:, :, 2]
+    diffs = p[:, None, :] - p[None, :, :]
+    near = (np.sum(diffs**2, axis=-1) <= DENSITY_RADIUS_PX**2).sum(axis=1) - 1
+    cols = {
+        "score": np.asarray(scores, dtype=np.float64),
+        "rank_fraction": np.arange(n) / max(n, 1),
+        "density": near / max(n - 1, 1),
+        "d": f["d"],
+        "w": f["w"],
+        "tilt": np.abs(f["phi"] - math.pi / 2),
+        "n_x_cam_x": f["n_x"][:, 0],
+        "n_x_cam_y": f["n_x"][:, 1],
+        "n_x_cam_z": f["n_x"][:, 2],
+        "plane_depth": plane,
+        "depth_ratio": np.where(plane > 0, f["d"] / np.where(plane > 0, plane, 1.0), 0.0),
+        "p1_height": p1 @ up - table_height,
+        "centre_height": centre @ up - table_height,
+        "ray_x": np.abs(np.einsum("ni,ni->n", ray_n, R[:, :, 0])),
+        "ray_y": np.abs(np.einsum("ni,ni->n", ray_n, R[:, :, 1])),
+        "ray_z": np.abs(np.einsum("ni,ni->n", ray_n, R[:, :, 2])),
+        "approach_up": R[:, :, 2] @ up,
+        "hand_clearance": hand_lowest_point(poses, np.full(n, gripper.max_width), gripper, up) - table_height,
+    }
+    if dense_depth is not None:
+        dd = np.asarray(dense_depth, dtype=np.float64)
+        if dd.shape != (n, len(SPREAD_OFFSETS_PX)):
+            raise ConfigError(f"rank_features: dense_depth must be ({n}, {len(SPREAD_OFFSETS_PX)}), got {dd.shape}")
+        cols["dense_minus_contact"] = dd[:, 0] - f["d"]
+        cols["dense_spread"] = dd.std(axis=1)
+    for j, name in enumerate(RANK_FEATURES):
+        if name in cols:
+            out[:, j] = cols[name]
+    if not np.all(np.isfinite(out)):
+        bad = sorted({RANK_FEATURES[j] for j in np.flatnonzero(~np.isfinite(out).all(axis=0))})
+        raise ConfigError(f"rank_features: non-finite features {bad}")
+    return out
+
+
+class GraspRanker(nn.Module):
+    """``P(success)`` of a grasp from its :data:`RANK_FEATURES`: standardisation (the training set's
+    mean and std, buffers) then an MLP ``F -> hidden -> hidden -> 1`` (ReLU); :meth:`forward` gives
+    logits, :meth:`probability` the sigmoid as numpy float64.
+
+    Args:
+        features: the feature names, in column order (must equal :data:`RANK_FEATURES` to be used
+            by a pipeline).
+        hidden: width of the hidden layers.
+    """
+
+    def __init__(self, features: Sequence[str] = RANK_FEATURES, hidden: int = 32) -> None:
+        super().__init__()
+        if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
+            raise ConfigError(f"GraspRanker: hidden must be a positive integer, got {hidden!r}")
+        self.features = tuple(features)
+        self.hidden = int(hidden)
+        F = len(self.features)
+        self.register_buffer("mean", torch.zeros(F, dtype=torch.float64))
+        self.register_buffer("std", torch.ones(F, dtype=torch.float64))
+        self.net = nn.Sequential(nn.Linear(F, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                                 nn.Linear(hidden, 1)).double()  # fmt: skip
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(N, F)`` features -> ``(N,)`` logits."""
+        return self.net((x.double() - self.mean) / self.std)[:, 0]
+
+    @torch.no_grad()
+    def probability(self, x: np.ndarray) -> np.ndarray:
+        """``(N, F)`` features -> ``(N,)`` ``P(success)`` in ``[0, 1]``."""
+        if x.ndim != 2 or x.shape[1] != len(self.features):
+            raise ConfigError(f"GraspRanker: expected (N, {len(self.features)}) features, got {x.shape}")
+        if len(x) == 0:
+            return np.zeros(0)
+        return torch.sigmoid(self(torch.as_tensor(x, dtype=torch.float64))).numpy()
+
+
+def fit_ranker(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    hidden: int = 32,
+    epochs: int = 300,
+    lr: float = 3e-3,
+    weight_decay: float = 1e-4,
+    seed: int = 0,
+    features: Sequence[str] = RANK_FEATURES,
+) -> GraspRanker:
+    """Train a :class:`GraspRanker` on features ``x (N, F)`` and outcomes ``y (N,)`` (1 = success):
+    full-batch Adam on the mean binary cross-entropy, deterministic for ``seed``.
+
+    Raises:
+        RankerError: shapes that disagree, non-finite features, or outcomes of one class only.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64).reshape(-1)
+    if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(features):
+        raise RankerError(f"fit_ranker: features {x.shape} and outcomes {y.shape} disagree ({len(features)} features)")
+    if not np.all(np.isfinite(x)):
+        raise RankerError("fit_ranker: non-finite features")
+    if not (0 < y.sum() < len(y)):
+        raise RankerError(f"fit_ranker: need successes and failures, got {int(y.sum())} of {len(y)}")
+    torch.manual_seed(seed)
+    model = GraspRanker(features, hidden=hidden)
+    model.mean.copy_(torch.as_tensor(x.mean(axis=0)))
+    model.std.copy_(torch.as_tensor(np.maximum(x.std(axis=0), 1e-6)))
+    xt, yt = torch.as_tensor(x), torch.as_tensor(y)
+    opt = torch.optim.Adam(model.net.parameters(), lr=lr, weight_decay=weight_decay)
+    loss_fn = nn.BCEWithLogitsLoss()
+    model.train()
+    for _ in range(epochs):
+        opt.zero_grad()
+        loss = loss_fn(model(xt), yt)
+        loss.backward()
+        opt.step()
+    return model.eval()
+
+
+# --------------------------------------------------------------------------------------------- files
+
+
+def save_ranker(model: GraspRanker, directory: str | os.PathLike, info: Mapping[str, Any] | None = None) -> Path:
+    """Write ``ranker.safetensors`` and ``ranker.json`` (features, width, sha256 of the weights,
+    ``info``) into ``directory`` (created), each atomically; returns the directory."""
+    from safetensors.torch import save
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    data = save({k: v.contiguous() for k, v in model.state_dict().items()})
+    doc = {"format": FORMAT, "version": VERSION, "features": list(model.features), "hidden": model.hidden,
+           "weights_sha256": sha256_hex(data), "info": dict(info or {})}  # fmt: skip
+    atomic_write_bytes(d / "ranker.safetensors", data)
+    atomic_write_bytes(d / "ranker.json", json.dumps(doc, indent=2, sort_keys=True).encode())
+    return d
+
+
+def load_ranker(directory: str | os.PathLike) -> GraspRanker:
+    """The ranker saved in ``directory`` (:func:`save_ranker`), its weights' sha256 checked.
+
+    Raises:
+        RankerError: missing or unreadable files, another format, a digest mismatch, or features
+            other than :data:`RANK_FEATURES`.
+    """
+    from safetensors.torch import load
+
+    d = Path(directory)
+    try:
+        doc = json.loads((d / "ranker.json").read_text())
+        data = (d / "ranker.safetensors").read_bytes()
+    except (OSError, ValueError) as exc:
+        raise RankerError(f"{d}: no readable ranker ({exc})") from exc
+    if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+        raise RankerError(f"{d / 'ranker.json'}: not a {FORMAT} version {VERSION} file")
+    if sha256_hex(data) != doc.get("weights_sha256"):
+        raise RankerError(f"{d / 'ranker.safetensors'}: sha256 does not match ranker.json")
+    if tuple(doc["features"]) != RANK_FEATURES:
+        raise RankerError(f"{d}: the ranker's features {doc['features']} are not this version's {list(RANK_FEATURES)}")
+    model = GraspRanker(doc["features"], hidden=int(doc["hidden"]))
+    try:
+        model.load_state_dict(load(data), strict=True)
+    except (RuntimeError, ValueError) as exc:
+        raise RankerError(f"{d / 'ranker.safetensors'}: {exc}") from exc
+    return model.eval()
+
+
+def save_rank_data(path: str | os.PathLike, x: np.ndarray, y: np.ndarray, group: np.ndarray) -> Path:
+    """Write ``x (N, F)`` features, ``y (N,)`` outcomes and ``group (N,)`` image ids atomically as npz."""
+    import io
+
+    p = Path(path)
+    buf = io.BytesIO()
+    np.savez(buf, x=np.asarray(x, np.float64), y=np.asarray(y, np.int8), group=np.asarray(group, np.int64),
+             features=np.array(RANK_FEATURES))  # fmt: skip
+    atomic_write_bytes(p, buf.getvalue())
+    return p
+
+
+def load_rank_data(paths: Sequence[str | os.PathLike]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x, y, group)`` of rank-data files concatenated (groups made distinct across files).
+
+    Raises:
+        RankerError: a file that is missing, unreadable or has other features.
+    """
+    xs, ys, gs = [], [], []
+    offset = 0
+    for path in paths:
+        try:
+            with np.load(path) as z:
+                if tuple(str(s) for s in z["features"]) != RANK_FEATURES:
+                    raise RankerError(f"{path}: features {list(z['features'])} are not {list(RANK_FEATURES)}")
+                x, y, g = z["x"], z["y"], z["group"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise RankerError(f"{path}: not a rank-data file ({exc})") from exc
+        xs.append(x)
+        ys.append(y)
+        gs.append(g + offset)
+        offset += int(g.max(initial=-1)) + 1
+    if not xs:
+        raise RankerError("load_rank_data: no files")
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(gs)
+
+
+def top_k_success(prob: np.ndarray, y: np.ndarray, group: np.ndarray, k: int = 5) -> float:
+    """Mean over groups of the success rate of the ``k`` highest-``prob`` grasps (a group with fewer
+    counts its missing grasps as failures, as the protocol does)."""
+    rates = []
+    for g in np.unique(group):
+        m = group == g
+        order = np.argsort(-prob[m], kind="stable")[:k]
+        rates.append(float(y[m][order].sum()) / k)
+    return float(np.mean(rates)) if rates else 0.0
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="python -m graspkit.pipeline.ranking",
+        description="Train a grasp ranker on rank-data files (graspkit evaluate rank_data=true).",
+    )
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    fit = sub.add_parser("fit", help="train and write <out>/ranker.{json,safetensors}")
+    fit.add_argument("data", nargs="+")
+    fit.add_argument("--out", required=True, help="a model directory (the ranker goes to its ranker/ folder)")
+    fit.add_argument("--hidden", type=int, default=32)
+    fit.add_argument("--epochs", type=int, default=300)
+    fit.add_argument("--seed", type=int, default=0)
+    fit.add_argument("--holdout", type=float, default=0.25, help="fraction of images held out for the report")
+    args = ap.parse_args(argv)
+    x, y, g = load_rank_data(args.data)
+    rng = np.random.default_rng(args.seed)
+    groups = np.unique(g)
+    held = set(rng.choice(groups, size=round(args.holdout * len(groups)), replace=False).tolist())
+    test = np.isin(g, list(held))
+    if test.any() and (~test).any():
+        m = fit_ranker(x[~test], y[~test], hidden=args.hidden, epochs=args.epochs, seed=args.seed)
+        p = m.probability(x[test])
+        print(f"held-out images {len(held)}: top-5 success by detection score "
+              f"{100 * top_k_success(x[test, 0], y[test], g[test]):.1f} %, by the ranker "
+              f"{100 * top_k_success(p, y[test], g[test]):.1f} %, best possible "
+              f"{100 * top_k_success(y[test].astype(float), y[test], g[test]):.1f} %")  # fmt: skip
+    model = fit_ranker(x, y, hidden=args.hidden, epochs=args.epochs, seed=args.seed)
+    out = save_ranker(model, Path(args.out) / RANKER_DIR,
+                      {"data": [str(d) for d in args.data], "n": len(y), "successes": int(y.sum()),
+                       "epochs": args.epochs, "seed": args.seed})  # fmt: skip
+    print(f"wrote {out} ({len(y)} grasps, {int(y.sum())} successes, {len(groups)} images)")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(_main())

@@ -1,0 +1,202 @@
+"""The learned grasp ranking (graspkit.pipeline.ranking): features, the ranker, its files, the pipeline hook."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from graspkit import get_representation
+from graspkit.core import ParallelJawGripper
+from graspkit.core.errors import ConfigError
+from graspkit.eval.protocols.app import rank_data_arrays
+from graspkit.pipeline.ranking import (
+    RANK_FEATURES,
+    RANKER_DIR,
+    GraspRanker,
+    RankerError,
+    fit_ranker,
+    load_rank_data,
+    load_ranker,
+    rank_features,
+    save_rank_data,
+    save_ranker,
+    top_k_success,
+)
+from graspkit.pipeline.selection import table_plane_depth
+from graspkit.testing import random_tabletop_grasps, tabletop_context
+
+REP = get_representation("monograsp")
+PANDA = ParallelJawGripper.panda()
+COL = {name: j for j, name in enumerate(RANK_FEATURES)}
+
+
+def _decoded(n=12, seed=3):
+    ctx = tabletop_context(width=96, height=64)
+    fields = REP.encode(random_tabletop_grasps(n, np.random.default_rng(seed), ctx), ctx)
+    return REP.decode(fields, ctx), {k: np.asarray(v) for k, v in fields.items()}, ctx
+
+
+def test_rank_features_against_the_geometry():
+    """Each geometric feature recomputed from its definition: P1's height from d and the pixel
+    ray, the table plane's depth (selection.table_plane_depth), the ray's components in the hand
+    frame (a unit vector's: their squares sum to 1), the approach's vertical component, the tilt."""
+    g, f, ctx = _decoded()
+    x = rank_features(g, f, np.linspace(0.9, 0.1, len(g)), ctx, PANDA)
+    assert x.shape == (len(g), len(RANK_FEATURES))
+    K, T = ctx.intrinsics, np.asarray(ctx.T_base_from_cam)
+    r = np.stack([(f["p"][:, 0] - K.cx) / K.fx, (f["p"][:, 1] - K.cy) / K.fy, np.ones(len(g))], axis=-1)
+    p1 = T[:3, 3] + (f["d"][:, None] * r) @ T[:3, :3].T
+    np.testing.assert_allclose(x[:, COL["p1_height"]], p1[:, 2], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(g.contacts)[:, 0, 2], p1[:, 2], atol=1e-9)  # P1 is the decoded contact
+    plane = table_plane_depth(K, T, pixels=f["p"])
+    np.testing.assert_allclose(x[:, COL["plane_depth"]], plane, atol=1e-12)
+    np.testing.assert_allclose(x[:, COL["depth_ratio"]], f["d"] / plane, atol=1e-12)
+    rays = x[:, [COL["ray_x"], COL["ray_y"], COL["ray_z"]]]
+    np.testing.assert_allclose(np.sum(rays**2, axis=1), 1.0, atol=1e-9)
+    np.testing.assert_allclose(x[:, COL["approach_up"]], np.asarray(g.approach)[:, 2], atol=1e-12)
+    np.testing.assert_allclose(x[:, COL["tilt"]], np.abs(f["phi"] - math.pi / 2), atol=1e-12)
+    np.testing.assert_allclose(x[:, COL["centre_height"]], np.asarray(g.centers(PANDA))[:, 2], atol=1e-9)
+    assert np.all(x[:, COL["dense_spread"]] == 0) and np.all(x[:, COL["dense_minus_contact"]] == 0)
+
+
+def test_rank_features_hand_worked_counts_and_dense_depth():
+    """Three detections at (10, 10), (15, 10), (40, 40) px: the first two are 5 px apart (within
+    8 px), so density = 1/2, 1/2, 0; rank fractions 0, 1/3, 2/3. Dense depth d + 0.01 at each
+    keypoint and d + (0, 0.02, -0.02, 0, 0) around it: minus-contact 0.01, spread std of
+    (0.01, 0.03, -0.01, 0.01, 0.01) = 0.012649."""
+    g, f, ctx = _decoded(3, seed=4)
+    f = {**f, "p": np.array([[10.0, 10.0], [15.0, 10.0], [40.0, 40.0]])}
+    dd = f["d"][:, None] + np.array([0.01, 0.03, -0.01, 0.01, 0.01])[None, :]
+    x = rank_features(g, f, np.array([0.9, 0.5, 0.2]), ctx, PANDA, dense_depth=dd)
+    np.testing.assert_allclose(x[:, COL["density"]], [0.5, 0.5, 0.0])
+    np.testing.assert_allclose(x[:, COL["rank_fraction"]], [0.0, 1 / 3, 2 / 3])
+    np.testing.assert_allclose(x[:, COL["score"]], [0.9, 0.5, 0.2])
+    np.testing.assert_allclose(x[:, COL["dense_minus_contact"]], 0.01, atol=1e-12)
+    np.testing.assert_allclose(x[:, COL["dense_spread"]], np.std([0.01, 0.03, -0.01, 0.01, 0.01]), atol=1e-12)
+
+
+def test_rank_features_bad_input():
+    g, f, ctx = _decoded(4)
+    with pytest.raises(ConfigError, match="fields"):
+        rank_features(g, {k: v for k, v in f.items() if k != "phi"}, np.ones(4), ctx, PANDA)
+    with pytest.raises(ConfigError, match="rows"):
+        rank_features(g, f, np.ones(3), ctx, PANDA)
+    with pytest.raises(ConfigError, match="dense_depth"):
+        rank_features(g, f, np.ones(4), ctx, PANDA, dense_depth=np.ones((4, 2)))
+    assert rank_features(g.subset(np.zeros(0, dtype=int)), {k: v[:0] for k, v in f.items()}, np.ones(0), ctx,
+                         PANDA).shape == (0, len(RANK_FEATURES))  # fmt: skip
+
+
+def _separable(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, len(RANK_FEATURES)))
+    y = (x[:, 3] + 0.5 * x[:, 5] > 0.2).astype(np.int8)
+    return x, y, np.repeat(np.arange(n // 20), 20)
+
+
+def test_fit_ranker_learns_a_separable_rule_deterministically():
+    x, y, g = _separable()
+    m = fit_ranker(x, y, epochs=300, seed=1)
+    p = m.probability(x)
+    assert np.mean((p > 0.5) == (y == 1)) > 0.95
+    assert top_k_success(p, y, g) > top_k_success(x[:, 0], y, g) + 0.2
+    np.testing.assert_allclose(fit_ranker(x, y, epochs=300, seed=1).probability(x), p)
+    with pytest.raises(RankerError, match="successes and failures"):
+        fit_ranker(x, np.zeros(len(x)))
+    with pytest.raises(RankerError, match="disagree"):
+        fit_ranker(x[:, :3], y)
+
+
+def test_top_k_success_hand_worked():
+    """Group 0: probabilities pick outcomes 1, 1, 0 of its best 3 -> with k = 3, 2/3; group 1 has
+    two grasps, one success: 1/3 (the missing third counts as a failure). Mean 1/2."""
+    prob = np.array([0.9, 0.8, 0.7, 0.1, 0.5, 0.4])
+    y = np.array([1, 1, 0, 1, 0, 1])
+    group = np.array([0, 0, 0, 0, 1, 1])
+    assert top_k_success(prob, y, group, k=3) == pytest.approx(0.5)
+
+
+def test_ranker_files_round_trip_and_refuse_tampering(tmp_path):
+    x, y, _ = _separable()
+    m = fit_ranker(x, y, epochs=50)
+    save_ranker(m, tmp_path / "r", {"note": "test"})
+    back = load_ranker(tmp_path / "r")
+    np.testing.assert_array_equal(back.probability(x), m.probability(x))
+    assert json.loads((tmp_path / "r" / "ranker.json").read_text())["info"] == {"note": "test"}
+    data = bytearray((tmp_path / "r" / "ranker.safetensors").read_bytes())
+    data[-1] ^= 1
+    (tmp_path / "r" / "ranker.safetensors").write_bytes(bytes(data))
+    with pytest.raises(RankerError, match="sha256"):
+        load_ranker(tmp_path / "r")
+    other = GraspRanker(("a", "b"), hidden=4)
+    save_ranker(other, tmp_path / "o")
+    with pytest.raises(RankerError, match="features"):
+        load_ranker(tmp_path / "o")
+    with pytest.raises(RankerError, match="no readable ranker"):
+        load_ranker(tmp_path / "missing")
+
+
+def test_rank_data_files_concatenate_with_distinct_groups(tmp_path):
+    x, y, g = _separable(40)
+    save_rank_data(tmp_path / "a.npz", x, y, g)
+    save_rank_data(tmp_path / "b.npz", x, y, g)
+    X, Y, G = load_rank_data([tmp_path / "a.npz", tmp_path / "b.npz"])
+    assert X.shape == (80, len(RANK_FEATURES)) and Y.sum() == 2 * y.sum()
+    assert len(np.unique(G)) == 2 * len(np.unique(g))
+    with pytest.raises(RankerError):
+        load_rank_data([tmp_path / "none.npz"])
+
+
+def test_rank_data_arrays_pairs_trials_with_their_features():
+    """Trial ``rank`` r of record i takes row r of image i's features; missing trials are left out."""
+    feats = [np.arange(3 * len(RANK_FEATURES), dtype=float).reshape(3, -1), np.ones((1, len(RANK_FEATURES)))]
+    records = [
+        {"trials": [{"rank": 0, "success": True}, {"rank": 2, "success": False}]},
+        {"trials": [{"rank": 0, "success": False}, {"rank": None, "success": False}]},
+    ]
+    x, y, g = rank_data_arrays(records, feats)
+    np.testing.assert_array_equal(x, np.stack([feats[0][0], feats[0][2], feats[1][0]]))
+    assert y.tolist() == [1, 0, 0] and g.tolist() == [0, 0, 1]
+    with pytest.raises(ConfigError, match="rank_data"):
+        rank_data_arrays(records, feats[:1])
+
+
+@pytest.fixture(scope="module")
+def ranked_model(tmp_path_factory):
+    """The bundled no-normals model with a ranker fitted on random features (a copy)."""
+    from graspkit.bundled import bundled_model_dir
+
+    d = tmp_path_factory.mktemp("ranked") / "model"
+    shutil.copytree(bundled_model_dir("model_no_normals"), d)
+    x, y, _ = _separable()
+    save_ranker(fit_ranker(x, y, epochs=30), d / RANKER_DIR)
+    return d
+
+
+def test_the_pipeline_scores_its_grasps_with_the_ranker(ranked_model, tmp_path):
+    """load_pipeline attaches ranker/; predict scores each grasp with the ranker's P(success) of its
+    features; export_half keeps the ranker; without it the scores are the detector's."""
+    from graspkit.bundled import bundled_scene_dir
+    from graspkit.pipeline.checkpoint import export_half, load_pipeline
+    from graspkit.pipeline.inputs import load_scene_input, make_batch
+
+    pipe = load_pipeline(ranked_model)
+    assert pipe.ranker is not None
+    batch = make_batch([load_scene_input(bundled_scene_dir(), 0)])
+    pred = pipe.predict(batch)
+    feats = pred.rank_features[0]
+    assert feats.shape == (len(pred.grasps[0]), len(RANK_FEATURES)) and len(feats) > 5
+    np.testing.assert_allclose(np.asarray(pred.grasps[0].scores), pipe.ranker.probability(feats), atol=1e-12)
+    assert np.any(feats[:, COL["dense_spread"]] > 0)  # the dense head's maps are read
+    pipe.ranker = None
+    bare = pipe.predict(batch)
+    assert bare.rank_features is None
+    np.testing.assert_allclose(np.asarray(bare.grasps[0].scores), feats[:, COL["score"]], atol=1e-6)
+    half = export_half(ranked_model, tmp_path / "half")
+    assert load_ranker(half / RANKER_DIR).features == RANK_FEATURES
+    assert torch.is_tensor(load_pipeline(half).ranker.mean)
