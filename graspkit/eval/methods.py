@@ -437,6 +437,8 @@ def load_monograsp_method(
     oracle_radius: float = 4.0,
     oracle_offsets: Mapping[str, float] | None = None,
     oracle_depth_margin: float = 0.0,
+    rank_threshold: float | None = None,
+    use_ranker: bool | None = None,
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
@@ -473,6 +475,11 @@ def load_monograsp_method(
             :func:`graspkit.pipeline.pipeline.check_oracle_offsets`), e.g. ``{"d": 0.005}`` with
             ``ladder=ground_truth``: how much depth error the grasps take. Named in the column
             (``d+0.005``).
+        use_ranker: ``False`` drops the model's ranker (its grasps scored by the detector again; column
+            ``ranker=off``); ``None`` / ``True`` keep it (:mod:`graspkit.pipeline.ranking`).
+        rank_threshold: the pipeline's :attr:`~graspkit.pipeline.pipeline.GraspPipeline.rank_threshold`
+            (grasps its ranker gives a lower ``P(success)`` are dropped); needs a model with a ranker.
+            Named in the column (``rank_threshold=0.3``).
         oracle_depth_margin: m, the ground-truth labels' :attr:`OracleSettings.depth_margin`: only
             labels whose open hand is also clear this much deeper along its approach are ground
             truth (named in the column, ``depth_margin=0.02``).
@@ -550,6 +557,7 @@ def load_monograsp_method(
             )
     rebuild = collision_check is not None or approach_side is not None
     if normal_source is not None or detector is not None or oracle_fields or rebuild or oracle_offsets:
+        saved_ranker = getattr(pipeline, "ranker", None)
         try:
             pipeline = GraspPipeline(
                 pipeline.representation,
@@ -569,6 +577,7 @@ def load_monograsp_method(
                 min_height=pipeline.min_height,
                 min_support=pipeline.min_support,
             ).eval()
+            pipeline.ranker = saved_ranker
         except ConfigError as exc:
             raise ConfigError(
                 f"method {name!r}: the checkpoint (trained with {trained_with}) does not fit "
@@ -591,6 +600,15 @@ def load_monograsp_method(
                 f"method {name!r}: nms_kernel={nms_kernel} needs a heatmap detector; this pipeline's detector is "
                 f"{type(pipeline.detector).__name__}"
             )
+    if use_ranker is False:
+        pipeline.ranker = None
+    if rank_threshold is not None:
+        if getattr(pipeline, "ranker", None) is None:
+            raise ConfigError(f"method {name!r}: rank_threshold={rank_threshold} needs a model with a ranker "
+                              f"(a ranker/ folder in {checkpoint}; graspkit.pipeline.ranking)")  # fmt: skip
+        if not (math.isfinite(rank_threshold) and 0.0 <= rank_threshold <= 1.0):
+            raise ConfigError(f"method {name!r}: rank_threshold must lie in [0, 1], got {rank_threshold}")
+        pipeline.rank_threshold = float(rank_threshold)
     uses_labels = "keypoints" in getattr(pipeline.detector, "consumes", ()) or bool(oracle_fields)
     labels = None
     if uses_labels:
@@ -608,7 +626,9 @@ def load_monograsp_method(
             "collision_check": pipeline.collision_check, "approach_side": pipeline.approach_side,
             "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold,
-            "nms_kernel": getattr(pipeline.detector, "nms_kernel", None)}  # fmt: skip
+            "nms_kernel": getattr(pipeline.detector, "nms_kernel", None),
+            "ranker": getattr(pipeline, "ranker", None) is not None,
+            "rank_threshold": getattr(pipeline, "rank_threshold", 0.0)}  # fmt: skip
     if labels is not None:
         info["labels"] = labels.describe()
     lever = [f"{k}{v:+g}" for k, v in getattr(pipeline, "oracle_offsets", {}).items()]
@@ -618,6 +638,8 @@ def load_monograsp_method(
     lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
     lever += [f"top_k={top_k}"] if top_k is not None else []
     lever += [f"nms_kernel={nms_kernel}"] if nms_kernel is not None else []
+    lever += [f"rank_threshold={rank_threshold:g}"] if rank_threshold is not None else []
+    lever += ["ranker=off"] if use_ranker is False else []
     if ladder_info is not None:
         ladder_info["variant"] = ",".join(lever)
         info["ladder"] = ladder_info

@@ -271,6 +271,10 @@ class GraspPipeline(nn.Module):
         attaches the model directory's ``ranker/``)."""
         self.collect_rank_features = False
         """Fill :attr:`Prediction.rank_features` even without a ranker (its training data)."""
+        self.rank_threshold = 0.0
+        """With a :attr:`ranker`: grasps whose ``P(success)`` is below this are dropped (counted as
+        ``low_rank``), so a selection that ignores the scores (the clutter protocol executes the grasp
+        nearest the camera) picks among the likely ones; ``0`` keeps every grasp."""
 
     @property
     def approach_side(self) -> str:
@@ -502,7 +506,15 @@ class GraspPipeline(nn.Module):
                                           table_height=self.table_height, dense_depth=dd)  # fmt: skip
                     out.rank_features.append(feats)
                     if self.ranker is not None:
-                        grasps = grasps.with_scores(self.ranker.probability(feats))
+                        prob = self.ranker.probability(feats)
+                        grasps = grasps.with_scores(prob)
+                        if self.rank_threshold > 0:
+                            likely = prob >= self.rank_threshold
+                            dropped["low_rank"] = int((~likely).sum())
+                            keep[np.flatnonzero(keep)[~likely]] = False
+                            f_b = {k: v[likely] for k, v in f_b.items()}
+                            grasps = grasps.subset(np.flatnonzero(likely))
+                            out.rank_features[-1] = feats[likely]
                 out.grasps.append(grasps)
                 out.keypoints.append(kps[b][torch.as_tensor(keep, device=image.device)])
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})

@@ -369,21 +369,17 @@ def _main(argv: Sequence[str] | None = None) -> int:
     fit.add_argument("--hidden", type=int, default=32)
     fit.add_argument("--epochs", type=int, default=300)
     fit.add_argument("--seed", type=int, default=0)
-    fit.add_argument("--holdout", type=float, default=0.25, help="fraction of images held out for the report")
+    fit.add_argument("--test", nargs="*", default=[], help="rank-data files only reported on (e.g. other seeds)")
     args = ap.parse_args(argv)
     x, y, g = load_rank_data(args.data)
-    rng = np.random.default_rng(args.seed)
     groups = np.unique(g)
-    held = set(rng.choice(groups, size=round(args.holdout * len(groups)), replace=False).tolist())
-    test = np.isin(g, list(held))
-    if test.any() and (~test).any():
-        m = fit_ranker(x[~test], y[~test], hidden=args.hidden, epochs=args.epochs, seed=args.seed)
-        p = m.probability(x[test])
-        print(f"held-out images {len(held)}: top-5 success by detection score "
-              f"{100 * top_k_success(x[test, 0], y[test], g[test]):.1f} %, by the ranker "
-              f"{100 * top_k_success(p, y[test], g[test]):.1f} %, best possible "
-              f"{100 * top_k_success(y[test].astype(float), y[test], g[test]):.1f} %")  # fmt: skip
     model = fit_ranker(x, y, hidden=args.hidden, epochs=args.epochs, seed=args.seed)
+    if args.test:
+        xt, yt, gt = load_rank_data(args.test)
+        p = model.probability(xt)
+        print(f"test files ({len(np.unique(gt))} images): top-5 success by detection score "
+              f"{100 * top_k_success(xt[:, 0], yt, gt):.1f} %, by the ranker {100 * top_k_success(p, yt, gt):.1f} %, "
+              f"best possible {100 * top_k_success(yt.astype(float), yt, gt):.1f} %")  # fmt: skip
     out = save_ranker(model, Path(args.out) / RANKER_DIR,
                       {"data": [str(d) for d in args.data], "n": len(y), "successes": int(y.sum()),
                        "epochs": args.epochs, "seed": args.seed})  # fmt: skip

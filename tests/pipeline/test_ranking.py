@@ -172,7 +172,7 @@ def ranked_model(tmp_path_factory):
     from graspkit.bundled import bundled_model_dir
 
     d = tmp_path_factory.mktemp("ranked") / "model"
-    shutil.copytree(bundled_model_dir("model_no_normals"), d)
+    shutil.copytree(bundled_model_dir("model_no_normals"), d, ignore=shutil.ignore_patterns(RANKER_DIR))
     x, y, _ = _separable()
     save_ranker(fit_ranker(x, y, epochs=30), d / RANKER_DIR)
     return d
@@ -200,3 +200,34 @@ def test_the_pipeline_scores_its_grasps_with_the_ranker(ranked_model, tmp_path):
     half = export_half(ranked_model, tmp_path / "half")
     assert load_ranker(half / RANKER_DIR).features == RANK_FEATURES
     assert torch.is_tensor(load_pipeline(half).ranker.mean)
+
+
+def test_rank_threshold_and_use_ranker_are_method_options(ranked_model, tmp_path):
+    """rank_threshold drops the grasps the ranker rates below it (counted as low_rank) and names the
+    column; use_ranker=false scores by the detector again; both need a ranker; a rebuilt pipeline
+    (approach_side given) keeps the model's ranker."""
+    from graspkit.bundled import bundled_scene_dir
+    from graspkit.eval.methods import load_monograsp_method
+    from graspkit.pipeline.inputs import load_scene_input, make_batch
+
+    batch = make_batch([load_scene_input(bundled_scene_dir(), 0)])
+    full = load_monograsp_method(str(ranked_model), name="monograsp_no_normals")
+    probs = np.asarray(full.pipeline.predict(batch).grasps[0].scores)
+    t = float(np.median(probs))
+    m = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", rank_threshold=t)
+    assert m.name == f"monograsp_no_normals[rank_threshold={t:g}]" and m.pipeline.rank_threshold == t
+    pred = m.pipeline.predict(batch)
+    kept = np.asarray(pred.grasps[0].scores)
+    assert np.all(kept >= t) and len(kept) == int((probs >= t).sum()) > 0
+    assert pred.dropped[0]["low_rank"] == int((probs < t).sum()) > 0
+    assert len(pred.rank_features[0]) == len(kept) == len(pred.keypoints[0])
+    off = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", use_ranker=False)
+    assert off.name == "monograsp_no_normals[ranker=off]" and off.pipeline.ranker is None
+    side = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", approach_side="ray")
+    assert side.pipeline.ranker is not None
+    bare = tmp_path / "bare"
+    shutil.copytree(ranked_model, bare, ignore=shutil.ignore_patterns(RANKER_DIR))
+    with pytest.raises(ConfigError, match="ranker"):
+        load_monograsp_method(str(bare), rank_threshold=0.3)
+    with pytest.raises(ConfigError, match="rank_threshold"):
+        load_monograsp_method(str(ranked_model), rank_threshold=1.5)
