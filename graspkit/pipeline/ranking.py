@@ -367,7 +367,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     fit.add_argument("data", nargs="+")
     fit.add_argument("--out", required=True, help="a model directory (the ranker goes to its ranker/ folder)")
     fit.add_argument("--hidden", type=int, default=32)
-    fit.add_argument("--epochs", type=int, default=300)
+    fit.add_argument("--epochs", type=int, default=1000)
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--test", nargs="*", default=[], help="rank-data files only reported on (e.g. other seeds)")
     args = ap.parse_args(argv)
