@@ -109,8 +109,10 @@ class Prediction:
     """What :meth:`GraspPipeline.predict` returns for a batch of ``B`` images.
 
     Attributes:
-        grasps: ``B`` GraspSets in the base frame, scored by the detector.
-        keypoints: ``B`` tensors ``(K_b, 2)`` px of the detections that were decoded.
+        grasps: ``B`` GraspSets in the base frame, scored by the detector (in its order, best first),
+            or with a :attr:`GraspPipeline.ranker` by the ranker's ``P(success)``, sorted best first.
+        keypoints: ``B`` tensors ``(K_b, 2)`` px of the detections that were decoded (row ``i`` is
+            grasp ``i``'s).
         fields: ``B`` dicts of the decoded fields ``(K_b, ...)``.
         dropped: ``B`` dicts ``reason -> count`` of detections not decoded (e.g. degenerate
             closing axes); nothing is dropped silently.
@@ -498,25 +500,26 @@ class GraspPipeline(nn.Module):
                     keep[np.flatnonzero(keep)[~free]] = False
                     f_b = {k: v[free] for k, v in f_b.items()}
                     grasps = grasps.subset(np.flatnonzero(free))
+                kp_b = kps[b][torch.as_tensor(keep, device=image.device)]
                 if out.rank_features is not None:
                     from graspkit.pipeline.ranking import rank_features
 
                     dd = None if dense_depth is None else dense_depth[sel.cpu().numpy()][keep]
                     feats = rank_features(grasps, f_b, np.asarray(grasps.scores), ctx, self.gripper,
                                           table_height=self.table_height, dense_depth=dd)  # fmt: skip
-                    out.rank_features.append(feats)
-                    if self.ranker is not None:
+                    if self.ranker is not None:  # scored by P(success), best first
                         prob = self.ranker.probability(feats)
-                        grasps = grasps.with_scores(prob)
+                        order = np.argsort(-prob, kind="stable")
                         if self.rank_threshold > 0:
-                            likely = prob >= self.rank_threshold
-                            dropped["low_rank"] = int((~likely).sum())
-                            keep[np.flatnonzero(keep)[~likely]] = False
-                            f_b = {k: v[likely] for k, v in f_b.items()}
-                            grasps = grasps.subset(np.flatnonzero(likely))
-                            out.rank_features[-1] = feats[likely]
+                            dropped["low_rank"] = int((prob < self.rank_threshold).sum())
+                            order = order[prob[order] >= self.rank_threshold]
+                        grasps = grasps.with_scores(prob).subset(order)
+                        f_b = {k: v[order] for k, v in f_b.items()}
+                        feats = feats[order]
+                        kp_b = kp_b[torch.as_tensor(order, device=image.device)]
+                    out.rank_features.append(feats)
                 out.grasps.append(grasps)
-                out.keypoints.append(kps[b][torch.as_tensor(keep, device=image.device)])
+                out.keypoints.append(kp_b)
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})
                 out.dropped.append(dropped)
             return out

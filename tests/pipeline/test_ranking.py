@@ -191,12 +191,22 @@ def test_the_pipeline_scores_its_grasps_with_the_ranker(ranked_model, tmp_path):
     pred = pipe.predict(batch)
     feats = pred.rank_features[0]
     assert feats.shape == (len(pred.grasps[0]), len(RANK_FEATURES)) and len(feats) > 5
-    np.testing.assert_allclose(np.asarray(pred.grasps[0].scores), pipe.ranker.probability(feats), atol=1e-12)
+    scores = np.asarray(pred.grasps[0].scores)
+    np.testing.assert_allclose(scores, pipe.ranker.probability(feats), atol=1e-12)
+    assert np.all(np.diff(scores) <= 0)  # re-sorted best first
+    # row i of keypoints, fields and features is grasp i: P1 projects onto its keypoint
+    from graspkit.pipeline.pipeline import context_from_batch
+
+    ctx = context_from_batch(batch, 0, pipe.gripper)
+    p1 = ctx.grasps_in(pred.grasps[0], "camera", "test").contact_points()[:, 0]
+    np.testing.assert_allclose(ctx.intrinsics.project(p1), pred.keypoints[0].numpy(), atol=1e-3)
+    np.testing.assert_allclose(pred.fields[0]["p"].numpy(), pred.keypoints[0].numpy(), atol=1e-3)
     assert np.any(feats[:, COL["dense_spread"]] > 0)  # the dense head's maps are read
     pipe.ranker = None
     bare = pipe.predict(batch)
     assert bare.rank_features is None
-    np.testing.assert_allclose(np.asarray(bare.grasps[0].scores), feats[:, COL["score"]], atol=1e-6)
+    np.testing.assert_allclose(np.sort(np.asarray(bare.grasps[0].scores)), np.sort(feats[:, COL["score"]]), atol=1e-6)
+    assert not np.all(np.diff(feats[:, COL["score"]]) <= 0)  # the ranker's order is not the detector's
     half = export_half(ranked_model, tmp_path / "half")
     assert load_ranker(half / RANKER_DIR).features == RANK_FEATURES
     assert torch.is_tensor(load_pipeline(half).ranker.mean)
