@@ -672,15 +672,8 @@ class DepthBaselineMethod:
         self.info = dict(info or {})
 
     def predict_grasps(self, batch: Mapping[str, Any]) -> list[GraspSet]:
-        if self.rank_log is not None:
-            self.pipeline.collect_rank_features = True
-        pred = self.pipeline.predict(batch)
-        out = [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(pred.grasps)]
-        if self.rank_log is not None:
-            for g, feats in zip(pred.grasps, pred.rank_features or [], strict=True):
-                order = np.argsort(-np.asarray(g.numpy().scores, dtype=np.float64), kind="stable")
-                self.rank_log.append(feats[order])
-        return out
+        out = self.pipeline.predict(batch).grasps
+        return [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(out)]
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "consumes": list(self.consumes), "depth_source": self.pipeline.depth_source,
