@@ -224,7 +224,7 @@ def fit_ranker(
     y: np.ndarray,
     *,
     hidden: int = 32,
-    epochs: int = 300,
+    epochs: int = 1000,
     lr: float = 3e-3,
     weight_decay: float = 1e-4,
     seed: int = 0,
