@@ -487,3 +487,27 @@ def test_the_nms_window_is_a_method_option(oracle_normals_checkpoint):
     assert rung.name == "monograsp[gt=all,nms_kernel=1]" and not hasattr(rung.pipeline.detector, "nms_kernel")
     with pytest.raises(ConfigError, match="nms_kernel"):
         load_monograsp_method(oracle_normals_checkpoint, nms_kernel=2)
+
+
+def test_a_depth_method_predicts_sorted_grasps_on_the_bundled_scene():
+    """depth_gt on the bundled scene's ground-truth depth: grasps in the base frame, best first."""
+    from graspkit.bundled import bundled_scene_dir
+    from graspkit.data.format import load_scene
+    from graspkit.pipeline.inputs import InferenceInput, make_batch
+
+    view = load_scene(bundled_scene_dir()).view(0)
+    inp = InferenceInput(rgb=view.rgb, intrinsics=view.intrinsics, T_base_from_cam=view.T_base_from_cam,
+                         platform_normal=view.platform_normal, maps={"depth": view.depth}, name="bundled")  # fmt: skip
+    m = build_method("depth_gt")
+    [g] = m.predict_grasps(make_batch([inp], {"depth": "method"}))
+    assert len(g) > 0 and g.frame == "base" and np.all(np.diff(np.asarray(g.scores)) <= 0)
+
+
+def test_rank_data_needs_a_pipeline_method():
+    """rank_data=true with a method that has no ranking features is a ConfigError before any trial."""
+    from graspkit.eval.protocols.app import run_evaluation
+    from graspkit.eval.protocols.config import EvaluateConfig
+
+    conf = EvaluateConfig(method={"name": "depth_gt"}, protocol="single", rank_data=True, progress=False)
+    with pytest.raises(ConfigError, match="rank_data"):
+        run_evaluation(conf, build_method("depth_gt"))
