@@ -266,17 +266,37 @@ class GraspPipeline(nn.Module):
         self.surface_stride = int(surface_stride)
         self.min_height = float(min_height)
         self.min_support = int(min_support)
-        self.ranker: Any = None
-        """A :class:`graspkit.pipeline.ranking.GraspRanker` or None. With one, each decoded grasp's
-        score is the ranker's ``P(success)`` of its :data:`~graspkit.pipeline.ranking.RANK_FEATURES`
-        instead of the detector's heatmap score (:func:`~graspkit.pipeline.checkpoint.load_pipeline`
-        attaches the model directory's ``ranker/``)."""
+        self.ranker = None
         self.collect_rank_features = False
         """Fill :attr:`Prediction.rank_features` even without a ranker (its training data)."""
         self.rank_threshold = 0.0
         """With a :attr:`ranker`: grasps whose ``P(success)`` is below this are dropped (counted as
         ``low_rank``), so a selection that ignores the scores (the clutter protocol executes the grasp
         nearest the camera) picks among the likely ones; ``0`` keeps every grasp."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "ranker":  # the property's setter, not nn.Module's child-module registration
+            object.__setattr__(self, name, value)
+        else:
+            super().__setattr__(name, value)
+
+    @property
+    def ranker(self) -> Any:
+        """A :class:`graspkit.pipeline.ranking.GraspRanker` or None (settable). With one, each decoded
+        grasp's score is the ranker's ``P(success)`` of its :data:`~graspkit.pipeline.ranking.RANK_FEATURES`
+        instead of the detector's heatmap score (:func:`~graspkit.pipeline.checkpoint.load_pipeline`
+        attaches the model directory's ``ranker/``). It is kept outside the module tree: not in
+        :meth:`state_dict` (it has its own files), not moved or cast by ``.to()``; it runs on the CPU
+        in float64."""
+        return self.__dict__.get("_ranker")
+
+    @ranker.setter
+    def ranker(self, value: Any) -> None:
+        from graspkit.pipeline.ranking import GraspRanker
+
+        if value is not None and not isinstance(value, GraspRanker):
+            raise ConfigError(f"ranker: expected a GraspRanker or None, got {type(value).__name__}")
+        self.__dict__["_ranker"] = value
 
     @property
     def approach_side(self) -> str:

@@ -241,3 +241,18 @@ def test_rank_threshold_and_use_ranker_are_method_options(ranked_model, tmp_path
         load_monograsp_method(str(bare), rank_threshold=0.3)
     with pytest.raises(ConfigError, match="rank_threshold"):
         load_monograsp_method(str(ranked_model), rank_threshold=1.5)
+
+
+def test_the_ranker_stays_outside_the_module_tree(ranked_model):
+    """Not in state_dict (its own files), not cast by .float(), only a GraspRanker or None."""
+    from graspkit.pipeline.checkpoint import load_pipeline
+
+    pipe = load_pipeline(ranked_model)
+    assert isinstance(pipe.ranker, GraspRanker)
+    assert not any("ranker" in k for k in pipe.state_dict()) and "ranker" not in dict(pipe.named_modules())
+    pipe.float()
+    assert pipe.ranker.mean.dtype == torch.float64
+    with pytest.raises(ConfigError, match="ranker"):
+        pipe.ranker = 3
+    pipe.ranker = None
+    assert pipe.ranker is None
