@@ -129,8 +129,9 @@ class GraspSceneDataset(torch.utils.data.Dataset):
             optical axis (ties: the label), the grasp a pipeline with ``approach_side="camera"``
             executes; with ``"label"`` the label itself. The check runs once per scene for every
             label and its mirror (cached). Dropped keypoints are counted in ``n_shallow_margin``.
-            Measured (README, "Depth margin"): with every field from ground truth, a 5 mm too deep
-            contact fails 40 % of the labels as they are and few of those with a 1 cm margin.
+            Measured (README, "Labels with room behind the contacts"): with every field from ground
+            truth, a contact 1 cm too deep succeeds on 44.6 % of the labels as they are and on 73.8 %
+            with a 1 cm margin; a detector trained on such labels did not move the learned pipeline.
         margin_member: ``"camera"`` or ``"label"`` (``depth_margin``).
 
     Item (``K`` = number of keypoints kept; ``H, W`` image size; ``s`` the stride):

@@ -3,7 +3,7 @@
 The single-object protocol executes a method's best-scored grasps (``grasps_per_position`` = 5 of
 up to ``top_k`` = 50 per image). Ranked by the detector's heatmap score, the bundled no-normals
 pipeline's top five succeed on 30 % of the trials while 20 % of all 50 succeed, and the best five of
-the 50 would succeed on 72 % (README, "Ranking"): the ranking, not only the fields, loses success.
+the 50 would succeed on 72 % (README, "Learned ranking"): the ranking, not only the fields, loses success.
 As Contact-GraspNet scores each grasp and GQ-CNN learns a grasp's robustness from simulated
 outcomes, :class:`GraspRanker` learns ``P(success)`` of each decoded grasp from
 :data:`RANK_FEATURES` — quantities the pipeline has at inference (its detection score, the
