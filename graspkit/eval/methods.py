@@ -154,24 +154,34 @@ class GraspMethod(Protocol):
 
 
 def sort_best_first(grasps: GraspSet, who: str) -> GraspSet:
-    """``grasps`` (base frame, numpy float64) ordered by descending score, ties kept in order.
+    """``grasps`` (base frame, numpy float64) ordered by descending score, ties kept in order
+    (:func:`best_first_order`).
 
     Raises:
         FrameError: the grasps are not in frame ``"base"``.
         FieldError: the grasps have no scores or non-finite scores.
     """
+    order = best_first_order(grasps, who)
+    return grasps.numpy().subset(order)
+
+
+def best_first_order(grasps: GraspSet, who: str) -> np.ndarray:
+    """``(N,)`` indices of ``grasps`` by descending score, ties kept in order (stable).
+
+    Raises:
+        FrameError: the grasps are not in frame ``"base"``.
+        FieldError: not a GraspSet, no scores or non-finite scores.
+    """
     if not isinstance(grasps, GraspSet):
         raise FieldError(f"{who}: expected a GraspSet per image, got {type(grasps).__name__}")
     if grasps.frame != "base":
         raise FrameError(f"{who}: grasps must be in the base frame, got frame {grasps.frame!r}")
-    g = grasps.numpy()
-    if g.scores is None:
+    if grasps.scores is None:
         raise FieldError(f"{who}: grasps carry no scores; a method must rank its grasps")
-    scores = np.asarray(g.scores, dtype=np.float64)
+    scores = np.asarray(grasps.numpy().scores, dtype=np.float64)
     if not np.all(np.isfinite(scores)):
         raise FieldError(f"{who}: non-finite grasp scores at {np.flatnonzero(~np.isfinite(scores))[:10].tolist()}")
-    order = np.argsort(-scores, kind="stable")
-    return g.subset(order)
+    return np.argsort(-scores, kind="stable")
 
 
 def _check_inputs(consumes: Sequence[str], who: str) -> tuple[str, ...]:
@@ -241,11 +251,12 @@ class PipelineMethod:
         if self.rank_log is not None:
             self.pipeline.collect_rank_features = True
         pred = self.pipeline.predict(batch)
-        out = [sort_best_first(g, f"method {self.name!r}, image {b}") for b, g in enumerate(pred.grasps)]
-        if self.rank_log is not None:
-            for g, feats in zip(pred.grasps, pred.rank_features or [], strict=True):
-                order = np.argsort(-np.asarray(g.numpy().scores, dtype=np.float64), kind="stable")
-                self.rank_log.append(feats[order])
+        out = []
+        for b, g in enumerate(pred.grasps):
+            order = best_first_order(g, f"method {self.name!r}, image {b}")
+            out.append(g.numpy().subset(order))
+            if self.rank_log is not None:
+                self.rank_log.append(pred.rank_features[b][order])
         return out
 
     def describe(self) -> dict[str, Any]:

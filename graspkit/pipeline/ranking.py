@@ -137,14 +137,13 @@ def rank_features(
     up = np.asarray(ctx.platform_normal, dtype=np.float64)
     up = up / np.linalg.norm(up)
     p = f["p"]
-    ray_cam = np.stack([(p[:, 0] - K.cx) / K.fx, (p[:, 1] - K.cy) / K.fy, np.ones(n)], axis=-1)
-    ray = ray_cam @ T[:3, :3].T
+    ray = K.unproject(p, np.ones(n)) @ T[:3, :3].T  # K^-1 [u, v, 1]^T, base frame
     ray_n = ray / np.linalg.norm(ray, axis=-1, keepdims=True)
     plane = table_plane_depth(K, T, up, table_height, pixels=p)
     poses = np.asarray(grasps.poses, dtype=np.float64)
     R = poses[:, :3, :3]
     p1 = T[:3, 3] + f["d"][:, None] * ray
-    centre = poses[:, :3, 3] + gripper.contact_depth * R[:, :, 2]
+    centre = np.asarray(grasps.centers(gripper), dtype=np.float64)
     diffs = p[:, None, :] - p[None, :, :]
     near = (np.sum(diffs**2, axis=-1) <= DENSITY_RADIUS_PX**2).sum(axis=1) - 1
     cols = {
