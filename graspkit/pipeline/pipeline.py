@@ -476,7 +476,10 @@ class GraspPipeline(nn.Module):
             normal_out = self.normal_maps(batch)
             dense_out = self.dense_maps(batch, normal_out) if self.dense_head else None
             fields, _ = self.keypoint_fields(batch, all_kp, idx, normal_out, dense_out)
-            surfaces = self.predicted_surfaces(batch, dense_out) if "depth" in self.checks else None
+            ranking = self.ranker is not None or self.collect_rank_features
+            dense_depth_map = dense_out is not None and bool(getattr(self.head, "depth_fields", ()))
+            with_surface = "depth" in self.checks or (ranking and dense_depth_map)
+            surfaces = self.predicted_surfaces(batch, dense_out) if with_surface else None
             has_normal = self.normal_at_keypoints(normal_out, all_kp, idx)
             has_truth = in_range = None
             if self.oracle_fields:  # the diagnosis ladder: these fields from ground truth
@@ -487,7 +490,6 @@ class GraspPipeline(nn.Module):
                     in_range = self.offset_fields(fields)
                 if self.dense_oracle["closing_field"] in self.oracle_fields:
                     has_normal = None
-            ranking = self.ranker is not None or self.collect_rank_features
             dense_depth = self.dense_depth_around(batch, dense_out, all_kp, idx) if ranking else None
             out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"),
                              rank_features=[] if ranking else None)  # fmt: skip
@@ -526,9 +528,11 @@ class GraspPipeline(nn.Module):
 
                     dd = None if dense_depth is None else dense_depth[sel.cpu().numpy()][keep]
                     feats = rank_features(grasps, f_b, np.asarray(grasps.scores), ctx, self.gripper,
-                                          table_height=self.table_height, dense_depth=dd)  # fmt: skip
+                                          table_height=self.table_height, dense_depth=dd,
+                                          surface=None if surfaces is None else surfaces[b],
+                                          pregrasp_offset=self.pregrasp_offset)  # fmt: skip
                     if self.ranker is not None:  # scored by P(success), best first
-                        prob = self.ranker.probability(feats)
+                        prob = self.ranker.probability(feats[:, self.ranker.columns])
                         order = np.argsort(-prob, kind="stable")
                         if self.rank_threshold > 0:
                             dropped["low_rank"] = int((prob < self.rank_threshold).sum())

@@ -46,6 +46,7 @@ __all__ = [
     "RANK_FEATURES",
     "GraspRanker",
     "RankerError",
+    "feature_columns",
     "fit_ranker",
     "load_rank_data",
     "load_ranker",
@@ -78,6 +79,10 @@ RANK_FEATURES: tuple[str, ...] = (
     "hand_clearance",  # m, the fully open hand's lowest point above the table
     "dense_minus_contact",  # m, the dense depth map at p minus d (0 without a dense head)
     "dense_spread",  # m, std of the dense depth at p and 8 px around it (0 without a dense head)
+    "surface_swept",  # log(1 + predicted surface points inside the open hand swept from the pre-grasp pose)
+    "surface_at_grasp",  # log(1 + predicted surface points inside the open hand at the grasp pose)
+    "closing_support",  # log(1 + predicted surface points between the open fingers)
+    "contacts_swept",  # log(1 + the image's other predicted contacts inside the swept open hand)
 )
 """Per-grasp features, in this order (:func:`rank_features`)."""
 
@@ -102,8 +107,19 @@ def rank_features(
     *,
     table_height: float = 0.0,
     dense_depth: np.ndarray | None = None,
+    surface: np.ndarray | None = None,
+    pregrasp_offset: float = 0.05,
 ) -> np.ndarray:
     """The :data:`RANK_FEATURES` of ``N`` decoded MonoGraspNet grasps of one image: ``(N, F)`` float64.
+
+    The last four compare the open hand with the predicted geometry, as the ``depth`` and ``cloud``
+    checks of :mod:`graspkit.pipeline.selection` do, but as counts the ranker weighs instead of
+    hard rejections (the predicted surface lies centimetres off): points inside the palm's and the
+    fingers' boxes at full opening swept ``pregrasp_offset`` m back along the approach
+    (:func:`~graspkit.pipeline.selection.cloud_collision_counts`), at the grasp pose only, in the
+    closing region (:func:`~graspkit.pipeline.selection.closing_region_counts`), and the other
+    grasps' contacts ``P1``, ``P2`` in the swept hand (in clutter: the neighbours); each as
+    ``log(1 + count)``; the surface ones 0 without ``surface``.
 
     Args:
         grasps: the decoded grasps, base frame, in detection order (best score first).
@@ -115,12 +131,15 @@ def rank_features(
         table_height: the table plane's height along the platform normal, m.
         dense_depth: ``(N, len(SPREAD_OFFSETS_PX))`` m, the dense head's depth map at each keypoint
             plus the offsets of :data:`SPREAD_OFFSETS_PX` (the first column at the keypoint), or None.
+        surface: ``(M, 3)`` base-frame points of the predicted object surface (the dense head's
+            depth map above the table, :func:`graspkit.pipeline.selection.surface_points`), or None.
+        pregrasp_offset: m, how far behind the grasp pose the approach starts (the trial's).
 
     Raises:
         ConfigError: fields missing or of another length than ``grasps``.
     """
     from graspkit.data.labels import hand_lowest_point
-    from graspkit.pipeline.selection import table_plane_depth
+    from graspkit.pipeline.selection import closing_region_counts, cloud_collision_counts, table_plane_depth
 
     n = len(grasps)
     missing = [k for k in ("n_x", "p", "d", "w", "phi") if k not in fields]
@@ -172,6 +191,16 @@ def rank_features(
             raise ConfigError(f"rank_features: dense_depth must be ({n}, {len(SPREAD_OFFSETS_PX)}), got {dd.shape}")
         cols["dense_minus_contact"] = dd[:, 0] - f["d"]
         cols["dense_spread"] = dd.std(axis=1)
+    if surface is not None:
+        pts = np.asarray(surface, dtype=np.float64).reshape(-1, 3)
+        cols["surface_swept"] = np.log1p(cloud_collision_counts(grasps, pts, gripper, sweep=pregrasp_offset))
+        cols["surface_at_grasp"] = np.log1p(cloud_collision_counts(grasps, pts, gripper))
+        cols["closing_support"] = np.log1p(closing_region_counts(grasps, pts, gripper))
+    contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points(), np.float64)
+    own = np.zeros((n, 2 * n), dtype=bool)
+    own[np.arange(n), 2 * np.arange(n)] = own[np.arange(n), 2 * np.arange(n) + 1] = True
+    cols["contacts_swept"] = np.log1p(cloud_collision_counts(grasps, contacts.reshape(-1, 3), gripper, own=own,
+                                                             sweep=pregrasp_offset))  # fmt: skip
     for j, name in enumerate(RANK_FEATURES):
         if name in cols:
             out[:, j] = cols[name]
@@ -181,22 +210,40 @@ def rank_features(
     return out
 
 
+def feature_columns(names: Sequence[str]) -> np.ndarray:
+    """``(len(names),)`` int: the column of each name in :data:`RANK_FEATURES` (``rank_features(...)[:, cols]``).
+
+    Raises:
+        ConfigError: an empty list, an unknown name or a repeated one.
+    """
+    names = [str(n) for n in names]
+    unknown = [n for n in names if n not in RANK_FEATURES]
+    if not names or unknown or len(set(names)) != len(names):
+        raise ConfigError(f"ranker features: expected distinct names of {list(RANK_FEATURES)}, got {names}")
+    return np.array([RANK_FEATURES.index(n) for n in names], dtype=np.int64)
+
+
 class GraspRanker(nn.Module):
     """``P(success)`` of a grasp from its :data:`RANK_FEATURES`: standardisation (the training set's
     mean and std, buffers) then an MLP ``F -> hidden -> hidden -> 1`` (ReLU); :meth:`forward` gives
     logits, :meth:`probability` the sigmoid as numpy float64.
 
     Args:
-        features: the feature names, in column order (must equal :data:`RANK_FEATURES` to be used
-            by a pipeline).
+        features: the feature names it reads, in its column order: distinct names of
+            :data:`RANK_FEATURES` (all of them or a subset, e.g. an ablation without some);
+            :attr:`columns` picks them from :func:`rank_features`' output.
         hidden: width of the hidden layers.
+
+    Raises:
+        ConfigError: an unknown or repeated feature name, or a bad ``hidden``.
     """
 
     def __init__(self, features: Sequence[str] = RANK_FEATURES, hidden: int = 32) -> None:
         super().__init__()
         if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
             raise ConfigError(f"GraspRanker: hidden must be a positive integer, got {hidden!r}")
-        self.features = tuple(features)
+        self.features = tuple(str(f) for f in features)
+        self.columns = feature_columns(self.features)
         self.hidden = int(hidden)
         F = len(self.features)
         self.register_buffer("mean", torch.zeros(F, dtype=torch.float64))
@@ -282,7 +329,7 @@ def load_ranker(directory: str | os.PathLike) -> GraspRanker:
 
     Raises:
         RankerError: missing or unreadable files, another format, a digest mismatch, or features
-            other than :data:`RANK_FEATURES`.
+            that are not names of :data:`RANK_FEATURES`.
     """
     from safetensors.torch import load
 
@@ -296,9 +343,10 @@ def load_ranker(directory: str | os.PathLike) -> GraspRanker:
         raise RankerError(f"{d / 'ranker.json'}: not a {FORMAT} version {VERSION} file")
     if sha256_hex(data) != doc.get("weights_sha256"):
         raise RankerError(f"{d / 'ranker.safetensors'}: sha256 does not match ranker.json")
-    if tuple(doc["features"]) != RANK_FEATURES:
-        raise RankerError(f"{d}: the ranker's features {doc['features']} are not this version's {list(RANK_FEATURES)}")
-    model = GraspRanker(doc["features"], hidden=int(doc["hidden"]))
+    try:
+        model = GraspRanker(doc["features"], hidden=int(doc["hidden"]))
+    except ConfigError as exc:
+        raise RankerError(f"{d}: the ranker's features are not of this version ({exc})") from exc
     try:
         model.load_state_dict(load(data), strict=True)
     except (RuntimeError, ValueError) as exc:
@@ -369,19 +417,26 @@ def _main(argv: Sequence[str] | None = None) -> int:
     fit.add_argument("--epochs", type=int, default=1000)
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--test", nargs="*", default=[], help="rank-data files only reported on (e.g. other seeds)")
+    fit.add_argument("--drop", default="", help="comma-separated features the ranker does not read (an ablation)")
     args = ap.parse_args(argv)
+    drop = [f for f in args.drop.split(",") if f]
+    unknown = [f for f in drop if f not in RANK_FEATURES]
+    if unknown:
+        raise ConfigError(f"--drop: unknown features {unknown}; expected names of {list(RANK_FEATURES)}")
+    names = [f for f in RANK_FEATURES if f not in drop]
+    cols = feature_columns(names)
     x, y, g = load_rank_data(args.data)
     groups = np.unique(g)
-    model = fit_ranker(x, y, hidden=args.hidden, epochs=args.epochs, seed=args.seed)
+    model = fit_ranker(x[:, cols], y, hidden=args.hidden, epochs=args.epochs, seed=args.seed, features=names)
     if args.test:
         xt, yt, gt = load_rank_data(args.test)
-        p = model.probability(xt)
+        p = model.probability(xt[:, cols])
         print(f"test files ({len(np.unique(gt))} images): top-5 success by detection score "
               f"{100 * top_k_success(xt[:, 0], yt, gt):.1f} %, by the ranker {100 * top_k_success(p, yt, gt):.1f} %, "
               f"best possible {100 * top_k_success(yt.astype(float), yt, gt):.1f} %")  # fmt: skip
     out = save_ranker(model, Path(args.out) / RANKER_DIR,
                       {"data": [str(d) for d in args.data], "n": len(y), "successes": int(y.sum()),
-                       "epochs": args.epochs, "seed": args.seed})  # fmt: skip
+                       "epochs": args.epochs, "seed": args.seed, "dropped": drop})  # fmt: skip
     print(f"wrote {out} ({len(y)} grasps, {int(y.sum())} successes, {len(groups)} images)")
     return 0
 

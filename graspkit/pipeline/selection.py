@@ -48,6 +48,7 @@ __all__ = [
     "CHECK_NAMES",
     "COLLISION_CHECKS",
     "closing_region_counts",
+    "cloud_collision_counts",
     "cloud_collision_mask",
     "parse_collision_check",
     "surface_points",
@@ -141,6 +142,42 @@ def table_collision_mask(
     return np.minimum(low_at_grasp, low_at_pre) < float(height) - float(tolerance)
 
 
+def cloud_collision_counts(
+    grasps: GraspSet,
+    points: np.ndarray,
+    gripper: ParallelJawGripper,
+    *,
+    own: np.ndarray | None = None,
+    opening: float | None = None,
+    margin: float = 0.0,
+    sweep: float = 0.0,
+) -> np.ndarray:
+    """``(N,)`` int: how many points of ``points (M, 3)`` (base frame) lie inside an open-hand box
+    (palm or either finger) of grasp ``i``, the boxes grown by ``margin`` m and swept ``sweep`` m
+    back along ``-approach`` (the pre-grasp path, module docstring; ``0``: the grasp pose only);
+    ``own (N, M)`` bool marks points grasp ``i`` ignores (its own contacts). A point inside two
+    boxes counts once."""
+    if grasps.frame != "base":
+        raise FrameError(f"cloud_collision_counts: grasps must be in the base frame, got {grasps.frame!r}")
+    if sweep < 0:
+        raise ConfigError(f"sweep: must be >= 0 m, got {sweep}")
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not len(grasps) or not len(pts):
+        return np.zeros(len(grasps), dtype=np.int64)
+    if own is not None and np.shape(own) != (len(grasps), len(pts)):
+        raise ConfigError(f"own: expected ({len(grasps)}, {len(pts)}) bool, got {np.shape(own)}")
+    centres, R, half = _box_frames(grasps, gripper, gripper.max_width if opening is None else opening)
+    if sweep:  # a box translating along its own z sweeps a box: z grown by sweep, centre sweep/2 back
+        centres = centres - 0.5 * float(sweep) * R[:, None, :, 2]
+        half = half + np.array([0.0, 0.0, 0.5 * float(sweep)])
+    # point in the box frame: R^T (p - c), |.| <= half + margin on every axis
+    local = np.einsum("nji,nbmj->nbmi", R, pts[None, None, :, :] - centres[:, :, None, :])
+    inside = (np.abs(local) <= half[None, :, None, :] + float(margin)).all(axis=-1).any(axis=1)  # (N, M)
+    if own is not None:
+        inside &= ~np.asarray(own, dtype=bool)
+    return inside.sum(axis=1)
+
+
 def cloud_collision_mask(
     grasps: GraspSet,
     points: np.ndarray,
@@ -152,26 +189,10 @@ def cloud_collision_mask(
     sweep: float = 0.0,
 ) -> np.ndarray:
     """``(N,)`` bool: some point of ``points (M, 3)`` (base frame) lies inside an open-hand box of
-    grasp ``i`` grown by ``margin`` m and swept ``sweep`` m back along ``-approach`` (the pre-grasp
-    path, module docstring; ``0``: the grasp pose only); ``own (N, M)`` bool marks points grasp
-    ``i`` ignores (its own contacts)."""
+    grasp ``i`` (:func:`cloud_collision_counts` > 0, same arguments)."""
     if grasps.frame != "base":
         raise FrameError(f"cloud_collision_mask: grasps must be in the base frame, got {grasps.frame!r}")
-    if sweep < 0:
-        raise ConfigError(f"sweep: must be >= 0 m, got {sweep}")
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if not len(grasps) or not len(pts):
-        return np.zeros(len(grasps), dtype=bool)
-    centres, R, half = _box_frames(grasps, gripper, gripper.max_width if opening is None else opening)
-    if sweep:  # a box translating along its own z sweeps a box: z grown by sweep, centre sweep/2 back
-        centres = centres - 0.5 * float(sweep) * R[:, None, :, 2]
-        half = half + np.array([0.0, 0.0, 0.5 * float(sweep)])
-    # point in the box frame: R^T (p - c), |.| <= half + margin on every axis
-    local = np.einsum("nji,nbmj->nbmi", R, pts[None, None, :, :] - centres[:, :, None, :])
-    inside = (np.abs(local) <= half[None, :, None, :] + float(margin)).all(axis=-1).any(axis=1)  # (N, M)
-    if own is not None:
-        inside &= ~np.asarray(own, dtype=bool)
-    return inside.any(axis=1)
+    return cloud_collision_counts(grasps, points, gripper, own=own, opening=opening, margin=margin, sweep=sweep) > 0
 
 
 def closing_region_counts(

@@ -276,6 +276,40 @@ def test_clutter_round_removes_the_lifted_object_then_continues(setup):
     assert out["end"] == "2 consecutive failures" and out["n_attempts"] == 3
 
 
+def test_clutter_round_every_grasp_records_each_outcome_and_leaves_the_round_unchanged(setup):
+    """Rank data in clutter: the lifting grasp and one half a metre up, each executed from the
+    attempt's scene (True, False); the round itself is the one without ``every_grasp``."""
+    conf = _conf()
+    good, air = _top_down(0.03), _top_down(0.5)
+    two = GraspSet(np.concatenate([np.asarray(good.poses), np.asarray(air.poses)]), np.array([0.04, 0.04]), "base",
+                   scores=np.array([1.0, 0.5]))  # fmt: skip
+    objs = [_box(name="a"), PlacedObject(_box(name="b").model, _shifted(0.15))]
+    plain = run_clutter_round(conf, _FixedMethod(two), objs, _camera_pose(), _a_style(), seed=1, setup=setup)
+    every = run_clutter_round(conf, _FixedMethod(two), objs, _camera_pose(), _a_style(), seed=1, setup=setup,
+                              every_grasp=True)  # fmt: skip
+    assert every["attempts"][0]["every_grasp"] == [True, False]
+    assert all(len(a["every_grasp"]) == 2 for a in every["attempts"])
+    for a in every["attempts"]:
+        a.pop("every_grasp")
+    assert every == plain
+
+
+def test_clutter_rank_data_arrays_align_features_with_attempts():
+    from graspkit.eval.protocols.app import clutter_rank_data_arrays
+    from graspkit.pipeline.ranking import RANK_FEATURES
+
+    F = len(RANK_FEATURES)
+    rounds = [{"attempts": [{"every_grasp": [True, False]}, {"result": "no grasp found"}]},
+              {"attempts": [{"every_grasp": [False]}]}]  # fmt: skip
+    feats = [np.ones((2, F)), np.zeros((0, F)), 2 * np.ones((1, F))]
+    x, y, g = clutter_rank_data_arrays(rounds, feats)
+    assert x[:, 0].tolist() == [1.0, 1.0, 2.0] and y.tolist() == [1, 0, 0] and g.tolist() == [0, 0, 2]
+    with pytest.raises(ConfigError, match="clutter attempts"):
+        clutter_rank_data_arrays(rounds, feats[:2])
+    with pytest.raises(ConfigError, match="feature rows"):
+        clutter_rank_data_arrays(rounds, [np.ones((3, F)), *feats[1:]])
+
+
 def _shifted(x: float) -> np.ndarray:
     T = np.eye(4)
     T[0, 3] = x

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from graspkit import get_representation
-from graspkit.core import ParallelJawGripper
+from graspkit.core import GraspSet, ParallelJawGripper
 from graspkit.core.errors import ConfigError
 from graspkit.eval.protocols.app import rank_data_arrays
 from graspkit.pipeline.ranking import (
@@ -133,10 +133,15 @@ def test_ranker_files_round_trip_and_refuse_tampering(tmp_path):
     (tmp_path / "r" / "ranker.safetensors").write_bytes(bytes(data))
     with pytest.raises(RankerError, match="sha256"):
         load_ranker(tmp_path / "r")
-    other = GraspRanker(("a", "b"), hidden=4)
-    save_ranker(other, tmp_path / "o")
+    sub = GraspRanker(("d", "score"), hidden=4)  # a subset, in its own column order
+    save_ranker(sub, tmp_path / "o")
+    assert load_ranker(tmp_path / "o").columns.tolist() == [RANK_FEATURES.index("d"), 0]
+    doc = json.loads((tmp_path / "o" / "ranker.json").read_text())
+    (tmp_path / "o" / "ranker.json").write_text(json.dumps({**doc, "features": ["a", "b"]}))
     with pytest.raises(RankerError, match="features"):
         load_ranker(tmp_path / "o")
+    with pytest.raises(ConfigError, match="distinct names"):
+        GraspRanker(("score", "score"))
     with pytest.raises(RankerError, match="no readable ranker"):
         load_ranker(tmp_path / "missing")
 
@@ -256,3 +261,39 @@ def test_the_ranker_stays_outside_the_module_tree(ranked_model):
         pipe.ranker = 3
     pipe.ranker = None
     assert pipe.ranker is None
+
+
+def test_rank_features_hand_against_the_predicted_geometry():
+    """Gripper-frame points (z along the approach, x the closing axis) posed by grasp A:
+    between the fingers at the contact depth, inside the open finger 2, inside the palm, and 3 cm
+    behind the palm (hit only on the way in from the pre-grasp pose 5 cm back). Grasp B is A
+    shifted along A's closing axis by ``s = max_width / 2 + finger_thickness / 2 - w / 2``, so one
+    contact of each lies in the other's open finger and the other between its fingers:
+    ``contacts_swept = log 2`` for both."""
+    g, f, ctx = _decoded(1, seed=5)
+    pose = np.asarray(g.poses)[0]
+    w = float(np.asarray(g.widths)[0])
+    G = PANDA
+    s = G.max_width / 2 + G.finger_thickness / 2 - w / 2
+    pose_b = pose.copy()
+    pose_b[:3, 3] += s * pose[:3, 0]
+    two = GraspSet(np.stack([pose, pose_b]), np.array([w, w]), "base")
+    fields = REP.encode(two, ctx)
+    fields = {k: np.asarray(v) for k, v in fields.items()}
+    two = REP.decode(fields, ctx)
+    np.testing.assert_allclose(np.asarray(two.poses), np.stack([pose, pose_b]), atol=1e-9)
+    cd = G.contact_depth
+    local = np.array([[0.0, 0.0, cd], [G.max_width / 2 + G.finger_thickness / 2, 0.0, cd], [0.0, 0.0, 0.01],
+                      [0.0, 0.0, -0.03]])  # fmt: skip
+    surface = local @ pose[:3, :3].T + pose[:3, 3]
+    x = rank_features(two.subset(np.array([0])), {k: v[:1] for k, v in fields.items()}, np.ones(1), ctx, G,
+                      surface=surface, pregrasp_offset=0.05)  # fmt: skip
+    assert x[0, COL["surface_swept"]] == pytest.approx(math.log(4))  # finger, palm, behind
+    assert x[0, COL["surface_at_grasp"]] == pytest.approx(math.log(3))  # finger, palm
+    assert x[0, COL["closing_support"]] == pytest.approx(math.log(2))  # between
+    assert x[0, COL["contacts_swept"]] == 0.0  # alone in its image
+    x = rank_features(two, fields, np.ones(2), ctx, G, surface=surface, pregrasp_offset=0.0)
+    assert x[0, COL["surface_swept"]] == pytest.approx(math.log(3))  # no sweep: the grasp pose only
+    np.testing.assert_allclose(x[:, COL["contacts_swept"]], math.log(2), atol=1e-12)
+    none = rank_features(two, fields, np.ones(2), ctx, G)
+    assert np.all(none[:, [COL["surface_swept"], COL["surface_at_grasp"], COL["closing_support"]]] == 0)

@@ -16,6 +16,7 @@ from graspkit.core.camera import CameraIntrinsics
 from graspkit.core.errors import ConfigError, FrameError
 from graspkit.pipeline.selection import (
     closing_region_counts,
+    cloud_collision_counts,
     cloud_collision_mask,
     surface_points,
     table_collision_mask,
@@ -112,15 +113,19 @@ def test_cloud_collision_matches_a_per_point_reference(seed):
     g = random_tabletop_grasps(12, rng, ctx)
     pts = rng.uniform([-0.15, -0.15, 0.0], [0.15, 0.15, 0.3], size=(300, 3))
     got = cloud_collision_mask(g, pts, G)
-    want = []
+    counts = cloud_collision_counts(g, pts, G)
+    want, want_counts = [], []
     for pose in np.asarray(g.poses):
         inv = se3.pose_inverse(pose)
         local = pts @ inv[:3, :3].T + inv[:3, 3]
-        hit = False
+        inside = np.zeros(len(pts), dtype=bool)
         for box in G.collision_boxes(G.max_width):
-            hit |= bool((np.abs(local - np.asarray(box.center)) <= np.asarray(box.extents) / 2).all(axis=1).any())
-        want.append(hit)
+            inside |= (np.abs(local - np.asarray(box.center)) <= np.asarray(box.extents) / 2).all(axis=1)
+        want.append(bool(inside.any()))
+        want_counts.append(int(inside.sum()))  # a point in two boxes counts once
     np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(counts, want_counts)
+    np.testing.assert_array_equal(got, counts > 0)
 
 
 @settings(max_examples=15, deadline=None)

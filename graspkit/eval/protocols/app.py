@@ -39,7 +39,10 @@ def run_evaluation(
     single = run_single_protocol(conf, method, setup, conf.progress) if conf.protocol in ("single", "both") else []
     t1 = time.perf_counter()
     rank_data = rank_data_arrays(single, method.rank_log) if conf.rank_data else None
+    if conf.rank_data:
+        method.rank_log = []
     clutter = run_clutter_protocol(conf, method, setup, conf.progress) if conf.protocol in ("clutter", "both") else []
+    clutter_rank_data = clutter_rank_data_arrays(clutter, method.rank_log) if conf.rank_data and clutter else None
     t2 = time.perf_counter()
     results = {
         "format": "graspkit-evaluate",
@@ -60,10 +63,12 @@ def run_evaluation(
         out = Path(output_dir)
         atomic_write_json(out / "results.json", _jsonable(results))
         write_report(results, out)
-        if rank_data is not None:
-            from graspkit.pipeline.ranking import save_rank_data
+        from graspkit.pipeline.ranking import save_rank_data
 
+        if rank_data is not None and single:
             save_rank_data(out / "rank_data.npz", *rank_data)
+        if clutter_rank_data is not None:
+            save_rank_data(out / "rank_data_clutter.npz", *clutter_rank_data)
     return results
 
 
@@ -93,6 +98,38 @@ def rank_data_arrays(
             gs.append(i)
     x = np.stack(xs) if xs else np.zeros((0, len(RANK_FEATURES)))
     return x, np.asarray(ys, dtype=np.int8), np.asarray(gs, dtype=np.int64)
+
+
+def clutter_rank_data_arrays(
+    rounds: Sequence[Mapping[str, Any]], features: Sequence[np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x (N, F), y (N,), group (N,))`` of a clutter protocol run with ``rank_data``: the ranking
+    features of every grasp of every attempt (one feature array per attempt, in the order the
+    attempts ran) with its outcome from the attempt's scene (``"every_grasp"``,
+    :func:`graspkit.eval.protocols.clutter.run_clutter_round`); ``group`` numbers the attempts.
+
+    Raises:
+        ConfigError: feature arrays that do not match the attempts (count or rows).
+    """
+    from graspkit.pipeline.ranking import RANK_FEATURES
+
+    attempts = [a for r in rounds for a in r["attempts"]]
+    if features is None or len(features) != len(attempts):
+        raise ConfigError(f"rank_data: {0 if features is None else len(features)} feature arrays for "
+                          f"{len(attempts)} clutter attempts")  # fmt: skip
+    xs, ys, gs = [], [], []
+    for i, (a, feats) in enumerate(zip(attempts, features, strict=True)):
+        every = a.get("every_grasp")
+        if every is None:
+            continue
+        if len(every) != len(feats):
+            raise ConfigError(f"rank_data: clutter attempt {i} has {len(feats)} feature rows for {len(every)} grasps")
+        xs.append(np.asarray(feats, dtype=np.float64))
+        ys.append(np.asarray(every, dtype=np.int8))
+        gs.append(np.full(len(every), i, dtype=np.int64))
+    if not xs:
+        return np.zeros((0, len(RANK_FEATURES))), np.zeros(0, np.int8), np.zeros(0, np.int64)
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(gs)
 
 
 def _jsonable(x: Any) -> Any:

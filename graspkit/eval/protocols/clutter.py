@@ -23,8 +23,15 @@ def run_clutter_round(
     style: str,
     seed: int,
     setup: SceneSetup | None = None,
+    every_grasp: bool = False,
 ) -> dict[str, Any]:
     """One clutter-removal round on settled ``objects`` (PlacedObjects); see the module docstring.
+
+    ``every_grasp`` (rank data, :mod:`graspkit.pipeline.ranking`): each attempt also executes every
+    grasp the method returned, each from the attempt's scene, with trial seeds drawn from a stream
+    of its own (``seed`` and the attempt's index), and records their successes in the method's order
+    as ``"every_grasp"``; the round itself goes on exactly as without (the same selected grasp, seeds
+    and scene).
 
     Returns:
         ``{"initial", "removed", "completion", "attempts": [...], "end": reason, "fell_off": [...]}``;
@@ -50,6 +57,12 @@ def run_clutter_round(
             attempts.append({"objects": present, "n_predicted": 0, "trial": None, "result": "no grasp found"})
             end = "no grasp found"
             break
+        every: list[bool] | None = None
+        if every_grasp:  # rank data: the outcome of each returned grasp from this scene, its own seeds
+            every_rng = np.random.default_rng([int(seed), len(attempts), 1])
+            records, _ = execute_grasps(setup, remaining, grasps, len(grasps),
+                                        seeds=[_seed_int(every_rng) for _ in range(len(grasps))])  # fmt: skip
+            every = [bool(r["success"]) for r in records]
         order = grasp_order(grasps, cc.select, T_base_from_cam, setup.gripper)
         [trial], batch = execute_grasps(setup, remaining, grasps, 1, order=order, seeds=[_seed_int(rng)])
         result = batch.results[0]
@@ -72,6 +85,8 @@ def run_clutter_round(
         attempts.append({"objects": present, "n_predicted": len(grasps), "trial": trial,
                          "result": "removed " + trial["target_name"] if trial["success"] else "failed",
                          "fell_off": gone, "resettle": note or "at rest"})  # fmt: skip
+        if every is not None:
+            attempts[-1]["every_grasp"] = every
         if failures >= cc.max_consecutive_failures:
             end = f"{failures} consecutive failures"
             break
@@ -138,7 +153,7 @@ def run_clutter_protocol(
         cam = _camera(setup, placed, rng)
         style = str(rng.choice(style_names(cc.style_split)))
         round_seed = _seed_int(rng)
-        out = run_clutter_round(conf, method, placed, cam, style, round_seed, setup)
+        out = run_clutter_round(conf, method, placed, cam, style, round_seed, setup, every_grasp=conf.rank_data)
         out.update({
             "size": n, "scene": s, "round": t,
             "objects": [{"name": o.name, "family": o.model.family, "material": o.material} for o in placed],
