@@ -17,7 +17,14 @@ library seed than the evaluation's (``seed=1``: other shapes than the evaluation
 seen styles only), and writes the features of each executed grasp with its outcome
 (``rank_data.npz``, :func:`save_rank_data`); ``python -m graspkit.pipeline.ranking fit`` trains a
 ranker on such files and writes it to a model directory's ``ranker/`` folder, which
-:func:`graspkit.pipeline.checkpoint.load_pipeline` attaches.
+:func:`graspkit.pipeline.checkpoint.load_pipeline` attaches. With the clutter protocol,
+``rank_data=true`` also writes ``rank_data_clutter.npz``: every attempt executes all the method's
+grasps from its scene (the neighbours are there), and the rounds go on unchanged; a ranker trained
+on single-object data alone ranks clutter grasps worse than the heatmap score does (README,
+"Learned ranking").
+
+A ranker reads a named subset of :data:`RANK_FEATURES` (:attr:`GraspRanker.columns`; ``fit --drop``
+leaves features out, for ablations), so rankers of earlier feature lists keep working.
 
 Frames and units: base frame (z up along the platform normal), camera frame (OpenCV), metres,
 radians; the viewing ray ``r`` of a keypoint ``p`` is ``K^-1 [u, v, 1]^T`` normalised, in the base frame.

@@ -171,7 +171,7 @@ def cloud_collision_counts(
         centres = centres - 0.5 * float(sweep) * R[:, None, :, 2]
         half = half + np.array([0.0, 0.0, 0.5 * float(sweep)])
     # point in the box frame: R^T (p - c), |.| <= half + margin on every axis
-    local = np.einsum("nji,nbmj->nbmi", R, pts[None, None, :, :] - centres[:, :, None, :])
+    local = np.matmul(pts[None, None, :, :] - centres[:, :, None, :], R[:, None, :, :])  # row d @ R = (R^T d)^T
     inside = (np.abs(local) <= half[None, :, None, :] + float(margin)).all(axis=-1).any(axis=1)  # (N, M)
     if own is not None:
         inside &= ~np.asarray(own, dtype=bool)
@@ -209,7 +209,7 @@ def closing_region_counts(
         return np.zeros(len(grasps), dtype=np.int64)
     w = gripper.max_width if opening is None else float(opening)
     poses = np.asarray(grasps.poses, dtype=np.float64)
-    local = np.einsum("nji,nmj->nmi", poses[:, :3, :3], pts[None, :, :] - poses[:, None, :3, 3])  # R^T (p - t)
+    local = np.matmul(pts[None, :, :] - poses[:, None, :3, 3], poses[:, :3, :3])  # rows (R^T (p - t))^T
     inside = (
         (np.abs(local[..., 0]) < w / 2.0)
         & (np.abs(local[..., 1]) <= gripper.finger_breadth / 2.0)
