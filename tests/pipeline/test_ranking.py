@@ -270,7 +270,7 @@ def test_rank_features_hand_against_the_predicted_geometry():
     shifted along A's closing axis by ``s = max_width / 2 + finger_thickness / 2 - w / 2``, so one
     contact of each lies in the other's open finger and the other between its fingers:
     ``contacts_swept = log 2`` for both."""
-    g, f, ctx = _decoded(1, seed=5)
+    g, _, ctx = _decoded(1, seed=5)
     pose = np.asarray(g.poses)[0]
     w = float(np.asarray(g.widths)[0])
     G = PANDA
