@@ -48,6 +48,7 @@ from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
 from graspkit.pipeline.selection import (
     closing_region_counts,
     cloud_collision_mask,
+    own_contacts,
     parse_collision_check,
     surface_points,
     table_collision_mask,
@@ -638,8 +639,7 @@ class GraspPipeline(nn.Module):
         if "cloud" in self.checks and len(grasps):
             contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points())
             n = len(grasps)
-            own = np.zeros((n, 2 * n), dtype=bool)
-            own[np.arange(n), 2 * np.arange(n)] = own[np.arange(n), 2 * np.arange(n) + 1] = True
+            own = own_contacts(n)
             bad = cloud_collision_mask(grasps, contacts.reshape(-1, 3), self.gripper, own=own,
                                        sweep=self.pregrasp_offset) & free  # fmt: skip
             hits["cloud_collision"] = int(bad.sum())

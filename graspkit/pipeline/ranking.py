@@ -146,7 +146,12 @@ def rank_features(
         ConfigError: fields missing or of another length than ``grasps``.
     """
     from graspkit.data.labels import hand_lowest_point
-    from graspkit.pipeline.selection import closing_region_counts, cloud_collision_counts, table_plane_depth
+    from graspkit.pipeline.selection import (
+        closing_region_counts,
+        cloud_collision_counts,
+        own_contacts,
+        table_plane_depth,
+    )
 
     n = len(grasps)
     missing = [k for k in ("n_x", "p", "d", "w", "phi") if k not in fields]
@@ -204,8 +209,7 @@ def rank_features(
         cols["surface_at_grasp"] = np.log1p(cloud_collision_counts(grasps, pts, gripper))
         cols["closing_support"] = np.log1p(closing_region_counts(grasps, pts, gripper))
     contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points(), np.float64)
-    own = np.zeros((n, 2 * n), dtype=bool)
-    own[np.arange(n), 2 * np.arange(n)] = own[np.arange(n), 2 * np.arange(n) + 1] = True
+    own = own_contacts(n)
     cols["contacts_swept"] = np.log1p(cloud_collision_counts(grasps, contacts.reshape(-1, 3), gripper, own=own,
                                                              sweep=pregrasp_offset))  # fmt: skip
     for j, name in enumerate(RANK_FEATURES):

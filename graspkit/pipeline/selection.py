@@ -50,6 +50,7 @@ __all__ = [
     "closing_region_counts",
     "cloud_collision_counts",
     "cloud_collision_mask",
+    "own_contacts",
     "parse_collision_check",
     "surface_points",
     "table_collision_mask",
@@ -140,6 +141,16 @@ def table_collision_mask(
     back = pregrasp_offset * (poses[:, :3, 2] @ n)  # the pre-grasp pose is pregrasp_offset behind, along -approach
     low_at_pre = low_at_grasp - back
     return np.minimum(low_at_grasp, low_at_pre) < float(height) - float(tolerance)
+
+
+def own_contacts(n: int) -> np.ndarray:
+    """``(n, 2n)`` bool: row ``i`` marks grasp ``i``'s own contacts ``P1``, ``P2`` (columns ``2i``,
+    ``2i + 1``) in the flattened ``(2n, 3)`` contacts of ``n`` grasps -- the ``own`` argument of
+    :func:`cloud_collision_counts` when the points are the grasps' own contacts."""
+    own = np.zeros((n, 2 * n), dtype=bool)
+    i = np.arange(n)
+    own[i, 2 * i] = own[i, 2 * i + 1] = True
+    return own
 
 
 def cloud_collision_counts(

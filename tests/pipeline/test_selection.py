@@ -182,3 +182,10 @@ def test_surface_points_by_hand():
     assert len(surface_points(px, depth, cam, T, min_height=0.0)) == 3
     with pytest.raises(ConfigError, match="pixels"):
         surface_points(px, depth[:2], cam, T)
+
+
+def test_own_contacts_marks_each_grasps_two_contacts():
+    from graspkit.pipeline.selection import own_contacts
+
+    np.testing.assert_array_equal(own_contacts(2), [[True, True, False, False], [False, False, True, True]])
+    assert own_contacts(0).shape == (0, 0)
