@@ -48,7 +48,7 @@ from graspkit.pipeline.oracle import GROUND_TRUTH_DROP, ground_truth_fields
 from graspkit.pipeline.selection import (
     closing_region_counts,
     cloud_collision_mask,
-    own_contacts,
+    other_contact_counts,
     parse_collision_check,
     surface_points,
     table_collision_mask,
@@ -637,11 +637,7 @@ class GraspPipeline(nn.Module):
             hits["table_collision"] = int(bad.sum())
             free &= ~bad
         if "cloud" in self.checks and len(grasps):
-            contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points())
-            n = len(grasps)
-            own = own_contacts(n)
-            bad = cloud_collision_mask(grasps, contacts.reshape(-1, 3), self.gripper, own=own,
-                                       sweep=self.pregrasp_offset) & free  # fmt: skip
+            bad = (other_contact_counts(grasps, self.gripper, sweep=self.pregrasp_offset) > 0) & free
             hits["cloud_collision"] = int(bad.sum())
             free &= ~bad
         if "height" in self.checks and len(grasps):

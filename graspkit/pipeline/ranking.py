@@ -149,7 +149,7 @@ def rank_features(
     from graspkit.pipeline.selection import (
         closing_region_counts,
         cloud_collision_counts,
-        own_contacts,
+        other_contact_counts,
         table_plane_depth,
     )
 
@@ -208,10 +208,7 @@ def rank_features(
         cols["surface_swept"] = np.log1p(cloud_collision_counts(grasps, pts, gripper, sweep=pregrasp_offset))
         cols["surface_at_grasp"] = np.log1p(cloud_collision_counts(grasps, pts, gripper))
         cols["closing_support"] = np.log1p(closing_region_counts(grasps, pts, gripper))
-    contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points(), np.float64)
-    own = own_contacts(n)
-    cols["contacts_swept"] = np.log1p(cloud_collision_counts(grasps, contacts.reshape(-1, 3), gripper, own=own,
-                                                             sweep=pregrasp_offset))  # fmt: skip
+    cols["contacts_swept"] = np.log1p(other_contact_counts(grasps, gripper, sweep=pregrasp_offset))
     for j, name in enumerate(RANK_FEATURES):
         if name in cols:
             out[:, j] = cols[name]

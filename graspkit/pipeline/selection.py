@@ -50,7 +50,7 @@ __all__ = [
     "closing_region_counts",
     "cloud_collision_counts",
     "cloud_collision_mask",
-    "own_contacts",
+    "other_contact_counts",
     "parse_collision_check",
     "surface_points",
     "table_collision_mask",
@@ -143,14 +143,18 @@ def table_collision_mask(
     return np.minimum(low_at_grasp, low_at_pre) < float(height) - float(tolerance)
 
 
-def own_contacts(n: int) -> np.ndarray:
-    """``(n, 2n)`` bool: row ``i`` marks grasp ``i``'s own contacts ``P1``, ``P2`` (columns ``2i``,
-    ``2i + 1``) in the flattened ``(2n, 3)`` contacts of ``n`` grasps -- the ``own`` argument of
-    :func:`cloud_collision_counts` when the points are the grasps' own contacts."""
+def other_contact_counts(grasps: GraspSet, gripper: ParallelJawGripper, *, sweep: float = 0.0) -> np.ndarray:
+    """``(N,)`` int: how many contacts ``P1``, ``P2`` of the other grasps of ``grasps`` (base
+    frame; ``grasps.contacts``, else from the poses and widths) lie inside grasp ``i``'s open hand
+    swept ``sweep`` m back (:func:`cloud_collision_counts`); its own two contacts, which lie
+    between its fingers by design, are ignored. The ``cloud`` check rejects grasps with a count
+    above 0; the ranker reads the count."""
+    n = len(grasps)
+    contacts = np.asarray(grasps.contacts if grasps.contacts is not None else grasps.contact_points(), np.float64)
     own = np.zeros((n, 2 * n), dtype=bool)
     i = np.arange(n)
     own[i, 2 * i] = own[i, 2 * i + 1] = True
-    return own
+    return cloud_collision_counts(grasps, contacts.reshape(-1, 3), gripper, own=own, sweep=sweep)
 
 
 def cloud_collision_counts(

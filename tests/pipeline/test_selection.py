@@ -18,6 +18,7 @@ from graspkit.pipeline.selection import (
     closing_region_counts,
     cloud_collision_counts,
     cloud_collision_mask,
+    other_contact_counts,
     surface_points,
     table_collision_mask,
     table_plane_depth,
@@ -184,8 +185,16 @@ def test_surface_points_by_hand():
         surface_points(px, depth[:2], cam, T)
 
 
-def test_own_contacts_marks_each_grasps_two_contacts():
-    from graspkit.pipeline.selection import own_contacts
-
-    np.testing.assert_array_equal(own_contacts(2), [[True, True, False, False], [False, False, True, True]])
-    assert own_contacts(0).shape == (0, 0)
+def test_other_contact_counts_by_hand():
+    """Two top-down grasps of width 4 cm, the second shifted along x by
+    ``s = max_width / 2 + finger_thickness / 2 - 0.02``: one contact of each lies in the other's
+    open finger, the other between its fingers -> one each; a grasp alone -> 0."""
+    R = np.diag([1.0, -1.0, -1.0])
+    s = G.max_width / 2 + G.finger_thickness / 2 - 0.02
+    poses = np.stack([se3.pose_from_rotmat_translation(R, np.array([x, 0.0, 0.2])) for x in (0.0, s)])
+    two = GraspSet(poses, np.array([0.04, 0.04]), "base")
+    assert other_contact_counts(two, G).tolist() == [1, 1]
+    assert other_contact_counts(two.subset(np.array([0])), G).tolist() == [0]
+    apart = poses.copy()
+    apart[1, 0, 3] = 0.3  # 30 cm away: no contact of one is in the other's hand
+    assert other_contact_counts(GraspSet(apart, np.array([0.04, 0.04]), "base"), G).tolist() == [0, 0]
