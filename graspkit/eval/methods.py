@@ -437,6 +437,14 @@ def _weightless(module: Any) -> bool:
     return not (hasattr(module, "parameters") and any(p.requires_grad for p in module.parameters()))
 
 
+DEFAULT_MAX_GRASPS = 5
+"""How many grasps per image a learned MonoGraspNet method returns by default (best first,
+:attr:`graspkit.pipeline.pipeline.GraspPipeline.max_grasps`): the single-object protocol executes
+each position's first five (``single.grasps_per_position``), so its trials are the same as with
+every grasp; the clutter protocol's nearest-grasp rule picks among these five instead of all 50
+detections (chosen on library seed 17, README "Clutter removal"). ``max_grasps=0`` returns all."""
+
+
 def load_monograsp_method(
     checkpoint: str | None,
     *,
@@ -449,6 +457,7 @@ def load_monograsp_method(
     oracle_offsets: Mapping[str, float] | None = None,
     oracle_depth_margin: float = 0.0,
     rank_threshold: float | None = None,
+    max_grasps: int | None = None,
     use_ranker: bool | None = None,
     ladder: str | None = None,
     collision_check: str | None = None,
@@ -491,6 +500,10 @@ def load_monograsp_method(
         rank_threshold: the pipeline's :attr:`~graspkit.pipeline.pipeline.GraspPipeline.rank_threshold`
             (grasps its ranker gives a lower ``P(success)`` are dropped); needs a model with a ranker.
             Named in the column (``rank_threshold=0.3``).
+        max_grasps: the pipeline's :attr:`~graspkit.pipeline.pipeline.GraspPipeline.max_grasps`: at most
+            this many grasps per image, best first (by the ranker's ``P(success)``, else the detector's
+            score); ``0`` all; ``None`` :data:`DEFAULT_MAX_GRASPS`. Named in the column when it is not
+            the default (``max_grasps=0``).
         oracle_depth_margin: m, the ground-truth labels' :attr:`OracleSettings.depth_margin`: only
             labels whose open hand is also clear this much deeper along its approach are ground
             truth (named in the column, ``depth_margin=0.02``).
@@ -620,6 +633,12 @@ def load_monograsp_method(
         if not (math.isfinite(rank_threshold) and 0.0 <= rank_threshold <= 1.0):
             raise ConfigError(f"method {name!r}: rank_threshold must lie in [0, 1], got {rank_threshold}")
         pipeline.rank_threshold = float(rank_threshold)
+    if max_grasps is not None and (
+        isinstance(max_grasps, bool) or not isinstance(max_grasps, (int, np.integer)) or max_grasps < 0
+    ):
+        raise ConfigError(f"method {name!r}: max_grasps must be an integer >= 0 (0 keeps every grasp), "
+                          f"got {max_grasps!r}")  # fmt: skip
+    pipeline.max_grasps = DEFAULT_MAX_GRASPS if max_grasps is None else int(max_grasps)
     uses_labels = "keypoints" in getattr(pipeline.detector, "consumes", ()) or bool(oracle_fields)
     labels = None
     if uses_labels:
@@ -639,7 +658,8 @@ def load_monograsp_method(
             "score_threshold": pipeline.score_threshold,
             "nms_kernel": getattr(pipeline.detector, "nms_kernel", None),
             "ranker": getattr(pipeline, "ranker", None) is not None,
-            "rank_threshold": getattr(pipeline, "rank_threshold", 0.0)}  # fmt: skip
+            "rank_threshold": getattr(pipeline, "rank_threshold", 0.0),
+            "max_grasps": getattr(pipeline, "max_grasps", 0)}  # fmt: skip
     if labels is not None:
         info["labels"] = labels.describe()
     lever = [f"{k}{v:+g}" for k, v in getattr(pipeline, "oracle_offsets", {}).items()]
@@ -650,6 +670,7 @@ def load_monograsp_method(
     lever += [f"top_k={top_k}"] if top_k is not None else []
     lever += [f"nms_kernel={nms_kernel}"] if nms_kernel is not None else []
     lever += [f"rank_threshold={rank_threshold:g}"] if rank_threshold is not None else []
+    lever += [f"max_grasps={max_grasps}"] if max_grasps is not None and max_grasps != DEFAULT_MAX_GRASPS else []
     lever += ["ranker=off"] if use_ranker is False else []
     if ladder_info is not None:
         ladder_info["variant"] = ",".join(lever)

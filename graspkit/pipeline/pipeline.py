@@ -274,6 +274,13 @@ class GraspPipeline(nn.Module):
         """With a :attr:`ranker`: grasps whose ``P(success)`` is below this are dropped (counted as
         ``low_rank``), so a selection that ignores the scores (the clutter protocol executes the grasp
         nearest the camera) picks among the likely ones; ``0`` keeps every grasp."""
+        self.max_grasps = 0
+        """At most this many grasps per image are returned, best first (by the :attr:`ranker`'s
+        ``P(success)`` after :attr:`rank_threshold`, else by the detector's score; the rest counted
+        as ``beyond_max_grasps``), so a selection that ignores the scores (the clutter protocol's
+        nearest grasp) picks among the ``max_grasps`` likeliest; ``0`` returns every grasp. A
+        protocol that executes the method's first ``n <= max_grasps`` grasps in its order (the
+        single-object protocol's ``select=top``) runs the same trials with or without it."""
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name == "ranker":  # the property's setter, not nn.Module's child-module registration
@@ -543,6 +550,14 @@ class GraspPipeline(nn.Module):
                         feats = feats[order]
                         kp_b = kp_b[torch.as_tensor(order, device=image.device)]
                     out.rank_features.append(feats)
+                if 0 < self.max_grasps < len(grasps):  # best first either way: keep the head of the list
+                    dropped["beyond_max_grasps"] = len(grasps) - self.max_grasps
+                    keep_n = np.arange(self.max_grasps)
+                    grasps = grasps.subset(keep_n)
+                    f_b = {k: v[keep_n] for k, v in f_b.items()}
+                    kp_b = kp_b[: self.max_grasps]
+                    if out.rank_features is not None:
+                        out.rank_features[-1] = out.rank_features[-1][keep_n]
                 out.grasps.append(grasps)
                 out.keypoints.append(kp_b)
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})

@@ -511,3 +511,19 @@ def test_rank_data_needs_a_pipeline_method():
     conf = EvaluateConfig(method={"name": "depth_gt"}, protocol="single", rank_data=True, progress=False)
     with pytest.raises(ConfigError, match="rank_data"):
         run_evaluation(conf, build_method("depth_gt"))
+
+
+def test_rank_data_refuses_a_method_that_returns_only_its_best_grasps():
+    """Rank data executes every grasp of an image: a method capped by max_grasps (the default 5) is
+    a ConfigError that names the fix, before any trial."""
+    from graspkit.bundled import bundled_model_dir
+    from graspkit.eval.methods import load_monograsp_method
+    from graspkit.eval.protocols.app import run_evaluation
+    from graspkit.eval.protocols.config import EvaluateConfig
+
+    model = str(bundled_model_dir("model_no_normals"))
+    method = load_monograsp_method(model, name="monograsp_no_normals")
+    conf = EvaluateConfig(method={"name": "monograsp_no_normals", "options": {"checkpoint": model}}, protocol="single",
+                          rank_data=True, progress=False)  # fmt: skip
+    with pytest.raises(ConfigError, match=r"max_grasps=0"):
+        run_evaluation(conf, method)

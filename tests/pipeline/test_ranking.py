@@ -226,11 +226,11 @@ def test_rank_threshold_and_use_ranker_are_method_options(ranked_model, tmp_path
     from graspkit.pipeline.inputs import load_scene_input, make_batch
 
     batch = make_batch([load_scene_input(bundled_scene_dir(), 0)])
-    full = load_monograsp_method(str(ranked_model), name="monograsp_no_normals")
+    full = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", max_grasps=0)
     probs = np.asarray(full.pipeline.predict(batch).grasps[0].scores)
     t = float(np.median(probs))
-    m = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", rank_threshold=t)
-    assert m.name == f"monograsp_no_normals[rank_threshold={t:g}]" and m.pipeline.rank_threshold == t
+    m = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", rank_threshold=t, max_grasps=0)
+    assert m.name == f"monograsp_no_normals[rank_threshold={t:g},max_grasps=0]" and m.pipeline.rank_threshold == t
     pred = m.pipeline.predict(batch)
     kept = np.asarray(pred.grasps[0].scores)
     assert np.all(kept >= t) and len(kept) == int((probs >= t).sum()) > 0
@@ -297,3 +297,50 @@ def test_rank_features_hand_against_the_predicted_geometry():
     np.testing.assert_allclose(x[:, COL["contacts_swept"]], math.log(2), atol=1e-12)
     none = rank_features(two, fields, np.ones(2), ctx, G)
     assert np.all(none[:, [COL["surface_swept"], COL["surface_at_grasp"], COL["closing_support"]]] == 0)
+
+
+def test_max_grasps_returns_the_likeliest_grasps_and_counts_the_rest(ranked_model, tmp_path):
+    """max_grasps=k returns the first k grasps of the full list (the same poses, scores, keypoints and
+    rank features), by P(success) with a ranker and by the detector's score without one, counts the
+    rest as beyond_max_grasps, names the column, and refuses a negative / non-integer k."""
+    from graspkit.bundled import bundled_scene_dir
+    from graspkit.eval.methods import DEFAULT_MAX_GRASPS, load_monograsp_method
+    from graspkit.eval.protocols.config import SingleConfig
+    from graspkit.pipeline.inputs import load_scene_input, make_batch
+
+    batch = make_batch([load_scene_input(bundled_scene_dir(), 0)])
+    bare = tmp_path / "bare"
+    shutil.copytree(ranked_model, bare, ignore=shutil.ignore_patterns(RANKER_DIR))
+    for model, ranked in ((ranked_model, True), (bare, False)):
+        every = load_monograsp_method(str(model), name="monograsp_no_normals", max_grasps=0)
+        assert every.name == "monograsp_no_normals[max_grasps=0]" and every.pipeline.max_grasps == 0
+        full = every.pipeline.predict(batch)
+        n = len(full.grasps[0])
+        assert n > 3
+        m = load_monograsp_method(str(model), name="monograsp_no_normals", max_grasps=3)
+        assert m.name == "monograsp_no_normals[max_grasps=3]" and m.pipeline.max_grasps == 3
+        pred = m.pipeline.predict(batch)
+        assert len(pred.grasps[0]) == len(pred.keypoints[0]) == 3
+        np.testing.assert_array_equal(np.asarray(pred.grasps[0].poses), np.asarray(full.grasps[0].poses)[:3])
+        np.testing.assert_array_equal(np.asarray(pred.grasps[0].scores), np.asarray(full.grasps[0].scores)[:3])
+        np.testing.assert_array_equal(pred.keypoints[0].numpy(), full.keypoints[0].numpy()[:3])
+        scores = np.asarray(full.grasps[0].scores)
+        assert np.all(np.diff(scores) <= 0)  # best first, so the head of the list is the k best
+        if ranked:
+            np.testing.assert_array_equal(pred.rank_features[0], full.rank_features[0][:3])
+        assert pred.dropped[0]["beyond_max_grasps"] == n - 3
+        wide = load_monograsp_method(str(model), name="monograsp_no_normals", max_grasps=n + 5).pipeline.predict(batch)
+        assert len(wide.grasps[0]) == n and "beyond_max_grasps" not in wide.dropped[0]  # fewer than k: all
+        default = load_monograsp_method(str(model), name="monograsp_no_normals")  # the method's default: 5
+        assert default.name == "monograsp_no_normals" and default.pipeline.max_grasps == DEFAULT_MAX_GRASPS == 5
+        np.testing.assert_array_equal(np.asarray(default.pipeline.predict(batch).grasps[0].poses),
+                                      np.asarray(full.grasps[0].poses)[:5])  # fmt: skip
+    assert SingleConfig().grasps_per_position == DEFAULT_MAX_GRASPS  # the single protocol: same trials
+    full = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", max_grasps=0).pipeline.predict(batch)
+    t = float(np.median(np.asarray(full.grasps[0].scores)))
+    both = load_monograsp_method(str(ranked_model), name="monograsp_no_normals", rank_threshold=t, max_grasps=2)
+    kept = np.asarray(both.pipeline.predict(batch).grasps[0].scores)
+    assert len(kept) == min(2, int((np.asarray(full.grasps[0].scores) >= t).sum())) and np.all(kept >= t)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ConfigError, match="max_grasps"):
+            load_monograsp_method(str(ranked_model), max_grasps=bad)

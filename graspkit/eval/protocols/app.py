@@ -34,6 +34,11 @@ def run_evaluation(
     if conf.rank_data:
         if not hasattr(method, "rank_log"):
             raise ConfigError(f"rank_data: method {method.name!r} is not a pipeline (it has no ranking features)")
+        keep = int(getattr(getattr(method, "pipeline", None), "max_grasps", 0) or 0)
+        if keep:
+            raise ConfigError(f"rank_data: method {method.name!r} returns at most {keep} grasps per image "
+                              "(max_grasps); rank data executes every grasp: "
+                              "add method.options.max_grasps=0")  # fmt: skip
         method.rank_log = []
     t0 = time.perf_counter()
     single = run_single_protocol(conf, method, setup, conf.progress) if conf.protocol in ("single", "both") else []

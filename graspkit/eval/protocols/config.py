@@ -129,7 +129,8 @@ class EvaluateConfig(BaseModel):
         output_dir: where results go; ``None`` = the Hydra job directory.
         rank_data: also write ``rank_data.npz``: the ranking features of every executed grasp of the
             single-object protocol with its outcome (a pipeline method only; training data of
-            :mod:`graspkit.pipeline.ranking`; run it with ``single.grasps_per_position=50`` and a
+            :mod:`graspkit.pipeline.ranking`; run it with ``single.grasps_per_position=50``,
+            ``method.options.max_grasps=0`` (every grasp; a capped method is refused) and a
             ``seed`` other than the evaluation's, so the object instances differ); and with the
             clutter protocol ``rank_data_clutter.npz``: every attempt also executes all the method's
             grasps from its scene (``"every_grasp"`` of the attempt; the rounds go on unchanged).
