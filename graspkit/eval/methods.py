@@ -442,7 +442,9 @@ DEFAULT_MAX_GRASPS = 5
 :attr:`graspkit.pipeline.pipeline.GraspPipeline.max_grasps`): the single-object protocol executes
 each position's first five (``single.grasps_per_position``), so its trials are the same as with
 every grasp; the clutter protocol's nearest-grasp rule picks among these five instead of all 50
-detections (chosen on library seed 17, README "Clutter removal"). ``max_grasps=0`` returns all."""
+detections (chosen on library seed 17, README "Clutter removal"). ``max_grasps=0`` returns all;
+so does ``graspkit evaluate-scenes`` unless ``max_grasps`` is given (a ranked-list metric over
+``top_k``, :func:`graspkit.eval.stored.rank_every_grasp`)."""
 
 
 def load_monograsp_method(

@@ -8,6 +8,8 @@ checks each grasp against the scene's meshes and its table (collision, both jaws
 force closure over the ``mu`` sweep). Per view the method's best-first list gives
 :func:`~graspkit.eval.quality.precision_table` (precision@k for ``k = 1..top_k`` and each ``mu``;
 missing grasps count as failures); the result averages it over views and reports AP (its mean).
+A learned method returns every grasp here unless ``method.options.max_grasps`` is given
+(:func:`rank_every_grasp`).
 
 The table is the box the scene was labelled with: ``manifest.render["table"]`` (imported scenes)
 or the generator's table (:func:`graspkit.data.generate.scene_table` of its config).
@@ -18,6 +20,7 @@ Frames: grasps in the base frame (= the scene's world frame), metres.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +31,13 @@ from graspkit.config.schema import ComponentConfig
 from graspkit.core.errors import ConfigError
 from graspkit.eval.protocols import AnalyticConfig
 
-__all__ = ["EvaluateScenesConfig", "evaluate_scenes_task", "evaluate_stored_scenes", "scene_table_mesh"]
+__all__ = [
+    "EvaluateScenesConfig",
+    "evaluate_scenes_task",
+    "evaluate_stored_scenes",
+    "rank_every_grasp",
+    "scene_table_mesh",
+]
 
 
 class EvaluateScenesConfig(BaseModel):
@@ -86,6 +95,21 @@ def _batch(view: Any, scene: Any, consumes: tuple[str, ...], table: Any) -> dict
         batch["objects"] = [list(scene.objects)]
         batch["obstacles"] = [[(table, np.eye(4))]]
     return batch
+
+
+def rank_every_grasp(method: Any, options: Mapping[str, Any]) -> Any:
+    """``method`` with every grasp returned, unless ``options`` set ``max_grasps``: precision@k is a
+    ranked-list metric over ``top_k`` grasps (missing ones count as failures), so a learned
+    method's default cap (:data:`graspkit.eval.methods.DEFAULT_MAX_GRASPS`, the five grasps the
+    execution protocols choose among) would count grasps it never lost as failures. A
+    ``max_grasps`` given in ``options`` is kept (that is then the measurement asked for); a method
+    without a pipeline is returned as it is."""
+    pipe = getattr(method, "pipeline", None)
+    if options.get("max_grasps") is None and getattr(pipe, "max_grasps", 0):
+        pipe.max_grasps = 0
+        if isinstance(getattr(method, "info", None), dict):
+            method.info["max_grasps"] = 0
+    return method
 
 
 def evaluate_stored_scenes(conf: EvaluateScenesConfig, method: Any) -> dict[str, Any]:
@@ -176,7 +200,7 @@ def evaluate_scenes_task(cfg: Any) -> float:
         import torch
 
         torch.set_num_threads(conf.threads)
-    method = build_method(conf.method.name, conf.method.options, conf.models)
+    method = rank_every_grasp(build_method(conf.method.name, conf.method.options, conf.models), conf.method.options)
     results = evaluate_stored_scenes(conf, method)
     print(format_scene_results(results))
     if out is not None:

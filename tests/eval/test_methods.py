@@ -527,3 +527,24 @@ def test_rank_data_refuses_a_method_that_returns_only_its_best_grasps():
                           rank_data=True, progress=False)  # fmt: skip
     with pytest.raises(ConfigError, match=r"max_grasps=0"):
         run_evaluation(conf, method)
+
+
+def test_evaluate_scenes_ranks_every_grasp_unless_max_grasps_is_given():
+    """precision@k over top_k is a ranked-list metric: evaluate-scenes lifts the learned method's
+    default cap of 5 (the method then returns all its grasps), keeps a max_grasps the options give,
+    and leaves a method without a pipeline alone."""
+    from graspkit.bundled import bundled_model_dir, bundled_scene_dir
+    from graspkit.eval.methods import DEFAULT_MAX_GRASPS, load_monograsp_method
+    from graspkit.eval.stored import rank_every_grasp
+    from graspkit.pipeline.inputs import load_scene_input, make_batch
+
+    model = str(bundled_model_dir("model_no_normals"))
+    batch = make_batch([load_scene_input(bundled_scene_dir(), 0)])
+    m = load_monograsp_method(model, name="monograsp_no_normals")
+    assert m.pipeline.max_grasps == DEFAULT_MAX_GRASPS and len(m.predict_grasps(batch)[0]) == DEFAULT_MAX_GRASPS
+    assert rank_every_grasp(m, {"max_grasps": None}) is m and m.pipeline.max_grasps == 0
+    assert len(m.predict_grasps(batch)[0]) > DEFAULT_MAX_GRASPS and m.info["max_grasps"] == 0
+    kept = load_monograsp_method(model, name="monograsp_no_normals", max_grasps=3)
+    assert rank_every_grasp(kept, {"max_grasps": 3}).pipeline.max_grasps == 3
+    depth = build_method("depth_gt")
+    assert rank_every_grasp(depth, {}) is depth
