@@ -9,16 +9,15 @@ one seed's completion rate moves by 10-20 points between seeds for the same meth
 pooled completion with a Wilson 95 % interval over objects (rounds are not independent objects:
 read it as a rough interval), and with ``--paired A B`` the mean per-round difference B - A of
 objects removed over the rounds both labels ran on the same scenes (same seed, size, scene, round), with
-a paired bootstrap 95 % interval.
+a paired bootstrap 95 % interval and the Wilcoxon signed-rank p
+(:func:`graspkit.eval.report.paired_differences`).
 """
 
 from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
-from graspkit.eval.report import load_results, wilson_interval
+from graspkit.eval.report import load_results, paired_differences, wilson_interval
 
 
 def rounds_of(dirs: list[str]) -> dict[tuple[int, int, int, int], tuple[int, int]]:
@@ -66,13 +65,12 @@ def main() -> None:
         keys = sorted(set(a) & set(b))
         if not keys:
             raise SystemExit("--paired: the two labels share no (seed, size, scene, round)")
-        diff = np.array([b[k][0] - a[k][0] for k in keys], dtype=float)
-        rng = np.random.default_rng(0)
-        boot = diff[rng.integers(0, len(diff), size=(args.bootstrap, len(diff)))].mean(axis=1)
-        lo, hi = np.percentile(boot, [2.5, 97.5])
-        print(f"\n{args.paired[1]} - {args.paired[0]}: {diff.mean():+.2f} objects per round over {len(keys)} rounds "
-              f"(paired bootstrap 95 %: {lo:+.2f} to {hi:+.2f}); better / worse / equal "
-              f"{int((diff > 0).sum())} / {int((diff < 0).sum())} / {int((diff == 0).sum())}")  # fmt: skip
+        r = paired_differences([b[k][0] - a[k][0] for k in keys], n_bootstrap=args.bootstrap)
+        lo, hi = r["ci95"]
+        p = "-" if r["wilcoxon_p"] is None else f"{r['wilcoxon_p']:.3g}"
+        print(f"\n{args.paired[1]} - {args.paired[0]}: {r['mean_difference']:+.2f} objects per round over {r['n']} "
+              f"rounds (paired bootstrap 95 %: {lo:+.2f} to {hi:+.2f}); better / worse / equal "
+              f"{r['better']} / {r['worse']} / {r['equal']}; Wilcoxon p {p}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -45,6 +45,7 @@ __all__ = [
     "format_comparison_markdown",
     "format_ladder_markdown",
     "format_results_markdown",
+    "paired_differences",
     "paired_positions",
     "result_cells",
     "wilson_interval",
@@ -540,6 +541,38 @@ def _position_rates(doc: Mapping[str, Any], where: str) -> dict[tuple[Any, ...],
     return rates
 
 
+def paired_differences(d: Any, *, n_bootstrap: int = 10_000, seed: int = 0) -> dict[str, Any]:
+    """Summary of paired differences ``d (n,)`` (one per paired unit: a position, a clutter round).
+
+    Returns:
+        ``{"n", "mean_difference": mean d_i, "ci95": (lo, hi) paired bootstrap percentile interval of
+        the mean (``n_bootstrap`` resamples of the units, ``seed``), "better": d_i > 0, "worse":
+        d_i < 0, "equal": d_i = 0, "wilcoxon_p": two-sided Wilcoxon signed-rank p over the non-zero
+        d_i (``None`` when all are zero)}``.
+    Raises:
+        ParameterError: no differences.
+    """
+    import numpy as np
+    from scipy.stats import wilcoxon
+
+    d = np.asarray(d, dtype=np.float64).reshape(-1)
+    if not len(d):
+        raise ParameterError("paired_differences: no paired units")
+    rng = np.random.default_rng(seed)
+    means = d[rng.integers(0, len(d), size=(int(n_bootstrap), len(d)))].mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    nonzero = d[d != 0]
+    return {
+        "n": len(d),
+        "mean_difference": float(d.mean()),
+        "ci95": (float(lo), float(hi)),
+        "better": int((d > 0).sum()),
+        "worse": int((d < 0).sum()),
+        "equal": int((d == 0).sum()),
+        "wilcoxon_p": float(wilcoxon(nonzero).pvalue) if len(nonzero) else None,
+    }
+
+
 def paired_positions(
     a: Mapping[str, Any],
     b: Mapping[str, Any],
@@ -565,9 +598,6 @@ def paired_positions(
         ParameterError: a document without single-object records, a repeated position, or two
             documents whose positions differ (they were not run on the same protocol and seed).
     """
-    import numpy as np
-    from scipy.stats import wilcoxon
-
     ra, rb = _position_rates(a, names[0]), _position_rates(b, names[1])
     if ra.keys() != rb.keys():
         only_a, only_b = sorted(ra.keys() - rb.keys()), sorted(rb.keys() - ra.keys())
@@ -577,25 +607,10 @@ def paired_positions(
             f"{len(only_b)} only in {names[1]} (first {only_b[:2]})"
         )
     keys = sorted(ra)
-    d = np.array([rb[k] - ra[k] for k in keys])
-    rng = np.random.default_rng(seed)
-    means = d[rng.integers(0, len(d), size=(int(n_bootstrap), len(d)))].mean(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    nonzero = d[d != 0]
-    p = float(wilcoxon(nonzero).pvalue) if len(nonzero) else None
+    summary = paired_differences([rb[k] - ra[k] for k in keys], n_bootstrap=n_bootstrap, seed=seed)
 
     def pooled(doc: Mapping[str, Any]) -> float:
         rs = doc["single"]
         return sum(int(r["successes"]) for r in rs) / sum(len(r["trials"]) for r in rs)
 
-    return {
-        "n": len(d),
-        "mean_difference": float(d.mean()),
-        "ci95": (float(lo), float(hi)),
-        "better": int((d > 0).sum()),
-        "worse": int((d < 0).sum()),
-        "equal": int((d == 0).sum()),
-        "wilcoxon_p": p,
-        "rate_a": pooled(a),
-        "rate_b": pooled(b),
-    }
+    return {**summary, "rate_a": pooled(a), "rate_b": pooled(b)}

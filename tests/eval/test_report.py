@@ -307,3 +307,18 @@ def test_paired_positions_refuses_unpaired_documents():
         paired_positions(_single_doc([0, 1], objects=["x", "x"]), a)
     with pytest.raises(ParameterError, match="no single-object"):
         paired_positions({"single": []}, a)
+
+
+def test_paired_differences_by_hand():
+    """Counts and mean by hand; a constant difference has a zero-width interval; all zeros have no
+    Wilcoxon p; no units is a ParameterError."""
+    from graspkit.core.errors import ParameterError
+    from graspkit.eval.report import paired_differences
+
+    r = paired_differences([1.0, 0.0, -1.0, 1.0], n_bootstrap=200)
+    assert (r["n"], r["better"], r["worse"], r["equal"]) == (4, 2, 1, 1) and r["mean_difference"] == 0.25
+    assert -1.0 <= r["ci95"][0] <= 0.25 <= r["ci95"][1] <= 1.0 and 0.0 < r["wilcoxon_p"] <= 1.0
+    assert paired_differences([0.5] * 5, n_bootstrap=50)["ci95"] == (0.5, 0.5)
+    assert paired_differences([0.0, 0.0])["wilcoxon_p"] is None
+    with pytest.raises(ParameterError, match="no paired units"):
+        paired_differences([])
