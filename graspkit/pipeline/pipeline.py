@@ -290,20 +290,22 @@ class GraspPipeline(nn.Module):
 
     @property
     def ranker(self) -> Any:
-        """A :class:`graspkit.pipeline.ranking.GraspRanker` or None (settable). With one, each decoded
+        """A :class:`graspkit.pipeline.ranking.GraspRanker` (MLP), a
+        :class:`~graspkit.pipeline.ranking.TreeRanker` or None (settable). With one, each decoded
         grasp's score is the ranker's ``P(success)`` of its :data:`~graspkit.pipeline.ranking.RANK_FEATURES`
-        instead of the detector's heatmap score (:func:`~graspkit.pipeline.checkpoint.load_pipeline`
-        attaches the model directory's ``ranker/``). It is kept outside the module tree: not in
+        and their image-relative twins (``score_image`` of the image's grasps) instead of the
+        detector's heatmap score (:func:`~graspkit.pipeline.checkpoint.load_pipeline` attaches the
+        model directory's ``ranker/``). It is kept outside the module tree: not in
         :meth:`state_dict` (it has its own files), not moved or cast by ``.to()``; it runs on the CPU
         in float64."""
         return self.__dict__.get("_ranker")
 
     @ranker.setter
     def ranker(self, value: Any) -> None:
-        from graspkit.pipeline.ranking import GraspRanker
+        from graspkit.pipeline.ranking import GraspRanker, TreeRanker
 
-        if value is not None and not isinstance(value, GraspRanker):
-            raise ConfigError(f"ranker: expected a GraspRanker or None, got {type(value).__name__}")
+        if value is not None and not isinstance(value, (GraspRanker, TreeRanker)):
+            raise ConfigError(f"ranker: expected a GraspRanker, a TreeRanker or None, got {type(value).__name__}")
         self.__dict__["_ranker"] = value
 
     @property
@@ -540,7 +542,7 @@ class GraspPipeline(nn.Module):
                                           surface=None if surfaces is None else surfaces[b],
                                           pregrasp_offset=self.pregrasp_offset)  # fmt: skip
                     if self.ranker is not None:  # scored by P(success), best first
-                        prob = self.ranker.probability(feats[:, self.ranker.columns])
+                        prob = self.ranker.score_image(feats)
                         order = np.argsort(-prob, kind="stable")
                         if self.rank_threshold > 0:
                             dropped["low_rank"] = int((prob < self.rank_threshold).sum())

@@ -23,8 +23,15 @@ grasps from its scene (the neighbours are there), and the rounds go on unchanged
 on single-object data alone ranks clutter grasps worse than the heatmap score does (README,
 "Learned ranking").
 
-A ranker reads a named subset of :data:`RANK_FEATURES` (:attr:`GraspRanker.columns`; ``fit --drop``
-leaves features out, for ablations), so rankers of earlier feature lists keep working.
+A ranker reads a named subset of :data:`RANKER_INPUTS` (``fit --drop`` leaves features out, for
+ablations), so rankers of earlier feature lists keep working: :data:`RANK_FEATURES` and their
+image-relative twins (:func:`image_relative_features`: each feature minus its median over the
+image's grasps, and its rank among them), computed from one image's rows at inference and per
+``group`` from rank data, so the stored rank data serve either. Two kinds read them:
+:class:`TreeRanker` (gradient-boosted trees, fitted with scikit-learn's
+``HistGradientBoostingClassifier``, evaluated in numpy; the shipped kind, ``fit --model trees``) and
+:class:`GraspRanker` (an MLP, ``fit --model mlp``, the kind of the rankers before them). Both
+give ``score_image(features) -> P(success)``, which the pipeline calls.
 
 Frames and units: base frame (z up along the platform normal), camera frame (OpenCV), metres,
 radians; the viewing ray ``r`` of a keypoint ``p`` is ``K^-1 [u, v, 1]^T`` normalised, in the base frame.
@@ -37,7 +44,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -50,14 +57,20 @@ from graspkit.pipeline.checkpoint import sha256_hex
 
 __all__ = [
     "RANKER_DIR",
+    "RANKER_INPUTS",
     "RANK_FEATURES",
+    "RELATIVE_KINDS",
     "GraspRanker",
     "RankerError",
+    "TreeRanker",
     "feature_columns",
     "fit_ranker",
+    "fit_tree_ranker",
+    "image_relative_features",
     "load_rank_data",
     "load_ranker",
     "rank_features",
+    "ranker_inputs",
     "save_rank_data",
     "save_ranker",
 ]
@@ -92,6 +105,15 @@ RANK_FEATURES: tuple[str, ...] = (
     "contacts_swept",  # log(1 + the image's other predicted contacts inside the swept open hand)
 )
 """Per-grasp features, in this order (:func:`rank_features`)."""
+
+RELATIVE_KINDS: tuple[str, ...] = ("rel", "rank")
+"""The image-relative twins of each feature (:func:`image_relative_features`): ``<name>_rel`` = the
+feature minus its median over the image's grasps, ``<name>_rank`` = its average rank among them
+(ties share the mean of their ranks) divided by ``n - 1``, in ``[0, 1]`` (``0.5`` for ``n = 1``)."""
+
+RANKER_INPUTS: tuple[str, ...] = RANK_FEATURES + tuple(f"{n}_{k}" for k in RELATIVE_KINDS for n in RANK_FEATURES)
+"""Everything a ranker may read: :data:`RANK_FEATURES`, then their ``_rel`` twins, then their ``_rank``
+twins (:func:`ranker_inputs`)."""
 
 DENSITY_RADIUS_PX = 8.0
 SPREAD_OFFSETS_PX = ((0.0, 0.0), (8.0, 0.0), (-8.0, 0.0), (0.0, 8.0), (0.0, -8.0))
@@ -219,32 +241,103 @@ def rank_features(
 
 
 def feature_columns(names: Sequence[str]) -> np.ndarray:
-    """``(len(names),)`` int: the column of each name in :data:`RANK_FEATURES` (``rank_features(...)[:, cols]``).
+    """``(len(names),)`` int: the column of each name in :data:`RANKER_INPUTS` (for names of
+    :data:`RANK_FEATURES`, also their column in ``rank_features(...)``).
 
     Raises:
         ConfigError: an empty list, an unknown name or a repeated one.
     """
     names = [str(n) for n in names]
-    unknown = [n for n in names if n not in RANK_FEATURES]
+    unknown = [n for n in names if n not in RANKER_INPUTS]
     if not names or unknown or len(set(names)) != len(names):
-        raise ConfigError(f"ranker features: expected distinct names of {list(RANK_FEATURES)}, got {names}")
-    return np.array([RANK_FEATURES.index(n) for n in names], dtype=np.int64)
+        raise ConfigError(
+            f"ranker features: expected distinct names of {list(RANK_FEATURES)} or their twins "
+            f"<name>_{{{','.join(RELATIVE_KINDS)}}}, got {names}"
+        )
+    return np.array([RANKER_INPUTS.index(n) for n in names], dtype=np.int64)
+
+
+def image_relative_features(x: np.ndarray, group: np.ndarray | None = None) -> np.ndarray:
+    """The image-relative twins of features ``x (N, F)``: ``(N, 2 F)`` float64, ``[x - median, rank]``.
+
+    Within each group (one image's grasps; ``group (N,)`` int, or None: all rows one image), for
+    every column ``c``: ``x[:, c]`` minus the group's median of it (the mean of the two middle
+    values for an even count), and its average rank in the group (0 = smallest; tied values share
+    the mean of their ranks) divided by ``n_g - 1`` (``0.5`` where ``n_g = 1``: a lone grasp, like
+    a group of equal values, sits in the middle). The order of the rows does not matter (ties are
+    averaged, never broken by position). Vectorised: one ``lexsort`` per column over all groups.
+
+    A ranker reads these to compare a grasp with the others of its image (is it deeper than most,
+    closer to the table, better supported?), which the absolute features of one grasp cannot say.
+
+    Raises:
+        RankerError: ``x`` not 2-D, ``group`` of another length, or non-finite values.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2:
+        raise RankerError(f"image_relative_features: x must be (N, F), got shape {x.shape}")
+    n, f = x.shape
+    g = np.zeros(n, dtype=np.int64) if group is None else np.asarray(group).reshape(-1)
+    if len(g) != n:
+        raise RankerError(f"image_relative_features: group has {len(g)} rows, x has {n}")
+    if not np.all(np.isfinite(x)):
+        raise RankerError("image_relative_features: non-finite features")
+    out = np.zeros((n, 2 * f), dtype=np.float64)
+    if n == 0:
+        return out
+    idx = np.arange(n)
+    for c in range(f):
+        order = np.lexsort((x[:, c], g))  # by group, then value
+        v, gs = x[order, c], g[order]
+        new_group = np.r_[True, gs[1:] != gs[:-1]]
+        start = np.maximum.accumulate(np.where(new_group, idx, 0))  # first row of each row's group
+        end = np.minimum.accumulate(np.where(np.r_[gs[1:] != gs[:-1], True], idx, n)[::-1])[::-1]  # last row
+        size = end - start + 1
+        median = 0.5 * (v[start + (size - 1) // 2] + v[start + size // 2])
+        new_run = new_group | np.r_[True, v[1:] != v[:-1]]  # runs of equal values within a group
+        first = np.maximum.accumulate(np.where(new_run, idx, 0))
+        last = np.minimum.accumulate(np.where(np.r_[new_run[1:], True], idx, n)[::-1])[::-1]
+        rank = 0.5 * (first + last) - start
+        frac = np.where(size > 1, rank / np.maximum(size - 1, 1), 0.5)
+        out[order, c] = v - median
+        out[order, f + c] = frac
+    return out
+
+
+def ranker_inputs(x: np.ndarray, names: Sequence[str], group: np.ndarray | None = None) -> np.ndarray:
+    """``(N, len(names))``: the named :data:`RANKER_INPUTS` of grasps with features ``x (N, len(RANK_FEATURES))``
+    (:func:`rank_features` rows; ``group`` as in :func:`image_relative_features`, None = one image).
+
+    Raises:
+        ConfigError: names that are not :data:`RANKER_INPUTS`.
+        RankerError: ``x`` without :data:`RANK_FEATURES`' columns.
+    """
+    cols = feature_columns(names)
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != len(RANK_FEATURES):
+        raise RankerError(f"ranker_inputs: x must be (N, {len(RANK_FEATURES)}) rank features, got {x.shape}")
+    if np.all(cols < len(RANK_FEATURES)):
+        return x[:, cols]
+    return np.hstack([x, image_relative_features(x, group)])[:, cols]
 
 
 class GraspRanker(nn.Module):
-    """``P(success)`` of a grasp from its :data:`RANK_FEATURES`: standardisation (the training set's
+    """``P(success)`` of a grasp from its :data:`RANKER_INPUTS`: standardisation (the training set's
     mean and std, buffers) then an MLP ``F -> hidden -> hidden -> 1`` (ReLU); :meth:`forward` gives
-    logits, :meth:`probability` the sigmoid as numpy float64.
+    logits, :meth:`probability` the sigmoid as numpy float64 (of its inputs), :meth:`score_image`
+    the same from one image's :func:`rank_features` rows (what the pipeline calls).
 
     Args:
-        features: the feature names it reads, in its column order: distinct names of
-            :data:`RANK_FEATURES` (all of them or a subset, e.g. an ablation without some);
-            :attr:`columns` picks them from :func:`rank_features`' output.
+        features: the inputs it reads, in its column order: distinct names of :data:`RANKER_INPUTS`
+            (e.g. :data:`RANK_FEATURES`, a subset of them for an ablation, or with their
+            image-relative twins); :attr:`columns` are their indices in :data:`RANKER_INPUTS`.
         hidden: width of the hidden layers.
 
     Raises:
         ConfigError: an unknown or repeated feature name, or a bad ``hidden``.
     """
+
+    kind: ClassVar[str] = "mlp"
 
     def __init__(self, features: Sequence[str] = RANK_FEATURES, hidden: int = 32) -> None:
         super().__init__()
@@ -271,6 +364,147 @@ class GraspRanker(nn.Module):
         if len(x) == 0:
             return np.zeros(0)
         return torch.sigmoid(self(torch.as_tensor(x, dtype=torch.float64))).numpy()
+
+    def score_image(self, x: np.ndarray) -> np.ndarray:
+        """``(N,)`` ``P(success)`` of one image's grasps from their :func:`rank_features` rows ``(N, F)``."""
+        return self.probability(ranker_inputs(x, self.features))
+
+
+class TreeRanker:
+    """``P(success)`` of a grasp from its :data:`RANKER_INPUTS` by gradient-boosted regression trees:
+    ``sigmoid(baseline + sum_t value_t(leaf_t(x)))``, evaluated in numpy (no scikit-learn at
+    inference; :func:`fit_tree_ranker` trains one with scikit-learn's
+    ``HistGradientBoostingClassifier`` and converts it).
+
+    The ``T`` trees are padded to ``M`` nodes each; node ``j`` of tree ``t`` sends ``x`` to
+    ``left[t, j]`` if ``x[feature[t, j]] <= threshold[t, j]``, else to ``right[t, j]`` (scikit-learn's
+    rule for values that are not missing; rank features are never NaN). A leaf (and a padding node)
+    points to itself and carries ``value[t, j]``; ``depth`` steps from the roots reach every leaf.
+    Every tree is traversed at once for all grasps: ``depth`` vectorised gathers of ``(T, N)``.
+
+    Args:
+        features: the inputs it reads (distinct names of :data:`RANKER_INPUTS`), in column order.
+        feature, threshold, left, right, value: ``(T, M)`` node arrays (int64, float64, int64,
+            int64, float64).
+        baseline: the raw score before the trees (log-odds of the prior).
+
+    Raises:
+        RankerError: arrays of other shapes or dtypes, child indices out of range or not after
+            their parent (a tree must be acyclic), a split on a column the ranker does not read,
+            non-finite values.
+    """
+
+    kind: ClassVar[str] = "trees"
+    ARRAYS: ClassVar[tuple[str, ...]] = ("feature", "threshold", "left", "right", "value")
+
+    def __init__(self, features: Sequence[str], feature: np.ndarray, threshold: np.ndarray, left: np.ndarray,
+                 right: np.ndarray, value: np.ndarray, baseline: float) -> None:  # fmt: skip
+        self.features = tuple(str(f) for f in features)
+        try:
+            self.columns = feature_columns(self.features)
+        except ConfigError as exc:
+            raise RankerError(str(exc)) from exc
+        arrays = {"feature": feature, "threshold": threshold, "left": left, "right": right, "value": value}
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        shape = arrays["feature"].shape
+        if len(shape) != 2 or shape[1] < 1 or any(a.shape != shape for a in arrays.values()):
+            raise RankerError(f"TreeRanker: node arrays must share one (T, M) shape, got "
+                              f"{ {k: a.shape for k, a in arrays.items()} }")  # fmt: skip
+        for k in ("feature", "left", "right"):
+            if not np.issubdtype(arrays[k].dtype, np.integer):
+                raise RankerError(f"TreeRanker: {k} must be integers, got {arrays[k].dtype}")
+        self.feature = arrays["feature"].astype(np.int64)
+        self.left = arrays["left"].astype(np.int64)
+        self.right = arrays["right"].astype(np.int64)
+        self.threshold = arrays["threshold"].astype(np.float64)
+        self.value = arrays["value"].astype(np.float64)
+        self.baseline = float(baseline)
+        T, M = shape
+        node = np.arange(M)[None, :]
+        leaf = (self.left == node) & (self.right == node)
+        split = ~leaf
+        if np.any((self.left < 0) | (self.left >= M) | (self.right < 0) | (self.right >= M)):
+            raise RankerError("TreeRanker: child index out of range")
+        if np.any(split & ((self.left <= node) | (self.right <= node))):
+            raise RankerError("TreeRanker: a split's children must come after it (acyclic trees)")
+        if np.any(split & ((self.feature < 0) | (self.feature >= len(self.features)))):
+            raise RankerError(f"TreeRanker: a split reads a column outside the ranker's {len(self.features)} inputs")
+        if not (np.all(np.isfinite(self.threshold[split])) and np.all(np.isfinite(self.value))
+                and math.isfinite(self.baseline)):  # fmt: skip
+            raise RankerError("TreeRanker: non-finite thresholds, values or baseline")
+        self.feature = np.where(split, self.feature, 0)
+        # depth: the longest root-to-leaf path (children come after parents, so one forward pass)
+        level = np.zeros((T, M), dtype=np.int64)
+        for j in range(M):
+            s = split[:, j]
+            for child in (self.left[:, j], self.right[:, j]):
+                rows = np.flatnonzero(s)
+                level[rows, child[rows]] = np.maximum(level[rows, child[rows]], level[rows, j] + 1)
+        self.depth = int(level.max(initial=0))
+
+    def decision(self, x: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """``(N,)`` raw scores (log-odds) of inputs ``x (N, len(features))``."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != len(self.features):
+            raise ConfigError(f"TreeRanker: expected (N, {len(self.features)}) inputs, got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise RankerError("TreeRanker: non-finite inputs")
+        T = self.feature.shape[0]
+        t = np.arange(T)[:, None]
+        out = np.empty(len(x))
+        for a in range(0, len(x), chunk):
+            xc = x[a : a + chunk]
+            rows = np.arange(len(xc))[None, :]
+            node = np.zeros((T, len(xc)), dtype=np.int64)
+            for _ in range(self.depth):
+                go_left = xc[rows, self.feature[t, node]] <= self.threshold[t, node]
+                node = np.where(go_left, self.left[t, node], self.right[t, node])
+            out[a : a + chunk] = self.baseline + self.value[t, node].sum(axis=0)
+        return out
+
+    def probability(self, x: np.ndarray) -> np.ndarray:
+        """``(N,)`` ``P(success)`` in ``[0, 1]`` of inputs ``x (N, len(features))``."""
+        z = self.decision(x)
+        return np.exp(-np.logaddexp(0.0, -z))  # sigmoid, without overflow
+
+    def score_image(self, x: np.ndarray) -> np.ndarray:
+        """``(N,)`` ``P(success)`` of one image's grasps from their :func:`rank_features` rows ``(N, F)``."""
+        return self.probability(ranker_inputs(x, self.features))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The node arrays and ``baseline`` (shape ``(1,)``), as saved."""
+        d = {k: getattr(self, k) for k in self.ARRAYS}
+        d["baseline"] = np.array([self.baseline])
+        return d
+
+    @classmethod
+    def from_sklearn(cls, model: Any, features: Sequence[str]) -> TreeRanker:
+        """Convert a fitted binary ``sklearn.ensemble.HistGradientBoostingClassifier`` without
+        categorical features (its trees' node records; checked against its ``decision_function`` by
+        the tests)."""
+        predictors = [p for it in model._predictors for p in it]
+        if getattr(model, "n_trees_per_iteration_", 1) != 1:
+            raise RankerError("TreeRanker.from_sklearn: a binary classifier is needed")
+        M = max(len(p.nodes) for p in predictors)
+        T = len(predictors)
+        feature = np.zeros((T, M), np.int64)
+        threshold = np.zeros((T, M))
+        value = np.zeros((T, M))
+        left = np.tile(np.arange(M), (T, 1))
+        right = left.copy()
+        for t, p in enumerate(predictors):
+            nd = p.nodes
+            if np.any(nd["is_categorical"]):
+                raise RankerError("TreeRanker.from_sklearn: categorical splits are not supported")
+            m = len(nd)
+            split = ~nd["is_leaf"].astype(bool)
+            feature[t, :m] = np.where(split, nd["feature_idx"], 0)
+            threshold[t, :m] = np.where(split, nd["num_threshold"], 0.0)
+            value[t, :m] = np.where(split, 0.0, nd["value"])
+            left[t, :m] = np.where(split, nd["left"], np.arange(m))
+            right[t, :m] = np.where(split, nd["right"], np.arange(m))
+        baseline = float(np.asarray(model._baseline_prediction).reshape(-1)[0])
+        return cls(features, feature, threshold, left, right, value, baseline)
 
 
 def fit_ranker(
@@ -314,33 +548,82 @@ def fit_ranker(
     return model.eval()
 
 
+TREE_DEFAULTS: dict[str, Any] = {"max_iter": 300, "learning_rate": 0.05, "max_leaf_nodes": 31,
+                                 "min_samples_leaf": 50, "l2_regularization": 1.0}  # fmt: skip
+"""The shipped tree rankers' settings (:func:`fit_tree_ranker`; chosen on held-out library seeds,
+graspkit/assets/model/README.md)."""
+
+
+def fit_tree_ranker(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    features: Sequence[str],
+    seed: int = 0,
+    **settings: Any,
+) -> TreeRanker:
+    """Train a :class:`TreeRanker` on inputs ``x (N, len(features))`` and outcomes ``y (N,)`` (1 =
+    success): scikit-learn's ``HistGradientBoostingClassifier`` (binary log-loss, no early stopping,
+    so every fit runs ``max_iter`` rounds on all of ``x``), :data:`TREE_DEFAULTS` unless ``settings``
+    overrides them; deterministic for ``seed``.
+
+    Raises:
+        RankerError: shapes that disagree, non-finite inputs, outcomes of one class only.
+        ConfigError: a setting that is not one of :data:`TREE_DEFAULTS`.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y).reshape(-1).astype(np.int64)
+    if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(features):
+        raise RankerError(f"fit_tree_ranker: inputs {x.shape} and outcomes {y.shape} disagree ({len(features)} inputs)")
+    if not np.all(np.isfinite(x)):
+        raise RankerError("fit_tree_ranker: non-finite inputs")
+    if not (0 < y.sum() < len(y)):
+        raise RankerError(f"fit_tree_ranker: need successes and failures, got {int(y.sum())} of {len(y)}")
+    unknown = sorted(set(settings) - set(TREE_DEFAULTS))
+    if unknown:
+        raise ConfigError(f"fit_tree_ranker: unknown settings {unknown}; expected {sorted(TREE_DEFAULTS)}")
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    model = HistGradientBoostingClassifier(**{**TREE_DEFAULTS, **settings}, early_stopping=False, random_state=seed)
+    model.fit(x, y)
+    return TreeRanker.from_sklearn(model, features)
+
+
 # --------------------------------------------------------------------------------------------- files
 
 
-def save_ranker(model: GraspRanker, directory: str | os.PathLike, info: Mapping[str, Any] | None = None) -> Path:
-    """Write ``ranker.safetensors`` and ``ranker.json`` (features, width, sha256 of the weights,
-    ``info``) into ``directory`` (created), each atomically; returns the directory."""
-    from safetensors.torch import save
-
+def save_ranker(model: GraspRanker | TreeRanker, directory: str | os.PathLike,
+                info: Mapping[str, Any] | None = None) -> Path:  # fmt: skip
+    """Write ``ranker.safetensors`` and ``ranker.json`` (kind, inputs, the MLP's width or the trees'
+    count, sha256 of the weights, ``info``) into ``directory`` (created), each atomically; returns
+    the directory."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    data = save({k: v.contiguous() for k, v in model.state_dict().items()})
-    doc = {"format": FORMAT, "version": VERSION, "features": list(model.features), "hidden": model.hidden,
-           "weights_sha256": sha256_hex(data), "info": dict(info or {})}  # fmt: skip
+    doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "kind": model.kind, "features": list(model.features)}
+    if isinstance(model, TreeRanker):
+        from safetensors.numpy import save as save_np
+
+        data = save_np({k: np.ascontiguousarray(v) for k, v in model.arrays().items()})
+        doc["trees"] = int(model.feature.shape[0])
+    else:
+        from safetensors.torch import save
+
+        data = save({k: v.contiguous() for k, v in model.state_dict().items()})
+        doc["hidden"] = model.hidden
+    doc.update({"weights_sha256": sha256_hex(data), "info": dict(info or {})})
     atomic_write_bytes(d / "ranker.safetensors", data)
     atomic_write_bytes(d / "ranker.json", json.dumps(doc, indent=2, sort_keys=True).encode())
     return d
 
 
-def load_ranker(directory: str | os.PathLike) -> GraspRanker:
-    """The ranker saved in ``directory`` (:func:`save_ranker`), its weights' sha256 checked.
+def load_ranker(directory: str | os.PathLike) -> GraspRanker | TreeRanker:
+    """The ranker saved in ``directory`` (:func:`save_ranker`; a file without ``kind`` is an MLP, as
+    every ranker before the trees), its weights' sha256 checked.
 
     Raises:
-        RankerError: missing or unreadable files, another format, a digest mismatch, or features
-            that are not names of :data:`RANK_FEATURES`.
+        RankerError: missing or unreadable files, another format or kind, a digest mismatch,
+            inputs that are not names of :data:`RANKER_INPUTS`, malformed trees.
     """
-    from safetensors.torch import load
-
     d = Path(directory)
     try:
         doc = json.loads((d / "ranker.json").read_text())
@@ -351,6 +634,25 @@ def load_ranker(directory: str | os.PathLike) -> GraspRanker:
         raise RankerError(f"{d / 'ranker.json'}: not a {FORMAT} version {VERSION} file")
     if sha256_hex(data) != doc.get("weights_sha256"):
         raise RankerError(f"{d / 'ranker.safetensors'}: sha256 does not match ranker.json")
+    kind = doc.get("kind", GraspRanker.kind)
+    if kind == TreeRanker.kind:
+        from safetensors.numpy import load as load_np
+
+        try:
+            arrays = load_np(data)
+            missing = [k for k in (*TreeRanker.ARRAYS, "baseline") if k not in arrays]
+            if missing:
+                raise RankerError(f"{d / 'ranker.safetensors'}: arrays {missing} missing")
+            return TreeRanker(doc["features"], *(arrays[k] for k in TreeRanker.ARRAYS),
+                              baseline=float(arrays["baseline"].reshape(-1)[0]))  # fmt: skip
+        except RankerError as exc:
+            raise RankerError(f"{d}: {exc}") from exc
+        except (KeyError, ValueError, IndexError) as exc:
+            raise RankerError(f"{d / 'ranker.safetensors'}: {exc}") from exc
+    if kind != GraspRanker.kind:
+        raise RankerError(f"{d / 'ranker.json'}: unknown ranker kind {kind!r}; expected 'mlp' or 'trees'")
+    from safetensors.torch import load
+
     try:
         model = GraspRanker(doc["features"], hidden=int(doc["hidden"]))
     except ConfigError as exc:
@@ -401,13 +703,19 @@ def load_rank_data(paths: Sequence[str | os.PathLike]) -> tuple[np.ndarray, np.n
 
 def top_k_success(prob: np.ndarray, y: np.ndarray, group: np.ndarray, k: int = 5) -> float:
     """Mean over groups of the success rate of the ``k`` highest-``prob`` grasps (a group with fewer
-    counts its missing grasps as failures, as the protocol does)."""
-    rates = []
-    for g in np.unique(group):
-        m = group == g
-        order = np.argsort(-prob[m], kind="stable")[:k]
-        rates.append(float(y[m][order].sum()) / k)
-    return float(np.mean(rates)) if rates else 0.0
+    counts its missing grasps as failures, as the protocol does; equal ``prob`` keep their row
+    order). Vectorised: one ``lexsort``."""
+    prob, y, group = np.asarray(prob, np.float64), np.asarray(y, np.float64), np.asarray(group).reshape(-1)
+    if len(group) == 0:
+        return 0.0
+    order = np.lexsort((np.arange(len(group)), -prob, group))
+    gs = group[order]
+    start = np.r_[True, gs[1:] != gs[:-1]]
+    first = np.maximum.accumulate(np.where(start, np.arange(len(gs)), 0))
+    top = (np.arange(len(gs)) - first) < k
+    _, inv = np.unique(gs, return_inverse=True)
+    hits = np.bincount(inv, weights=y[order] * top)
+    return float(np.mean(hits / k))
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
@@ -421,30 +729,42 @@ def _main(argv: Sequence[str] | None = None) -> int:
     fit = sub.add_parser("fit", help="train and write <out>/ranker.{json,safetensors}")
     fit.add_argument("data", nargs="+")
     fit.add_argument("--out", required=True, help="a model directory (the ranker goes to its ranker/ folder)")
-    fit.add_argument("--hidden", type=int, default=32)
-    fit.add_argument("--epochs", type=int, default=1000)
+    fit.add_argument("--model", choices=("trees", "mlp"), default="trees",
+                     help="gradient-boosted trees (TreeRanker, the shipped kind) or the MLP (GraspRanker)")  # fmt: skip
+    fit.add_argument("--inputs", choices=("relative", "base"), default="relative",
+                     help="the rank features and their image-relative twins, or the rank features alone")  # fmt: skip
+    fit.add_argument("--hidden", type=int, default=32, help="MLP width")
+    fit.add_argument("--epochs", type=int, default=1000, help="MLP epochs (full batch)")
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--test", nargs="*", default=[], help="rank-data files only reported on (e.g. other seeds)")
-    fit.add_argument("--drop", default="", help="comma-separated features the ranker does not read (an ablation)")
+    fit.add_argument("--drop", default="", help="comma-separated features the ranker does not read, with their twins")
     args = ap.parse_args(argv)
     drop = [f for f in args.drop.split(",") if f]
     unknown = [f for f in drop if f not in RANK_FEATURES]
     if unknown:
         raise ConfigError(f"--drop: unknown features {unknown}; expected names of {list(RANK_FEATURES)}")
-    names = [f for f in RANK_FEATURES if f not in drop]
-    cols = feature_columns(names)
+    base = [f for f in RANK_FEATURES if f not in drop]
+    names = base + ([f"{f}_{k}" for k in RELATIVE_KINDS for f in base] if args.inputs == "relative" else [])
     x, y, g = load_rank_data(args.data)
     groups = np.unique(g)
-    model = fit_ranker(x[:, cols], y, hidden=args.hidden, epochs=args.epochs, seed=args.seed, features=names)
+    xi = ranker_inputs(x, names, g)
+    model: GraspRanker | TreeRanker
+    if args.model == "trees":
+        model = fit_tree_ranker(xi, y, features=names, seed=args.seed)
+        settings: dict[str, Any] = dict(TREE_DEFAULTS)
+    else:
+        model = fit_ranker(xi, y, hidden=args.hidden, epochs=args.epochs, seed=args.seed, features=names)
+        settings = {"hidden": args.hidden, "epochs": args.epochs}
     if args.test:
         xt, yt, gt = load_rank_data(args.test)
-        p = model.probability(xt[:, cols])
+        p = model.probability(ranker_inputs(xt, names, gt))
         print(f"test files ({len(np.unique(gt))} images): top-5 success by detection score "
               f"{100 * top_k_success(xt[:, 0], yt, gt):.1f} %, by the ranker {100 * top_k_success(p, yt, gt):.1f} %, "
               f"best possible {100 * top_k_success(yt.astype(float), yt, gt):.1f} %")  # fmt: skip
     out = save_ranker(model, Path(args.out) / RANKER_DIR,
                       {"data": [str(d) for d in args.data], "n": len(y), "successes": int(y.sum()),
-                       "epochs": args.epochs, "seed": args.seed, "dropped": drop})  # fmt: skip
+                       "model": args.model, "inputs": args.inputs, "settings": settings, "seed": args.seed,
+                       "dropped": drop})  # fmt: skip
     print(f"wrote {out} ({len(y)} grasps, {int(y.sum())} successes, {len(groups)} images)")
     return 0
 
