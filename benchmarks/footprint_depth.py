@@ -1,0 +1,180 @@
+"""Contact depth from the object's footprint on the known table: how good a geometric cue would be.
+
+A robot that knows ``T_base_from_cam`` and the table plane knows the 3-D point of every table pixel.
+An object standing on the table touches it at its foot, and for an upright object the points of
+its silhouette above a foot pixel lie on the vertical line through that foot point. So a contact
+``P1`` on such a silhouette has a depth that follows from where the object's mask, followed down
+the image from the keypoint, meets the table:
+
+1. the image direction of "down" at pixel ``p`` points away from the vertical vanishing point
+   ``v ~ K R^T up`` (``R`` the camera-to-base rotation; exact and depth-free; straight down the
+   image rows where the vertical vanishes at infinity);
+2. walk from ``p`` in that direction, pixel by pixel, while the pixels belong to the object (gaps
+   up to ``--gap`` px are bridged); the last one is the foot pixel ``f``;
+3. ``F`` = the ray of ``f`` met with the table plane; ``P1`` = the point of the keypoint's ray
+   closest to the vertical line ``F + h up`` (least squares in ``t, h``; exact when consistent); its
+   camera z is the estimate.
+
+The object's mask is either the ground truth (``instance == the keypoint's object``: the cue's
+ceiling) or, with ``--checkpoint``, the pipeline's own: pixels where its dense depth map stands more
+than ``--min-height`` above the table plane (what a pipeline has at inference). Printed: the signed
+error (positive = too deep) median, the MAE, the shares within 1 and 2 cm, for the footprint
+estimates and, with a checkpoint, for the pipeline's own contact depth at the same keypoints.
+
+    python benchmarks/footprint_depth.py data/up_test --checkpoint bundled_no_normals
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+
+def down_directions(uv: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` unit image directions of "down" (towards the table along the vertical) at pixels ``uv``."""
+    v = K @ (T[:3, :3].T @ up)  # homogeneous vanishing point of the vertical (camera frame)
+    if abs(v[2]) < 1e-12:  # vanishing at infinity: every vertical line is parallel to (v0, v1)
+        d = -np.tile(v[:2], (len(uv), 1))
+    else:
+        d = uv - v[:2] / v[2]  # away from the vanishing point of "up" ...
+        if v[2] < 0:  # ... unless that point is behind the camera (then it is the image of "down")
+            d = -d
+    return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+
+
+def foot_pixels(uv: np.ndarray, down: np.ndarray, masks: np.ndarray, gap: int, max_steps: int = 400) -> np.ndarray:
+    """``(N, 2)`` the last pixel of each walk from ``uv`` along ``down`` inside its mask ``masks (N, H, W)``
+    (NaN where the walk starts outside its mask)."""
+    n, H, W = masks.shape
+    steps = np.arange(max_steps)
+    pu = uv[:, :1] + down[:, :1] * steps
+    pv = uv[:, 1:] + down[:, 1:] * steps
+    ui, vi = np.round(pu).astype(int), np.round(pv).astype(int)
+    inside = (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
+    on = inside & masks[np.arange(n)[:, None], np.clip(vi, 0, H - 1), np.clip(ui, 0, W - 1)]
+    out = np.full((n, 2), np.nan)
+    for k in range(n):  # a benchmark, not a hot path: one walk per labelled keypoint
+        s = np.flatnonzero(on[k])
+        if not len(s) or s[0] > gap:
+            continue
+        breaks = np.flatnonzero(np.diff(s) > gap + 1)
+        last = s[breaks[0]] if len(breaks) else s[-1]
+        out[k] = pu[k, last], pv[k, last]
+    return out
+
+
+def footprint_depth(uv: np.ndarray, foot: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray,
+                    height: float = 0.0) -> np.ndarray:  # fmt: skip
+    """``(N,)`` camera z of the point of each keypoint's ray nearest the vertical line through its
+    foot pixel's table point (NaN where the foot is NaN or its ray misses the table)."""
+    Kinv = np.linalg.inv(K)
+    R, c = T[:3, :3], T[:3, 3]
+
+    def rays(px: np.ndarray) -> np.ndarray:
+        return (np.c_[px, np.ones(len(px))] @ Kinv.T) @ R.T  # base frame, camera z = 1
+
+    rf = rays(np.nan_to_num(foot))
+    denom = rf @ up
+    tf = np.where(np.abs(denom) > 1e-12, (height - c @ up) / np.where(np.abs(denom) > 1e-12, denom, 1.0), np.nan)
+    tf = np.where(tf > 0, tf, np.nan)
+    F = c + tf[:, None] * rf
+    r = rays(uv)
+    # min |c + t r - F - h up|^2 over (t, h)
+    a11, a12, a22 = np.sum(r * r, axis=1), -(r @ up), float(up @ up)
+    b1, b2 = np.sum((F - c) * r, axis=1), -((F - c) @ up)
+    t = (b1 * a22 - a12 * b2) / (a11 * a22 - a12**2)
+    return np.where(np.isnan(foot[:, 0]), np.nan, t)
+
+
+def summary(err: np.ndarray, total: int) -> str:
+    e = err[np.isfinite(err)]
+    if not len(e):
+        return f"- | - | - | - | 0 of {total}"
+    return (f"{np.median(e) * 100:+.2f} | {np.mean(np.abs(e)) * 100:.2f} | {np.mean(np.abs(e) < 0.01):.3f} | "
+            f"{np.mean(np.abs(e) < 0.02):.3f} | {len(e)} of {total}")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", help="dataset root (graspkit generate's output_dir)")
+    ap.add_argument("--checkpoint", default=None, help="a pipeline directory, or bundled / bundled_no_normals")
+    ap.add_argument("--images", type=int, default=24, help="images, evenly spaced over the dataset")
+    ap.add_argument("--gap", type=int, default=2, help="mask gaps (px) a walk bridges")
+    ap.add_argument("--min-height", type=float, default=0.01, help="m above the table: the predicted mask")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from graspkit.bundled import resolve_checkpoint
+    from graspkit.components.dense import plane_depth_at_keypoints
+    from graspkit.data.dataset import GraspSceneDataset, collate_grasp_scenes
+
+    pipe = None
+    if args.checkpoint:
+        from graspkit.pipeline.checkpoint import load_pipeline
+
+        pipe = load_pipeline(resolve_checkpoint(args.checkpoint)).eval()
+    ds = GraspSceneDataset(args.root, representation=pipe.representation if pipe else "monograsp")
+    up = np.array([0.0, 0.0, 1.0])
+    rows: dict[str, list[np.ndarray]] = {}
+    for i in range(0, len(ds), max(1, len(ds) // args.images))[: args.images]:
+        item = ds[i]
+        uv = item["keypoints"].numpy().astype(np.float64)
+        if not len(uv):
+            continue
+        d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)
+        inst = item["instance"].numpy().reshape(item["instance"].shape[-2:])
+        H, W = inst.shape
+        K = item["K"].numpy().astype(np.float64)
+        T = item["T_base_from_cam"].numpy().astype(np.float64)
+        down = down_directions(uv, K, T, up)
+        # the keypoint's object: the instance at its pixel, else the nearest object pixel within 3 px
+        ui = np.clip(np.round(uv[:, 0]).astype(int), 0, W - 1)
+        vi = np.clip(np.round(uv[:, 1]).astype(int), 0, H - 1)
+        obj = inst[vi, ui].copy()
+        offs = [(du, dv) for r in range(1, 4) for du in range(-r, r + 1) for dv in range(-r, r + 1)]
+        for k in np.flatnonzero(obj == 0):
+            for du, dv in offs:
+                o = inst[np.clip(vi[k] + dv, 0, H - 1), np.clip(ui[k] + du, 0, W - 1)]
+                if o > 0:
+                    obj[k] = o
+                    break
+        gt_masks = (inst[None] == obj[:, None, None]) & (obj[:, None, None] > 0)
+        est = footprint_depth(uv, foot_pixels(uv, down, gt_masks, args.gap), K, T, up)
+        rows.setdefault("footprint, ground-truth mask", []).append(est - d_true)
+        if pipe is not None:
+            batch = collate_grasp_scenes([item])
+            kps = batch["keypoints"][batch["keypoint_mask"]]
+            idx = torch.zeros(len(kps), dtype=torch.long)
+            with torch.no_grad():
+                fields, _ = pipe.keypoint_fields(batch, kps, idx)
+                rows.setdefault(f"{args.checkpoint}: its contact depth", []).append(
+                    fields["d"].reshape(-1).double().numpy() - d_true
+                )
+                out = pipe.dense_maps(batch, pipe.normal_maps(batch))
+                vs, us = np.mgrid[0:H, 0:W]
+                px = torch.as_tensor(np.stack([us.ravel(), vs.ravel()], axis=1), dtype=torch.float32)
+                pidx = torch.zeros(len(px), dtype=torch.long)
+                at = plane_depth_at_keypoints(batch, px, pidx, height=pipe.table_height)
+                name = pipe.head.depth_fields[0]
+                depth = pipe.head.at_pixels({name: out[name]}, px, pidx, at, fields=(name,))[name]
+            depth = depth.double().numpy().reshape(H, W)
+            plane = at.double().numpy().reshape(H, W)
+            # height above the table of each pixel's predicted point: along its ray, (1 - depth/plane) of the camera's
+            cam_h = float(T[:3, 3] @ up)
+            pred_mask = (plane > 0) & ((1.0 - depth / np.where(plane > 0, plane, 1.0)) * cam_h > args.min_height)
+            est = footprint_depth(uv, foot_pixels(uv, down, np.broadcast_to(pred_mask, (len(uv), H, W)), args.gap),
+                                  K, T, up)  # fmt: skip
+            rows.setdefault("footprint, predicted mask", []).append(est - d_true)
+    n = sum(len(e) for e in next(iter(rows.values())))
+    print(f"{args.root}: {n} labelled keypoints")
+    print("| contact depth | median error (cm) | MAE (cm) | within 1 cm | within 2 cm | keypoints |")
+    print("|---|---|---|---|---|---|")
+    for name, errs in rows.items():
+        print(f"| {name} | {summary(np.concatenate(errs), n)} |")
+
+
+if __name__ == "__main__":
+    main()

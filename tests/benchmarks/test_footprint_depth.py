@@ -1,0 +1,60 @@
+"""benchmarks/footprint_depth.py's geometry: the vertical's image direction and the depth from a foot point."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from graspkit.testing import tabletop_context
+
+_spec = importlib.util.spec_from_file_location(
+    "footprint_depth", Path(__file__).resolve().parents[2] / "benchmarks" / "footprint_depth.py"
+)
+fp = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fp)
+
+
+def _camera(eye):
+    ctx = tabletop_context(eye=eye)
+    K = np.array([[ctx.intrinsics.fx, 0, ctx.intrinsics.cx], [0, ctx.intrinsics.fy, ctx.intrinsics.cy], [0, 0, 1.0]])
+    return K, np.asarray(ctx.T_base_from_cam, dtype=np.float64)
+
+
+def _project(K, T, X):
+    cam = (X - T[:3, 3]) @ T[:3, :3]  # base -> camera
+    return (cam @ K.T)[:, :2] / cam[:, 2:], cam[:, 2]
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-0.15, 0.15), st.floats(-0.15, 0.15), st.floats(0.01, 0.2), st.floats(0.3, 0.7))
+def test_the_depth_of_a_point_above_its_foot_is_recovered_exactly(x, y, h, eye_z):
+    """A point P1 = F + h up above a table point F: from P1's pixel and F's pixel the estimate is
+    P1's camera z, and the image direction from P1's pixel towards F's is the computed "down"."""
+    K, T = _camera((0.0, -0.45, eye_z))
+    up = np.array([0.0, 0.0, 1.0])
+    F = np.array([[x, y, 0.0]])
+    P1 = F + h * up
+    uv, z = _project(K, T, P1)
+    foot, _ = _project(K, T, F)
+    np.testing.assert_allclose(fp.footprint_depth(uv, foot, K, T, up), z, rtol=1e-9)
+    d = (foot - uv) / np.linalg.norm(foot - uv)
+    np.testing.assert_allclose(fp.down_directions(uv, K, T, up), d, atol=1e-9)
+
+
+def test_a_walk_stops_at_the_masks_last_pixel_and_refuses_a_start_outside():
+    """A 20 x 10 mask column 3..12 below a keypoint at (5, 3), walking straight down: the foot is
+    (5, 12); a keypoint 4 px off the mask gives NaN; a 2 px gap in the mask is bridged with
+    gap=2 and ends the walk with gap=1."""
+    mask = np.zeros((1, 20, 10), dtype=bool)
+    mask[0, 3:13, 5] = True
+    down = np.array([[0.0, 1.0]])
+    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, mask, gap=2), [[5, 12]])
+    assert np.isnan(fp.foot_pixels(np.array([[5.0, -4.0]]), down, mask, gap=2)).all()
+    gapped = mask.copy()
+    gapped[0, 15:18, 5] = True  # rows 13, 14 empty: bridged with gap 2
+    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=2), [[5, 17]])
+    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=1), [[5, 12]])
