@@ -383,6 +383,9 @@ class LearnedNormalSource(NormalSource):
 
     consumes: ClassVar[tuple[str, ...]] = ("image",)
     trainable: ClassVar[bool] = True
+    loss_options: ClassVar[tuple[str, ...]] = ("cos_skip", "object_weight")
+    """Options that shape only the training loss: ``train.init.normal_source`` carries a network
+    across them (fine-tuning with another object weight starts from the same weights)."""
 
     def __init__(
         self,

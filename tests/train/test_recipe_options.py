@@ -298,3 +298,35 @@ def test_training_reads_a_list_of_roots(tiny_config, tiny_root, tmp_path):
     assert len(train) == 2 * len(test) and train.roots == (tiny_root, copy)
     with pytest.raises(ConfigError, match="more than once"):
         _datasets(tiny_config(None, f"data.train=[{tiny_root},{tiny_root}]"), pipe_rep)
+
+
+def test_a_normal_network_transfers_across_its_loss_options(tmp_path):
+    """The bundled normal network (object_weight 4) initialises one built with object_weight 20 and
+    another cos_skip: those options shape only the loss; another backbone does not take the weights."""
+    import copy
+
+    from graspkit.bundled import bundled_model_dir
+    from graspkit.components.normals import LearnedNormalSource
+    from graspkit.pipeline import GraspPipeline
+    from graspkit.pipeline.checkpoint import read_config
+    from graspkit.pipeline.pipeline import PipelineConfig
+
+    assert set(LearnedNormalSource.loss_options) == {"object_weight", "cos_skip"}
+    src = bundled_model_dir("model")
+    doc = read_config(src)["pipeline"]
+    assert doc["normal_source"]["options"]["object_weight"] == 4.0
+    tuned = copy.deepcopy(doc)
+    tuned["normal_source"]["options"].update(object_weight=20.0, cos_skip=0.99)
+    pipe = GraspPipeline.from_config(PipelineConfig.model_validate(tuned))
+    load_component_weights(pipe, "normal_source", src, expected=tuned["normal_source"])
+    assert pipe.normal_source.object_weight == 20.0
+    from safetensors.torch import load_file
+
+    saved = load_file(str(src / "weights.safetensors"))
+    assert all(torch.equal(v.half(), saved[f"normal_source.{k}"]) for k, v in pipe.normal_source.state_dict().items()
+               if f"normal_source.{k}" in saved and saved[f"normal_source.{k}"].dtype == torch.float16)  # fmt: skip
+    other = copy.deepcopy(doc)
+    other["normal_source"]["options"]["backbone"] = "resnet18"
+    with pytest.raises(CheckpointConfigError, match="do not transfer"):
+        load_component_weights(GraspPipeline.from_config(PipelineConfig.model_validate(other)), "normal_source", src,
+                               expected=other["normal_source"])  # fmt: skip
