@@ -507,6 +507,23 @@ class TreeRanker:
         return cls(features, feature, threshold, left, right, value, baseline)
 
 
+def _training_data(x: np.ndarray, y: np.ndarray, features: Sequence[str], who: str) -> tuple[np.ndarray, np.ndarray]:
+    """``x (N, len(features))`` float64 and ``y (N,)`` int64 outcomes of a ranker fit, checked.
+
+    Raises:
+        RankerError: shapes that disagree, non-finite inputs, or outcomes of one class only.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y).reshape(-1).astype(np.int64)
+    if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(features):
+        raise RankerError(f"{who}: inputs {x.shape} and outcomes {y.shape} disagree ({len(features)} inputs)")
+    if not np.all(np.isfinite(x)):
+        raise RankerError(f"{who}: non-finite inputs")
+    if not (0 < y.sum() < len(y)):
+        raise RankerError(f"{who}: need successes and failures, got {int(y.sum())} of {len(y)}")
+    return x, y
+
+
 def fit_ranker(
     x: np.ndarray,
     y: np.ndarray,
@@ -524,14 +541,8 @@ def fit_ranker(
     Raises:
         RankerError: shapes that disagree, non-finite features, or outcomes of one class only.
     """
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64).reshape(-1)
-    if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(features):
-        raise RankerError(f"fit_ranker: features {x.shape} and outcomes {y.shape} disagree ({len(features)} features)")
-    if not np.all(np.isfinite(x)):
-        raise RankerError("fit_ranker: non-finite features")
-    if not (0 < y.sum() < len(y)):
-        raise RankerError(f"fit_ranker: need successes and failures, got {int(y.sum())} of {len(y)}")
+    x, y = _training_data(x, y, features, "fit_ranker")
+    y = y.astype(np.float64)
     torch.manual_seed(seed)
     model = GraspRanker(features, hidden=hidden)
     model.mean.copy_(torch.as_tensor(x.mean(axis=0)))
@@ -571,14 +582,7 @@ def fit_tree_ranker(
         RankerError: shapes that disagree, non-finite inputs, outcomes of one class only.
         ConfigError: a setting that is not one of :data:`TREE_DEFAULTS`.
     """
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y).reshape(-1).astype(np.int64)
-    if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(features):
-        raise RankerError(f"fit_tree_ranker: inputs {x.shape} and outcomes {y.shape} disagree ({len(features)} inputs)")
-    if not np.all(np.isfinite(x)):
-        raise RankerError("fit_tree_ranker: non-finite inputs")
-    if not (0 < y.sum() < len(y)):
-        raise RankerError(f"fit_tree_ranker: need successes and failures, got {int(y.sum())} of {len(y)}")
+    x, y = _training_data(x, y, features, "fit_tree_ranker")
     unknown = sorted(set(settings) - set(TREE_DEFAULTS))
     if unknown:
         raise ConfigError(f"fit_tree_ranker: unknown settings {unknown}; expected {sorted(TREE_DEFAULTS)}")
