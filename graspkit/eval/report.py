@@ -26,7 +26,7 @@ import csv
 import io
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -526,9 +526,23 @@ POSITION_KEY = ("object", "object_split", "style_split", "position")
 """The fields of a single-object record that name its cell (one object, style split and position)."""
 
 
-def _position_rates(doc: Mapping[str, Any], where: str) -> dict[tuple[Any, ...], float]:
+def _single_records(doc: Mapping[str, Any], where: str, materials: Collection[str] | None) -> list[Mapping[str, Any]]:
+    """The single-object records of ``doc``, those of ``materials`` only when given (each must occur)."""
+    records = list(doc.get("single") or ())
+    if materials is None:
+        return records
+    present = {r.get("material") for r in records}
+    missing = sorted(set(materials) - present)
+    if missing:
+        raise ParameterError(f"{where}: no single-object records of material {missing}; "
+                             f"it has {sorted(m for m in present if m is not None)}")  # fmt: skip
+    return [r for r in records if r.get("material") in set(materials)]
+
+
+def _position_rates(doc: Mapping[str, Any], where: str,
+                    materials: Collection[str] | None = None) -> dict[tuple[Any, ...], float]:  # fmt: skip
     rates: dict[tuple[Any, ...], float] = {}
-    for i, r in enumerate(doc.get("single") or ()):
+    for i, r in enumerate(_single_records(doc, where, materials)):
         key = tuple(r[k] for k in POSITION_KEY)
         if key in rates:
             raise ParameterError(f"{where}: single[{i}] repeats position {dict(zip(POSITION_KEY, key))}")
@@ -580,13 +594,15 @@ def paired_positions(
     n_bootstrap: int = 10_000,
     seed: int = 0,
     names: tuple[str, str] = ("a", "b"),
+    materials: Collection[str] | None = None,
 ) -> dict[str, Any]:
     """The single-object difference ``b - a`` of two ``results.json`` documents, paired by position.
 
     Two evaluate jobs of one protocol and seed meet the same scenes (object, pose, camera, style and
     render seed per cell), so their outcomes pair over the cells :data:`POSITION_KEY`. Each cell's
     rate is successes / trials (missing grasps are failed trials); the difference of the two rates
-    per cell is ``d_i``.
+    per cell is ``d_i``. ``materials`` (e.g. ``("transparent",)``) keeps only the cells of objects of
+    those material classes (a record's ``material``), in the pairing and in the pooled rates.
 
     Returns:
         ``{"n": cells, "mean_difference": mean d_i (fraction), "ci95": (lo, hi) paired bootstrap
@@ -595,10 +611,11 @@ def paired_positions(
         Wilcoxon signed-rank p over the non-zero d_i (``None`` when all are zero),
         "rate_a", "rate_b": the pooled rates}``.
     Raises:
-        ParameterError: a document without single-object records, a repeated position, or two
-            documents whose positions differ (they were not run on the same protocol and seed).
+        ParameterError: a document without single-object records, a repeated position, two
+            documents whose positions differ (they were not run on the same protocol and seed), or
+            a requested material a document has no record of.
     """
-    ra, rb = _position_rates(a, names[0]), _position_rates(b, names[1])
+    ra, rb = _position_rates(a, names[0], materials), _position_rates(b, names[1], materials)
     if ra.keys() != rb.keys():
         only_a, only_b = sorted(ra.keys() - rb.keys()), sorted(rb.keys() - ra.keys())
         raise ParameterError(
@@ -609,8 +626,8 @@ def paired_positions(
     keys = sorted(ra)
     summary = paired_differences([rb[k] - ra[k] for k in keys], n_bootstrap=n_bootstrap, seed=seed)
 
-    def pooled(doc: Mapping[str, Any]) -> float:
-        rs = doc["single"]
+    def pooled(doc: Mapping[str, Any], where: str) -> float:
+        rs = _single_records(doc, where, materials)
         return sum(int(r["successes"]) for r in rs) / sum(len(r["trials"]) for r in rs)
 
-    return {**summary, "rate_a": pooled(a), "rate_b": pooled(b)}
+    return {**summary, "rate_a": pooled(a, names[0]), "rate_b": pooled(b, names[1])}

@@ -322,3 +322,29 @@ def test_paired_differences_by_hand():
     assert paired_differences([0.0, 0.0])["wilcoxon_p"] is None
     with pytest.raises(ParameterError, match="no paired units"):
         paired_differences([])
+
+
+def test_paired_positions_by_material():
+    """``materials`` pairs only those classes' cells: the same as pairing documents that hold only
+    them; a class a document lacks is refused, naming the ones it has."""
+    from graspkit.core.errors import ParameterError
+    from graspkit.eval.report import paired_positions
+
+    def doc(successes):
+        d = _single_doc(successes)
+        for r, m in zip(d["single"], ["transparent", "normal", "transparent", "reflective"]):
+            r["material"] = m
+        return d
+
+    a, b = doc([0, 1, 2, 5]), doc([1, 1, 4, 3])
+    glass = paired_positions(a, b, n_bootstrap=500, materials=["transparent"])
+    only = paired_positions({"single": a["single"][0::2]}, {"single": b["single"][0::2]}, n_bootstrap=500)
+    # glass cells 0 and 2: d = (0.2, 0.4), mean 0.3, both better; pooled 2/10 -> 5/10
+    assert glass["n"] == 2 and glass["mean_difference"] == pytest.approx(0.3) and glass["better"] == 2
+    assert glass["rate_a"] == pytest.approx(0.2) and glass["rate_b"] == pytest.approx(0.5)
+    assert {k: glass[k] for k in ("n", "mean_difference", "rate_a", "rate_b")} == pytest.approx(
+        {k: only[k] for k in ("n", "mean_difference", "rate_a", "rate_b")})  # fmt: skip
+    both = paired_positions(a, b, n_bootstrap=500, materials=("normal", "reflective"))
+    assert both["n"] == 2 and both["mean_difference"] == pytest.approx(-0.2)
+    with pytest.raises(ParameterError, match=r"material \['metal'\].*\['normal', 'reflective', 'transparent'\]"):
+        paired_positions(a, b, materials=["metal"])
