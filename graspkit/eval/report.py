@@ -526,23 +526,25 @@ POSITION_KEY = ("object", "object_split", "style_split", "position")
 """The fields of a single-object record that name its cell (one object, style split and position)."""
 
 
-def _single_records(doc: Mapping[str, Any], where: str, materials: Collection[str] | None) -> list[Mapping[str, Any]]:
-    """The single-object records of ``doc``, those of ``materials`` only when given (each must occur)."""
-    records = list(doc.get("single") or ())
+def _single_records(doc: Mapping[str, Any], where: str,
+                    materials: Collection[str] | None) -> list[tuple[int, Mapping[str, Any]]]:  # fmt: skip
+    """``(index in doc["single"], record)`` of the single-object records of ``doc``, those of
+    ``materials`` only when given (each must occur)."""
+    records = list(enumerate(doc.get("single") or ()))
     if materials is None:
         return records
-    present = {r.get("material") for r in records}
-    missing = sorted(set(materials) - present)
+    wanted = set(materials)
+    present = {r.get("material") for _, r in records}
+    missing = sorted(wanted - present)
     if missing:
         raise ParameterError(f"{where}: no single-object records of material {missing}; "
                              f"it has {sorted(m for m in present if m is not None)}")  # fmt: skip
-    return [r for r in records if r.get("material") in set(materials)]
+    return [(i, r) for i, r in records if r.get("material") in wanted]
 
 
-def _position_rates(doc: Mapping[str, Any], where: str,
-                    materials: Collection[str] | None = None) -> dict[tuple[Any, ...], float]:  # fmt: skip
+def _position_rates(records: Sequence[tuple[int, Mapping[str, Any]]], where: str) -> dict[tuple[Any, ...], float]:
     rates: dict[tuple[Any, ...], float] = {}
-    for i, r in enumerate(_single_records(doc, where, materials)):
+    for i, r in records:
         key = tuple(r[k] for k in POSITION_KEY)
         if key in rates:
             raise ParameterError(f"{where}: single[{i}] repeats position {dict(zip(POSITION_KEY, key))}")
@@ -615,7 +617,8 @@ def paired_positions(
             documents whose positions differ (they were not run on the same protocol and seed), or
             a requested material a document has no record of.
     """
-    ra, rb = _position_rates(a, names[0], materials), _position_rates(b, names[1], materials)
+    recs_a, recs_b = _single_records(a, names[0], materials), _single_records(b, names[1], materials)
+    ra, rb = _position_rates(recs_a, names[0]), _position_rates(recs_b, names[1])
     if ra.keys() != rb.keys():
         only_a, only_b = sorted(ra.keys() - rb.keys()), sorted(rb.keys() - ra.keys())
         raise ParameterError(
@@ -626,8 +629,7 @@ def paired_positions(
     keys = sorted(ra)
     summary = paired_differences([rb[k] - ra[k] for k in keys], n_bootstrap=n_bootstrap, seed=seed)
 
-    def pooled(doc: Mapping[str, Any], where: str) -> float:
-        rs = _single_records(doc, where, materials)
-        return sum(int(r["successes"]) for r in rs) / sum(len(r["trials"]) for r in rs)
+    def pooled(records: Sequence[tuple[int, Mapping[str, Any]]]) -> float:
+        return sum(int(r["successes"]) for _, r in records) / sum(len(r["trials"]) for _, r in records)
 
-    return {**summary, "rate_a": pooled(a, names[0]), "rate_b": pooled(b, names[1])}
+    return {**summary, "rate_a": pooled(recs_a), "rate_b": pooled(recs_b)}

@@ -348,3 +348,8 @@ def test_paired_positions_by_material():
     assert both["n"] == 2 and both["mean_difference"] == pytest.approx(-0.2)
     with pytest.raises(ParameterError, match=r"material \['metal'\].*\['normal', 'reflective', 'transparent'\]"):
         paired_positions(a, b, materials=["metal"])
+    # an error names the record's index in the document, not in the filtered list
+    rep = doc([0, 1, 2, 5])
+    rep["single"][2]["object"] = rep["single"][0]["object"]
+    with pytest.raises(ParameterError, match=r"single\[2\] repeats position"):
+        paired_positions(rep, b, materials=["transparent"])
