@@ -21,7 +21,14 @@ than ``--min-height`` above the table plane (what a pipeline has at inference). 
 error (positive = too deep) median, the MAE, the shares within 1 and 2 cm, for the footprint
 estimates and, with a checkpoint, for the pipeline's own contact depth at the same keypoints.
 
+With ``--normal-mask DEG`` and a checkpoint that has a normal source, one more mask is tried: the
+pixels whose predicted normal is more than ``DEG`` degrees from the table's normal
+(:func:`normal_mask`; an object's sides stand at about 90 degrees, the table at 0), printed with its
+IoU against the ground-truth object pixels. ``--material CLASS`` keeps only the contacts of objects
+of one material class (``normal``, ``reflective``, ``transparent``).
+
     python benchmarks/footprint_depth.py data/up_test --checkpoint bundled_no_normals
+    python benchmarks/footprint_depth.py data/up_test --checkpoint bundled --normal-mask 30 --material normal
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ import argparse
 
 import numpy as np
 import torch
+
+from graspkit.data import MATERIAL_CLASSES
 
 
 def down_directions(uv: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -88,6 +97,17 @@ def footprint_depth(uv: np.ndarray, foot: np.ndarray, K: np.ndarray, T: np.ndarr
     return np.where(np.isnan(foot[:, 0]), np.nan, t)
 
 
+def normal_mask(normals: np.ndarray, T: np.ndarray, up: np.ndarray, degrees: float) -> np.ndarray:
+    """``(H, W)`` bool: pixels whose normal ``normals (3, H, W)`` (camera frame, any length > 0) lies
+    more than ``degrees`` from the table normal ``up`` (base frame), i.e. not the table; pixels with
+    a zero normal are not in the mask."""
+    n = np.asarray(normals, dtype=np.float64)
+    length = np.linalg.norm(n, axis=0)
+    up_cam = T[:3, :3].T @ up  # base -> camera
+    cos = np.einsum("chw,c->hw", n, up_cam / np.linalg.norm(up_cam)) / np.where(length > 0, length, 1.0)
+    return (length > 0) & (cos < np.cos(np.deg2rad(degrees)))
+
+
 def summary(err: np.ndarray, total: int) -> str:
     e = err[np.isfinite(err)]
     if not len(e):
@@ -104,6 +124,15 @@ def main() -> None:
     ap.add_argument("--gap", type=int, default=2, help="mask gaps (px) a walk bridges")
     ap.add_argument("--min-height", type=float, default=0.01, help="m above the table: the predicted mask")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--normal-mask",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="also the mask of pixels whose predicted normal is > DEG from the table's (a normal source)",
+    )
+    ap.add_argument("--material", default=None, choices=list(MATERIAL_CLASSES),
+                    help="only the contacts of objects of this material class")  # fmt: skip
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -116,15 +145,21 @@ def main() -> None:
         from graspkit.pipeline.checkpoint import load_pipeline
 
         pipe = load_pipeline(resolve_checkpoint(args.checkpoint)).eval()
+    if args.normal_mask is not None and (pipe is None or not pipe.normal_source.produces):
+        raise SystemExit("--normal-mask needs --checkpoint with a normal source (e.g. bundled)")
     ds = GraspSceneDataset(args.root, representation=pipe.representation if pipe else "monograsp")
     up = np.array([0.0, 0.0, 1.0])
     rows: dict[str, list[np.ndarray]] = {}
+    ious: list[float] = []
     for i in range(0, len(ds), max(1, len(ds) // args.images))[: args.images]:
         item = ds[i]
-        uv = item["keypoints"].numpy().astype(np.float64)
-        if not len(uv):
+        keep = np.ones(len(item["keypoints"]), dtype=bool)
+        if args.material is not None:
+            keep = item["material"].numpy() == MATERIAL_CLASSES.index(args.material)
+        if not keep.any():
             continue
-        d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)
+        uv = item["keypoints"].numpy().astype(np.float64)[keep]
+        d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)[keep]
         inst = item["instance"].numpy().reshape(item["instance"].shape[-2:])
         H, W = inst.shape
         K = item["K"].numpy().astype(np.float64)
@@ -146,14 +181,15 @@ def main() -> None:
         rows.setdefault("footprint, ground-truth mask", []).append(est - d_true)
         if pipe is not None:
             batch = collate_grasp_scenes([item])
-            kps = batch["keypoints"][batch["keypoint_mask"]]
+            kps = batch["keypoints"][batch["keypoint_mask"]][torch.from_numpy(keep)]
             idx = torch.zeros(len(kps), dtype=torch.long)
             with torch.no_grad():
                 fields, _ = pipe.keypoint_fields(batch, kps, idx)
                 rows.setdefault(f"{args.checkpoint}: its contact depth", []).append(
                     fields["d"].reshape(-1).double().numpy() - d_true
                 )
-                out = pipe.dense_maps(batch, pipe.normal_maps(batch))
+                normal_out = pipe.normal_maps(batch)
+                out = pipe.dense_maps(batch, normal_out)
                 vs, us = np.mgrid[0:H, 0:W]
                 px = torch.as_tensor(np.stack([us.ravel(), vs.ravel()], axis=1), dtype=torch.float32)
                 pidx = torch.zeros(len(px), dtype=torch.long)
@@ -168,8 +204,18 @@ def main() -> None:
             est = footprint_depth(uv, foot_pixels(uv, down, np.broadcast_to(pred_mask, (len(uv), H, W)), args.gap),
                                   K, T, up)  # fmt: skip
             rows.setdefault("footprint, predicted mask", []).append(est - d_true)
+            if args.normal_mask is not None:
+                nm = normal_mask(normal_out["normals"][0].double().numpy(), T, up, args.normal_mask)
+                ious.append(float((nm & (inst > 0)).sum() / max((nm | (inst > 0)).sum(), 1)))
+                est = footprint_depth(uv, foot_pixels(uv, down, np.broadcast_to(nm, (len(uv), H, W)), args.gap),
+                                      K, T, up)  # fmt: skip
+                rows.setdefault(f"footprint, normal-map mask (> {args.normal_mask:g} deg)", []).append(est - d_true)
     n = sum(len(e) for e in next(iter(rows.values())))
-    print(f"{args.root}: {n} labelled keypoints")
+    which = f" of {args.material} objects" if args.material else ""
+    print(f"{args.root}: {n} labelled keypoints{which}")
+    if ious:
+        print(f"normal-map mask: IoU with the ground-truth object pixels {np.mean(ious):.2f} "
+              f"(mean of {len(ious)} images)")  # fmt: skip
     print("| contact depth | median error (cm) | MAE (cm) | within 1 cm | within 2 cm | keypoints |")
     print("|---|---|---|---|---|---|")
     for name, errs in rows.items():

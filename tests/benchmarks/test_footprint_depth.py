@@ -58,3 +58,23 @@ def test_a_walk_stops_at_the_masks_last_pixel_and_refuses_a_start_outside():
     gapped[0, 15:18, 5] = True  # rows 13, 14 empty: bridged with gap 2
     np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=2), [[5, 17]])
     np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=1), [[5, 12]])
+
+
+def test_normal_mask_hand_worked():
+    """Identity camera pose (the table's normal is the camera's +z): a normal along +z is table (0
+    deg), one along +x an object's side (90 deg), a scaled one 40 deg off is in the mask at 30 deg
+    and not at 45, a zero normal never; a camera rotated 90 deg about x sees the table's normal
+    along its +y (R^T up), and its +z is then a side."""
+    n = np.zeros((3, 1, 4))
+    n[:, 0, 0] = [0, 0, 1]
+    n[:, 0, 1] = [1, 0, 0]
+    n[:, 0, 2] = 3 * np.array([0, np.sin(np.deg2rad(40)), np.cos(np.deg2rad(40))])
+    up = np.array([0.0, 0.0, 1.0])
+    assert fp.normal_mask(n, np.eye(4), up, 30.0).tolist() == [[False, True, True, False]]
+    assert fp.normal_mask(n, np.eye(4), up, 45.0).tolist() == [[False, True, False, False]]
+    T = np.eye(4)
+    T[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]  # R = base_from_cam: camera y is base z
+    m = np.zeros((3, 1, 2))
+    m[:, 0, 0] = T[:3, :3].T @ up
+    m[:, 0, 1] = [0, 0, 1]
+    assert fp.normal_mask(m, T, up, 10.0).tolist() == [[False, True]]
