@@ -27,8 +27,16 @@ pixels whose predicted normal is more than ``DEG`` degrees from the table's norm
 IoU against the ground-truth object pixels. ``--material CLASS`` keeps only the contacts of objects
 of one material class (``normal``, ``reflective``, ``transparent``).
 
+What a predicted mask would have to be: ``--mask-stride N [N ...]`` adds the ground-truth mask of
+all objects (any object pixel, not the keypoint's instance: what a foreground network predicts)
+at stride ``N`` px (:func:`coarse_mask`: a cell is object where any of its pixels is, then
+nearest-upsampled). ``--combine CM`` (with a checkpoint) adds, for each footprint row, the
+combination a pipeline could decode (:func:`combine_depths`): the footprint estimate where it
+exists and lies within ``CM`` cm of the head's contact depth, the head's elsewhere.
+
     python benchmarks/footprint_depth.py data/up_test --checkpoint bundled_no_normals
     python benchmarks/footprint_depth.py data/up_test --checkpoint bundled --normal-mask 30 --material normal
+    python benchmarks/footprint_depth.py data/up_test --checkpoint bundled --mask-stride 1 2 4 8 --combine 3
 """
 
 from __future__ import annotations
@@ -108,6 +116,27 @@ def normal_mask(normals: np.ndarray, T: np.ndarray, up: np.ndarray, degrees: flo
     return (length > 0) & (cos < np.cos(np.deg2rad(degrees)))
 
 
+def coarse_mask(mask: np.ndarray, stride: int) -> np.ndarray:
+    """``(H, W)`` bool ``mask`` at ``stride`` px: each ``stride x stride`` cell (from the top-left,
+    the last ones clipped at the border) is True where any of its pixels is, upsampled by nearest
+    neighbour to ``(H, W)``. ``stride=1`` returns a copy."""
+    m = np.asarray(mask, dtype=bool)
+    if stride < 1:
+        raise ValueError(f"coarse_mask: stride must be >= 1 px, got {stride}")
+    H, W = m.shape
+    h, w = -(-H // stride), -(-W // stride)
+    padded = np.zeros((h * stride, w * stride), dtype=bool)
+    padded[:H, :W] = m
+    cells = padded.reshape(h, stride, w, stride).any(axis=(1, 3))
+    return np.repeat(np.repeat(cells, stride, axis=0), stride, axis=1)[:H, :W]
+
+
+def combine_depths(footprint: np.ndarray, head: np.ndarray, tolerance: float) -> np.ndarray:
+    """``(N,)`` m: ``footprint`` where it is finite and within ``tolerance`` m of ``head``, else ``head``."""
+    agree = np.isfinite(footprint) & (np.abs(footprint - head) <= tolerance)
+    return np.where(agree, footprint, head)
+
+
 def summary(err: np.ndarray, total: int) -> str:
     e = err[np.isfinite(err)]
     if not len(e):
@@ -131,6 +160,10 @@ def main() -> None:
         metavar="DEG",
         help="also the mask of pixels whose predicted normal is > DEG from the table's (a normal source)",
     )
+    ap.add_argument("--mask-stride", type=int, nargs="+", default=[], metavar="N",
+                    help="also the ground-truth mask of all objects at these strides (px)")  # fmt: skip
+    ap.add_argument("--combine", type=float, default=None, metavar="CM",
+                    help="with a checkpoint: also each footprint combined with the head within CM cm")  # fmt: skip
     ap.add_argument("--material", default=None, choices=list(MATERIAL_CLASSES),
                     help="only the contacts of objects of this material class")  # fmt: skip
     args = ap.parse_args()
@@ -145,6 +178,10 @@ def main() -> None:
         from graspkit.pipeline.checkpoint import load_pipeline
 
         pipe = load_pipeline(resolve_checkpoint(args.checkpoint)).eval()
+    if args.combine is not None and pipe is None:
+        raise SystemExit("--combine needs --checkpoint (the head's contact depth)")
+    if any(st < 1 for st in args.mask_stride):
+        raise SystemExit(f"--mask-stride: strides must be >= 1 px, got {args.mask_stride}")
     if args.normal_mask is not None and (pipe is None or not pipe.normal_source.produces):
         raise SystemExit("--normal-mask needs --checkpoint with a normal source (e.g. bundled)")
     ds = GraspSceneDataset(args.root, representation=pipe.representation if pipe else "monograsp")
@@ -177,17 +214,21 @@ def main() -> None:
                     obj[k] = o
                     break
         gt_masks = (inst[None] == obj[:, None, None]) & (obj[:, None, None] > 0)
-        est = footprint_depth(uv, foot_pixels(uv, down, gt_masks, args.gap), K, T, up)
-        rows.setdefault("footprint, ground-truth mask", []).append(est - d_true)
+        estimates = {"footprint, ground-truth mask": footprint_depth(uv, foot_pixels(uv, down, gt_masks, args.gap),
+                                                                     K, T, up)}  # fmt: skip
+        for st in args.mask_stride:
+            m = np.broadcast_to(coarse_mask(inst > 0, st), (len(uv), H, W))
+            estimates[f"footprint, all-object mask at stride {st}"] = footprint_depth(
+                uv, foot_pixels(uv, down, m, args.gap), K, T, up
+            )
         if pipe is not None:
             batch = collate_grasp_scenes([item])
             kps = batch["keypoints"][batch["keypoint_mask"]][torch.from_numpy(keep)]
             idx = torch.zeros(len(kps), dtype=torch.long)
             with torch.no_grad():
                 fields, _ = pipe.keypoint_fields(batch, kps, idx)
-                rows.setdefault(f"{args.checkpoint}: its contact depth", []).append(
-                    fields["d"].reshape(-1).double().numpy() - d_true
-                )
+                head_d = fields["d"].reshape(-1).double().numpy()
+                rows.setdefault(f"{args.checkpoint}: its contact depth", []).append(head_d - d_true)
                 normal_out = pipe.normal_maps(batch)
                 out = pipe.dense_maps(batch, normal_out)
                 vs, us = np.mgrid[0:H, 0:W]
@@ -203,13 +244,20 @@ def main() -> None:
             pred_mask = (plane > 0) & ((1.0 - depth / np.where(plane > 0, plane, 1.0)) * cam_h > args.min_height)
             est = footprint_depth(uv, foot_pixels(uv, down, np.broadcast_to(pred_mask, (len(uv), H, W)), args.gap),
                                   K, T, up)  # fmt: skip
-            rows.setdefault("footprint, predicted mask", []).append(est - d_true)
+            estimates["footprint, predicted mask"] = est
             if args.normal_mask is not None:
                 nm = normal_mask(normal_out["normals"][0].double().numpy(), T, up, args.normal_mask)
                 ious.append(float((nm & (inst > 0)).sum() / max((nm | (inst > 0)).sum(), 1)))
                 est = footprint_depth(uv, foot_pixels(uv, down, np.broadcast_to(nm, (len(uv), H, W)), args.gap),
                                       K, T, up)  # fmt: skip
-                rows.setdefault(f"footprint, normal-map mask (> {args.normal_mask:g} deg)", []).append(est - d_true)
+                estimates[f"footprint, normal-map mask (> {args.normal_mask:g} deg)"] = est
+        for name, est in estimates.items():
+            rows.setdefault(name, []).append(est - d_true)
+        if args.combine is not None:
+            for name, est in estimates.items():
+                rows.setdefault(f"{name} + head within {args.combine:g} cm", []).append(
+                    combine_depths(est, head_d, args.combine / 100.0) - d_true
+                )
     n = sum(len(e) for e in next(iter(rows.values())))
     which = f" of {args.material} objects" if args.material else ""
     print(f"{args.root}: {n} labelled keypoints{which}")

@@ -78,3 +78,25 @@ def test_normal_mask_hand_worked():
     m[:, 0, 0] = T[:3, :3].T @ up
     m[:, 0, 1] = [0, 0, 1]
     assert fp.normal_mask(m, T, up, 10.0).tolist() == [[False, True]]
+
+
+def test_coarse_mask_hand_worked():
+    """A 3 x 5 mask with one pixel at (row 1, col 2): at stride 2 its cell (rows 0-1, cols 2-3)
+    becomes True, the border cells are clipped to the image; stride 1 is the mask itself."""
+    m = np.zeros((3, 5), dtype=bool)
+    m[1, 2] = True
+    want = np.zeros((3, 5), dtype=bool)
+    want[0:2, 2:4] = True
+    np.testing.assert_array_equal(fp.coarse_mask(m, 2), want)
+    np.testing.assert_array_equal(fp.coarse_mask(m, 1), m)
+    m[2, 4] = True  # the clipped bottom-right cell (row 2, col 4) alone
+    assert fp.coarse_mask(m, 2)[2, 4] and fp.coarse_mask(m, 2).sum() == 5
+    assert fp.coarse_mask(m, 8).all()
+
+
+def test_combine_depths_hand_worked():
+    """The footprint where it agrees with the head within the tolerance (2 cm here), the head where
+    it does not or where there is no footprint (NaN)."""
+    footprint = np.array([0.50, 0.55, np.nan, 0.485])
+    head = np.array([0.51, 0.51, 0.60, 0.50])
+    np.testing.assert_allclose(fp.combine_depths(footprint, head, 0.02), [0.50, 0.51, 0.60, 0.485])
