@@ -47,62 +47,9 @@ import numpy as np
 import torch
 
 from graspkit.data import MATERIAL_CLASSES
+from graspkit.pipeline.footprint import combine_depths, down_directions, foot_pixels, footprint_depth
 
-
-def down_directions(uv: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """``(N, 2)`` unit image directions of "down" (towards the table along the vertical) at pixels ``uv``."""
-    v = K @ (T[:3, :3].T @ up)  # homogeneous vanishing point of the vertical (camera frame)
-    if abs(v[2]) < 1e-12:  # vanishing at infinity: every vertical line is parallel to (v0, v1)
-        d = -np.tile(v[:2], (len(uv), 1))
-    else:
-        d = uv - v[:2] / v[2]  # away from the vanishing point of "up" ...
-        if v[2] < 0:  # ... unless that point is behind the camera (then it is the image of "down")
-            d = -d
-    return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-
-
-def foot_pixels(uv: np.ndarray, down: np.ndarray, masks: np.ndarray, gap: int, max_steps: int = 400) -> np.ndarray:
-    """``(N, 2)`` the last pixel of each walk from ``uv`` along ``down`` inside its mask ``masks (N, H, W)``
-    (NaN where the walk starts outside its mask)."""
-    n, H, W = masks.shape
-    steps = np.arange(max_steps)
-    pu = uv[:, :1] + down[:, :1] * steps
-    pv = uv[:, 1:] + down[:, 1:] * steps
-    ui, vi = np.round(pu).astype(int), np.round(pv).astype(int)
-    inside = (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
-    on = inside & masks[np.arange(n)[:, None], np.clip(vi, 0, H - 1), np.clip(ui, 0, W - 1)]
-    out = np.full((n, 2), np.nan)
-    for k in range(n):  # a benchmark, not a hot path: one walk per labelled keypoint
-        s = np.flatnonzero(on[k])
-        if not len(s) or s[0] > gap:
-            continue
-        breaks = np.flatnonzero(np.diff(s) > gap + 1)
-        last = s[breaks[0]] if len(breaks) else s[-1]
-        out[k] = pu[k, last], pv[k, last]
-    return out
-
-
-def footprint_depth(uv: np.ndarray, foot: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray,
-                    height: float = 0.0) -> np.ndarray:  # fmt: skip
-    """``(N,)`` camera z of the point of each keypoint's ray nearest the vertical line through its
-    foot pixel's table point (NaN where the foot is NaN or its ray misses the table)."""
-    Kinv = np.linalg.inv(K)
-    R, c = T[:3, :3], T[:3, 3]
-
-    def rays(px: np.ndarray) -> np.ndarray:
-        return (np.c_[px, np.ones(len(px))] @ Kinv.T) @ R.T  # base frame, camera z = 1
-
-    rf = rays(np.nan_to_num(foot))
-    denom = rf @ up
-    tf = np.where(np.abs(denom) > 1e-12, (height - c @ up) / np.where(np.abs(denom) > 1e-12, denom, 1.0), np.nan)
-    tf = np.where(tf > 0, tf, np.nan)
-    F = c + tf[:, None] * rf
-    r = rays(uv)
-    # min |c + t r - F - h up|^2 over (t, h)
-    a11, a12, a22 = np.sum(r * r, axis=1), -(r @ up), float(up @ up)
-    b1, b2 = np.sum((F - c) * r, axis=1), -((F - c) @ up)
-    t = (b1 * a22 - a12 * b2) / (a11 * a22 - a12**2)
-    return np.where(np.isnan(foot[:, 0]), np.nan, t)
+__all__ = ["coarse_mask", "combine_depths", "down_directions", "foot_pixels", "footprint_depth", "normal_mask"]
 
 
 def normal_mask(normals: np.ndarray, T: np.ndarray, up: np.ndarray, degrees: float) -> np.ndarray:
@@ -129,12 +76,6 @@ def coarse_mask(mask: np.ndarray, stride: int) -> np.ndarray:
     padded[:H, :W] = m
     cells = padded.reshape(h, stride, w, stride).any(axis=(1, 3))
     return np.repeat(np.repeat(cells, stride, axis=0), stride, axis=1)[:H, :W]
-
-
-def combine_depths(footprint: np.ndarray, head: np.ndarray, tolerance: float) -> np.ndarray:
-    """``(N,)`` m: ``footprint`` where it is finite and within ``tolerance`` m of ``head``, else ``head``."""
-    agree = np.isfinite(footprint) & (np.abs(footprint - head) <= tolerance)
-    return np.where(agree, footprint, head)
 
 
 def summary(err: np.ndarray, total: int) -> str:
