@@ -223,6 +223,8 @@ class PipelineMethod:
         dense = getattr(pipeline, "dense_oracle", {})
         for key in oracle_field_keys(oracle_fields, **dense) if oracle_fields else ():
             keys.setdefault(key, "field oracle")
+        if getattr(pipeline, "depth_cue", "none") == "footprint_oracle":  # the objects' mask from true depth
+            keys.setdefault("depth", "depth cue")
         for key, slot in keys.items():
             if key in ("platform_normal", "T_base_from_cam"):  # every batch has them
                 continue
@@ -464,6 +466,8 @@ def load_monograsp_method(
     ladder: str | None = None,
     collision_check: str | None = None,
     approach_side: str | None = None,
+    depth_cue: str | None = None,
+    footprint_tolerance: float | None = None,
     require_no_normals: bool = False,
     device: str = "cpu",
     top_k: int | None = None,
@@ -518,6 +522,11 @@ def load_monograsp_method(
             of each grasp and its mirror about the closing axis, the one from the camera's side / the
             one most perpendicular to the keypoint's viewing ray); ``None``
             keeps the checkpoint's setting. Named in the column (``approach_side=camera``).
+        depth_cue: ``none`` or ``footprint_oracle`` (:data:`graspkit.pipeline.pipeline.DEPTH_CUES`: each
+            detection's depth from its footprint on the table where it agrees with the head within
+            ``footprint_tolerance`` m, default 0.03, the objects' mask from ground-truth depth, so the
+            method also consumes ``gt_depth``); ``None`` keeps the checkpoint's setting. Named in the
+            column (``depth_cue=footprint_oracle``).
         require_no_normals: the checkpoint must have been trained with ``normal_source=none``.
         device: torch device of the weights.
         top_k, score_threshold: override the pipeline's detection settings when given.
@@ -581,7 +590,9 @@ def load_monograsp_method(
                 f"method {name!r}: detector={detector!r} has trainable weights that the checkpoint does not hold; "
                 "only a detector without weights (oracle) can replace the trained one"
             )
-    rebuild = collision_check is not None or approach_side is not None
+    rebuild = collision_check is not None or approach_side is not None or depth_cue is not None
+    rebuild = rebuild or footprint_tolerance is not None
+    tolerance = pipeline.footprint_tolerance if footprint_tolerance is None else footprint_tolerance
     if normal_source is not None or detector is not None or oracle_fields or rebuild or oracle_offsets:
         saved_ranker = getattr(pipeline, "ranker", None)
         try:
@@ -602,6 +613,9 @@ def load_monograsp_method(
                 surface_stride=pipeline.surface_stride,
                 min_height=pipeline.min_height,
                 min_support=pipeline.min_support,
+                depth_cue=pipeline.depth_cue if depth_cue is None else depth_cue,
+                footprint_tolerance=tolerance,
+                footprint_gap=pipeline.footprint_gap,
             ).eval()
             pipeline.ranker = saved_ranker
         except ConfigError as exc:
@@ -656,6 +670,7 @@ def load_monograsp_method(
             "oracle_fields": oracle_fields, "oracle_radius": oracle_radius,
             "oracle_offsets": dict(getattr(pipeline, "oracle_offsets", {})),
             "collision_check": pipeline.collision_check, "approach_side": pipeline.approach_side,
+            "depth_cue": pipeline.depth_cue, "footprint_tolerance": pipeline.footprint_tolerance,
             "top_k": pipeline.top_k,
             "score_threshold": pipeline.score_threshold,
             "nms_kernel": getattr(pipeline.detector, "nms_kernel", None),
@@ -668,6 +683,8 @@ def load_monograsp_method(
     lever += [f"depth_margin={oracle_depth_margin:g}"] if oracle_depth_margin else []
     lever += [f"collision_check={collision_check}"] if collision_check is not None else []
     lever += [f"approach_side={approach_side}"] if approach_side is not None else []
+    lever += [f"depth_cue={depth_cue}"] if depth_cue is not None else []
+    lever += [f"footprint_tolerance={footprint_tolerance:g}"] if footprint_tolerance is not None else []
     lever += [f"score_threshold={score_threshold:g}"] if score_threshold is not None else []
     lever += [f"top_k={top_k}"] if top_k is not None else []
     lever += [f"nms_kernel={nms_kernel}"] if nms_kernel is not None else []

@@ -10,7 +10,7 @@ down the image from the keypoint, meets the table:
    ``v ~ K R^T up`` (``R`` the camera-to-base rotation; exact and depth-free; straight down the image
    columns' direction where the vertical vanishes at infinity): :func:`down_directions`;
 2. walk from ``p`` in that direction, one pixel a step, while the pixels belong to the mask (gaps of
-   up to ``gap`` px bridged); the last mask pixel is the foot ``f``: :func:`foot_pixels`;
+   up to ``gap`` px bridged); where the walk leaves the mask is the foot ``f``: :func:`foot_pixels`;
 3. ``F`` = the ray of ``f`` met with the table plane; ``P1`` = the point of the keypoint's ray
    closest to the vertical line ``F + h up`` (least squares in ``t, h``; exact when consistent); its
    camera z is the estimate: :func:`footprint_depth`.
@@ -26,7 +26,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["combine_depths", "down_directions", "foot_pixels", "footprint_depth", "foreground_from_depth"]
+__all__ = [
+    "FOREGROUND_MIN_HEIGHT",
+    "combine_depths",
+    "down_directions",
+    "foot_pixels",
+    "footprint_depth",
+    "foreground_from_depth",
+]
+
+FOREGROUND_MIN_HEIGHT = 0.001
+"""m: a pixel of an exact depth map is foreground where its point stands more than this above the
+table (:func:`foreground_from_depth`). The foot is the mask's lowest pixel, so the threshold biases
+the footprint: a foot at height ``h`` meets the table behind the true foot, about ``h`` divided by
+the tangent of the viewing ray's elevation further away (5 mm gave +7 mm on a standing box at the
+default tabletop camera; 1 mm stays within the pixel quantisation)."""
 
 
 def down_directions(uv: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -43,13 +57,17 @@ def down_directions(uv: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray
 
 
 def foot_pixels(uv: np.ndarray, down: np.ndarray, masks: np.ndarray, gap: int, max_steps: int = 400) -> np.ndarray:
-    """``(N, 2)`` px: the last mask pixel of each walk from ``uv (N, 2)`` along ``down (N, 2)``.
+    """``(N, 2)`` px: where each walk from ``uv (N, 2)`` along ``down (N, 2)`` leaves its mask.
 
     ``masks`` is one ``(H, W)`` bool mask for every walk or ``(N, H, W)``, one per walk. A walk's
     sample ``s`` is pixel ``round(uv + s * down)`` (``s = 0 .. max_steps - 1``; outside the image it is
     not in the mask). It must enter the mask within its first ``gap + 1`` samples, and it ends at the
-    last mask sample before the first run of ``gap + 1`` samples outside it. Rows are NaN where a walk
-    does not enter its mask. Vectorised over walks and samples (no Python loop).
+    last mask sample ``s_last`` before the first run of ``gap + 1`` samples outside it; the foot is the
+    point half a step beyond it, ``uv + (s_last + 0.5) * down``: the mask's edge lies somewhere
+    between the last sample in it and the first outside, and the midpoint is the unbiased guess (the
+    last sample itself was 1.5 px short, 8 mm too deep, on a ray-cast box,
+    ``tests/pipeline/test_footprint.py``). Rows are NaN where a walk does not enter its mask.
+    Vectorised over walks and samples (no Python loop).
     """
     uv, down = np.asarray(uv, dtype=np.float64), np.asarray(down, dtype=np.float64)
     masks = np.asarray(masks, dtype=bool)
@@ -75,8 +93,7 @@ def foot_pixels(uv: np.ndarray, down: np.ndarray, masks: np.ndarray, gap: int, m
     last = end - 1
     out = np.full((n, 2), np.nan)
     rows = np.flatnonzero(entered)
-    out[rows, 0] = pu[rows, last[rows]]
-    out[rows, 1] = pv[rows, last[rows]]
+    out[rows] = uv[rows] + (last[rows, None] + 0.5) * down[rows]  # the mask's edge: between last and last + 1
     return out
 
 
@@ -107,7 +124,7 @@ def footprint_depth(uv: np.ndarray, foot: np.ndarray, K: np.ndarray, T: np.ndarr
 
 
 def foreground_from_depth(depth: np.ndarray, K: np.ndarray, T: np.ndarray, up: np.ndarray,
-                          height: float = 0.0, min_height: float = 0.005) -> np.ndarray:  # fmt: skip
+                          height: float = 0.0, min_height: float = FOREGROUND_MIN_HEIGHT) -> np.ndarray:  # fmt: skip
     """``(H, W)`` bool: pixels of a z-depth map ``depth (H, W)`` (m, camera frame; 0 = no return)
     whose back-projected point stands more than ``min_height`` m above the table plane: the
     objects (with exact depth, the ground-truth foreground)."""

@@ -68,6 +68,12 @@ viewing ray through the keypoint (the representation's ``ray_side``), so a depth
 moves the hand along its fingers' breadth more than along its approach."""
 SIDE_METHODS = {"camera": "camera_side", "ray": "ray_side"}
 """The representation method each mirror-choosing ``approach_side`` calls."""
+DEPTH_CUES = ("none", "footprint_oracle")
+"""Values of the pipeline's ``depth_cue`` option: ``none`` decodes the head's depth; ``footprint_oracle``
+replaces a detection's depth by its footprint on the known table (:mod:`graspkit.pipeline.footprint`)
+where the two agree within ``footprint_tolerance``, with the objects' mask taken from the batch's
+ground-truth depth (``depth``; :func:`~graspkit.pipeline.footprint.foreground_from_depth`): a
+diagnostic of what a predicted foreground mask would be worth (README, "The angle")."""
 PIPELINE_HEAD_ARGS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
 """Head factory arguments the pipeline fills in (from the representation, gripper, backbone group
 and normal source); a head plugin's factory must accept them as keywords."""
@@ -192,6 +198,9 @@ class GraspPipeline(nn.Module):
         surface_stride: int = 4,
         min_height: float = 0.005,
         min_support: int = 1,
+        depth_cue: str = "none",
+        footprint_tolerance: float = 0.03,
+        footprint_gap: int = 2,
     ) -> None:
         super().__init__()
         self.representation = representation
@@ -267,6 +276,20 @@ class GraspPipeline(nn.Module):
         self.surface_stride = int(surface_stride)
         self.min_height = float(min_height)
         self.min_support = int(min_support)
+        if depth_cue not in DEPTH_CUES:
+            raise ConfigError(f"depth_cue: expected one of {list(DEPTH_CUES)}, got {depth_cue!r}")
+        if depth_cue != "none":
+            if self.dense_oracle["depth_field"] is None:
+                raise ConfigError(f"depth_cue={depth_cue!r}: representation {representation.name!r} has no depth field")
+            if self.dense_oracle["depth_field"] in self.oracle_fields:
+                raise ConfigError(f"depth_cue={depth_cue!r}: the depth field {self.dense_oracle['depth_field']!r} is "
+                                  "already taken from ground truth (oracle_fields / ladder)")  # fmt: skip
+        if not (math.isfinite(footprint_tolerance) and footprint_tolerance >= 0) or int(footprint_gap) < 0:
+            raise ConfigError(f"footprint_tolerance >= 0 m and footprint_gap >= 0 px: got {footprint_tolerance}, "
+                              f"{footprint_gap}")  # fmt: skip
+        self.depth_cue = depth_cue
+        self.footprint_tolerance = float(footprint_tolerance)
+        self.footprint_gap = int(footprint_gap)
         self.ranker = None
         self.collect_rank_features = False
         """Fill :attr:`Prediction.rank_features` even without a ranker (its training data)."""
@@ -500,6 +523,9 @@ class GraspPipeline(nn.Module):
                     in_range = self.offset_fields(fields)
                 if self.dense_oracle["closing_field"] in self.oracle_fields:
                     has_normal = None
+            if self.depth_cue != "none":  # the footprint on the table where it agrees with the head
+                name = self.dense_oracle["depth_field"]
+                fields[name] = self.footprint_depths(batch, all_kp, idx, fields[name])
             dense_depth = self.dense_depth_around(batch, dense_out, all_kp, idx) if ranking else None
             out = Prediction(grasps=[], keypoints=[], fields=[], dropped=[], normals=normal_out.get("normals"),
                              rank_features=[] if ranking else None)  # fmt: skip
@@ -631,6 +657,47 @@ class GraspPipeline(nn.Module):
             out.append(surface_points(px.double().cpu().numpy(), depth[b].double().cpu().numpy(), ctx.intrinsics,
                                       ctx.T_base_from_cam, platform_normal=np.asarray(ctx.platform_normal),
                                       height=self.table_height, min_height=self.min_height))  # fmt: skip
+        return out
+
+    def footprint_depths(self, batch: Batch, keypoints: Tensor, batch_index: Tensor, depth: Tensor) -> Tensor:
+        """``depth`` (the detections' depth field, m, shape ``(K,)`` or ``(K, 1)``) with the footprint
+        estimate of :mod:`graspkit.pipeline.footprint` where it exists and lies within
+        :attr:`footprint_tolerance` of it (``depth_cue=footprint_oracle``: the objects' mask from the
+        batch's ground-truth ``depth``, points more than
+        :data:`~graspkit.pipeline.footprint.FOREGROUND_MIN_HEIGHT` above the table);
+        ``keypoints (K, 2)`` px, ``batch_index (K,)``. One vectorised pass per image.
+
+        Raises:
+            ConfigError: the batch has no ground-truth ``depth``.
+        """
+        from graspkit.pipeline.footprint import (
+            combine_depths,
+            down_directions,
+            foot_pixels,
+            footprint_depth,
+            foreground_from_depth,
+        )
+
+        if batch.get("depth") is None:
+            raise ConfigError(f"depth_cue={self.depth_cue!r}: the batch has no ground-truth 'depth' (gt_depth input)")
+        out = depth.clone()
+        if len(out) == 0:
+            return out
+        flat = out.reshape(len(out), -1)[:, 0]
+        normals = batch.get("platform_normal")
+        for b in torch.unique(batch_index).tolist():
+            sel = batch_index == b
+            K = torch.as_tensor(batch["K"][b]).double().cpu().numpy()
+            T = torch.as_tensor(batch["T_base_from_cam"][b]).double().cpu().numpy()
+            up = np.array([0.0, 0.0, 1.0]) if normals is None else torch.as_tensor(normals[b]).double().cpu().numpy()
+            up = up / np.linalg.norm(up)
+            gt = torch.as_tensor(batch["depth"][b]).double().cpu().numpy()
+            mask = foreground_from_depth(gt, K, T, up, height=self.table_height)
+            uv = keypoints[sel].double().cpu().numpy()
+            foot = foot_pixels(uv, down_directions(uv, K, T, up), mask, self.footprint_gap)
+            est = footprint_depth(uv, foot, K, T, up, height=self.table_height)
+            head = flat[sel].double().cpu().numpy()
+            flat[sel] = torch.as_tensor(combine_depths(est, head, self.footprint_tolerance)).to(flat)
         return out
 
     def collision_free(

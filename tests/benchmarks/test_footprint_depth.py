@@ -47,17 +47,17 @@ def test_the_depth_of_a_point_above_its_foot_is_recovered_exactly(x, y, h, eye_z
 
 def test_a_walk_stops_at_the_masks_last_pixel_and_refuses_a_start_outside():
     """A 20 x 10 mask column 3..12 below a keypoint at (5, 3), walking straight down: the foot is
-    (5, 12); a keypoint 4 px off the mask gives NaN; a 2 px gap in the mask is bridged with
-    gap=2 and ends the walk with gap=1."""
+    (5, 12.5), half a step beyond the last mask pixel; a keypoint 4 px off the mask gives NaN; a
+    2 px gap in the mask is bridged with gap=2 and ends the walk with gap=1."""
     mask = np.zeros((1, 20, 10), dtype=bool)
     mask[0, 3:13, 5] = True
     down = np.array([[0.0, 1.0]])
-    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, mask, gap=2), [[5, 12]])
+    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, mask, gap=2), [[5, 12.5]])
     assert np.isnan(fp.foot_pixels(np.array([[5.0, -4.0]]), down, mask, gap=2)).all()
     gapped = mask.copy()
     gapped[0, 15:18, 5] = True  # rows 13, 14 empty: bridged with gap 2
-    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=2), [[5, 17]])
-    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=1), [[5, 12]])
+    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=2), [[5, 17.5]])
+    np.testing.assert_allclose(fp.foot_pixels(np.array([[5.0, 3.0]]), down, gapped, gap=1), [[5, 12.5]])
 
 
 def test_normal_mask_hand_worked():

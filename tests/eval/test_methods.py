@@ -548,3 +548,32 @@ def test_evaluate_scenes_ranks_every_grasp_unless_max_grasps_is_given():
     assert rank_every_grasp(kept, {"max_grasps": 3}).pipeline.max_grasps == 3
     depth = build_method("depth_gt")
     assert rank_every_grasp(depth, {}) is depth
+
+
+def test_footprint_depth_cue_reads_true_depth_and_moves_depths_within_its_tolerance():
+    """``depth_cue=footprint_oracle``: the method consumes ``gt_depth`` and is its own column; on the
+    bundled scene some detections' depths move to their footprint, none by more than the 3 cm
+    tolerance, the others keep the head's; an unknown cue, or the cue with a ground-truth depth
+    (the ladder's top rung), is a ConfigError."""
+    from graspkit.bundled import bundled_model_dir, bundled_scene_dir
+    from graspkit.eval.methods import load_monograsp_method
+    from graspkit.pipeline.inputs import load_scene_input, make_batch
+
+    model = str(bundled_model_dir("model_no_normals"))
+    kw = {"name": "monograsp_no_normals", "use_ranker": False, "max_grasps": 0}
+    plain = load_monograsp_method(model, **kw)
+    cue = load_monograsp_method(model, depth_cue="footprint_oracle", **kw)
+    assert "gt_depth" in cue.consumes and "gt_depth" not in plain.consumes
+    assert cue.name == "monograsp_no_normals[depth_cue=footprint_oracle,max_grasps=0,ranker=off]"
+    assert cue.info["depth_cue"] == "footprint_oracle" and cue.info["footprint_tolerance"] == 0.03
+    batch = make_batch([load_scene_input(bundled_scene_dir(), 0)], {"depth": "method"})
+    a, b = plain.pipeline.predict(batch), cue.pipeline.predict(batch)
+    torch.testing.assert_close(a.keypoints[0], b.keypoints[0])
+    d_a, d_b = np.asarray(a.fields[0]["d"]).reshape(-1), np.asarray(b.fields[0]["d"]).reshape(-1)
+    moved = np.abs(d_b - d_a) > 1e-9
+    assert moved.any() and (~moved).any()
+    assert np.all(np.abs(d_b - d_a) <= 0.03 + 1e-9)
+    with pytest.raises(ConfigError, match="depth_cue"):
+        load_monograsp_method(model, depth_cue="bogus", **kw)
+    with pytest.raises(ConfigError, match="already taken from ground truth"):
+        load_monograsp_method(model, depth_cue="footprint_oracle", ladder="ground_truth", **kw)
