@@ -19,7 +19,8 @@ Where the object is not upright, or the walk leaves it through a neighbour, the 
 so a pipeline takes it only where it agrees with its own depth within a tolerance
 (:func:`combine_depths`). Conventions: pixels ``(u, v)`` = (column, row) at pixel centres; depths are
 camera z in metres; ``up`` is the table's unit normal in the base frame, the table the plane
-``up . x = height``. Measured in ``benchmarks/footprint_depth.py`` (README, "The angle").
+``up . x = height``. Measured in ``benchmarks/footprint_depth.py`` and end to end with the
+pipeline's ``depth_cue`` (README, "Diagnosis ladder": the perturbed oracle).
 """
 
 from __future__ import annotations

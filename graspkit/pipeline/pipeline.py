@@ -73,7 +73,8 @@ DEPTH_CUES = ("none", "footprint_oracle")
 replaces a detection's depth by its footprint on the known table (:mod:`graspkit.pipeline.footprint`)
 where the two agree within ``footprint_tolerance``, with the objects' mask taken from the batch's
 ground-truth depth (``depth``; :func:`~graspkit.pipeline.footprint.foreground_from_depth`): a
-diagnostic of what a predicted foreground mask would be worth (README, "The angle")."""
+diagnostic of what a predicted foreground mask would be worth (README, "Diagnosis ladder": measured, it
+does not help)."""
 PIPELINE_HEAD_ARGS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
 """Head factory arguments the pipeline fills in (from the representation, gripper, backbone group
 and normal source); a head plugin's factory must accept them as keywords."""
