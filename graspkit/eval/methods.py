@@ -223,7 +223,7 @@ class PipelineMethod:
         dense = getattr(pipeline, "dense_oracle", {})
         for key in oracle_field_keys(oracle_fields, **dense) if oracle_fields else ():
             keys.setdefault(key, "field oracle")
-        if getattr(pipeline, "depth_cue", "none") == "footprint_oracle":  # the objects' mask from true depth
+        if getattr(pipeline, "depth_cue", "none").startswith("footprint_oracle"):  # the mask from true depth
             keys.setdefault("depth", "depth cue")
         for key, slot in keys.items():
             if key in ("platform_normal", "T_base_from_cam"):  # every batch has them
@@ -522,7 +522,8 @@ def load_monograsp_method(
             of each grasp and its mirror about the closing axis, the one from the camera's side / the
             one most perpendicular to the keypoint's viewing ray); ``None``
             keeps the checkpoint's setting. Named in the column (``approach_side=camera``).
-        depth_cue: ``none`` or ``footprint_oracle`` (:data:`graspkit.pipeline.pipeline.DEPTH_CUES`: each
+        depth_cue: ``none``, ``footprint_oracle`` or ``footprint_oracle_nearer``
+            (:data:`graspkit.pipeline.pipeline.DEPTH_CUES`: each
             detection's depth from its footprint on the table where it agrees with the head within
             ``footprint_tolerance`` m, default 0.03, the objects' mask from ground-truth depth, so the
             method also consumes ``gt_depth``); ``None`` keeps the checkpoint's setting. Named in the

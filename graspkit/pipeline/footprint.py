@@ -137,8 +137,13 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, T: np.ndarray, up: n
     return ((z.reshape(-1) > 0) & (h > min_height)).reshape(H, W)
 
 
-def combine_depths(footprint: np.ndarray, head: np.ndarray, tolerance: float) -> np.ndarray:
-    """``(N,)`` m: ``footprint`` where it is finite and within ``tolerance`` m of ``head``, else ``head``."""
+def combine_depths(footprint: np.ndarray, head: np.ndarray, tolerance: float, nearer_only: bool = False) -> np.ndarray:
+    """``(N,)`` m: ``footprint`` where it is finite and within ``tolerance`` m of ``head``, else ``head``;
+    with ``nearer_only`` only where it is also nearer the camera than ``head`` (it never deepens a
+    contact: a contact too deep drives a camera-side approach into the object, one too near costs
+    little; README, "Diagnosis ladder", the perturbed oracle)."""
     footprint, head = np.asarray(footprint, dtype=np.float64), np.asarray(head, dtype=np.float64)
     agree = np.isfinite(footprint) & (np.abs(footprint - head) <= tolerance)
+    if nearer_only:
+        agree &= footprint < head
     return np.where(agree, footprint, head)

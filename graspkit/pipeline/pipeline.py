@@ -68,13 +68,14 @@ viewing ray through the keypoint (the representation's ``ray_side``), so a depth
 moves the hand along its fingers' breadth more than along its approach."""
 SIDE_METHODS = {"camera": "camera_side", "ray": "ray_side"}
 """The representation method each mirror-choosing ``approach_side`` calls."""
-DEPTH_CUES = ("none", "footprint_oracle")
+DEPTH_CUES = ("none", "footprint_oracle", "footprint_oracle_nearer")
 """Values of the pipeline's ``depth_cue`` option: ``none`` decodes the head's depth; ``footprint_oracle``
 replaces a detection's depth by its footprint on the known table (:mod:`graspkit.pipeline.footprint`)
 where the two agree within ``footprint_tolerance``, with the objects' mask taken from the batch's
 ground-truth depth (``depth``; :func:`~graspkit.pipeline.footprint.foreground_from_depth`): a
 diagnostic of what a predicted foreground mask would be worth (README, "Diagnosis ladder": measured, it
-does not help)."""
+does not help); ``footprint_oracle_nearer`` takes the footprint only where it is also nearer the camera
+than the head's depth (:func:`~graspkit.pipeline.footprint.combine_depths` ``nearer_only``)."""
 PIPELINE_HEAD_ARGS = ("fields", "max_width", "backbone", "in_chans", "backbone_kwargs")
 """Head factory arguments the pipeline fills in (from the representation, gripper, backbone group
 and normal source); a head plugin's factory must accept them as keywords."""
@@ -698,7 +699,8 @@ class GraspPipeline(nn.Module):
             foot = foot_pixels(uv, down_directions(uv, K, T, up), mask, self.footprint_gap)
             est = footprint_depth(uv, foot, K, T, up, height=self.table_height)
             head = flat[sel].double().cpu().numpy()
-            flat[sel] = torch.as_tensor(combine_depths(est, head, self.footprint_tolerance)).to(flat)
+            nearer = self.depth_cue == "footprint_oracle_nearer"
+            flat[sel] = torch.as_tensor(combine_depths(est, head, self.footprint_tolerance, nearer)).to(flat)
         return out
 
     def collision_free(

@@ -157,3 +157,12 @@ def test_pipeline_footprint_depths_recover_a_standing_box_and_keep_the_head_else
     with pytest.raises(ConfigError, match="ground-truth 'depth'"):
         GraspPipeline.footprint_depths(stub, {k: v for k, v in batch.items() if k != "depth"}, kps,
                                        torch.zeros(3, dtype=torch.long), head)  # fmt: skip
+
+
+def test_combine_depths_nearer_only_never_deepens():
+    """``nearer_only``: of two footprints within the tolerance, the one nearer the camera than the
+    head is taken, the deeper one is not."""
+    footprint = np.array([0.49, 0.52])
+    head = np.array([0.50, 0.50])
+    np.testing.assert_allclose(combine_depths(footprint, head, 0.03, nearer_only=True), [0.49, 0.50])
+    np.testing.assert_allclose(combine_depths(footprint, head, 0.03), [0.49, 0.52])
