@@ -686,20 +686,17 @@ class GraspPipeline(nn.Module):
         if len(out) == 0:
             return out
         flat = out.reshape(len(out), -1)[:, 0]
-        normals = batch.get("platform_normal")
+        nearer = self.depth_cue == "footprint_oracle_nearer"
         for b in torch.unique(batch_index).tolist():
             sel = batch_index == b
-            K = torch.as_tensor(batch["K"][b]).double().cpu().numpy()
-            T = torch.as_tensor(batch["T_base_from_cam"][b]).double().cpu().numpy()
-            up = np.array([0.0, 0.0, 1.0]) if normals is None else torch.as_tensor(normals[b]).double().cpu().numpy()
-            up = up / np.linalg.norm(up)
+            ctx = context_from_batch(batch, b, self.gripper)
+            K, T, up = np.asarray(ctx.intrinsics.K), np.asarray(ctx.T_base_from_cam), np.asarray(ctx.platform_normal)
             gt = torch.as_tensor(batch["depth"][b]).double().cpu().numpy()
             mask = foreground_from_depth(gt, K, T, up, height=self.table_height)
             uv = keypoints[sel].double().cpu().numpy()
             foot = foot_pixels(uv, down_directions(uv, K, T, up), mask, self.footprint_gap)
             est = footprint_depth(uv, foot, K, T, up, height=self.table_height)
             head = flat[sel].double().cpu().numpy()
-            nearer = self.depth_cue == "footprint_oracle_nearer"
             flat[sel] = torch.as_tensor(combine_depths(est, head, self.footprint_tolerance, nearer)).to(flat)
         return out
 

@@ -144,11 +144,11 @@ def test_pipeline_footprint_depths_recover_a_standing_box_and_keep_the_head_else
     z_table = depth[220, 40]
     kps = torch.as_tensor(np.stack([uv_box, uv_box, uv_table]))
     head = torch.tensor([[z_box + 0.02], [z_box + 0.10], [z_table + 0.01]], dtype=torch.float64)
-    batch = {"depth": torch.as_tensor(depth[None, None]), "K": torch.as_tensor(K[None]),
-             "T_base_from_cam": torch.as_tensor(T[None]),
+    batch = {"depth": torch.as_tensor(depth[None, None]), "image": torch.zeros(1, 3, H, W),
+             "K": torch.as_tensor(K[None]), "T_base_from_cam": torch.as_tensor(T[None]),
              "platform_normal": torch.tensor([[0.0, 0.0, 1.0]])}  # fmt: skip
-    stub = SimpleNamespace(depth_cue="footprint_oracle", table_height=0.0, min_height=0.005, footprint_gap=2,
-                           footprint_tolerance=0.03)  # fmt: skip
+    stub = SimpleNamespace(depth_cue="footprint_oracle", table_height=0.0, footprint_gap=2, footprint_tolerance=0.03,
+                           gripper=ctx.gripper)  # fmt: skip
     out = GraspPipeline.footprint_depths(stub, batch, kps, torch.zeros(3, dtype=torch.long), head)
     assert out.shape == head.shape
     assert abs(float(out[0, 0]) - z_box) < 0.006
