@@ -50,6 +50,7 @@ clutter:                    # completion rate = removed / initial objects, VGN/G
   resettle_time: 2.0        # s the remaining objects get to come to rest after an attempt
   require_graspable: true   # drop the pile again while an object has no reachable grasp (oracle test)
   max_placements: 10        #   at most this many settlings; the last is kept, its ungraspable objects recorded
+  avoid_failed: 0.0         # m: grasps this near one that failed since the last removal go last (0: off, VGN/GIGA)
 
 analytic:                   # quality_score of every executed grasp, stored next to the physics outcome
   enabled: true

@@ -9,6 +9,8 @@ import json
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from graspkit.config import compose_config, validate_config
 from graspkit.core.errors import ConfigError
@@ -417,3 +419,66 @@ def test_clutter_piles_are_dropped_again_until_every_object_is_graspable(setup, 
     off = cc.model_copy(update={"require_graspable": False})
     placed, rejected = place_graspable(setup, None, [], np.random.default_rng(0), off, np.random.default_rng(1))
     assert len(calls) == 1 and rejected == [] and placed[0].name == "slab_test"
+
+
+# ------------------------------------------------------------------ the failed-grasp memory (avoid_failed)
+def test_avoid_failed_order_moves_grasps_near_a_failure_last_hand_worked():
+    from graspkit.eval.protocols import avoid_failed_order
+
+    centres = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.05, 0, 0], [0.10, 0, 0]])
+    failed = np.array([[0.0, 0, 0]])
+    # 0 and 1 lie within 2 cm of the failure (1 at exactly 1 cm counts: inclusive), 2 and 3 do not
+    order, n = avoid_failed_order(np.array([0, 1, 2, 3]), centres, failed, 0.02)
+    assert order.tolist() == [2, 3, 0, 1] and n == 2
+    order, n = avoid_failed_order(np.array([1, 3, 0, 2]), centres, failed, 0.01)
+    assert order.tolist() == [3, 2, 1, 0] and n == 2
+    # a second failure at 10 cm: everything is near one; the order is kept
+    order, n = avoid_failed_order(np.array([3, 2, 1, 0]), centres, np.array([[0.0, 0, 0], [0.1, 0, 0]]), 0.05)
+    assert order.tolist() == [3, 2, 1, 0] and n == 4
+    for radius, fails in ((0.0, failed), (0.05, np.zeros((0, 3)))):  # off, or nothing failed yet
+        order, n = avoid_failed_order(np.array([2, 0, 3, 1]), centres, fails, radius)
+        assert order.tolist() == [2, 0, 3, 1] and n == 0
+    with pytest.raises(ConfigError, match="avoid_failed"):
+        avoid_failed_order(np.array([0]), centres, failed, -0.01)
+    with pytest.raises(ConfigError, match="index"):
+        avoid_failed_order(np.array([0, 4]), centres, failed, 0.01)
+    with pytest.raises(Exception, match="avoid_failed"):
+        _conf("clutter.avoid_failed=-0.01")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 12), st.integers(0, 4), st.floats(0.0, 0.3), st.integers(0, 2**31 - 1))
+def test_avoid_failed_order_is_a_stable_partition_property(n, f, radius, seed):
+    from graspkit.eval.protocols import avoid_failed_order
+
+    rng = np.random.default_rng(seed)
+    centres, failed = rng.uniform(-0.2, 0.2, (n, 3)), rng.uniform(-0.2, 0.2, (f, 3))
+    order = rng.permutation(n)
+    got, n_near = avoid_failed_order(order, centres, failed, radius)
+    # slow reference, straight from the definition
+    near = [radius > 0 and any(np.linalg.norm(centres[i] - c) <= radius for c in failed) for i in order]
+    ref = [i for i, m in zip(order, near, strict=True) if not m] + [i for i, m in zip(order, near, strict=True) if m]
+    assert got.tolist() == ref and n_near == sum(near)
+
+
+def test_clutter_round_with_avoid_failed_tries_another_grasp_after_a_failure(setup):
+    """The method always returns a grasp half a metre up (best scored) and one that lifts box ``a``.
+    Stateless (the default), the round repeats the first and ends after two failures; with the
+    memory, the failure moves it back, the box is lifted, and the memory starts again after the
+    removal."""
+    good, air = _top_down(0.03), _top_down(0.5)
+    two = GraspSet(np.concatenate([np.asarray(air.poses), np.asarray(good.poses)]), np.array([0.04, 0.04]), "base",
+                   scores=np.array([1.0, 0.5]))  # fmt: skip
+    objs = [_box(name="a"), PlacedObject(_box(name="b").model, _shifted(0.15))]
+    plain = run_clutter_round(_conf("clutter.select=top"), _FixedMethod(two), objs, _camera_pose(), _a_style(),
+                              seed=1, setup=setup)  # fmt: skip
+    assert plain["end"] == "2 consecutive failures" and plain["removed"] == 0 and plain["n_attempts"] == 2
+    assert all("avoided" not in a for a in plain["attempts"])
+    out = run_clutter_round(_conf("clutter.select=top", "clutter.avoid_failed=0.03"), _FixedMethod(two), objs,
+                            _camera_pose(), _a_style(), seed=1, setup=setup)  # fmt: skip
+    results = [a["result"] for a in out["attempts"]]
+    assert results == ["failed", "removed a", "failed", "failed"] and out["removed"] == 1
+    assert [a["avoided"] for a in out["attempts"]] == [0, 1, 0, 1]
+    # after the removal the memory is empty: the best-scored grasp first again, then the other one
+    assert out["attempts"][2]["trial"]["rank"] == 0 and out["attempts"][3]["trial"]["rank"] == 1
+    assert out["end"] == "2 consecutive failures"

@@ -30,7 +30,11 @@ as in the paper; ``top``: the best-scored); on success the lifted object (the tr
 removed; the remaining objects are then let come to rest from where the trial left them (objects that
 fell off the table leave the scene and are not counted as removed). A round ends when the table is
 cleared, the method returns no grasp, or after ``max_consecutive_failures`` (2) failures in a row.
-Completion rate = removed / initial objects.
+Completion rate = removed / initial objects. The rounds are stateless by default, as VGN/GIGA's:
+the method sees only the current image, so after a failure it may choose the same grasp again;
+``avoid_failed`` (m) gives the robot a memory of its failed grasps since the last removal, and
+grasps within that distance of one are executed only after all others
+(:func:`avoid_failed_order`).
 
 Determinism: every random draw comes from ``numpy.random.default_rng([seed, crc32(tag)...])`` of the
 cell (:func:`cell_rng`), so a cell is a function of the config and its keys, whatever else runs; each
@@ -65,7 +69,7 @@ from graspkit.eval.protocols.config import (
 from graspkit.eval.protocols.scenes import Observation, SceneSetup, cell_rng, observation_batch, observe
 from graspkit.eval.protocols.single import run_single_protocol
 from graspkit.eval.protocols.summary import analytic_agreement, summarize
-from graspkit.eval.protocols.trials import MISSING, execute_grasps, grasp_order
+from graspkit.eval.protocols.trials import MISSING, avoid_failed_order, execute_grasps, grasp_order
 
 __all__ = [
     "CHALLENGING",
@@ -79,6 +83,7 @@ __all__ = [
     "SceneSetup",
     "SingleConfig",
     "analytic_agreement",
+    "avoid_failed_order",
     "cell_rng",
     "evaluate_task",
     "execute_grasps",

@@ -11,7 +11,7 @@ import numpy as np
 
 from graspkit.eval.protocols.config import ClutterConfig, EvaluateConfig
 from graspkit.eval.protocols.scenes import SceneSetup, _camera, _seed_int, cell_rng, observation_batch, observe
-from graspkit.eval.protocols.trials import _fell_off, _resettle, execute_grasps, grasp_order
+from graspkit.eval.protocols.trials import _fell_off, _resettle, avoid_failed_order, execute_grasps, grasp_order
 from graspkit.progress import progress as progress_bar
 
 
@@ -45,6 +45,7 @@ def run_clutter_round(
     rng = np.random.default_rng(seed)
     remaining = list(objects)
     removed, failures, attempts, fell = 0, 0, [], []
+    failed_centres: list[np.ndarray] = []  # centres (base frame, m) of the grasps failed since the last removal
     end = ""
     while True:
         if not remaining:
@@ -64,6 +65,10 @@ def run_clutter_round(
                                         seeds=[_seed_int(every_rng) for _ in range(len(grasps))])  # fmt: skip
             every = [bool(r["success"]) for r in records]
         order = grasp_order(grasps, cc.select, T_base_from_cam, setup.gripper)
+        centres = np.asarray(grasps.centers(setup.gripper), dtype=np.float64).reshape(-1, 3)
+        avoided = 0
+        if cc.avoid_failed > 0 and failed_centres:
+            order, avoided = avoid_failed_order(order, centres, np.stack(failed_centres), cc.avoid_failed)
         [trial], batch = execute_grasps(setup, remaining, grasps, 1, order=order, seeds=[_seed_int(rng)])
         result = batch.results[0]
         poses = np.asarray(result.object_poses)
@@ -71,9 +76,11 @@ def run_clutter_round(
         if trial["success"]:
             removed += 1
             failures = 0
+            failed_centres = []
             keep.remove(result.target)
         else:
             failures += 1
+            failed_centres.append(centres[int(order[0])])
         survivors = [remaining[i] for i in keep]
         note = ""
         if survivors:
@@ -85,6 +92,8 @@ def run_clutter_round(
         attempts.append({"objects": present, "n_predicted": len(grasps), "trial": trial,
                          "result": "removed " + trial["target_name"] if trial["success"] else "failed",
                          "fell_off": gone, "resettle": note or "at rest"})  # fmt: skip
+        if cc.avoid_failed > 0:
+            attempts[-1]["avoided"] = avoided
         if every is not None:
             attempts[-1]["every_grasp"] = every
         if failures >= cc.max_consecutive_failures:

@@ -67,7 +67,11 @@ class ClutterConfig(BaseModel):
     bowl, a spoon on its back, a box on its largest face wider than the opening: the oracle's
     reachability test, :meth:`graspkit.eval.methods.OracleMethod.reachable_grasps`) is dropped
     again, at most ``max_placements`` settlings in all; the last one is kept and its ungraspable
-    objects recorded."""
+    objects recorded. ``avoid_failed`` (m, ``0`` = off, VGN/GIGA's stateless rounds): the robot's
+    memory of its failed grasps; after a failed attempt, the grasps of the next attempts whose centre
+    lies within ``avoid_failed`` of a grasp that failed since the last removal are executed only
+    after every other grasp of the method (:func:`graspkit.eval.protocols.trials.avoid_failed_order`),
+    so a round does not spend its last attempt repeating the grasp that just failed."""
 
     model_config = ConfigDict(extra="forbid")
     sizes: list[PositiveInt] = Field(default_factory=lambda: [4, 5])
@@ -82,6 +86,7 @@ class ClutterConfig(BaseModel):
     resettle_time: float = Field(2.0, gt=0.0)
     require_graspable: bool = True
     max_placements: PositiveInt = 10
+    avoid_failed: float = Field(0.0, ge=0.0)
 
     @model_validator(mode="after")
     def _check(self) -> ClutterConfig:

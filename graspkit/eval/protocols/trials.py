@@ -1,6 +1,7 @@
-"""Executing a method's grasps: their order (:func:`grasp_order`), the MuJoCo trials with the
-analytic check of each (:func:`execute_grasps`), re-settling the objects after an attempt and
-telling which fell off the table.
+"""Executing a method's grasps: their order (:func:`grasp_order`; :func:`avoid_failed_order`, the
+clutter robot's memory of its failed grasps), the MuJoCo trials with the analytic check of each
+(:func:`execute_grasps`), re-settling the objects after an attempt and telling which fell off the
+table.
 """
 
 from __future__ import annotations
@@ -59,6 +60,34 @@ def grasp_order(grasps: GraspSet, select: str, T_base_from_cam: np.ndarray, grip
         raise ConfigError(f"select: expected 'top' or 'nearest', got {select!r}")
     d = np.linalg.norm(np.asarray(grasps.centers(gripper)) - np.asarray(T_base_from_cam)[:3, 3], axis=-1)
     return np.argsort(d, kind="stable")
+
+
+def avoid_failed_order(
+    order: np.ndarray, centres: np.ndarray, failed: np.ndarray, radius: float
+) -> tuple[np.ndarray, int]:
+    """``order`` (indices into ``centres (N, 3)``, m) with the grasps whose centre lies within
+    ``radius`` (m, inclusive) of any of ``failed (F, 3)`` (centres of grasps that failed) moved to
+    the end; both parts keep their order (a stable partition). ``radius = 0`` or no failures: ``order``
+    unchanged. Vectorised: one ``(N, F)`` distance matrix.
+
+    Returns:
+        ``(order, n_near)``: the new order and how many of its grasps were moved back.
+
+    Raises:
+        ConfigError: ``radius < 0`` or arrays of the wrong shape.
+    """
+    order = np.asarray(order, dtype=np.int64)
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    failed = np.asarray(failed, dtype=np.float64).reshape(-1, 3)
+    if radius < 0:
+        raise ConfigError(f"avoid_failed: must be >= 0 m, got {radius}")
+    if order.ndim != 1 or (len(order) and (order.min() < 0 or order.max() >= len(centres))):
+        raise ConfigError(f"avoid_failed_order: order must index the {len(centres)} centres, got {order.tolist()}")
+    if radius == 0 or len(failed) == 0 or len(order) == 0:
+        return order, 0
+    d = np.linalg.norm(centres[order][:, None, :] - failed[None, :, :], axis=-1)
+    near = (d <= radius).any(axis=1)
+    return np.concatenate([order[~near], order[near]]), int(near.sum())
 
 
 def execute_grasps(
