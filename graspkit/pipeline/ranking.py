@@ -73,6 +73,7 @@ __all__ = [
     "ranker_inputs",
     "save_rank_data",
     "save_ranker",
+    "tree_settings",
 ]
 
 RANKER_DIR = "ranker"
@@ -722,6 +723,31 @@ def top_k_success(prob: np.ndarray, y: np.ndarray, group: np.ndarray, k: int = 5
     return float(np.mean(hits / k))
 
 
+def tree_settings(pairs: Sequence[str]) -> dict[str, Any]:
+    """``["max_iter=600", "learning_rate=0.1"]`` -> ``{"max_iter": 600, "learning_rate": 0.1}``: the
+    ``fit --set`` overrides of :data:`TREE_DEFAULTS`, each value of its default's type (``int`` or
+    ``float``).
+
+    Raises:
+        ConfigError: a pair without ``=``, a key not in :data:`TREE_DEFAULTS`, or a value that is not
+            a number of the default's type.
+    """
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        key = key.strip()
+        if not sep:
+            raise ConfigError(f"--set {pair!r}: expected KEY=VALUE")
+        if key not in TREE_DEFAULTS:
+            raise ConfigError(f"--set {pair!r}: unknown setting {key!r}; expected one of {sorted(TREE_DEFAULTS)}")
+        kind = type(TREE_DEFAULTS[key])
+        try:
+            out[key] = kind(value) if kind is float else int(value)
+        except ValueError:
+            raise ConfigError(f"--set {pair!r}: {key} takes a {kind.__name__}, got {value!r}") from None
+    return out
+
+
 def _main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
@@ -742,7 +768,10 @@ def _main(argv: Sequence[str] | None = None) -> int:
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--test", nargs="*", default=[], help="rank-data files only reported on (e.g. other seeds)")
     fit.add_argument("--drop", default="", help="comma-separated features the ranker does not read, with their twins")
+    fit.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help=f"a tree setting instead of its default (repeatable; {sorted(TREE_DEFAULTS)})")  # fmt: skip
     args = ap.parse_args(argv)
+    overrides = tree_settings(args.set)
     drop = [f for f in args.drop.split(",") if f]
     unknown = [f for f in drop if f not in RANK_FEATURES]
     if unknown:
@@ -754,9 +783,11 @@ def _main(argv: Sequence[str] | None = None) -> int:
     xi = ranker_inputs(x, names, g)
     model: GraspRanker | TreeRanker
     if args.model == "trees":
-        model = fit_tree_ranker(xi, y, features=names, seed=args.seed)
-        settings: dict[str, Any] = dict(TREE_DEFAULTS)
+        model = fit_tree_ranker(xi, y, features=names, seed=args.seed, **overrides)
+        settings: dict[str, Any] = {**TREE_DEFAULTS, **overrides}
     else:
+        if overrides:
+            raise ConfigError(f"--set {sorted(overrides)}: tree settings, not for --model mlp")
         model = fit_ranker(xi, y, hidden=args.hidden, epochs=args.epochs, seed=args.seed, features=names)
         settings = {"hidden": args.hidden, "epochs": args.epochs}
     if args.test:

@@ -254,3 +254,38 @@ def test_the_pipeline_ranks_with_a_tree_ranker(tmp_path):
     np.testing.assert_allclose(scores, pipe.ranker.score_image(feats), atol=1e-12)  # the sorted rows, same image
     half = export_half(d, tmp_path / "half")
     assert isinstance(load_pipeline(half).ranker, TreeRanker)
+
+
+def test_tree_settings_parse_fit_set_overrides():
+    from graspkit.core.errors import ConfigError
+    from graspkit.pipeline.ranking import TREE_DEFAULTS, tree_settings
+
+    got = tree_settings(["max_iter=600", "learning_rate=0.1", " max_leaf_nodes=63"])
+    assert got == {"max_iter": 600, "learning_rate": 0.1, "max_leaf_nodes": 63}
+    assert type(got["max_iter"]) is int and type(got["learning_rate"]) is float
+    assert tree_settings([]) == {} and set(TREE_DEFAULTS) >= set(got)
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        tree_settings(["max_iter"])
+    with pytest.raises(ConfigError, match="unknown setting 'depth'"):
+        tree_settings(["depth=3"])
+    with pytest.raises(ConfigError, match="max_iter takes a int"):
+        tree_settings(["max_iter=1.5"])
+
+
+def test_fit_cli_writes_a_ranker_with_its_settings(tmp_path, capsys):
+    """``python -m graspkit.pipeline.ranking fit ... --set max_iter=7 --test ...``: the trees' count
+    and the recorded settings follow the override; the test files' top-5 figures are printed."""
+    from graspkit.core.errors import ConfigError
+    from graspkit.pipeline.ranking import _main, save_rank_data
+
+    x, y, g = _separable()
+    save_rank_data(tmp_path / "a.npz", x, y, g)
+    assert _main(["fit", str(tmp_path / "a.npz"), "--out", str(tmp_path / "m"), "--set", "max_iter=7",
+                  "--set", "max_leaf_nodes=7", "--test", str(tmp_path / "a.npz")]) == 0  # fmt: skip
+    doc = json.loads((tmp_path / "m" / RANKER_DIR / "ranker.json").read_text())
+    info = doc["info"]["settings"]
+    assert doc["trees"] == 7 and info["max_iter"] == 7 and info["max_leaf_nodes"] == 7
+    assert info["learning_rate"] == 0.05  # the default kept
+    assert "by the ranker" in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="not for --model mlp"):
+        _main(["fit", str(tmp_path / "a.npz"), "--out", str(tmp_path / "x"), "--model", "mlp", "--set", "max_iter=3"])
