@@ -34,6 +34,11 @@ nearest-upsampled). ``--combine CM`` (with a checkpoint) adds, for each footprin
 combination a pipeline could decode (:func:`combine_depths`): the footprint estimate where it
 exists and lies within ``CM`` cm of the head's contact depth, the head's elsewhere.
 
+With ``--flip`` (and a checkpoint) the head's own contact depth is also read from its maps of the
+mirrored image (flipped left to right, its table-plane depth channel likewise; the maps flipped
+back) and from the mean of both maps: test-time flip averaging (the head was never trained on
+mirrored images).
+
     python benchmarks/footprint_depth.py data/up_test --checkpoint bundled_no_normals
     python benchmarks/footprint_depth.py data/up_test --checkpoint bundled --normal-mask 30 --material normal
     python benchmarks/footprint_depth.py data/up_test --checkpoint bundled --mask-stride 1 2 4 8 --combine 3
@@ -105,6 +110,8 @@ def main() -> None:
                     help="also the ground-truth mask of all objects at these strides (px)")  # fmt: skip
     ap.add_argument("--combine", type=float, default=None, metavar="CM",
                     help="with a checkpoint: also each footprint combined with the head within CM cm")  # fmt: skip
+    ap.add_argument("--flip", action="store_true",
+                    help="with a checkpoint: also the head's depth from the mirrored image and the mean")  # fmt: skip
     ap.add_argument("--material", default=None, choices=list(MATERIAL_CLASSES),
                     help="only the contacts of objects of this material class")  # fmt: skip
     args = ap.parse_args()
@@ -121,6 +128,8 @@ def main() -> None:
         pipe = load_pipeline(resolve_checkpoint(args.checkpoint)).eval()
     if args.combine is not None and pipe is None:
         raise SystemExit("--combine needs --checkpoint (the head's contact depth)")
+    if args.flip and (pipe is None or not pipe.dense_head):
+        raise SystemExit("--flip needs --checkpoint with a dense head (its maps are flipped back)")
     if any(st < 1 for st in args.mask_stride):
         raise SystemExit(f"--mask-stride: strides must be >= 1 px, got {args.mask_stride}")
     if args.normal_mask is not None and (pipe is None or not pipe.normal_source.produces):
@@ -172,6 +181,15 @@ def main() -> None:
                 rows.setdefault(f"{args.checkpoint}: its contact depth", []).append(head_d - d_true)
                 normal_out = pipe.normal_maps(batch)
                 out = pipe.dense_maps(batch, normal_out)
+                if args.flip:
+                    mirrored = {**batch, "image": batch["image"].flip(-1)}
+                    x = pipe.head_input(mirrored["image"], pipe.normal_maps(mirrored))
+                    back = {k: v.flip(-1) for k, v in pipe.head(x, pipe.plane_depth(batch).flip(-1)).items()}
+                    at_kp = plane_depth_at_keypoints(batch, kps, idx, height=pipe.table_height)
+                    for label, maps in (("mirrored image", back),
+                                        ("mean of both", {k: (out[k] + back[k]) / 2 for k in out})):  # fmt: skip
+                        d_f = pipe.head.at_pixels(maps, kps, idx, at_kp)["d"].reshape(-1).double().numpy()
+                        rows.setdefault(f"{args.checkpoint}: its contact depth, {label}", []).append(d_f - d_true)
                 vs, us = np.mgrid[0:H, 0:W]
                 px = torch.as_tensor(np.stack([us.ravel(), vs.ravel()], axis=1), dtype=torch.float32)
                 pidx = torch.zeros(len(px), dtype=torch.long)

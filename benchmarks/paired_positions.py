@@ -8,7 +8,9 @@ success rate with a paired bootstrap 95 % interval, the cells where B is better 
 and the Wilcoxon signed-rank p (:func:`graspkit.eval.report.paired_positions`). Wilson intervals
 of the two pooled rates overlap even where one method wins at twice as many positions as it loses;
 the paired test is the one to read for "is B better than A on these scenes". ``--material``
-(repeatable) pairs only the positions of objects of those material classes.
+(repeatable) pairs only the positions of objects of those material classes, ``--object-split``
+(``familiar``: the families the models were trained on; ``unfamiliar``: the held-out families)
+those of that object split.
 """
 
 from __future__ import annotations
@@ -29,9 +31,11 @@ def main() -> None:
         default=None,
         help="pair only this material class's positions (normal, reflective, transparent); repeatable",
     )
+    ap.add_argument("--object-split", action="append", default=None, choices=("familiar", "unfamiliar"),
+                    help="pair only the positions of objects of this split; repeatable")  # fmt: skip
     args = ap.parse_args()
     r = paired_positions(load_results(args.a), load_results(args.b), n_bootstrap=args.bootstrap, names=(args.a, args.b),
-                         materials=args.material)  # fmt: skip
+                         materials=args.material, object_splits=args.object_split)  # fmt: skip
     lo, hi = r["ci95"]
     p = "-" if r["wilcoxon_p"] is None else f"{r['wilcoxon_p']:.3g}"
     print("| A | B | positions | A rate | B rate | B - A (points) | 95 % paired bootstrap | better / worse / equal "

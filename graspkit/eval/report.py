@@ -45,6 +45,7 @@ __all__ = [
     "format_comparison_markdown",
     "format_ladder_markdown",
     "format_results_markdown",
+    "job_metrics",
     "paired_differences",
     "paired_positions",
     "result_cells",
@@ -54,6 +55,8 @@ __all__ = [
 ]
 
 STYLE_COLUMNS = (("seen", "S"), ("unseen", "Un-S"))
+OBJECT_SPLIT_COLUMNS = ("familiar", "unfamiliar")
+"""The ``material`` section's columns by object split (the families trained on, and those held out)."""
 MATERIAL_ROWS = (("normal", "normal"), ("reflective", "reflective"), ("transparent", "transparent"),
                  ("challenging", "transparent + reflective"))  # fmt: skip
 SUMMARY_ROWS: tuple[tuple[str, str, str], ...] = (
@@ -147,14 +150,26 @@ def _cell(section: str, row: str, column: str, acc: Mapping[str, Any] | None) ->
     return Cell(section, row, column, acc.get("rate"), acc.get("successes"), acc.get("trials"))
 
 
+def job_metrics(doc: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A job's metrics from its ``results.json`` document: recomputed by
+    :func:`graspkit.eval.protocols.summarize` from the per-position and per-round records the
+    document holds (so a comparison of jobs written by an earlier graspkit gets every group of this
+    one, e.g. material by object split), else the stored ``metrics``."""
+    if isinstance(doc.get("single"), list) and isinstance(doc.get("clutter"), list):
+        from graspkit.eval.protocols.summary import summarize
+
+        return summarize(doc["single"], doc["clutter"])
+    return doc.get("metrics", {})
+
+
 def result_cells(metrics: Mapping[str, Any]) -> list[Cell]:
     """Every number of a job's ``metrics`` (:func:`graspkit.eval.protocols.summarize`) as cells.
 
     Sections: ``object`` (row = object name, columns S / Un-S / avg), ``group`` (rows familiar /
     unfamiliar / average), ``material`` (normal / reflective / transparent / transparent +
-    reflective), ``clutter`` (row = scene size or ``all``; columns ``completion`` and
-    ``grasp_success``; ``successes`` / ``trials`` = objects removed / initial and successful /
-    executed grasps).
+    reflective; columns S / Un-S / familiar / unfamiliar / avg), ``clutter`` (row = scene size or
+    ``all``; columns ``completion`` and ``grasp_success``; ``successes`` / ``trials`` = objects
+    removed / initial and successful / executed grasps).
     """
     single = metrics.get("single", {})
     groups = single.get("groups", {})
@@ -174,6 +189,8 @@ def result_cells(metrics: Mapping[str, Any]) -> list[Cell]:
         base = "challenging" if key == "challenging" else f"material/{key}"
         for style, col in STYLE_COLUMNS:
             cells.append(_cell("material", row, col, groups.get(f"{base}/{style}")))
+        for split in OBJECT_SPLIT_COLUMNS:
+            cells.append(_cell("material", row, split, groups.get(f"{base}/{split}")))
         cells.append(_cell("material", row, "avg", groups.get(base)))
     for size, g in metrics.get("clutter", {}).get("groups", {}).items():
         row = "all" if size == "overall" else str(size)
@@ -222,6 +239,13 @@ def format_results_markdown(results: Mapping[str, Any]) -> str:
         for _, row in MATERIAL_ROWS:
             cs = [cells[("material", row, c)] for c in ("S", "Un-S", "avg")]
             lines.append(f"| {row} | " + " | ".join(_pct(c.rate) for c in cs) + f" | {cs[2].trials or 0} |")
+        lines += ["", "## By material class and object split", "",
+                  "| material | familiar | unfamiliar | familiar trials | unfamiliar trials |",
+                  "|---|---|---|---|---|"]  # fmt: skip
+        for _, row in MATERIAL_ROWS:
+            cs = [cells.get(("material", row, c), Cell("material", row, c, None, 0, 0)) for c in OBJECT_SPLIT_COLUMNS]
+            lines.append(f"| {row} | " + " | ".join(_pct(c.rate) for c in cs) + " | "
+                         + " | ".join(str(c.trials or 0) for c in cs) + " |")  # fmt: skip
     clutter = [c for c in cells.values() if c.section == "clutter" and c.column == "completion"]
     if clutter:
         lines += ["", "## Clutter removal", "", "| objects | completion rate | removed / initial | grasp success | "
@@ -358,7 +382,7 @@ def _job_columns(records: Sequence[Mapping[str, Any]]) -> list[tuple[str, Mappin
 def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[str, Any]]) -> str:
     """The comparison table of a sweep's job records (:func:`graspkit.train.callbacks.collect_job_metrics`)."""
     cols = _job_columns(records)
-    looked = {label: _lookup(result_cells(r["metrics"]["metrics"])) for label, r in cols if r["metrics"]}
+    looked = {label: _lookup(result_cells(job_metrics(r["metrics"]))) for label, r in cols if r["metrics"]}
     labels = [label for label, _ in cols]
     head = "| | " + " | ".join(labels) + " |"
     rule = "|---" * (1 + len(labels)) + "|"
@@ -379,6 +403,10 @@ def format_comparison_markdown(sweep_dir: str | Path, records: Sequence[Mapping[
     lines += ["", "## By material class", "", head, rule]
     for _, mat in MATERIAL_ROWS:
         lines.append(row(("material", mat, "avg"), mat))
+    lines += ["", "## By material class and object split", "", head, rule]
+    for _, mat in MATERIAL_ROWS:
+        for split in OBJECT_SPLIT_COLUMNS:
+            lines.append(row(("material", mat, split), f"{mat}, {split}"))
     objects = list(dict.fromkeys(k[1] for lk in looked.values() for k in lk if k[0] == "object"))
     if objects:
         ohead = "| object | " + " | ".join(f"{lb} S | {lb} Un-S" for lb in labels) + " |"
@@ -447,7 +475,7 @@ def format_ladder_markdown(records: Sequence[Mapping[str, Any]]) -> str:
     for (base, ckpt, variant), rungs in groups.items():
         stages = next(iter(rungs.values()))[2]["stages"]
         present = [r for r in ("ground_truth", *stages, "learned") if r in rungs]
-        cells = {r: _lookup(result_cells(rungs[r][1]["metrics"])) for r in present}
+        cells = {r: _lookup(result_cells(job_metrics(rungs[r][1]))) for r in present}
         used = [(k, t) for *k, t in LADDER_ROWS
                 if any(tuple(k) in cells[r] and cells[r][tuple(k)].rate is not None for r in present)]  # fmt: skip
         title = f"`{base}`, checkpoint `{ckpt}`" + (f", {variant}" if variant else "")
@@ -481,7 +509,7 @@ def write_comparison(sweep_dir: str | Path, results_file: str = "results.json", 
         keys += [k for k in r["overrides"] if k not in keys]
     rows, series = [], {}
     for label, r in cols:
-        cells = result_cells(r["metrics"]["metrics"]) if r["metrics"] else []
+        cells = result_cells(job_metrics(r["metrics"])) if r["metrics"] else []
         series[label] = cells
         base = [r["job"], label, r["status"], *(r["overrides"].get(k, "") for k in keys)]
         rows += [(*base, c.section, c.row, c.column, c.rate, c.successes, c.trials) for c in cells] or [
@@ -526,20 +554,22 @@ POSITION_KEY = ("object", "object_split", "style_split", "position")
 """The fields of a single-object record that name its cell (one object, style split and position)."""
 
 
-def _single_records(doc: Mapping[str, Any], where: str,
-                    materials: Collection[str] | None) -> list[tuple[int, Mapping[str, Any]]]:  # fmt: skip
+def _single_records(doc: Mapping[str, Any], where: str, materials: Collection[str] | None,
+                    object_splits: Collection[str] | None = None) -> list[tuple[int, Mapping[str, Any]]]:  # fmt: skip
     """``(index in doc["single"], record)`` of the single-object records of ``doc``, those of
-    ``materials`` only when given (each must occur)."""
+    ``materials`` and of ``object_splits`` only when given (each must occur)."""
     records = list(enumerate(doc.get("single") or ()))
-    if materials is None:
-        return records
-    wanted = set(materials)
-    present = {r.get("material") for _, r in records}
-    missing = sorted(wanted - present)
-    if missing:
-        raise ParameterError(f"{where}: no single-object records of material {missing}; "
-                             f"it has {sorted(m for m in present if m is not None)}")  # fmt: skip
-    return [(i, r) for i, r in records if r.get("material") in wanted]
+    for key, values in (("material", materials), ("object_split", object_splits)):
+        if values is None:
+            continue
+        wanted = set(values)
+        present = {r.get(key) for _, r in records}
+        missing = sorted(wanted - present)
+        if missing:
+            raise ParameterError(f"{where}: no single-object records of {key} {missing}; "
+                                 f"it has {sorted(m for m in present if m is not None)}")  # fmt: skip
+        records = [(i, r) for i, r in records if r.get(key) in wanted]
+    return records
 
 
 def _position_rates(records: Sequence[tuple[int, Mapping[str, Any]]], where: str) -> dict[tuple[Any, ...], float]:
@@ -597,6 +627,7 @@ def paired_positions(
     seed: int = 0,
     names: tuple[str, str] = ("a", "b"),
     materials: Collection[str] | None = None,
+    object_splits: Collection[str] | None = None,
 ) -> dict[str, Any]:
     """The single-object difference ``b - a`` of two ``results.json`` documents, paired by position.
 
@@ -604,7 +635,9 @@ def paired_positions(
     render seed per cell), so their outcomes pair over the cells :data:`POSITION_KEY`. Each cell's
     rate is successes / trials (missing grasps are failed trials); the difference of the two rates
     per cell is ``d_i``. ``materials`` (e.g. ``("transparent",)``) keeps only the cells of objects of
-    those material classes (a record's ``material``), in the pairing and in the pooled rates.
+    those material classes (a record's ``material``), in the pairing and in the pooled rates;
+    ``object_splits`` (``("familiar",)``: the families trained on, ``("unfamiliar",)``: those held
+    out) likewise by a record's ``object_split``.
 
     Returns:
         ``{"n": cells, "mean_difference": mean d_i (fraction), "ci95": (lo, hi) paired bootstrap
@@ -617,7 +650,8 @@ def paired_positions(
             documents whose positions differ (they were not run on the same protocol and seed), or
             a requested material a document has no record of.
     """
-    recs_a, recs_b = _single_records(a, names[0], materials), _single_records(b, names[1], materials)
+    recs_a = _single_records(a, names[0], materials, object_splits)
+    recs_b = _single_records(b, names[1], materials, object_splits)
     ra, rb = _position_rates(recs_a, names[0]), _position_rates(recs_b, names[1])
     if ra.keys() != rb.keys():
         only_a, only_b = sorted(ra.keys() - rb.keys()), sorted(rb.keys() - ra.keys())

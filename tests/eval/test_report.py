@@ -62,6 +62,11 @@ def test_summary_groups_by_hand():
     assert g["overall"] == {"successes": 45, "trials": 90, "rate": 0.5}
     assert g["challenging"] == {"successes": 24, "trials": 60, "rate": 0.4}  # can + jar
     assert "material/reflective/unseen" in g and "material/normal/seen" in g
+    # by object split: the mug (normal) and the can (reflective) are familiar, the jar (transparent) not
+    assert g["material/normal/familiar"] == {"successes": 21, "trials": 30, "rate": 0.7}
+    assert g["material/transparent/unfamiliar"] == {"successes": 3, "trials": 30, "rate": 0.1}
+    assert g["challenging/familiar"] == {"successes": 21, "trials": 30, "rate": 0.7}  # the can
+    assert "material/normal/unfamiliar" not in g and "material/transparent/familiar" not in g
     c = _results()["metrics"]["clutter"]["groups"]
     assert c["4"]["completion_rate"] == 0.75 and c["5"]["completion_rate"] == 0.6
     assert c["overall"]["completion_rate"] == pytest.approx(0.7)  # mean over rounds (1, 0.5, 0.6)
@@ -87,6 +92,10 @@ def test_markdown_table_in_the_papers_layout():
                 "| 4 | 75.0 | 6 / 8 | 75.0 | 6 / 8 |",
                 "| 5 | 60.0 | 3 / 5 | 60.0 | 3 / 5 |",
                 "| all | 70.0 | 9 / 13 | 69.2 | 9 / 13 |",
+                "| material | familiar | unfamiliar | familiar trials | unfamiliar trials |",
+                "| normal | 70.0 | - | 30 | 0 |",
+                "| transparent | - | 10.0 | 0 | 30 |",
+                "| transparent + reflective | 70.0 | 10.0 | 30 | 30 |",
                 "| force closure | 12 | 3 |",
                 "Agreement 80.0 % of 15 grasps."):  # fmt: skip
         assert row in lines, row
@@ -136,6 +145,8 @@ def test_multirun_callback_merges_the_jobs_into_one_comparison(tmp_path, capsys)
     assert "| familiar, S | 90.0 (74.4-96.5) | 0.0 (0.0-11.4) | - |" in lines
     assert "| **average** | 50.0 (39.9-60.1) | 0.0 (0.0-4.1) | - |" in lines
     assert "| transparent + reflective | 40.0 (28.6-52.6) | 0.0 (0.0-6.0) | - |" in lines
+    assert "| normal, familiar | 70.0 (52.1-83.3) | 0.0 (0.0-11.4) | - |" in lines  # the mug, 21 / 30
+    assert "| normal, unfamiliar | - | - | - |" in lines
     assert "| 4 objects | 75.0 (40.9-92.9) | 0.0 (0.0-32.4) | - |" in lines
     assert "| mug_0000 | 80.0 | 60.0 | 0.0 | 0.0 | - | - |" in lines
     assert "| depth_mono | 2 | no results.json | method=depth_mono |" in md
@@ -191,6 +202,11 @@ def test_group_rates_equal_a_direct_count(rows):
     s, n = count(lambda r: r["material"] in ("reflective", "transparent"))
     got = groups.get("challenging")
     assert (got is None and n == 0) or got["rate"] == pytest.approx(s / n)
+    for material in ("normal", "reflective", "transparent"):
+        for split in ("familiar", "unfamiliar"):
+            s, n = count(lambda r, a=material, b=split: r["material"] == a and r["object_split"] == b)
+            got = groups.get(f"material/{material}/{split}")
+            assert (got is None and n == 0) or (got["successes"], got["trials"]) == (s, n)
     assert groups["overall"]["rate"] == pytest.approx(sum(r["successes"] for r in records) / (5 * len(records)))
 
 
@@ -353,3 +369,43 @@ def test_paired_positions_by_material():
     rep["single"][2]["object"] = rep["single"][0]["object"]
     with pytest.raises(ParameterError, match=r"single\[2\] repeats position"):
         paired_positions(rep, b, materials=["transparent"])
+
+
+def test_paired_positions_by_object_split_and_material():
+    """``object_splits`` keeps the cells of those splits, and combines with ``materials``."""
+    from graspkit.core.errors import ParameterError
+    from graspkit.eval.report import paired_positions
+
+    def doc(successes):
+        d = _single_doc(successes)
+        for r, m, sp in zip(d["single"], ["transparent", "normal", "transparent", "normal"],
+                            ["familiar", "familiar", "unfamiliar", "unfamiliar"], strict=True):  # fmt: skip
+            r["material"], r["object_split"] = m, sp
+        return d
+
+    a, b = doc([0, 1, 2, 5]), doc([1, 1, 4, 3])
+    fam = paired_positions(a, b, n_bootstrap=500, object_splits=["familiar"])  # cells 0, 1: d = (0.2, 0)
+    assert fam["n"] == 2 and fam["mean_difference"] == pytest.approx(0.1) and (fam["better"], fam["equal"]) == (1, 1)
+    unf_opaque = paired_positions(a, b, n_bootstrap=500, object_splits=["unfamiliar"], materials=["normal"])
+    assert unf_opaque["n"] == 1 and unf_opaque["mean_difference"] == pytest.approx(-0.4)  # cell 3: 5 -> 3 of 5
+    with pytest.raises(ParameterError, match=r"object_split \['novel'\]"):
+        paired_positions(a, b, object_splits=["novel"])
+
+
+def test_a_comparison_recomputes_the_groups_from_the_stored_records(tmp_path):
+    """A results.json whose stored metrics predate a group (here: material by object split, added
+    2026-12-25) still gets it in a comparison: job_metrics re-summarizes the records it holds."""
+    from graspkit.eval.report import job_metrics, write_comparison
+
+    single = _single("mug_0000", "mug", "normal", "familiar", 12, 9) + _single("jar_0000", "jar", "normal",
+                                                                                "unfamiliar", 3, 0)  # fmt: skip
+    old = summarize(single, [])
+    old["single"]["groups"] = {k: v for k, v in old["single"]["groups"].items() if k.count("/") < 2}
+    doc = {**_results(), "metrics": old, "single": single, "clutter": []}
+    assert "material/normal/unfamiliar" not in doc["metrics"]["single"]["groups"]
+    assert job_metrics(doc)["single"]["groups"]["material/normal/unfamiliar"]["successes"] == 3
+    assert job_metrics({"metrics": old}) is old  # no records: the stored metrics
+    _job(tmp_path, 0, ["method=monograsp"], doc)
+    write_comparison(tmp_path)
+    lines = set((tmp_path / "comparison.md").read_text().splitlines())
+    assert "| normal, familiar | 70.0 (52.1-83.3) |" in lines and "| normal, unfamiliar | 10.0 (3.5-25.6) |" in lines

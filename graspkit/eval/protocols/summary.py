@@ -24,7 +24,8 @@ def summarize(single: Sequence[Mapping[str, Any]], clutter: Sequence[Mapping[str
         "analytic_vs_physics": {...}}``; rates are successes / trials (missing trials included),
         ``None`` where a group is empty. Group keys: ``overall``, ``familiar``, ``unfamiliar``,
         ``seen``, ``unseen``, ``familiar/seen`` ..., ``material/<class>``, ``challenging``
-        (reflective + transparent) and ``material/<class>/<style split>``; clutter: one per size
+        (reflective + transparent), ``material/<class>/<style split>`` and
+        ``material/<class>/<object split>`` (``challenging/...`` likewise); clutter: one per size
         and ``overall`` with the mean completion rate and the grasp success rate.
     """
     objects: dict[str, dict[str, Any]] = {}
@@ -43,9 +44,10 @@ def summarize(single: Sequence[Mapping[str, Any]], clutter: Sequence[Mapping[str
         acc[0] += s
         acc[1] += n
         split, style, mat = r["object_split"], r["style_split"], r["material"]
-        keys = ["overall", split, style, f"{split}/{style}", f"material/{mat}", f"material/{mat}/{style}"]
+        keys = ["overall", split, style, f"{split}/{style}", f"material/{mat}", f"material/{mat}/{style}",
+                f"material/{mat}/{split}"]  # fmt: skip
         if mat in CHALLENGING:
-            keys += ["challenging", f"challenging/{style}"]
+            keys += ["challenging", f"challenging/{style}", f"challenging/{split}"]
         for k in keys:
             add(k, s, n)
     obj_rows = []
