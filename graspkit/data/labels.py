@@ -453,6 +453,11 @@ def mirror_grasps(grasps: GraspSet, up: Array) -> GraspSet:
     s = np.linalg.norm(u, axis=-1, keepdims=True)
     flat = s[:, 0] < 1e-9
     u = np.where(flat[:, None], 0.0, u / np.where(flat[:, None], 1.0, s))
+    # once more against x: near a vertical closing axis (s ~ 1e-7) the division lifts the rounding of
+    # n - c x to u . x ~ 1e-9, which the reflection would copy into y' (exactly zero in exact arithmetic)
+    u = u - np.sum(u * x, axis=-1, keepdims=True) * x
+    s2 = np.linalg.norm(u, axis=-1, keepdims=True)
+    u = np.where(flat[:, None], 0.0, u / np.where(flat[:, None], 1.0, s2))
     y2 = y - 2.0 * np.sum(y * u, axis=-1, keepdims=True) * u
     z2 = np.cross(x, y2)
     out = poses.copy()

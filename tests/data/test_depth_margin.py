@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from graspkit import get_representation
@@ -57,6 +57,7 @@ def test_mirror_of_a_vertical_closing_axis_is_the_grasp():
     st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1),
     st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda n: np.linalg.norm(n) > 0.1),
 )
+@example(q=[0.875, 0.0, 0.0, 5.960464477539063e-08], n=[1.0, 0.0, 0.0])  # closing axis 1e-7 from vertical
 def test_mirror_properties(q, n):
     """Twice is the identity; x, the centre and the width are kept; y . n changes sign (phi ->
     pi - phi); the result is a rotation."""
