@@ -14,13 +14,20 @@ error of the contact depth ``d`` (the keypoint's label, camera z in m) against
   ``contact_depth``), and its dense map read bilinearly.
 
 Figures: median signed error (cm, positive = too deep), share within 1 and 2 cm, MAE (cm).
+``--by-family`` also prints each row per object family (a keypoint's object, from the scene's
+manifest): where the error is a family's bias (a shape the head regresses towards its training
+families) rather than noise; e.g. on upright scenes of the held-out families
+(``graspkit generate ... object_split=unfamiliar``).
 
     python benchmarks/depth_at_contacts.py data/tc_test --stride 8 --checkpoint bundled_no_normals
+    python benchmarks/depth_at_contacts.py data/upu_test --checkpoint bundled_no_normals --by-family
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -50,6 +57,7 @@ def main() -> None:
     ap.add_argument("--images", type=int, default=24, help="images, evenly spaced over the dataset")
     ap.add_argument("--checkpoint", default=None, help="a pipeline directory, or bundled / bundled_no_normals")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--by-family", action="store_true", help="also each row per object family")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -64,11 +72,15 @@ def main() -> None:
     ds = GraspSceneDataset(args.root, representation=pipe.representation if pipe else "monograsp")
     s = args.stride
     rows: dict[str, list[np.ndarray]] = {}
+    families: list[np.ndarray] = []
     for i in range(0, len(ds), max(1, len(ds) // args.images))[: args.images]:
         item = ds[i]
         uv = item["keypoints"].numpy().astype(np.float64)
         if not len(uv):
             continue
+        manifest = json.loads((Path(item["scene_dir"]) / "manifest.json").read_text())
+        names = np.array([o["family"] for o in manifest["objects"]])
+        families.append(names[item["object_index"].numpy().reshape(-1)])
         d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)
         depth = item["depth"][0].numpy().astype(np.float64)
         on_obj = (item["instance"].numpy() > 0)[::s, ::s]
@@ -106,6 +118,14 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, errs in rows.items():
         print(f"| {name} | {summary(np.concatenate(errs))} |")
+    if args.by_family:
+        fam = np.concatenate(families)
+        print("\n| family | depth read at the keypoint | median error (cm) | within 1 cm | within 2 cm | MAE (cm) | "
+              "keypoints |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|")
+        for f in sorted(set(fam.tolist())):
+            for name, errs in rows.items():
+                print(f"| {f} | {name} | {summary(np.concatenate(errs)[fam == f])} |")
 
 
 if __name__ == "__main__":
