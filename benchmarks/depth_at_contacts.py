@@ -19,13 +19,20 @@ manifest): where the error is a family's bias (a shape the head regresses toward
 families) rather than noise; e.g. on upright scenes of the held-out families
 (``graspkit generate ... object_split=unfamiliar``).
 
+``--by-height`` prints each row per band of the contact's true height above the table (``P1``
+from the labelled depth along the keypoint's ray, base frame ``z``; :func:`contact_heights`) and the
+correlation of that height with each row's signed error: a head that regresses towards the
+training objects' heights puts high contacts too deep and low ones too near.
+
     python benchmarks/depth_at_contacts.py data/tc_test --stride 8 --checkpoint bundled_no_normals
     python benchmarks/depth_at_contacts.py data/upu_test --checkpoint bundled_no_normals --by-family
+    python benchmarks/depth_at_contacts.py data/up_test --checkpoint bundled_no_normals --by-height
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from pathlib import Path
 
@@ -44,6 +51,18 @@ def bilinear(cells: np.ndarray, uv: np.ndarray, s: int) -> tuple[np.ndarray, np.
     return (c * w).sum(axis=1), c
 
 
+HEIGHT_BANDS_CM = (0, 3, 6, 9, 12, 16, 30)
+"""Edges (cm above the table) of ``--by-height``'s bands."""
+
+
+def contact_heights(uv: np.ndarray, d: np.ndarray, K: np.ndarray, T_base_from_cam: np.ndarray) -> np.ndarray:
+    """``(K,)`` m: the base-frame ``z`` of the contact at pixel ``uv (K, 2)`` whose camera z-depth is
+    ``d (K,)``: ``P1 = t + R (d K^-1 [u, v, 1]^T)`` (the table top is ``z = 0``)."""
+    rays = np.linalg.solve(np.asarray(K, np.float64), np.c_[uv, np.ones(len(uv))].T).T  # camera z = 1
+    T = np.asarray(T_base_from_cam, np.float64)
+    return (rays * np.asarray(d, np.float64)[:, None]) @ T[:3, :3].T[:, 2] + T[2, 3]
+
+
 def summary(err: np.ndarray) -> str:
     e = err[np.isfinite(err)]
     return (f"{np.median(e) * 100:+.2f} | {np.mean(np.abs(e) < 0.01):.3f} | {np.mean(np.abs(e) < 0.02):.3f} | "
@@ -58,6 +77,7 @@ def main() -> None:
     ap.add_argument("--checkpoint", default=None, help="a pipeline directory, or bundled / bundled_no_normals")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--by-family", action="store_true", help="also each row per object family")
+    ap.add_argument("--by-height", action="store_true", help="also each row per band of the contact's height")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -73,6 +93,7 @@ def main() -> None:
     s = args.stride
     rows: dict[str, list[np.ndarray]] = {}
     families: list[np.ndarray] = []
+    heights: list[np.ndarray] = []
     for i in range(0, len(ds), max(1, len(ds) // args.images))[: args.images]:
         item = ds[i]
         uv = item["keypoints"].numpy().astype(np.float64)
@@ -82,6 +103,7 @@ def main() -> None:
         names = np.array([o["family"] for o in manifest["objects"]])
         families.append(names[item["object_index"].numpy().reshape(-1)])
         d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)
+        heights.append(contact_heights(uv, d_true, item["K"].numpy(), item["T_base_from_cam"].numpy()))
         depth = item["depth"][0].numpy().astype(np.float64)
         on_obj = (item["instance"].numpy() > 0)[::s, ::s]
         bil, corners = bilinear(depth[::s, ::s], uv, s)
@@ -126,6 +148,19 @@ def main() -> None:
         for f in sorted(set(fam.tolist())):
             for name, errs in rows.items():
                 print(f"| {f} | {name} | {summary(np.concatenate(errs)[fam == f])} |")
+    if args.by_height:
+        h = np.concatenate(heights) * 100.0
+        print("\n| contact height (cm) | depth read at the keypoint | median error (cm) | within 1 cm | within 2 cm | "
+              "MAE (cm) | keypoints |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|")
+        for lo, hi in itertools.pairwise(HEIGHT_BANDS_CM):
+            band = (h >= lo) & (h < hi)
+            for name, errs in rows.items():
+                print(f"| {lo}-{hi} | {name} | {summary(np.concatenate(errs)[band])} |")
+        for name, errs in rows.items():
+            e = np.concatenate(errs)
+            ok = np.isfinite(e)
+            print(f"correlation of the contact height with the error, {name}: {np.corrcoef(h[ok], e[ok])[0, 1]:+.2f}")
 
 
 if __name__ == "__main__":
