@@ -20,9 +20,11 @@ families) rather than noise; e.g. on upright scenes of the held-out families
 (``graspkit generate ... object_split=unfamiliar``).
 
 ``--by-height`` prints each row per band of the contact's true height above the table (``P1``
-from the labelled depth along the keypoint's ray, base frame ``z``; :func:`contact_heights`) and the
-correlation of that height with each row's signed error: a head that regresses towards the
-training objects' heights puts high contacts too deep and low ones too near.
+from the labelled depth along the keypoint's ray, base frame ``z``; :func:`contact_heights`), the
+correlation of that height with each row's signed error (a head that regresses towards the
+training objects' heights puts high contacts too deep and low ones too near), and the correlation
+of the row's *own* contact height (its estimate's, what a pipeline knows at inference) with its
+error: near zero, no recalibration by the estimated height can undo the bias.
 
     python benchmarks/depth_at_contacts.py data/tc_test --stride 8 --checkpoint bundled_no_normals
     python benchmarks/depth_at_contacts.py data/upu_test --checkpoint bundled_no_normals --by-family
@@ -94,6 +96,7 @@ def main() -> None:
     rows: dict[str, list[np.ndarray]] = {}
     families: list[np.ndarray] = []
     heights: list[np.ndarray] = []
+    images: list[tuple[np.ndarray, ...]] = []  # per image: keypoints, labelled depths, K, T_base_from_cam
     for i in range(0, len(ds), max(1, len(ds) // args.images))[: args.images]:
         item = ds[i]
         uv = item["keypoints"].numpy().astype(np.float64)
@@ -104,6 +107,7 @@ def main() -> None:
         families.append(names[item["object_index"].numpy().reshape(-1)])
         d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)
         heights.append(contact_heights(uv, d_true, item["K"].numpy(), item["T_base_from_cam"].numpy()))
+        images.append((uv, d_true, item["K"].numpy(), item["T_base_from_cam"].numpy()))
         depth = item["depth"][0].numpy().astype(np.float64)
         on_obj = (item["instance"].numpy() > 0)[::s, ::s]
         bil, corners = bilinear(depth[::s, ::s], uv, s)
@@ -160,7 +164,14 @@ def main() -> None:
         for name, errs in rows.items():
             e = np.concatenate(errs)
             ok = np.isfinite(e)
-            print(f"correlation of the contact height with the error, {name}: {np.corrcoef(h[ok], e[ok])[0, 1]:+.2f}")
+            # the height of the row's own estimate (what a pipeline knows at inference) against its error
+            own = np.concatenate([contact_heights(uv, d + err, K, T)
+                                  for (uv, d, K, T), err in zip(images, errs, strict=True)])  # fmt: skip
+            r_true, r_own = np.corrcoef(h[ok], e[ok])[0, 1], np.corrcoef(own[ok], e[ok])[0, 1]
+            print(
+                f"correlation with the error, {name}: of the true contact height {r_true:+.2f}, "
+                f"of the estimate's own height {r_own:+.2f}"
+            )
 
 
 if __name__ == "__main__":
