@@ -37,9 +37,12 @@ import argparse
 import itertools
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
+
+from graspkit.core import CameraIntrinsics, se3
 
 
 def bilinear(cells: np.ndarray, uv: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
@@ -57,12 +60,18 @@ HEIGHT_BANDS_CM = (0, 3, 6, 9, 12, 16, 30)
 """Edges (cm above the table) of ``--by-height``'s bands."""
 
 
-def contact_heights(uv: np.ndarray, d: np.ndarray, K: np.ndarray, T_base_from_cam: np.ndarray) -> np.ndarray:
+def contact_heights(
+    uv: np.ndarray, d: np.ndarray, intrinsics: CameraIntrinsics, T_base_from_cam: np.ndarray
+) -> np.ndarray:
     """``(K,)`` m: the base-frame ``z`` of the contact at pixel ``uv (K, 2)`` whose camera z-depth is
-    ``d (K,)``: ``P1 = t + R (d K^-1 [u, v, 1]^T)`` (the table top is ``z = 0``)."""
-    rays = np.linalg.solve(np.asarray(K, np.float64), np.c_[uv, np.ones(len(uv))].T).T  # camera z = 1
-    T = np.asarray(T_base_from_cam, np.float64)
-    return (rays * np.asarray(d, np.float64)[:, None]) @ T[:3, :3].T[:, 2] + T[2, 3]
+    ``d (K,)`` (:meth:`CameraIntrinsics.unproject`, then :func:`graspkit.core.se3.transform_points`;
+    the table top is ``z = 0``); NaN where ``d`` is not finite."""
+    d = np.asarray(d, np.float64)
+    out = np.full(len(d), np.nan)
+    ok = np.isfinite(d)
+    points = intrinsics.unproject(np.asarray(uv, np.float64)[ok], d[ok])
+    out[ok] = se3.transform_points(np.asarray(T_base_from_cam, np.float64), points)[:, 2]
+    return out
 
 
 def summary(err: np.ndarray) -> str:
@@ -95,8 +104,7 @@ def main() -> None:
     s = args.stride
     rows: dict[str, list[np.ndarray]] = {}
     families: list[np.ndarray] = []
-    heights: list[np.ndarray] = []
-    images: list[tuple[np.ndarray, ...]] = []  # per image: keypoints, labelled depths, K, T_base_from_cam
+    images: list[tuple[Any, ...]] = []  # per image: keypoints, labelled depths, intrinsics, T_base_from_cam
     for i in range(0, len(ds), max(1, len(ds) // args.images))[: args.images]:
         item = ds[i]
         uv = item["keypoints"].numpy().astype(np.float64)
@@ -106,9 +114,9 @@ def main() -> None:
         names = np.array([o["family"] for o in manifest["objects"]])
         families.append(names[item["object_index"].numpy().reshape(-1)])
         d_true = item["fields"]["d"].numpy().reshape(-1).astype(np.float64)
-        heights.append(contact_heights(uv, d_true, item["K"].numpy(), item["T_base_from_cam"].numpy()))
-        images.append((uv, d_true, item["K"].numpy(), item["T_base_from_cam"].numpy()))
         depth = item["depth"][0].numpy().astype(np.float64)
+        intrinsics = CameraIntrinsics.from_K(item["K"].numpy(), depth.shape[1], depth.shape[0])
+        images.append((uv, d_true, intrinsics, item["T_base_from_cam"].numpy()))
         on_obj = (item["instance"].numpy() > 0)[::s, ::s]
         bil, corners = bilinear(depth[::s, ::s], uv, s)
         _, obj_corner = bilinear(on_obj.astype(np.float64), uv, s)
@@ -153,7 +161,7 @@ def main() -> None:
             for name, errs in rows.items():
                 print(f"| {f} | {name} | {summary(np.concatenate(errs)[fam == f])} |")
     if args.by_height:
-        h = np.concatenate(heights) * 100.0
+        h = np.concatenate([contact_heights(*image) for image in images]) * 100.0
         print("\n| contact height (cm) | depth read at the keypoint | median error (cm) | within 1 cm | within 2 cm | "
               "MAE (cm) | keypoints |")  # fmt: skip
         print("|---|---|---|---|---|---|---|")
@@ -165,8 +173,8 @@ def main() -> None:
             e = np.concatenate(errs)
             ok = np.isfinite(e)
             # the height of the row's own estimate (what a pipeline knows at inference) against its error
-            own = np.concatenate([contact_heights(uv, d + err, K, T)
-                                  for (uv, d, K, T), err in zip(images, errs, strict=True)])  # fmt: skip
+            own = np.concatenate([contact_heights(uv, d + err, intrinsics, T)
+                                  for (uv, d, intrinsics, T), err in zip(images, errs, strict=True)])  # fmt: skip
             r_true, r_own = np.corrcoef(h[ok], e[ok])[0, 1], np.corrcoef(own[ok], e[ok])[0, 1]
             print(
                 f"correlation with the error, {name}: of the true contact height {r_true:+.2f}, "

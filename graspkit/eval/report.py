@@ -243,7 +243,7 @@ def format_results_markdown(results: Mapping[str, Any]) -> str:
                   "| material | familiar | unfamiliar | familiar trials | unfamiliar trials |",
                   "|---|---|---|---|---|"]  # fmt: skip
         for _, row in MATERIAL_ROWS:
-            cs = [cells.get(("material", row, c), Cell("material", row, c, None, 0, 0)) for c in OBJECT_SPLIT_COLUMNS]
+            cs = [cells[("material", row, c)] for c in OBJECT_SPLIT_COLUMNS]
             lines.append(f"| {row} | " + " | ".join(_pct(c.rate) for c in cs) + " | "
                          + " | ".join(str(c.trials or 0) for c in cs) + " |")  # fmt: skip
     clutter = [c for c in cells.values() if c.section == "clutter" and c.column == "completion"]
