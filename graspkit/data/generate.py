@@ -66,11 +66,23 @@ from graspkit.data.format import (
     write_scene,
 )
 from graspkit.data.labels import collision_free_mask, place_grasps, sample_antipodal_grasps, visible_keypoints
-from graspkit.data.objects import FAMILIES, ObjectModel, families_in_split, make_object, physical_properties
+from graspkit.data.objects import (
+    FAMILIES,
+    ObjectModel,
+    families_in_split,
+    make_object,
+    physical_properties,
+    stretch_height,
+)
 from graspkit.sim.grasp_trial import TrialConfig
 from graspkit.sim.verify import VERIFY_TRIAL
 
 CHALLENGING = ("transparent", "reflective")
+
+HEIGHT_SCALE_STREAM = 0x4E16
+"""Third seed word of a scene's height-stretch stream, ``default_rng([seed, scene_id, HEIGHT_SCALE_STREAM])``
+(``height_scale``): its own stream, so a stretched root has the objects, placements' draws, styles and
+cameras of the unstretched one."""
 
 RANDOM_STYLE_STREAM = 0x5717
 """Third seed word of a scene's random-style stream, ``default_rng([seed, scene_id, RANDOM_STYLE_STREAM])``
@@ -181,6 +193,12 @@ class GenerateConfig(BaseModel):
     clutter_objects: tuple[PositiveInt, PositiveInt] = (4, 5)
     min_challenging: NonNegativeInt = 1
     placement: Literal["drop", "upright"] = "drop"
+    height_scale: tuple[PositiveFloat, PositiveFloat] = Field(
+        (1.0, 1.0),
+        description="[lo, hi]: every object is stretched along its vertical axis by a factor drawn uniformly "
+        "from this range (graspkit.data.objects.stretch_height), before settling and labelling: taller "
+        "shapes of the same families; (1, 1) leaves them as sampled",
+    )
     settle_max_time: PositiveFloat | None = Field(
         None,
         description="simulated seconds an attempt may take to come to rest (graspkit.sim.settle_objects' max_time); "
@@ -210,6 +228,8 @@ class GenerateConfig(BaseModel):
             )
         if self.shard_index >= self.num_shards:
             raise ValueError(f"shard_index {self.shard_index} must be < num_shards {self.num_shards}")
+        if self.height_scale[0] > self.height_scale[1]:
+            raise ValueError(f"height_scale: need lo <= hi, got {list(self.height_scale)}")
         lo, hi = self.clutter_objects
         if lo > hi or lo < 2:
             raise ValueError(f"clutter_objects: need 2 <= min <= max, got {self.clutter_objects}")
@@ -255,6 +275,20 @@ def choose_objects(cfg: GenerateConfig, rng: np.random.Generator, layout: str) -
                 o.family, np.random.default_rng(o.params.get("seed", k)), material=mats[0], index=k
             )
     return objects
+
+
+def stretch_objects(cfg: GenerateConfig, scene_id: int, models: Sequence[ObjectModel]) -> list[ObjectModel]:
+    """The scene's objects stretched vertically by ``cfg.height_scale`` (one uniform draw per object).
+
+    The factors come from the scene's own stream ``default_rng([cfg.seed, scene_id,
+    HEIGHT_SCALE_STREAM])``, so the rest of the scene draws what it would unstretched. With the
+    default ``(1, 1)`` nothing is drawn and the objects are returned as they are.
+    """
+    lo, hi = cfg.height_scale
+    if lo == 1.0 and hi == 1.0:
+        return list(models)
+    factors = np.random.default_rng([cfg.seed, scene_id, HEIGHT_SCALE_STREAM]).uniform(lo, hi, size=len(models))
+    return [stretch_height(m, float(f)) for m, f in zip(models, factors, strict=True)]
 
 
 def table_mesh(size_xy: Sequence[float], thickness: float = 0.04) -> trimesh.Trimesh:
@@ -431,6 +465,7 @@ def generate_scene(cfg: GenerateConfig, scene_id: int, stats: dict[str, float] |
     if layout == "mixed":
         layout = "clutter" if rng.random() < cfg.clutter_fraction else "single"
     models = choose_objects(cfg, rng, layout)
+    models = stretch_objects(cfg, scene_id, models)
     clock.lap("objects")
     placed = settle_scene_objects(cfg, models, rng)
     clock.lap("settle")

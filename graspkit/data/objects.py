@@ -97,6 +97,7 @@ __all__ = [
     "make_object",
     "object_library",
     "physical_properties",
+    "stretch_height",
 ]
 
 Split = Literal["familiar", "unfamiliar"]
@@ -1162,6 +1163,45 @@ def make_object(
         mesh=_to_object_frame(mesh),
         params=params,
         color=_sample_color(color_rng, chosen),
+    )
+
+
+def stretch_height(obj: ObjectModel, factor: float) -> ObjectModel:
+    """The object stretched along its vertical axis: every vertex ``(x, y, z) -> (x, y, factor * z)``.
+
+    A geometric augmentation of training scenes (``graspkit generate height_scale=[lo, hi]``): the
+    object frame is kept (it still rests on z = 0 with its bbox centre at x = y = 0), its height
+    becomes ``factor * obj.height`` and its horizontal extents are unchanged, so a stretched
+    sample may leave its family's :attr:`FamilySpec.height_range`. The result records the factor
+    as ``params["height_scale"]`` (multiplied into one already there); name, family, material,
+    split and colour are those of ``obj``, which is not modified.
+
+    Args:
+        obj: The object.
+        factor: Finite positive stretch (dimensionless); 1 returns an equal copy.
+
+    Returns:
+        A new :class:`ObjectModel` with a new mesh.
+
+    Raises:
+        ObjectSpecError: ``factor`` is not a finite positive number.
+    """
+    numeric = isinstance(factor, (int, float, np.floating, np.integer)) and not isinstance(factor, bool)
+    f = float(factor) if numeric else math.nan
+    if not math.isfinite(f) or f <= 0.0:
+        raise ObjectSpecError(f"stretch_height: factor must be a finite positive number, got {factor!r}")
+    mesh = obj.mesh.copy()
+    mesh.apply_transform(np.diag([1.0, 1.0, f, 1.0]))
+    params = dict(obj.params)
+    params["height_scale"] = float(params.get("height_scale", 1.0)) * f
+    return ObjectModel(
+        name=obj.name,
+        family=obj.family,
+        material=obj.material,
+        split=obj.split,
+        mesh=mesh,
+        params=params,
+        color=obj.color,
     )
 
 

@@ -385,3 +385,54 @@ def test_settle_max_time_lets_a_rocking_upright_bottle_settle():
     assert -0.005 <= low < 0.005
     with pytest.raises(ValueError, match="settle_max_time"):
         gen.GenerateConfig(settle_max_time=0.0)
+
+
+def test_height_scale_stretches_only_the_objects():
+    """``height_scale`` stretches every object vertically by a factor of U(lo, hi) from the scene's own
+    stream: the families, materials, colours and footprints are those of the unstretched scene, the
+    heights are the factors times the unstretched ones, every grasp label lies on the stretched
+    meshes, and (1, 1) draws nothing (the scene of the default config, bit for bit)."""
+    from pydantic import ValidationError
+
+    kw = dict(layout="clutter", clutter_objects=(3, 3), min_challenging=1, placement="upright", seed=5)
+    plain = gen.GenerateConfig(**kw)
+    rng = np.random.default_rng([5, 2])
+    base = gen.choose_objects(plain, rng, "clutter")
+    assert gen.stretch_objects(plain, 2, base) == base  # off: the same objects, nothing drawn
+    tall_cfg = gen.GenerateConfig(**kw, height_scale=(1.2, 1.6))
+    tall = gen.stretch_objects(tall_cfg, 2, base)
+    again = gen.stretch_objects(tall_cfg, 2, gen.choose_objects(plain, np.random.default_rng([5, 2]), "clutter"))
+    factors = np.array([t.height / b.height for t, b in zip(tall, base)])
+    assert ((factors >= 1.2) & (factors <= 1.6)).all() and len(set(np.round(factors, 9))) == len(base)
+    np.testing.assert_allclose(factors, [t.params["height_scale"] for t in tall], rtol=1e-9)
+    np.testing.assert_allclose([a.height for a in again], [t.height for t in tall], rtol=0, atol=0)
+    for t, b in zip(tall, base):
+        assert (t.family, t.material, t.color, t.name) == (b.family, b.material, b.color, b.name)
+        np.testing.assert_allclose(t.extents[:2], b.extents[:2], atol=1e-12)
+    scene = gen.generate_scene(
+        make_cfg(
+            "unused",
+            layout="single",
+            views=1,
+            placement="upright",
+            height_scale=(1.5, 1.5),
+            grasps={"n_samples": 60, "n_rotations": 4, "verify": False},
+        ),
+        3,
+    )
+    flat = {"n_samples": 60, "n_rotations": 4, "verify": False}
+    unstretched = gen.generate_scene(make_cfg("unused", layout="single", views=1, placement="upright", grasps=flat), 3)
+    (obj,), (ref,) = scene.objects, unstretched.objects
+    assert obj.model.family == ref.model.family
+    assert obj.model.height == pytest.approx(1.5 * ref.model.height, rel=1e-9)
+    world = se3.transform_points(obj.T_world_from_obj, obj.model.mesh.vertices)
+    c = scene.grasps.contacts.reshape(-1, 3)
+    # every contact lies on the stretched mesh (the labeller saw it), up to the labeller's own tolerance
+    mesh_world = trimesh.Trimesh(world, obj.model.mesh.faces, process=False)
+    _, dist, _ = trimesh.proximity.closest_point(mesh_world, c)
+    assert len(c) > 0 and dist.max() < 2e-3
+    assert c[:, 2].max() > ref.model.height  # contacts above the unstretched object's top exist
+    with pytest.raises(ValidationError, match="height_scale"):
+        gen.GenerateConfig(height_scale=(1.5, 1.2))
+    with pytest.raises(ValidationError):
+        gen.GenerateConfig(height_scale=(0.0, 1.2))

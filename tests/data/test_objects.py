@@ -493,3 +493,23 @@ def test_every_family_has_a_grasp_that_holds_in_physics(family):
                           np.asarray(grasps.widths)[idx], parts=convex_parts(obj.mesh),
                           mass=physical_properties(obj).mass, table_size=(1.2, 0.8))  # fmt: skip
     assert (codes == 0).any(), f"{family}: none of {idx.size} grasps held ({np.bincount(codes, minlength=7)})"
+
+
+def test_stretch_height_hand_worked_box():
+    """A 4 x 3 x 10 cm box stretched by 1.5 is 4 x 3 x 15 cm, 1.5x the volume, in the same frame;
+    the factor multiplies into ``params``; the original is untouched; bad factors are refused."""
+    from graspkit.data.objects import ObjectModel, ObjectSpecError, stretch_height
+
+    mesh = trimesh.creation.box(extents=(0.04, 0.03, 0.10))
+    mesh.apply_translation([0.0, 0.0, 0.05])
+    box = ObjectModel("box_0000", "box", "normal", "familiar", mesh, {"height": 0.10}, (0.5, 0.5, 0.5))
+    tall = stretch_height(box, 1.5)
+    np.testing.assert_allclose(tall.extents, [0.04, 0.03, 0.15], atol=1e-12)
+    assert tall.volume == pytest.approx(1.5 * 0.04 * 0.03 * 0.10, rel=1e-12)
+    assert tall.mesh.bounds[0, 2] == 0.0 and tall.params == {"height": 0.10, "height_scale": 1.5}
+    assert stretch_height(tall, 2.0).params["height_scale"] == 3.0
+    assert box.height == pytest.approx(0.10) and "height_scale" not in box.params
+    assert tall.mesh.is_watertight and tall.mesh.is_winding_consistent and tall.volume > 0
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "2"):
+        with pytest.raises(ObjectSpecError, match="stretch_height"):
+            stretch_height(box, bad)
