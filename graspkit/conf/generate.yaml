@@ -16,6 +16,7 @@ clutter_fraction: 0.5
 clutter_objects: [4, 5]
 min_challenging: 1          # transparent/reflective objects per clutter scene, at least
 placement: drop             # drop | upright (MuJoCo settling)
+procedural_fraction: 0.0    # P(an object comes from the training-only procedural families) instead of object_split's
 height_scale: [1.0, 1.0]    # [lo, hi]: stretch every object vertically by U(lo, hi) before settling (taller shapes; 1,1: off)
 settle_max_time: null       # s an attempt may take to come to rest; null: drop 5, upright 1 (some upright bottles rock longer)
 views: 3

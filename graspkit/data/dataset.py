@@ -79,7 +79,7 @@ class GraspSceneDataset(torch.utils.data.Dataset):
         root: dataset root (folders ``scene_XXXXXX``), or a sequence of roots read as one dataset in
             that order (a scene id may recur across roots: items are told apart by ``scene_dir``;
             a root given twice is a ConfigError). :attr:`root` is the first, :attr:`roots` all.
-        object_split: ``"familiar"``/``"unfamiliar"`` or None (all).
+        object_split: ``"familiar"``/``"unfamiliar"``/``"procedural"`` or None (all).
         style_split: ``"seen"``/``"unseen"`` or None.
         layout: ``"single"``/``"clutter"`` or None.
         representation: a registered representation name or a :class:`Representation` instance;

@@ -193,6 +193,13 @@ class GenerateConfig(BaseModel):
     clutter_objects: tuple[PositiveInt, PositiveInt] = (4, 5)
     min_challenging: NonNegativeInt = 1
     placement: Literal["drop", "upright"] = "drop"
+    procedural_fraction: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="P(an object is drawn from the training-only procedural families, split procedural: random "
+        "lathe, prism and two-part shapes) instead of object_split's families; 0 draws exactly what it did before",
+    )
     height_scale: tuple[PositiveFloat, PositiveFloat] = Field(
         (1.0, 1.0),
         description="[lo, hi]: every object is stretched along its vertical axis by a factor drawn uniformly "
@@ -246,10 +253,24 @@ class GenerateConfig(BaseModel):
 def choose_objects(cfg: GenerateConfig, rng: np.random.Generator, layout: str) -> list[ObjectModel]:
     """Objects of a scene: one for ``single``; ``clutter_objects`` for clutter with at least
     ``min_challenging`` transparent/reflective ones (forcing a challenging material on an
-    object of a family that can take it when the draw gave too few)."""
+    object of a family that can take it when the draw gave too few).
+
+    Families are drawn uniformly from ``cfg.object_split``'s (distinct ones while there are
+    enough). With ``cfg.procedural_fraction = q > 0`` the procedural families
+    (:func:`~graspkit.data.objects.families_in_split` ``("procedural")``) join the draw: each
+    pick is one of them with probability ``q`` (uniform among them), else one of the split's; with
+    ``q = 0`` the draw is exactly the one without them."""
     families = families_in_split(cfg.object_split)
     n = 1 if layout == "single" else int(rng.integers(cfg.clutter_objects[0], cfg.clutter_objects[1] + 1))
-    picks = [str(f) for f in rng.choice(families, size=n, replace=n > len(families))]
+    if cfg.procedural_fraction > 0.0:
+        procedural = families_in_split("procedural")
+        q = cfg.procedural_fraction
+        weights = np.r_[np.full(len(families), (1 - q) / len(families)), np.full(len(procedural), q / len(procedural))]
+        families = families + procedural
+        drawable = int(np.count_nonzero(weights))
+        picks = [str(f) for f in rng.choice(families, size=n, replace=n > drawable, p=weights)]
+    else:
+        picks = [str(f) for f in rng.choice(families, size=n, replace=n > len(families))]
     objects = [make_object(f, rng, index=k) for k, f in enumerate(picks)]
     if layout == "clutter":
         need = cfg.min_challenging - sum(o.material in CHALLENGING for o in objects)

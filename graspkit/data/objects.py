@@ -76,6 +76,7 @@ from graspkit.core.errors import GraspkitError
 from graspkit.render.scene import MATERIAL_CLASSES, MaterialClass  # the renderer's photometric classes
 
 __all__ = [
+    "BENCHMARK_SPLITS",
     "FAMILIES",
     "MATERIAL_CLASSES",
     "PHYSICAL_MATERIALS",
@@ -100,10 +101,15 @@ __all__ = [
     "stretch_height",
 ]
 
-Split = Literal["familiar", "unfamiliar"]
-"""MonoGraspNet object split: ``familiar`` (training) or ``unfamiliar`` (held out)."""
+Split = Literal["familiar", "unfamiliar", "procedural"]
+"""Object split: ``familiar`` (MonoGraspNet's training families), ``unfamiliar`` (held out by the
+evaluation) or ``procedural`` (random generic shapes for training only, never drawn by the
+evaluation's protocols nor by ``"all"``: :func:`families_in_split`)."""
 
-SPLITS: tuple[Split, ...] = ("familiar", "unfamiliar")
+SPLITS: tuple[Split, ...] = ("familiar", "unfamiliar", "procedural")
+
+BENCHMARK_SPLITS: tuple[Split, ...] = ("familiar", "unfamiliar")
+"""The splits of the paper's object protocol: what ``families_in_split("all")`` returns."""
 
 SECTIONS = 32
 """Segments around the axis of revolved shapes (and of swept circular sections)."""
@@ -889,6 +895,83 @@ def _build_jar(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any
     return _revolve(profile, "jar"), p
 
 
+# --------------------------------------------------------------------------- procedural families
+# Training-only shape diversity (split "procedural"): generic random shapes drawn from wide
+# envelopes, not modelled on any benchmark family, so a network trained on the nine familiar
+# families also sees heights, widths, silhouettes and graspable parts those families do not have.
+
+
+def _build_proc_lathe(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
+    """Random solid of revolution: a smooth radius profile through 3-6 random radii, flat ends."""
+    n = int(rng.integers(3, 7))
+    p: dict[str, Any] = {
+        "height": _u(rng, 0.030, 0.260),
+        "radii": [_u(rng, 0.015, 0.040) for _ in range(n)],
+        "chamfer": _u(rng, 0.002, 0.006),
+    }
+    H, radii = p["height"], np.asarray(p["radii"])
+    c = min(p["chamfer"], 0.4 * float(radii.min()))
+    z = np.linspace(c, H - c, 8 * (n - 1) + 1)
+    u = (z - c) / (H - 2.0 * c) * (n - 1)
+    seg = np.minimum(u.astype(int), n - 2)
+    r = radii[seg] + (radii[seg + 1] - radii[seg]) * smoothstep(u - seg)
+    side = np.stack([r, z], axis=1)
+    profile = np.vstack([[[0.0, 0.0], [r[0] - c, 0.0]], side, [[r[-1] - c, H], [0.0, H]]])
+    return _revolve(profile, "proc_lathe"), p
+
+
+def _build_proc_prism(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
+    """Random upright prism: a convex polygon of 3-8 corners (18-38 mm from its centre), extruded."""
+    n = int(rng.integers(3, 9))
+    # evenly spread corners, each jittered by up to 35 % of the spacing: convex, never degenerate
+    spacing = 2.0 * np.pi / n
+    angles = spacing * (np.arange(n) + rng.uniform(-0.35, 0.35, n)) + rng.uniform(0.0, spacing)
+    p: dict[str, Any] = {
+        "height": _u(rng, 0.030, 0.240),
+        "corner_radii": [_u(rng, 0.018, 0.038) for _ in range(n)],
+        "corner_angles": [float(a) for a in angles],
+    }
+    pts = np.stack([np.cos(angles), np.sin(angles)], 1) * np.asarray(p["corner_radii"])[:, None]
+    hull = trimesh.convex.convex_hull(np.vstack([np.c_[pts, np.zeros(n)], np.c_[pts, np.full(n, p["height"])]]))
+    return _orient_outward(hull, "proc_prism"), p
+
+
+def _build_proc_compound(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict[str, Any]]:
+    """Random two-part solid: a box or cylinder base (up to 16 cm across) with a narrower box or
+    cylinder part on its top face, at a random offset: a wide object whose graspable part may be
+    small and high."""
+    p: dict[str, Any] = {
+        "base_kind": "box" if rng.uniform() < 0.5 else "cylinder",
+        "base_x": _u(rng, 0.040, 0.160),
+        "base_y": _u(rng, 0.040, 0.160),
+        "base_height": _u(rng, 0.020, 0.180),
+        "top_kind": "box" if rng.uniform() < 0.5 else "cylinder",
+        "top_x": _u(rng, 0.015, 0.045),
+        "top_y": _u(rng, 0.015, 0.045),
+        "top_height": _u(rng, 0.020, 0.080),
+        "top_u": _u(rng, -1.0, 1.0),
+        "top_v": _u(rng, -1.0, 1.0),
+    }
+    bx, by, bh = p["base_x"], p["base_y"], p["base_height"]
+    tx, ty, th = min(p["top_x"], 0.8 * bx), min(p["top_y"], 0.8 * by), p["top_height"]
+
+    def part(kind: str, x: float, y: float, h: float, z0: float) -> trimesh.Trimesh:
+        if kind == "box":
+            m = trimesh.creation.box(extents=(x, y, h))
+        else:  # an elliptic cylinder
+            m = trimesh.creation.cylinder(radius=0.5, height=h, sections=SECTIONS)
+            m.apply_scale([x, y, 1.0])
+        m.apply_translation([0.0, 0.0, z0 + 0.5 * h])
+        return m
+
+    base = part(p["base_kind"], bx, by, bh, 0.0)
+    # the top part sinks 2 mm into the base, so the union is one solid; its centre stays on the top face
+    top = part(p["top_kind"], tx, ty, th + 0.002, bh - 0.002)
+    top.apply_translation([0.5 * (bx - tx) * 0.8 * p["top_u"], 0.5 * (by - ty) * 0.8 * p["top_v"], 0.0])
+    parts = [_orient_outward(base, "proc_compound base"), _orient_outward(top, "proc_compound top")]
+    return _union(parts, "proc_compound"), p
+
+
 def _spec(
     name: str,
     split: Split,
@@ -907,6 +990,9 @@ def _spec(
         description=(builder.__doc__ or "").strip().splitlines()[0],
     )
 
+
+_PROC_MATERIALS: dict[MaterialClass, float] = {"normal": 0.5, "reflective": 0.25, "transparent": 0.25}
+"""Material classes of the procedural families (half of them a challenging material)."""
 
 FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
     {
@@ -959,6 +1045,9 @@ FAMILIES: Mapping[str, FamilySpec] = types.MappingProxyType(
                 "tube", "unfamiliar", {"normal": 0.85, "reflective": 0.15}, _build_tube, (0.033, 0.045), (0.115, 0.19)
             ),
             _spec("jar", "unfamiliar", {"transparent": 0.6, "normal": 0.4}, _build_jar, (0.092, 0.162), (0.05, 0.074)),
+            _spec("proc_lathe", "procedural", _PROC_MATERIALS, _build_proc_lathe, (0.03, 0.26), (0.03, 0.08)),
+            _spec("proc_prism", "procedural", _PROC_MATERIALS, _build_proc_prism, (0.03, 0.24), (0.03, 0.076)),
+            _spec("proc_compound", "procedural", _PROC_MATERIALS, _build_proc_compound, (0.04, 0.26), (0.04, 0.16)),
         )
     }
 )
@@ -1021,6 +1110,11 @@ _BODY: Mapping[str, Mapping[MaterialClass, tuple[str, float | None]]] = types.Ma
         "box": {"normal": ("carton", _S), "reflective": ("carton", _S), "transparent": ("carton", _S)},
         "spoon": {"reflective": ("steel", _S), "normal": ("polypropylene", _S), "transparent": ("pet", _S)},
         "tube": {"normal": ("paste", _S), "reflective": ("paste", _S), "transparent": ("paste", _S)},
+        # procedural shapes: closed containers of plastic, sheet metal or glass
+        **{
+            f: {"normal": ("polypropylene", 0.002), "reflective": ("aluminium", 0.001), "transparent": ("glass", 0.003)}
+            for f in ("proc_lathe", "proc_prism", "proc_compound")
+        },
     }
 )
 
@@ -1073,17 +1167,19 @@ def _unknown_family(family: object) -> UnknownObjectError:
     return UnknownObjectError(f"unknown object family {family!r}; valid families: {sorted(FAMILIES)}")
 
 
-def families_in_split(split: Literal["familiar", "unfamiliar", "all"]) -> list[str]:
+def families_in_split(split: Literal["familiar", "unfamiliar", "procedural", "all"]) -> list[str]:
     """Family names of a split, in :data:`FAMILIES` order.
 
     Args:
-        split: ``"familiar"``, ``"unfamiliar"`` or ``"all"``.
+        split: ``"familiar"``, ``"unfamiliar"``, ``"procedural"`` or ``"all"`` (the benchmark
+            families, :data:`BENCHMARK_SPLITS`: familiar then unfamiliar; the procedural
+            training-only families are asked for by name).
 
     Raises:
         ObjectSpecError: for any other split.
     """
     if split == "all":
-        return list(FAMILIES)
+        return [name for name, spec in FAMILIES.items() if spec.split in BENCHMARK_SPLITS]
     _check_split(split, "split")
     return [name for name, spec in FAMILIES.items() if spec.split == split]
 
@@ -1206,7 +1302,7 @@ def stretch_height(obj: ObjectModel, factor: float) -> ObjectModel:
 
 
 def object_library(
-    split: Literal["familiar", "unfamiliar", "all"] = "familiar",
+    split: Literal["familiar", "unfamiliar", "procedural", "all"] = "familiar",
     seed: int = 0,
     per_family: int = 1,
     *,
@@ -1218,7 +1314,8 @@ def object_library(
     so it is the same whichever split is asked for and whatever other families exist.
 
     Args:
-        split: ``"familiar"``, ``"unfamiliar"`` or ``"all"``.
+        split: ``"familiar"``, ``"unfamiliar"``, ``"procedural"`` or ``"all"`` (the benchmark
+            families, :func:`families_in_split`).
         seed: Non-negative integer seed.
         per_family: Number of objects per family (>= 1), named ``<family>_0000``, ``_0001``, ...
         material: Material override for every object, as in :func:`make_object`.

@@ -436,3 +436,41 @@ def test_height_scale_stretches_only_the_objects():
         gen.GenerateConfig(height_scale=(1.5, 1.2))
     with pytest.raises(ValidationError):
         gen.GenerateConfig(height_scale=(0.0, 1.2))
+
+
+def test_procedural_fraction_draws_training_only_shapes():
+    """``procedural_fraction = q`` draws each object from the procedural families with probability
+    q: 0 is exactly the draw without them, 1 only them (distinct families while there are
+    enough); the drawn share follows q; a generated scene of such an object is labelled on its
+    mesh like any other, and its manifest records the object's own split."""
+    from pydantic import ValidationError
+
+    from graspkit.data.objects import families_in_split
+
+    procedural = set(families_in_split("procedural"))
+    kw = dict(layout="clutter", clutter_objects=(3, 3), min_challenging=1, seed=5)
+    plain, zero = gen.GenerateConfig(**kw), gen.GenerateConfig(**kw, procedural_fraction=0.0)
+    a = gen.choose_objects(plain, np.random.default_rng(9), "clutter")
+    b = gen.choose_objects(zero, np.random.default_rng(9), "clutter")
+    assert [(o.family, o.material, o.params) for o in a] == [(o.family, o.material, o.params) for o in b]
+    assert not {o.family for o in a} & procedural
+    only = gen.GenerateConfig(**kw, procedural_fraction=1.0)
+    for s in range(5):
+        objs = gen.choose_objects(only, np.random.default_rng(s), "clutter")
+        assert {o.family for o in objs} <= procedural and len({o.family for o in objs}) == 3
+        assert {o.split for o in objs} == {"procedural"}
+    half = gen.GenerateConfig(layout="single", procedural_fraction=0.3)
+    drawn = [gen.choose_objects(half, np.random.default_rng(s), "single")[0].family for s in range(400)]
+    share = np.mean([f in procedural for f in drawn])
+    assert abs(share - 0.3) < 4 * np.sqrt(0.3 * 0.7 / 400)  # binomial, 4 sigma
+    with pytest.raises(ValidationError, match="procedural_fraction"):
+        gen.GenerateConfig(procedural_fraction=1.5)
+    flat = {"n_samples": 60, "n_rotations": 4, "verify": False}
+    cfg = make_cfg("unused", layout="single", views=1, placement="upright", procedural_fraction=1.0, grasps=flat)
+    scene = gen.generate_scene(cfg, 3)
+    (obj,) = scene.objects
+    assert obj.model.family in procedural and obj.model.split == "procedural"
+    world = se3.transform_points(obj.T_world_from_obj, obj.model.mesh.vertices)
+    c = scene.grasps.contacts.reshape(-1, 3)
+    _, dist, _ = trimesh.proximity.closest_point(trimesh.Trimesh(world, obj.model.mesh.faces, process=False), c)
+    assert len(c) > 0 and dist.max() < 2e-3

@@ -55,11 +55,15 @@ def floor_height(mesh: trimesh.Trimesh, axis_xy: tuple[float, float], z_from: fl
 def test_family_table_and_splits() -> None:
     required = {"cocktail_glass", "narrow_glass", "tumbler", "mug", "bottle", "can", "bowl", "kettle", "box", "spoon"}
     required |= {"tube", "wine_glass", "jar"}
-    assert set(FAMILIES) == required
+    procedural = {"proc_lathe", "proc_prism", "proc_compound"}
+    assert set(FAMILIES) == required | procedural
     familiar, unfamiliar = families_in_split("familiar"), families_in_split("unfamiliar")
     assert set(familiar).isdisjoint(unfamiliar)
-    assert set(familiar) | set(unfamiliar) == set(FAMILIES) == set(families_in_split("all"))
+    assert set(familiar) | set(unfamiliar) == required == set(families_in_split("all"))
     assert set(unfamiliar) == {"narrow_glass", "kettle", "tube", "jar"}
+    # the training-only families are never part of the benchmark's "all" (the protocols' objects)
+    assert set(families_in_split("procedural")) == procedural
+    assert all(FAMILIES[f].split == "procedural" for f in procedural)
     for split in SPLITS:  # both splits can show every photometric class
         declared = {m for f in families_in_split(split) for m, p in FAMILIES[f].materials.items() if p > 0}
         assert declared == set(MATERIAL_CLASSES)
@@ -242,8 +246,9 @@ def test_deterministic_per_seed_and_seeds_differ(family: str) -> None:
 def test_object_library_is_deterministic_and_split_independent() -> None:
     everything = object_library("all", seed=3, per_family=2)
     names = [o.name for o in everything]
-    assert len(names) == 2 * len(FAMILIES) == len(set(names))
-    assert names == [f"{family}_{i:04d}" for family in FAMILIES for i in range(2)]
+    benchmark = families_in_split("all")
+    assert len(names) == 2 * len(benchmark) == len(set(names))
+    assert names == [f"{family}_{i:04d}" for family in benchmark for i in range(2)]
     again = object_library("all", seed=3, per_family=2)
     familiar = object_library("familiar", seed=3, per_family=2)
     unfamiliar = object_library("unfamiliar", seed=3, per_family=2)
@@ -254,6 +259,8 @@ def test_object_library_is_deterministic_and_split_independent() -> None:
         np.testing.assert_array_equal(o.mesh.vertices, by_name[o.name].mesh.vertices)
         assert o.split == FAMILIES[o.family].split
     assert {o.split for o in familiar} == {"familiar"} and {o.split for o in unfamiliar} == {"unfamiliar"}
+    procedural = object_library("procedural", seed=3, per_family=2)
+    assert {o.split for o in procedural} == {"procedural"} and not {o.name for o in procedural} & set(names)
     other = object_library("familiar", seed=4, per_family=1)
     assert all(x.params != y.params for x, y in zip(other, familiar[::2]))
 

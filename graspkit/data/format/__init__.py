@@ -43,14 +43,14 @@ manifest.json (pydantic :class:`SceneManifest`, ``extra="forbid"``, strict types
     format_version      2 (1: scenes written before physics-verified labels; still read)
     scene_id            int >= 0 (equals the folder's number)
     seed                int
-    object_split        "familiar" | "unfamiliar"
+    object_split        "familiar" | "unfamiliar" | "procedural" (the generator's object_split)
     style               {name: str, split: "seen" | "unseen"}
     layout              "single" (exactly one object) | "clutter"
     intrinsics          {fx, fy, cx, cy, width, height}  (CameraIntrinsics)
     gripper             ParallelJawGripper fields (model dump)
     platform_normal     [3] unit vector, world frame
     objects             [{name, family, material: "normal"|"reflective"|"transparent",
-                          split: "familiar"|"unfamiliar", mesh: relative path,
+                          split: "familiar"|"unfamiliar"|"procedural", mesh: relative path,
                           T_world_from_obj: 4x4 nested list (rows), color: [3] in [0, 1], params: {}}]
     views               [{index (= position), T_world_from_cam: 4x4, rgb, geometry, keypoints: relative paths}]
     render              free dict (spp, variant, max_depth, ...)

@@ -230,7 +230,9 @@ class SceneData:
 
     Attributes:
         seed: the generator seed of the scene.
-        object_split: ``"familiar"`` or ``"unfamiliar"``.
+        object_split: ``"familiar"``, ``"unfamiliar"`` or ``"procedural"`` (the generator's
+            ``object_split``; each object records its own split, so a familiar scene may hold
+            procedural objects, ``procedural_fraction``).
         style: visual style name and its ``"seen"``/``"unseen"`` split.
         layout: ``"single"`` (exactly one object) or ``"clutter"``.
         intrinsics: camera intrinsics shared by all views (fix ``H, W``).

@@ -85,7 +85,7 @@ def list_scenes(
 
     Args:
         root: dataset root.
-        object_split: ``"familiar"``/``"unfamiliar"`` or None (any).
+        object_split: ``"familiar"``/``"unfamiliar"``/``"procedural"`` or None (any).
         style_split: ``"seen"``/``"unseen"`` or None.
         layout: ``"single"``/``"clutter"`` or None.
 
