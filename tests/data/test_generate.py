@@ -474,3 +474,17 @@ def test_procedural_fraction_draws_training_only_shapes():
     c = scene.grasps.contacts.reshape(-1, 3)
     _, dist, _ = trimesh.proximity.closest_point(trimesh.Trimesh(world, obj.model.mesh.faces, process=False), c)
     assert len(c) > 0 and dist.max() < 2e-3
+
+
+def test_procedural_objects_round_trip_through_the_format(tmp_path):
+    """A written dataset records each procedural object's own split (``"procedural"``) in its
+    manifest, and the reader validates and returns it; the scene's split stays the config's."""
+    flat = {"n_samples": 60, "n_rotations": 4, "verify": False}
+    cfg = make_cfg(tmp_path, n_scenes=1, layout="single", views=1, placement="upright", procedural_fraction=1.0,
+                   grasps=flat)  # fmt: skip
+    assert gen.generate_dataset(cfg)["written"] == [0]
+    (path,) = list_scenes(tmp_path)
+    scene = load_scene(path)
+    assert scene.manifest.object_split == "familiar"
+    assert [o.model.split for o in scene.objects] == ["procedural"]
+    assert json.loads((path / "manifest.json").read_text())["objects"][0]["split"] == "procedural"
