@@ -262,15 +262,13 @@ def choose_objects(cfg: GenerateConfig, rng: np.random.Generator, layout: str) -
     ``q = 0`` the draw is exactly the one without them."""
     families = families_in_split(cfg.object_split)
     n = 1 if layout == "single" else int(rng.integers(cfg.clutter_objects[0], cfg.clutter_objects[1] + 1))
-    if cfg.procedural_fraction > 0.0:
+    weights = None  # uniform; passed as None so that q = 0 consumes the stream exactly as before
+    if (q := cfg.procedural_fraction) > 0.0:
         procedural = families_in_split("procedural")
-        q = cfg.procedural_fraction
         weights = np.r_[np.full(len(families), (1 - q) / len(families)), np.full(len(procedural), q / len(procedural))]
         families = families + procedural
-        drawable = int(np.count_nonzero(weights))
-        picks = [str(f) for f in rng.choice(families, size=n, replace=n > drawable, p=weights)]
-    else:
-        picks = [str(f) for f in rng.choice(families, size=n, replace=n > len(families))]
+    drawable = len(families) if weights is None else int(np.count_nonzero(weights))
+    picks = [str(f) for f in rng.choice(families, size=n, replace=n > drawable, p=weights)]
     objects = [make_object(f, rng, index=k) for k, f in enumerate(picks)]
     if layout == "clutter":
         need = cfg.min_challenging - sum(o.material in CHALLENGING for o in objects)

@@ -480,8 +480,9 @@ def test_procedural_objects_round_trip_through_the_format(tmp_path):
     """A written dataset records each procedural object's own split (``"procedural"``) in its
     manifest, and the reader validates and returns it; the scene's split stays the config's."""
     flat = {"n_samples": 60, "n_rotations": 4, "verify": False}
-    cfg = make_cfg(tmp_path, n_scenes=1, layout="single", views=1, placement="upright", procedural_fraction=1.0,
-                   grasps=flat)  # fmt: skip
+    cfg = make_cfg(
+        tmp_path, n_scenes=1, layout="single", views=1, placement="upright", procedural_fraction=1.0, grasps=flat
+    )
     assert gen.generate_dataset(cfg)["written"] == [0]
     (path,) = list_scenes(tmp_path)
     scene = load_scene(path)
