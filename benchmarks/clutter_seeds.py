@@ -3,13 +3,15 @@
     python benchmarks/clutter_seeds.py A=runs/a_s0,runs/a_s17 B=runs/b_s0,runs/b_s17 [--paired A B]
 
 Each ``label=dir,dir,...`` names ``graspkit evaluate`` jobs of the clutter protocol (one per seed;
-each dir holds ``results.json``). The default protocol's 12 rounds remove 54 objects at most, so
-one seed's completion rate moves by 10-20 points between seeds for the same method (README,
-"Clutter removal"); pooling seeds narrows it. Prints per label the objects removed per job, the
-pooled completion with a Wilson 95 % interval over objects (rounds are not independent objects:
-read it as a rough interval), and with ``--paired A B`` the mean per-round difference B - A of
-objects removed over the rounds both labels ran on the same scenes (same seed, size, scene, round), with
-a paired bootstrap 95 % interval and the Wilcoxon signed-rank p
+each dir holds ``results.json``). An entry may be a glob (quote it for the shell:
+``'ds=runs/ms/ds31_s*'``): it stands for every matching directory that holds a ``results.json``, in
+sorted order, and one that matches none is refused (:func:`expand_dirs`). The default protocol's 12
+rounds remove 54 objects at most, so one seed's completion rate moves by 10-20 points between seeds
+for the same method (README, "Clutter removal"); pooling seeds narrows it. Prints per label the
+objects removed per job, the pooled completion with a Wilson 95 % interval over objects (rounds are
+not independent objects: read it as a rough interval), and with ``--paired A B`` the mean per-round
+difference B - A of objects removed over the rounds both labels ran on the same scenes (same seed,
+size, scene, round), with a paired bootstrap 95 % interval and the Wilcoxon signed-rank p
 (:func:`graspkit.eval.report.paired_differences`).
 
 ``--attempts`` also prints, per label, where the executed grasps succeed and fail: the success of
@@ -24,10 +26,33 @@ are counted apart, never as an executed grasp.
 from __future__ import annotations
 
 import argparse
+import glob
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 from graspkit.eval.report import load_results, paired_differences, wilson_interval
+
+
+def expand_dirs(spec: str) -> list[str]:
+    """The job directories of one ``dir,dir,...`` list: each entry as given, or, where it has a glob
+    character (``*``, ``?``, ``[``), every match that holds a ``results.json``, sorted.
+
+    Raises:
+        SystemExit: an empty entry, or a glob that matches no job directory.
+    """
+    dirs: list[str] = []
+    for part in spec.split(","):
+        if not part:
+            raise SystemExit(f"{spec!r}: an empty entry in the comma-separated list")
+        if glob.has_magic(part):
+            found = sorted(d for d in glob.glob(part) if (Path(d) / "results.json").is_file())
+            if not found:
+                raise SystemExit(f"{part!r}: the glob matches no directory with a results.json")
+            dirs.extend(found)
+        else:
+            dirs.append(part)
+    return dirs
 
 
 def rounds_of(dirs: list[str]) -> dict[tuple[int, int, int, int], tuple[int, int]]:
@@ -117,9 +142,10 @@ def main() -> None:
         label, _, dirs = g.partition("=")
         if not dirs:
             raise SystemExit(f"{g!r}: expected label=dir,dir,...")
-        rounds = rounds_of(dirs.split(","))
+        jobs_dirs = expand_dirs(dirs)
+        rounds = rounds_of(jobs_dirs)
         labels[label] = rounds
-        label_dirs[label] = dirs.split(",")
+        label_dirs[label] = jobs_dirs
         per_seed: dict[int, int] = {}
         for (seed, _, _, _), (removed, _) in rounds.items():
             per_seed[seed] = per_seed.get(seed, 0) + removed

@@ -49,6 +49,19 @@ def test_rounds_pool_and_refuse_a_repeated_seed(tmp_path):
         cs.rounds_of([a, a])
 
 
+def test_dir_lists_expand_globs_to_job_directories_in_order(tmp_path):
+    jobs = [_job(tmp_path, s) for s in (17, 0, 42)]
+    (tmp_path / "s9").mkdir()  # matches the glob but is no job: skipped
+    assert cs.expand_dirs(str(tmp_path / "s*")) == sorted(jobs)
+    assert cs.expand_dirs(f"{jobs[0]},{tmp_path / 's4?'}") == [jobs[0], jobs[2]]
+    rounds = cs.rounds_of(cs.expand_dirs(str(tmp_path / "s*")))
+    assert sorted({k[0] for k in rounds}) == [0, 17, 42]
+    with pytest.raises(SystemExit, match="matches no directory"):
+        cs.expand_dirs(str(tmp_path / "t*"))
+    with pytest.raises(SystemExit, match="empty entry"):
+        cs.expand_dirs(f"{jobs[0]},")
+
+
 def test_attempt_records_contexts_targets_and_outcomes(tmp_path):
     """The first attempt is ``first``; the one after the removal ``after removal``; the one after
     the miss ``after failure``; the attempt without a grasp is counted apart."""
