@@ -79,22 +79,20 @@ def count_view(
     u = np.clip(np.rint(det[:, 0]).astype(int), 0, w - 1)
     v = np.clip(np.rint(det[:, 1]).astype(int), 0, h - 1)
     ids = inst[v, u]
-    dist = np.linalg.norm(det[:, None, :] - kp[None, :, :], axis=-1) if len(kp) else np.zeros((len(det), 0))
-    for j, o in enumerate(ids):
-        if o <= 0:
-            continue
-        f = families[o - 1]
-        own = ok & (oi == o - 1)
-        near = bool(own.any() and dist[j, own].min() <= radius)
+    within = np.linalg.norm(det[:, None, :] - kp[None, :, :], axis=-1) <= radius  # (D, K)
+    own = ok[None, :] & (oi[None, :] == ids[:, None] - 1)  # label k is a valid label of detection j's object
+    near = (within & own).any(axis=1)
+    found = within.any(axis=0)
+    for j in np.flatnonzero(ids > 0):
+        f = families[ids[j] - 1]
         counts.on[f] += 1
-        counts.on_near[f] += near
+        counts.on_near[f] += bool(near[j])
         if j < top:
             counts.top_on[f] += 1
-            counts.top_near[f] += near
+            counts.top_near[f] += bool(near[j])
     for k in np.flatnonzero(ok):
-        f = families[oi[k]]
-        counts.labels[f] += 1
-        counts.labels_found[f] += bool(len(det) and dist[:, k].min() <= radius)
+        counts.labels[families[oi[k]]] += 1
+        counts.labels_found[families[oi[k]]] += bool(found[k])
 
 
 def table(counts: FamilyCounts) -> str:
@@ -135,16 +133,20 @@ def main() -> None:
     for root in args.roots:
         ds = GraspSceneDataset(root, representation=pipe.representation)
         counts = FamilyCounts()
+        families: dict[str, list[str]] = {}  # scene dir -> its objects' families (one read per scene)
         for i in range(len(ds)):
             item = ds[i]
-            manifest = json.loads((Path(item["scene_dir"]) / "manifest.json").read_text())
+            scene = item["scene_dir"]
+            if scene not in families:
+                manifest = json.loads((Path(scene) / "manifest.json").read_text())
+                families[scene] = [o["family"] for o in manifest["objects"]]
             with torch.no_grad():
                 [det] = pipe.detector.detect(item["image"][None], top_k=pipe.top_k, threshold=pipe.score_threshold)
             count_view(
                 counts,
                 det.keypoints.numpy(),
                 item["instance"].numpy(),
-                [o["family"] for o in manifest["objects"]],
+                families[scene],
                 item["keypoints"].numpy(),
                 item["valid"].numpy(),
                 item["object_index"].numpy(),
