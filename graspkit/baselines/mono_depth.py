@@ -54,7 +54,7 @@ import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
-from graspkit.components.layers import conv_bn_act
+from graspkit.components.layers import conv_bn_act, eval_mode
 from graspkit.core.errors import ConfigError, FieldError, NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -524,12 +524,7 @@ def predict_depth(model: MonoDepthNet, image: Any) -> np.ndarray:
     if not bool(torch.isfinite(x).all()):
         raise NonFiniteError("image: contains NaN or inf")
     param = next(model.parameters())
-    was_training = model.training
-    model.eval()
-    try:
-        with torch.no_grad():
-            depth = model(x.to(device=param.device, dtype=param.dtype))[:, 0]
-    finally:
-        model.train(was_training)
+    with eval_mode(model), torch.no_grad():
+        depth = model(x.to(device=param.device, dtype=param.dtype))[:, 0]
     out = depth.float().cpu().numpy()
     return out[0] if single else out

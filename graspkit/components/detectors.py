@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from graspkit.components.backbones import build_backbone
-from graspkit.components.layers import halve_resolution
+from graspkit.components.layers import eval_mode, halve_resolution
 from graspkit.components.losses import focal_loss
 from graspkit.core.checks import check_finite
 from graspkit.core.errors import ConfigError, FieldError, ShapeError
@@ -374,12 +374,8 @@ class HeatmapDetector(nn.Module):
         Returns:
             ``B`` :class:`Detections` with keypoints in input-image pixels ``(u, v)``.
         """
-        was_training = self.training
-        self.eval()
-        try:
+        with eval_mode(self):
             probs = self.score_map(self.forward(image))
-        finally:
-            self.train(was_training)
         return decode_heatmap(probs, top_k=top_k, threshold=threshold, stride=self.stride, nms_kernel=self.nms_kernel)
 
 

@@ -47,7 +47,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from graspkit.components.backbones import build_backbone
-from graspkit.components.layers import conv_bn_act
+from graspkit.components.layers import conv_bn_act, eval_mode
 from graspkit.core.arrays import Array, as_float_array, namespace
 from graspkit.core.checks import check_finite, check_shape
 from graspkit.core.errors import ConfigError, FieldError, ShapeError, format_indices
@@ -341,12 +341,8 @@ class NormalSource(nn.Module):
     @torch.no_grad()
     def predict(self, batch: Batch) -> dict[str, Tensor]:
         """:meth:`forward` in eval mode without autograd (the mode is restored afterwards)."""
-        was_training = self.training
-        self.eval()
-        try:
+        with eval_mode(self):
             return self(batch)
-        finally:
-            self.train(was_training)
 
 
 class LearnedNormalSource(NormalSource):

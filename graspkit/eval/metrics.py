@@ -417,6 +417,7 @@ def evaluate_pipeline(
     import torch
     from torch.utils.data import DataLoader
 
+    from graspkit.components.layers import eval_mode
     from graspkit.data.dataset import collate_grasp_scenes, move_to_device
 
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
@@ -433,9 +434,7 @@ def evaluate_pipeline(
     acc = _Accumulator()
     luts: dict[Path, np.ndarray] = {}
     n_images = 0
-    was_training = pipeline.training
-    pipeline.eval()
-    try:
+    with eval_mode(pipeline):
         iterator: Any = loader
         if progress:
             from tqdm.auto import tqdm
@@ -453,8 +452,6 @@ def evaluate_pipeline(
                 _add_detection_counts(acc, pipeline, batch, raw["instance"].numpy(), base, luts, radius_px)
                 if kps.shape[0]:
                     _add_geometry_errors(acc, pipeline, batch, kps, bidx, material, by_role)
-    finally:
-        pipeline.train(was_training)
 
     return {"radius_px": float(radius_px), "n_images": n_images, "classes": list(CLASS_NAMES),
             "metrics": _summarize(acc)}  # fmt: skip

@@ -39,6 +39,7 @@ from torch import Tensor, nn
 
 from graspkit.components.crops import keypoint_crops, sample_at_pixels
 from graspkit.components.dense import plane_depth_at_keypoints
+from graspkit.components.layers import eval_mode
 from graspkit.components.plane import plane_depth_map
 from graspkit.config.schema import ComponentConfig
 from graspkit.core import CameraIntrinsics, CodecContext, GraspSet, ParallelJawGripper, Representation, se3
@@ -494,9 +495,7 @@ class GraspPipeline(nn.Module):
     @torch.no_grad()
     def predict(self, batch: Batch) -> Prediction:
         """Grasps for every image of ``batch`` (eval mode, no autograd; see :attr:`channels_last`)."""
-        was_training = self.training
-        self.eval()
-        try:
+        with eval_mode(self):
             image = self._memory_format(batch["image"])
             batch = {**batch, "image": image}
             detect_kw: dict[str, Any] = {"top_k": self.top_k, "threshold": self.score_threshold}
@@ -593,8 +592,6 @@ class GraspPipeline(nn.Module):
                 out.fields.append({k: torch.as_tensor(v) for k, v in f_b.items()})
                 out.dropped.append(dropped)
             return out
-        finally:
-            self.train(was_training)
 
     def dense_depth_around(
         self, batch: Batch, dense_out: Mapping[str, Tensor] | None, keypoints: Tensor, batch_index: Tensor
@@ -607,12 +604,12 @@ class GraspPipeline(nn.Module):
         if dense_out is None or not getattr(self.head, "depth_fields", ()):
             return None
         name = self.head.depth_fields[0]
-        cols = []
-        for du, dv in SPREAD_OFFSETS_PX:
-            px = keypoints + keypoints.new_tensor([du, dv])
-            at_px = plane_depth_at_keypoints(batch, px, batch_index, height=self.table_height)
-            cols.append(self.head.at_pixels({name: dense_out[name]}, px, batch_index, at_px, fields=(name,))[name])
-        return torch.stack(cols, dim=-1).reshape(len(keypoints), -1).double().cpu().numpy()
+        offsets = keypoints.new_tensor(SPREAD_OFFSETS_PX)  # (S, 2)
+        px = (keypoints[:, None, :] + offsets[None]).reshape(-1, 2)  # every keypoint's S pixels, one pass
+        idx = batch_index.repeat_interleave(len(offsets))
+        at_px = plane_depth_at_keypoints(batch, px, idx, height=self.table_height)
+        depth = self.head.at_pixels({name: dense_out[name]}, px, idx, at_px, fields=(name,))[name]
+        return depth.reshape(len(keypoints), len(offsets)).double().cpu().numpy()
 
     def normal_at_keypoints(
         self, normal_out: Mapping[str, Tensor], keypoints: Tensor, batch_index: Tensor

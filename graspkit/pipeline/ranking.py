@@ -284,24 +284,28 @@ def image_relative_features(x: np.ndarray, group: np.ndarray | None = None) -> n
     if not np.all(np.isfinite(x)):
         raise RankerError("image_relative_features: non-finite features")
     out = np.zeros((n, 2 * f), dtype=np.float64)
-    if n == 0:
+    if n == 0 or f == 0:
         return out
-    idx = np.arange(n)
-    for c in range(f):
-        order = np.lexsort((x[:, c], g))  # by group, then value
-        v, gs = x[order, c], g[order]
-        new_group = np.r_[True, gs[1:] != gs[:-1]]
-        start = np.maximum.accumulate(np.where(new_group, idx, 0))  # first row of each row's group
-        end = np.minimum.accumulate(np.where(np.r_[gs[1:] != gs[:-1], True], idx, n)[::-1])[::-1]  # last row
-        size = end - start + 1
-        median = 0.5 * (v[start + (size - 1) // 2] + v[start + size // 2])
-        new_run = new_group | np.r_[True, v[1:] != v[:-1]]  # runs of equal values within a group
-        first = np.maximum.accumulate(np.where(new_run, idx, 0))
-        last = np.minimum.accumulate(np.where(np.r_[new_run[1:], True], idx, n)[::-1])[::-1]
-        rank = 0.5 * (first + last) - start
-        frac = np.where(size > 1, rank / np.maximum(size - 1, 1), 0.5)
-        out[order, c] = v - median
-        out[order, f + c] = frac
+    # every column at once: rows sorted by group, then by the column's value (a per-column lexsort)
+    by_value = np.argsort(x, axis=0, kind="stable")  # (n, f)
+    order = np.take_along_axis(by_value, np.argsort(g[by_value], axis=0, kind="stable"), axis=0)
+    v, gs = np.take_along_axis(x, order, axis=0), g[order]
+    idx = np.arange(n)[:, None]
+    edge = gs[1:] != gs[:-1]
+    ones = np.ones((1, f), dtype=bool)
+    new_group = np.vstack([ones, edge])
+    start = np.maximum.accumulate(np.where(new_group, idx, 0), axis=0)  # first row of each row's group
+    end = np.minimum.accumulate(np.where(np.vstack([edge, ones]), idx, n)[::-1], axis=0)[::-1]  # last row
+    size = end - start + 1
+    cols = np.arange(f)[None, :]
+    median = 0.5 * (v[start + (size - 1) // 2, cols] + v[start + size // 2, cols])
+    new_run = new_group | np.vstack([ones, v[1:] != v[:-1]])  # runs of equal values within a group
+    first = np.maximum.accumulate(np.where(new_run, idx, 0), axis=0)
+    last = np.minimum.accumulate(np.where(np.vstack([new_run[1:], ones]), idx, n)[::-1], axis=0)[::-1]
+    rank = 0.5 * (first + last) - start
+    frac = np.where(size > 1, rank / np.maximum(size - 1, 1), 0.5)
+    np.put_along_axis(out[:, :f], order, v - median, axis=0)
+    np.put_along_axis(out[:, f:], order, frac, axis=0)
     return out
 
 
@@ -442,6 +446,19 @@ class TreeRanker:
                 rows = np.flatnonzero(s)
                 level[rows, child[rows]] = np.maximum(level[rows, child[rows]], level[rows, j] + 1)
         self.depth = int(level.max(initial=0))
+        # the walk of decision(): trees deepest first, so level k only steps the trees deeper than k
+        # (a leaf is its own child, so stepping a tree that reached its leaves would change nothing),
+        # with each tree's nodes numbered flat (tree t's node j is t M + j) for one-axis gathers
+        tree_depth = level.max(axis=1) if M else np.zeros(T, dtype=np.int64)
+        order = np.argsort(-tree_depth, kind="stable")
+        flat = (np.arange(T)[:, None] * M).astype(np.int64)
+        self._walk_order = np.argsort(order)  # sorted row -> back to the saved tree order
+        self._walk_active = [int((tree_depth[order] > k).sum()) for k in range(self.depth)]
+        self._walk_feature = self.feature[order].ravel()
+        self._walk_threshold = self.threshold[order].ravel()
+        self._walk_left = (self.left[order] + flat).ravel()
+        self._walk_right = (self.right[order] + flat).ravel()
+        self._walk_value = self.value[order].ravel()
 
     def decision(self, x: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """``(N,)`` raw scores (log-odds) of inputs ``x (N, len(features))``."""
@@ -450,17 +467,20 @@ class TreeRanker:
             raise ConfigError(f"TreeRanker: expected (N, {len(self.features)}) inputs, got {x.shape}")
         if not np.all(np.isfinite(x)):
             raise RankerError("TreeRanker: non-finite inputs")
-        T = self.feature.shape[0]
-        t = np.arange(T)[:, None]
+        T, M = self.feature.shape
+        F = x.shape[1]
         out = np.empty(len(x))
         for a in range(0, len(x), chunk):
-            xc = x[a : a + chunk]
-            rows = np.arange(len(xc))[None, :]
-            node = np.zeros((T, len(xc)), dtype=np.int64)
-            for _ in range(self.depth):
-                go_left = xc[rows, self.feature[t, node]] <= self.threshold[t, node]
-                node = np.where(go_left, self.left[t, node], self.right[t, node])
-            out[a : a + chunk] = self.baseline + self.value[t, node].sum(axis=0)
+            xc = np.ascontiguousarray(x[a : a + chunk]).ravel()
+            n = len(xc) // max(F, 1)
+            row = np.arange(n)[None, :] * F  # row i's inputs start at i F in xc
+            node = np.repeat(np.arange(T, dtype=np.int64) * M, n).reshape(T, n)  # every tree's root
+            for active in self._walk_active:  # trees deeper than this level, deepest first
+                at = node[:active]
+                go_left = xc[row + self._walk_feature[at]] <= self._walk_threshold[at]
+                node[:active] = np.where(go_left, self._walk_left[at], self._walk_right[at])
+            # summed in the saved tree order, so the result does not depend on the walk's order
+            out[a : a + chunk] = self.baseline + self._walk_value[node[self._walk_order]].sum(axis=0)
         return out
 
     def probability(self, x: np.ndarray) -> np.ndarray:

@@ -185,9 +185,17 @@ def cloud_collision_counts(
     if sweep:  # a box translating along its own z sweeps a box: z grown by sweep, centre sweep/2 back
         centres = centres - 0.5 * float(sweep) * R[:, None, :, 2]
         half = half + np.array([0.0, 0.0, 0.5 * float(sweep)])
-    # point in the box frame: R^T (p - c), |.| <= half + margin on every axis
-    local = np.matmul(pts[None, None, :, :] - centres[:, :, None, :], R[:, None, :, :])  # row d @ R = (R^T d)^T
-    inside = (np.abs(local) <= half[None, :, None, :] + float(margin)).all(axis=-1).any(axis=1)  # (N, M)
+    # point in the box frame: R^T (p - c) = R^T p - R^T c, |.| <= half + margin on every axis; the
+    # boxes of a grasp share its rotation, so each point is rotated once per grasp, not once per box
+    # (and an axis at a time: a reduction over a trailing axis of 3 is ten times slower in numpy)
+    rotated = np.matmul(pts[None, :, :], R)  # (N, M, 3), row p @ R = (R^T p)^T
+    box_centres = np.matmul(centres, R)  # (N, B, 3)
+    limit = half + float(margin)  # (B, 3)
+    inside_boxes = np.ones((len(centres), len(limit), len(pts)), dtype=bool)  # (N, B, M)
+    for axis in range(3):
+        offset = rotated[:, None, :, axis] - box_centres[:, :, None, axis]
+        inside_boxes &= np.abs(offset) <= limit[None, :, None, axis]
+    inside = inside_boxes.any(axis=1)  # (N, M)
     if own is not None:
         inside &= ~np.asarray(own, dtype=bool)
     return inside.sum(axis=1)

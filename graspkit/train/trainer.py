@@ -35,6 +35,7 @@ from typing import Any, Literal, TypedDict
 import torch
 from torch import nn
 
+from graspkit.components.layers import eval_mode
 from graspkit.core.errors import ConfigError
 from graspkit.data.dataset import move_to_device
 from graspkit.io import atomic_write_json, atomic_write_text
@@ -170,19 +171,16 @@ def _check_crops(pipeline: nn.Module, in_chans: int) -> None:
     if getattr(pipeline.head, "input_kind", "crops") == "image":
         return
     size = pipeline.crop.size
-    was = pipeline.head.training
-    pipeline.head.eval()
-    try:
-        param = next(iter(pipeline.head.parameters()))
-        with torch.no_grad():
-            pipeline.head(torch.zeros((1, in_chans, size, size), device=param.device, dtype=param.dtype))
-    except Exception as exc:
-        raise ConfigError(
-            f"crop.size={size}: the head's backbone cannot take {in_chans}x{size}x{size} crops ({exc}); "
-            "e.g. backbone=swin_base_paper needs crop.size=112"
-        ) from exc
-    finally:
-        pipeline.head.train(was)
+    with eval_mode(pipeline.head):
+        try:
+            param = next(iter(pipeline.head.parameters()))
+            with torch.no_grad():
+                pipeline.head(torch.zeros((1, in_chans, size, size), device=param.device, dtype=param.dtype))
+        except Exception as exc:
+            raise ConfigError(
+                f"crop.size={size}: the head's backbone cannot take {in_chans}x{size}x{size} crops ({exc}); "
+                "e.g. backbone=swin_base_paper needs crop.size=112"
+            ) from exc
 
 
 def _loader(dataset: Any, batches: list[list[int]], conf: TrainConfig, seed: int) -> Any:

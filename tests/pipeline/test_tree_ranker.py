@@ -119,6 +119,64 @@ def test_tree_ranker_hand_worked():
     assert 0 < r.probability(np.array([[0.6, 0.03]]) * 1e300)[0] <= 1  # no overflow warning path
 
 
+def _random_forest(rng: np.random.Generator, n_trees: int, n_features: int) -> TreeRanker:
+    """Trees grown by random splits to random, different depths (0 to 7), in (T, M) node arrays
+    padded with self-pointing nodes; children always come after their parent."""
+    rows = []
+    for _ in range(n_trees):
+        nodes = [[0, 0.0, 0, 0, 0.0]]  # feature, threshold, left, right, value; node 0 the root
+        frontier = [(0, 0)]
+        limit = int(rng.integers(0, 8))
+        while frontier:
+            j, depth = frontier.pop(0)
+            if depth >= limit or rng.random() < 0.25:
+                nodes[j][1:] = [0.0, j, j, float(rng.normal())]  # a leaf is its own child
+                continue
+            a, b = len(nodes), len(nodes) + 1
+            nodes[j][:4] = [int(rng.integers(n_features)), float(rng.normal()), a, b]
+            nodes += [[0, 0.0, 0, 0, 0.0], [0, 0.0, 0, 0, 0.0]]
+            frontier += [(a, depth + 1), (b, depth + 1)]
+        rows.append(nodes)
+    M = max(len(r) for r in rows) + 1
+    arr = {
+        k: np.zeros((n_trees, M), dtype)
+        for k, dtype in (
+            ("feature", np.int64),
+            ("threshold", float),
+            ("left", np.int64),
+            ("right", np.int64),
+            ("value", float),
+        )
+    }
+    for t, nodes in enumerate(rows):
+        arr["left"][t] = arr["right"][t] = np.arange(M)  # padding points to itself
+        for j, (f, thr, left, right, value) in enumerate(nodes):
+            arr["feature"][t, j], arr["threshold"][t, j] = f, thr
+            arr["left"][t, j], arr["right"][t, j], arr["value"][t, j] = left, right, value
+    return TreeRanker(RANK_FEATURES[:n_features], **arr, baseline=float(rng.normal()))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 5), st.integers(0, 60), st.integers(0, 10_000))
+def test_tree_ranker_matches_a_walk_of_each_sample_down_each_tree(n_trees, n_features, n, seed):
+    """decision() steps only the trees still deeper than the current level (deepest first); against a
+    plain walk of every sample down every tree from the root to its leaf (x <= threshold goes left),
+    summed (to rounding: numpy sums pairwise); and in chunks, the same to the bit."""
+    rng = np.random.default_rng(seed)
+    r = _random_forest(rng, n_trees, n_features)
+    x = np.round(rng.normal(size=(n, n_features)), 1)  # ties with the thresholds' grid happen
+    want = np.full(n, r.baseline)
+    for i in range(n):
+        for t in range(n_trees):
+            j = 0
+            while not (r.left[t, j] == j and r.right[t, j] == j):
+                j = r.left[t, j] if x[i, r.feature[t, j]] <= r.threshold[t, j] else r.right[t, j]
+            want[i] += r.value[t, j]
+    got = r.decision(x)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(r.decision(x, chunk=7), got)
+
+
 def test_tree_ranker_refuses_malformed_trees():
     r = _hand_tree()
     a = r.arrays()
