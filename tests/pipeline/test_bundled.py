@@ -64,7 +64,9 @@ def test_channels_last_inference_equals_nchw_up_to_float32_rounding():
     assert ref.is_contiguous()
     assert len(a.grasps[0]) == len(b.grasps[0]) > 0
     np.testing.assert_allclose(b.keypoints[0].numpy(), a.keypoints[0].numpy(), atol=1e-3)
-    np.testing.assert_allclose(b.grasps[0].poses, a.grasps[0].poses, atol=1e-5)
+    # float32 rounding through two ResNet-18s and the decode: up to 2e-5 (m, rotation entries) on
+    # the models of 2026-12-25; a layout bug moves a grasp by millimetres or more
+    np.testing.assert_allclose(b.grasps[0].poses, a.grasps[0].poses, atol=1e-4)
     np.testing.assert_allclose(b.grasps[0].widths, a.grasps[0].widths, atol=1e-5)
     np.testing.assert_allclose(b.grasps[0].scores, a.grasps[0].scores, atol=1e-5)
 

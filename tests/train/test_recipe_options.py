@@ -301,8 +301,9 @@ def test_training_reads_a_list_of_roots(tiny_config, tiny_root, tmp_path):
 
 
 def test_a_normal_network_transfers_across_its_loss_options(tmp_path):
-    """The bundled normal network (object_weight 4) initialises one built with object_weight 20 and
-    another cos_skip: those options shape only the loss; another backbone does not take the weights."""
+    """The bundled normal network (its config records object_weight 20, the recipe's step 1)
+    initialises one built with object_weight 4 and cos_skip: those options shape only the loss;
+    another backbone does not take the weights."""
     import copy
 
     from graspkit.bundled import bundled_model_dir
@@ -314,12 +315,12 @@ def test_a_normal_network_transfers_across_its_loss_options(tmp_path):
     assert set(LearnedNormalSource.loss_options) == {"object_weight", "cos_skip"}
     src = bundled_model_dir("model")
     doc = read_config(src)["pipeline"]
-    assert doc["normal_source"]["options"]["object_weight"] == 4.0
+    assert doc["normal_source"]["options"]["object_weight"] == 20.0
     tuned = copy.deepcopy(doc)
-    tuned["normal_source"]["options"].update(object_weight=20.0, cos_skip=0.99)
+    tuned["normal_source"]["options"].update(object_weight=4.0, cos_skip=0.99)
     pipe = GraspPipeline.from_config(PipelineConfig.model_validate(tuned))
     load_component_weights(pipe, "normal_source", src, expected=tuned["normal_source"])
-    assert pipe.normal_source.object_weight == 20.0
+    assert pipe.normal_source.object_weight == 4.0
     from safetensors.torch import load_file
 
     saved = load_file(str(src / "weights.safetensors"))
